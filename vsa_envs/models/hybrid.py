@@ -1,0 +1,141 @@
+"""A small hybrid-system abstraction shared by the simulator, the envs and the planners.
+
+A :class:`HybridModel` is paper 2's eqs. (1)-(2): a finite set of named *modes* ``i``, each with a
+vector field ``x' = f_i(x, u)`` and its analytic Jacobians, and a set of *transitions*
+``i -> j``, each with a jump map ``x+ = Delta(x-)``, its Jacobian ``Gamma = dDelta/dx`` and a guard
+function whose zero crossing (in a given direction) is the event that fires it.
+
+Every robot has one fixed-size state vector in every mode (paper 2 uses one state for flight and
+stance of the hopper), so trajectories of any mode sequence are arrays of one shape.
+
+All functions are batched: ``x`` has shape ``(..., n)``, ``u`` has shape ``(..., m)``, and the leading
+dimensions broadcast. Jacobians have shapes ``(..., n, n)`` and ``(..., n, m)``. The same code
+therefore serves one env (shape ``(n,)``), a vector env (``(B, n)``) and a planner linearising a
+whole trajectory at once (``(N, n)``).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+__all__ = ["Array", "HybridModel", "Transition"]
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A discrete transition between two modes (paper 2 eq. 2).
+
+    Attributes:
+        name: event name, e.g. ``"grasp"``, ``"touchdown"``, ``"liftoff"``.
+        source: index of the mode the transition leaves.
+        target: index of the mode it enters.
+        direction: the guard's crossing direction that fires the event: ``-1`` when the guard goes
+            from positive to non-positive, ``+1`` from negative to non-negative, ``0`` either way.
+    """
+
+    name: str
+    source: int
+    target: int
+    direction: int = -1
+
+    def __post_init__(self) -> None:
+        if self.direction not in (-1, 0, 1):
+            raise ValueError(f"direction must be -1, 0 or +1, got {self.direction}")
+
+
+def _out_shape(x: Array, u: Array, n: int) -> tuple[int, ...]:
+    """Batch shape of ``x (..., n_x)`` and ``u (..., m)`` broadcast together, plus ``(n,)`` if n > 0."""
+    batch = x.shape[:-1] if x.shape[:-1] == u.shape[:-1] else np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    return batch + (n,) if n else batch
+
+
+class HybridModel(abc.ABC):
+    """Pure dynamics of one robot as a hybrid system. No Gymnasium, no costs.
+
+    Subclasses set the class attributes and implement :meth:`f` and :meth:`jacobians`; models with
+    transitions implement :meth:`guard`, :meth:`jump` and :meth:`jump_jacobian`; models with an
+    energy implement :meth:`energy`.
+    """
+
+    #: names of the state components, length ``n``
+    state_names: tuple[str, ...] = ()
+    #: names of the inputs, length ``m``
+    control_names: tuple[str, ...] = ()
+    #: names of the modes (subsystems ``i`` of paper 2 eq. 1)
+    mode_names: tuple[str, ...] = ("default",)
+    #: the discrete transitions between modes
+    transitions: tuple[Transition, ...] = ()
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def control_dim(self) -> int:
+        return len(self.control_names)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.mode_names)
+
+    def transitions_from(self, mode: int) -> tuple[int, ...]:
+        """Indices of the transitions that leave ``mode``."""
+        return tuple(k for k, tr in enumerate(self.transitions) if tr.source == mode)
+
+    def transition_index(self, name: str) -> int:
+        """Index of the transition called ``name``."""
+        for k, tr in enumerate(self.transitions):
+            if tr.name == name:
+                return k
+        raise KeyError(f"{type(self).__name__} has no transition {name!r}")
+
+    # --- continuous dynamics -------------------------------------------------------------------
+    @abc.abstractmethod
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        """Vector field ``f_i(x, u)``: ``(..., n), (..., m) -> (..., n)``."""
+
+    @abc.abstractmethod
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        """Analytic Jacobians ``(f_x, f_u)`` with shapes ``(..., n, n)`` and ``(..., n, m)``."""
+
+    def f_x(self, mode: int, x: Array, u: Array) -> Array:
+        """``df/dx``, shape ``(..., n, n)``."""
+        return self.jacobians(mode, x, u)[0]
+
+    def f_u(self, mode: int, x: Array, u: Array) -> Array:
+        """``df/du``, shape ``(..., n, m)``."""
+        return self.jacobians(mode, x, u)[1]
+
+    # --- discrete transitions ------------------------------------------------------------------
+    def guard(self, transition: int, x: Array) -> Array:
+        """Guard function of ``transition``: ``(..., n) -> (...)``; its zero crossing is the event."""
+        raise NotImplementedError(f"{type(self).__name__} has no transitions")
+
+    def jump(self, transition: int, x: Array) -> Array:
+        """Jump map ``Delta(x-) -> x+`` of ``transition``: ``(..., n) -> (..., n)``."""
+        raise NotImplementedError(f"{type(self).__name__} has no transitions")
+
+    def jump_jacobian(self, transition: int, x: Array) -> Array:
+        """``Gamma = dDelta/dx`` at ``x`` (paper 2 eq. 18), shape ``(..., n, n)``."""
+        raise NotImplementedError(f"{type(self).__name__} has no transitions")
+
+    # --- energy --------------------------------------------------------------------------------
+    def energy(self, mode: int, x: Array) -> Array:
+        """Total mechanical energy in ``mode`` (J), ``(..., n) -> (...)``, where defined."""
+        raise NotImplementedError(f"{type(self).__name__} defines no energy")
+
+    # --- helpers -------------------------------------------------------------------------------
+    def check_mode(self, mode: int) -> int:
+        if not 0 <= int(mode) < self.n_modes:
+            raise ValueError(f"mode {mode} out of range for {type(self).__name__} ({self.n_modes} modes)")
+        return int(mode)
+
+    def __repr__(self) -> str:
+        params = getattr(self, "params", None)
+        return f"{type(self).__name__}({params!r})" if params is not None else f"{type(self).__name__}()"

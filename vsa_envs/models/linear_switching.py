@@ -1,0 +1,99 @@
+"""The linear switching system of paper 2, Sec. IV-A, eqs. (31)-(32).
+
+Three modes ``x' = A_i x + B_i u`` with ``A_i = [[0, 1], [-k_i, 0]]``, ``B_i = [0, 1]^T`` and
+``k = (1, 2, 5)``; the switches ``1 -> 2`` and ``2 -> 3`` apply the jump ``x+ = Gamma x-`` with
+``Gamma = diag(1, 0.5)``.
+
+Paper 2 switches this system at given times (the planners' time-based schedule). For an
+event-based run the model also carries guards: transition ``j`` fires when ``x1`` crosses
+``guard_levels[j]`` in direction ``guard_directions[j]`` (defaults: upwards through the via-points
+``x1 = 2`` and ``x1 = 5`` of eq. 33).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsa_envs.models.hybrid import Array, HybridModel, Transition, _out_shape
+
+__all__ = ["LinearSwitchingParams", "LinearSwitchingSystem"]
+
+
+@dataclass(frozen=True)
+class LinearSwitchingParams:
+    """Parameters of eqs. (31)-(32).
+
+    Attributes:
+        stiffnesses: ``k_i`` of ``A_i`` for the three modes (1/s^2).
+        jump_gains: diagonal of ``Gamma`` (eq. 32).
+        guard_levels: ``x1`` levels of the two event guards (event-based runs only).
+        guard_directions: crossing directions of the guards (+1 upwards, -1 downwards, 0 both).
+    """
+
+    stiffnesses: tuple[float, float, float] = (1.0, 2.0, 5.0)
+    jump_gains: tuple[float, float] = (1.0, 0.5)
+    guard_levels: tuple[float, float] = (2.0, 5.0)
+    guard_directions: tuple[int, int] = (1, 1)
+
+    def __post_init__(self) -> None:
+        if len(self.stiffnesses) != 3 or not np.all(np.isfinite(self.stiffnesses)):
+            raise ValueError("stiffnesses must be three finite numbers")
+        if len(self.jump_gains) != 2 or len(self.guard_levels) != 2 or len(self.guard_directions) != 2:
+            raise ValueError("jump_gains, guard_levels and guard_directions must have two entries")
+
+
+class LinearSwitchingSystem(HybridModel):
+    """Paper 2 eqs. (31)-(32): state ``[x1, x2]``, input ``[u]``, modes ``k = 1, 2, 5``."""
+
+    state_names = ("x1", "x2")
+    control_names = ("u",)
+    mode_names = ("k1", "k2", "k3")
+
+    def __init__(self, params: LinearSwitchingParams | None = None) -> None:
+        self.params = params if params is not None else LinearSwitchingParams()
+        d = self.params.guard_directions
+        self.transitions = (Transition("switch_1_2", 0, 1, d[0]), Transition("switch_2_3", 1, 2, d[1]))
+        self._gamma = np.diag(np.asarray(self.params.jump_gains, dtype=np.float64))
+
+    def A(self, mode: int) -> Array:
+        """``A_i`` of eq. (31), shape (2, 2)."""
+        k = self.params.stiffnesses[self.check_mode(mode)]
+        return np.array([[0.0, 1.0], [-k, 0.0]])
+
+    def B(self, mode: int) -> Array:
+        """``B_i`` of eq. (31), shape (2, 1)."""
+        return np.array([[0.0], [1.0]])
+
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        k = self.params.stiffnesses[self.check_mode(mode)]
+        out = np.empty(_out_shape(x, u, 2))
+        out[..., 0] = x[..., 1]
+        out[..., 1] = -k * x[..., 0] + u[..., 0]  # eq. (31)
+        return out
+
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        batch = np.broadcast_shapes(np.shape(x)[:-1], np.shape(u)[:-1])
+        return (
+            np.broadcast_to(self.A(mode), batch + (2, 2)).copy(),
+            np.broadcast_to(self.B(mode), batch + (2, 1)).copy(),
+        )
+
+    def guard(self, transition: int, x: Array) -> Array:
+        return np.asarray(x, dtype=np.float64)[..., 0] - self.params.guard_levels[transition]
+
+    def jump(self, transition: int, x: Array) -> Array:
+        return np.asarray(x, dtype=np.float64) @ self._gamma.T  # eq. (32)
+
+    def jump_jacobian(self, transition: int, x: Array) -> Array:
+        batch = np.shape(x)[:-1]
+        return np.broadcast_to(self._gamma, batch + (2, 2)).copy()
+
+    def energy(self, mode: int, x: Array) -> Array:
+        """``x2^2/2 + k_i x1^2/2`` (conserved in mode i with u = 0)."""
+        x = np.asarray(x, dtype=np.float64)
+        k = self.params.stiffnesses[self.check_mode(mode)]
+        return 0.5 * x[..., 1] ** 2 + 0.5 * k * x[..., 0] ** 2

@@ -1,0 +1,184 @@
+"""The single pendulum of paper 1, Sec. III-A, torque-driven or with a variable stiffness actuator.
+
+Equation of motion (paper 1 eqs. 29, 31, 33 in one)::
+
+    m l^2 q'' + d q' + m g l sin q + k q + kbar q^3 = tau
+
+* :class:`Pendulum`: state ``[q, q']``, input ``[tau]``; ``k`` (a fixed linear spring, 0 in eq. 29)
+  and ``kbar`` (the nonlinear spring of eq. 33) are parameters. With ``m = l = 1`` this is eq. (30).
+* :class:`VSAPendulum`: the VSA pendulum ``tau = -k q + u`` (eqs. 22, 31) with the stiffness ``k``
+  augmented into the state and its rate as an input (eq. 32): state ``[q, q', k]``, input ``[u, k']``.
+
+Both have one mode and no transitions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsa_envs.models.hybrid import Array, HybridModel, _out_shape
+
+__all__ = ["GRAVITY", "Pendulum", "PendulumParams", "VSAPendulum"]
+
+#: gravitational acceleration used throughout the papers (m/s^2)
+GRAVITY = 9.80665
+
+
+@dataclass(frozen=True)
+class PendulumParams:
+    """Physical parameters of the pendulum (paper 1 Sec. III-A defaults).
+
+    Attributes:
+        mass: point mass m (kg), > 0.
+        length: rod length l (m), > 0.
+        damping: viscous friction d (N m s/rad), >= 0.
+        gravity: g (m/s^2), >= 0.
+        stiffness: fixed linear spring k (N m/rad); used by :class:`Pendulum` only (the constant
+            stiffness of paper 1 Sec. III-A-2/3); :class:`VSAPendulum` carries k in its state.
+        cubic_stiffness: nonlinear spring kbar (N m/rad^3) of eq. (33); 0 for eqs. (29)-(32).
+    """
+
+    mass: float = 1.0
+    length: float = 1.0
+    damping: float = 0.01
+    gravity: float = GRAVITY
+    stiffness: float = 0.0
+    cubic_stiffness: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "length"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v <= 0:
+                raise ValueError(f"PendulumParams.{name} must be a positive finite number, got {v}")
+        for name in ("damping", "gravity"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"PendulumParams.{name} must be a non-negative finite number, got {v}")
+        for name in ("stiffness", "cubic_stiffness"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"PendulumParams.{name} must be finite")
+
+    @property
+    def inertia(self) -> float:
+        """m l^2 (kg m^2)."""
+        return self.mass * self.length**2
+
+    @property
+    def natural_frequency(self) -> float:
+        """sqrt((m g l + k) / (m l^2)) (rad/s), the small-amplitude frequency with d = 0."""
+        return float(np.sqrt((self.mass * self.gravity * self.length + self.stiffness) / self.inertia))
+
+
+class _PendulumBase(HybridModel):
+    def __init__(self, params: PendulumParams | None = None) -> None:
+        self.params = params if params is not None else PendulumParams()
+
+    def _accel_terms(self, q: Array, qd: Array, k: Array | float) -> tuple[Array, Array]:
+        """Return (restoring + friction torque, its derivative w.r.t. q), eqs. (29), (31), (33)."""
+        p = self.params
+        mgl = p.mass * p.gravity * p.length
+        torque = p.damping * qd + mgl * np.sin(q) + k * q + p.cubic_stiffness * q**3
+        dtorque_dq = mgl * np.cos(q) + k + 3.0 * p.cubic_stiffness * q**2
+        return torque, dtorque_dq
+
+    def _potential(self, q: Array, k: Array | float) -> Array:
+        p = self.params
+        return (
+            p.mass * p.gravity * p.length * (1.0 - np.cos(q))
+            + 0.5 * k * q**2
+            + 0.25 * p.cubic_stiffness * q**4
+        )
+
+
+class Pendulum(_PendulumBase):
+    """Torque-driven pendulum, paper 1 eqs. (29)-(30) (and (33) with ``cubic_stiffness``).
+
+    State ``x = [q, q']`` (rad, rad/s), input ``u = [tau]`` (N m).
+    """
+
+    state_names = ("q", "qdot")
+    control_names = ("tau",)
+
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        q, qd = x[..., 0], x[..., 1]
+        torque, _ = self._accel_terms(q, qd, self.params.stiffness)
+        out = np.empty(_out_shape(x, u, 2))
+        out[..., 0] = qd
+        out[..., 1] = (u[..., 0] - torque) / self.params.inertia  # eq. (30)
+        return out
+
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        batch = _out_shape(x, u, 0)
+        q, qd = x[..., 0], x[..., 1]
+        _, dtorque_dq = self._accel_terms(q, qd, self.params.stiffness)
+        inv_i = 1.0 / self.params.inertia
+        fx = np.zeros(batch + (2, 2))
+        fx[..., 0, 1] = 1.0
+        fx[..., 1, 0] = -dtorque_dq * inv_i
+        fx[..., 1, 1] = -self.params.damping * inv_i
+        fu = np.zeros(batch + (2, 1))
+        fu[..., 1, 0] = inv_i
+        return fx, fu
+
+    def energy(self, mode: int, x: Array) -> Array:
+        """Kinetic + gravitational + spring energy (J); conserved for d = 0, u = 0."""
+        x = np.asarray(x, dtype=np.float64)
+        q, qd = x[..., 0], x[..., 1]
+        return 0.5 * self.params.inertia * qd**2 + self._potential(q, self.params.stiffness)
+
+
+class VSAPendulum(_PendulumBase):
+    """Pendulum driven by the VSA ``tau = -k q + u`` with stiffness in the state, paper 1 eq. (32).
+
+    State ``x = [q, q', k]`` (rad, rad/s, N m/rad), input ``u = [u, k']`` (N m, N m/(rad s)).
+    ``params.stiffness`` is unused (the stiffness is the state ``k``); ``params.cubic_stiffness``
+    adds the nonlinear spring of eq. (33).
+    """
+
+    state_names = ("q", "qdot", "k")
+    control_names = ("u", "kdot")
+
+    def __init__(self, params: PendulumParams | None = None) -> None:
+        super().__init__(params)
+        if self.params.stiffness != 0.0:
+            raise ValueError("VSAPendulum carries the stiffness in its state: leave params.stiffness at 0")
+
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        q, qd, k = x[..., 0], x[..., 1], x[..., 2]
+        torque, _ = self._accel_terms(q, qd, k)
+        out = np.empty(_out_shape(x, u, 3))
+        out[..., 0] = qd
+        out[..., 1] = (u[..., 0] - torque) / self.params.inertia  # eq. (32), row 2
+        out[..., 2] = u[..., 1]  # eq. (32), row 3: k' = u2
+        return out
+
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        batch = _out_shape(x, u, 0)
+        q, qd, k = x[..., 0], x[..., 1], x[..., 2]
+        _, dtorque_dq = self._accel_terms(q, qd, k)
+        inv_i = 1.0 / self.params.inertia
+        fx = np.zeros(batch + (3, 3))
+        fx[..., 0, 1] = 1.0
+        fx[..., 1, 0] = -dtorque_dq * inv_i
+        fx[..., 1, 1] = -self.params.damping * inv_i
+        fx[..., 1, 2] = -q * inv_i
+        fu = np.zeros(batch + (3, 2))
+        fu[..., 1, 0] = inv_i
+        fu[..., 2, 1] = 1.0
+        return fx, fu
+
+    def energy(self, mode: int, x: Array) -> Array:
+        """Energy including the spring ``k q^2 / 2`` (J); conserved for d = 0, u = 0, k' = 0."""
+        x = np.asarray(x, dtype=np.float64)
+        q, qd, k = x[..., 0], x[..., 1], x[..., 2]
+        return 0.5 * self.params.inertia * qd**2 + self._potential(q, k)

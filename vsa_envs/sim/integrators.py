@@ -1,0 +1,84 @@
+"""Fixed-step discretisations of a model's vector field, with the Jacobians of the discrete maps.
+
+The simulator steps with :func:`rk4`; the planners linearise the same maps with
+:func:`rk4_with_jacobians` or :func:`euler_with_jacobians` (paper 2 eq. 17). Everything is batched
+over leading dimensions: ``x: (..., n)``, ``u: (..., m)``, ``h`` a float or an array of shape ``(...)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vsa_envs.models.hybrid import Array, HybridModel
+
+__all__ = ["euler", "euler_with_jacobians", "rk4", "rk4_with_jacobians"]
+
+
+def _h(h: float | Array) -> float | Array:
+    return h if np.ndim(h) == 0 else np.asarray(h)[..., None]
+
+
+def euler(model: HybridModel, mode: int, x: Array, u: Array, h: float | Array) -> Array:
+    """Explicit Euler ``x + h f(x, u)``."""
+    return x + _h(h) * model.f(mode, x, u)
+
+
+def euler_with_jacobians(
+    model: HybridModel, mode: int, x: Array, u: Array, h: float | Array
+) -> tuple[Array, Array, Array]:
+    """Explicit Euler step and its Jacobians ``A = I + h f_x``, ``B = h f_u`` (paper 2 eq. 17).
+
+    Returns ``(x_next (..., n), A (..., n, n), B (..., n, m))``.
+    """
+    fx, fu = model.jacobians(mode, x, u)
+    hh = h if np.ndim(h) == 0 else np.asarray(h)[..., None, None]
+    n = fx.shape[-1]
+    return euler(model, mode, x, u, h), np.eye(n) + hh * fx, hh * fu
+
+
+def rk4(model: HybridModel, mode: int, x: Array, u: Array, h: float | Array) -> Array:
+    """One classical Runge-Kutta step with the input held constant over the step."""
+    hv = _h(h)
+    k1 = model.f(mode, x, u)
+    k2 = model.f(mode, x + 0.5 * hv * k1, u)
+    k3 = model.f(mode, x + 0.5 * hv * k2, u)
+    k4 = model.f(mode, x + hv * k3, u)
+    return x + (hv / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_with_jacobians(
+    model: HybridModel, mode: int, x: Array, u: Array, h: float | Array
+) -> tuple[Array, Array, Array]:
+    """RK4 step and the exact Jacobians of the discrete RK4 map (chain rule through the stages).
+
+    Returns ``(x_next (..., n), A = dx_next/dx (..., n, n), B = dx_next/du (..., n, m))``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    hv = _h(h)
+    hm = h if np.ndim(h) == 0 else np.asarray(h)[..., None, None]
+    n = x.shape[-1]
+    eye = np.eye(n)
+
+    k1 = model.f(mode, x, u)
+    a1, b1 = model.jacobians(mode, x, u)
+    x2 = x + 0.5 * hv * k1
+    k2 = model.f(mode, x2, u)
+    a2, b2 = model.jacobians(mode, x2, u)
+    dk2_dx = a2 @ (eye + 0.5 * hm * a1)
+    dk2_du = a2 @ (0.5 * hm * b1) + b2
+    x3 = x + 0.5 * hv * k2
+    k3 = model.f(mode, x3, u)
+    a3, b3 = model.jacobians(mode, x3, u)
+    dk3_dx = a3 @ (eye + 0.5 * hm * dk2_dx)
+    dk3_du = a3 @ (0.5 * hm * dk2_du) + b3
+    x4 = x + hv * k3
+    k4 = model.f(mode, x4, u)
+    a4, b4 = model.jacobians(mode, x4, u)
+    dk4_dx = a4 @ (eye + hm * dk3_dx)
+    dk4_du = a4 @ (hm * dk3_du) + b4
+
+    x_next = x + (hv / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    A = eye + (hm / 6.0) * (a1 + 2.0 * dk2_dx + 2.0 * dk3_dx + dk4_dx)
+    B = (hm / 6.0) * (b1 + 2.0 * dk2_du + 2.0 * dk3_du + dk4_du)
+    return x_next, A, B
