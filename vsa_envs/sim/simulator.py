@@ -181,8 +181,9 @@ class HybridSimulator:
                 x = rk4(self.model, 0, x, u, self.h)
                 continue
             x_new = np.empty_like(x)
-            for mode in np.unique(modes):
-                idx = np.flatnonzero(modes == mode)
+            modes_start = modes.copy()  # group by the mode at the start of the sub-step
+            for mode in np.unique(modes_start):
+                idx = np.flatnonzero(modes_start == mode)
                 x0, ui = x[idx], u[idx]
                 x1 = rk4(self.model, int(mode), x0, ui, self.h)
                 crossed = np.zeros(idx.shape, dtype=bool)
