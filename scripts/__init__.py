@@ -1,0 +1,1 @@
+"""Command-line scripts: demo, benchmarks, paper reproductions, training and comparison."""
