@@ -1,0 +1,125 @@
+"""Every RL-baseline hyperparameter, in one place: one frozen dataclass per algorithm, one entry per env.
+
+Starting point: rl-baselines3-zoo's settings for Gymnasium's ``Pendulum-v1`` (a torque pendulum with a
+200-step episode, which is the closest standard task):
+
+* SAC (zoo ``hyperparams/sac.yml``): 20k steps, ``learning_rate=1e-3``, everything else SB3's defaults
+  (buffer 1e6, batch 256, gamma 0.99, tau 0.005, learning_starts 100, train_freq 1, gradient_steps 1,
+  ent_coef "auto", net_arch [256, 256]).
+* PPO (zoo ``hyperparams/ppo.yml``): 1e5 steps, ``n_envs=4, n_steps=1024, gae_lambda=0.95, gamma=0.9,
+  n_epochs=10, ent_coef=0.0, learning_rate=1e-3, clip_range=0.2, use_sde=True, sde_sample_freq=4``
+  (batch 64 and the rest SB3's defaults).
+
+What we change, and why:
+
+* ``reward_scale`` (training only, :func:`baselines.train.make_train_env`): the env's reward is
+  ``-h(x, u, t) dt`` with paper 1's ``Q = diag(1000, 1000)``, so an untrained policy's episode return is
+  ~ -1e2 .. -1e4, against ~ -1e2 .. 0 for ``Pendulum-v1``. Q-value targets that large slow SAC's critic
+  and destabilise PPO's value loss; a fixed factor keeps returns at Pendulum-v1's scale. Evaluation
+  always reports the env's true cost ``J = -return`` (no scaling).
+* ``gamma``: the tracking cost is nearly myopic (large Q), but undoing an error takes a fraction of a
+  period (~0.2-0.5 s = 20-50 steps at dt = 0.01): gamma 0.98 (horizon ~50 steps) for SAC; PPO keeps
+  a shorter credit horizon, 0.95 (zoo 0.9 was tuned for swing-up with 0.05 s steps).
+* ``buffer_size``: 200k, not 1e6 -- the budget never fills it and the shipped zip stays small (the
+  buffer is not saved).
+* ``learning_starts``: 1000 random steps (5 episodes) before SAC updates, not 100: a first batch that
+  covers the whole phase of the reference.
+* budgets: sized to this repo's CPU (2 cores, ``torch.set_num_threads(1)``): SAC ~75 steps/s, PPO with
+  4 envs ~3000 steps/s; SAC 25k steps (~6 min), PPO 250k steps (~1.5 min) per env.
+* ``net_arch``: SAC keeps [256, 256]; PPO [64, 64] (SB3 default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+__all__ = ["ALGOS", "PPOConfig", "SACConfig", "config_for", "registered_env_ids"]
+
+ALGOS = ("sac", "ppo")
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """SAC hyperparameters (``stable_baselines3.SAC`` keywords, plus the budget and reward scale)."""
+
+    total_timesteps: int = 25_000  # zoo Pendulum-v1: 20_000
+    learning_rate: float = 1e-3  # zoo
+    buffer_size: int = 200_000  # SB3/zoo: 1_000_000; the budget never fills it
+    batch_size: int = 256  # SB3 default
+    gamma: float = 0.98  # SB3 default 0.99: ~50-step horizon for tracking
+    tau: float = 0.005  # SB3 default
+    learning_starts: int = 1_000  # SB3 default 100
+    train_freq: int = 1  # SB3 default
+    gradient_steps: int = 1  # SB3 default
+    ent_coef: str = "auto"  # SB3 default
+    use_sde: bool = False  # SB3 default
+    net_arch: tuple[int, ...] = (256, 256)  # SB3 default
+    reward_scale: float = 0.1  # training only (see the module docstring)
+    n_envs: int = 1
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        kw = asdict(self)
+        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch"):
+            kw.pop(k)
+        kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
+        return kw
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters (``stable_baselines3.PPO`` keywords, plus the budget and reward scale)."""
+
+    total_timesteps: int = 250_000  # zoo Pendulum-v1: 100_000
+    n_envs: int = 4  # zoo
+    n_steps: int = 1024  # zoo
+    batch_size: int = 64  # SB3 default
+    gae_lambda: float = 0.95  # zoo
+    gamma: float = 0.95  # zoo 0.9
+    n_epochs: int = 10  # zoo
+    ent_coef: float = 0.0  # zoo
+    learning_rate: float = 1e-3  # zoo
+    clip_range: float = 0.2  # zoo
+    use_sde: bool = True  # zoo
+    sde_sample_freq: int = 4  # zoo
+    net_arch: tuple[int, ...] = (64, 64)  # SB3 default
+    reward_scale: float = 0.1  # training only (see the module docstring)
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        kw = asdict(self)
+        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch"):
+            kw.pop(k)
+        kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
+        return kw
+
+
+_DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
+
+#: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
+OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "vsa_envs/PendulumTrack-v0": {"sac": {}, "ppo": {}},
+    "vsa_envs/PendulumVSA-v0": {"sac": {}, "ppo": {}},
+}
+
+
+def config_for(env_id: str, algo: str, **overrides: Any) -> SACConfig | PPOConfig:
+    """The hyperparameters for ``algo`` on ``env_id``: defaults, then the env's entry in
+    :data:`OVERRIDES`, then keyword ``overrides`` (e.g. ``total_timesteps=500`` for a smoke run)."""
+    algo = algo.lower()
+    if algo not in _DEFAULTS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    cfg = replace(_DEFAULTS[algo], **OVERRIDES.get(env_id, {}).get(algo, {}))
+    return replace(cfg, **overrides) if overrides else cfg
+
+
+def registered_env_ids() -> list[str]:
+    """Every registered id of this package (``gymnasium.registry`` ids starting with ``vsa_envs/``)."""
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401  (registers the envs)
+
+    try:
+        import vsa_envs.registration  # noqa: F401
+    except ImportError:
+        pass
+    return sorted(k for k in gym.registry if k.startswith("vsa_envs/"))

@@ -1,0 +1,201 @@
+"""Train an SB3 baseline (SAC or PPO) on a registered env; evaluate it on the env's true cost.
+
+Usage::
+
+    python -m baselines.train --env vsa_envs/PendulumVSA-v0 --algo sac --timesteps 25000 --seed 0 \
+        [--out baselines/models] [--tensorboard DIR] [--progress] [--eval-episodes 10]
+
+writes ``<out>/<EnvName>_<algo>.zip`` (e.g. ``PendulumVSA-v0_sac.zip``) and updates
+``<out>/manifest.json`` with the exact command, budget, wall time and final evaluation (mean and
+std of the cost ``J = -return`` on the unscaled env). Hyperparameters come from
+:mod:`baselines.hyperparams`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids
+
+__all__ = ["ScaleReward", "evaluate_cost", "main", "make_train_env", "model_path", "train"]
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "models"
+
+
+class ScaleReward(gym.RewardWrapper):
+    """Multiply the reward by a constant (training only; see :mod:`baselines.hyperparams`)."""
+
+    def __init__(self, env: gym.Env, scale: float) -> None:
+        super().__init__(env)
+        self.scale = float(scale)
+
+    def reward(self, reward):
+        return self.scale * reward
+
+
+def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT) -> Path:
+    """``<out>/<EnvName>_<algo>.zip`` for ``vsa_envs/<EnvName>``."""
+    return Path(out) / f"{env_id.split('/')[-1]}_{algo.lower()}.zip"
+
+
+def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
+    """The training VecEnv: ``n_envs`` copies, each ``Monitor`` (true returns logged) then
+    :class:`ScaleReward`."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.monitor import Monitor
+
+    def wrap(env: gym.Env) -> gym.Env:
+        return ScaleReward(Monitor(env), cfg.reward_scale)
+
+    registered_env_ids()
+    return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap)
+
+
+def evaluate_cost(model: Any, env_id: str, n_episodes: int = 10, seed: int = 1000) -> tuple[float, float]:
+    """Mean and std of the true episode cost ``J = -return`` over ``n_episodes`` seeded episodes."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    registered_env_ids()
+    env = DummyVecEnv([lambda: Monitor(gym.make(env_id))])
+    env.seed(seed)
+    returns, _ = evaluate_policy(
+        model, env, n_eval_episodes=n_episodes, deterministic=True, return_episode_rewards=True
+    )
+    env.close()
+    costs = -np.asarray(returns, dtype=np.float64)
+    return float(costs.mean()), float(costs.std())
+
+
+def train(
+    env_id: str,
+    algo: str,
+    timesteps: int | None = None,
+    seed: int = 0,
+    out: str | os.PathLike | None = DEFAULT_OUT,
+    tensorboard: str | None = None,
+    progress: bool = False,
+    verbose: int = 0,
+    eval_episodes: int = 10,
+    **overrides: Any,
+) -> tuple[Any, dict[str, Any]]:
+    """Train ``algo`` on ``env_id`` with :func:`baselines.hyperparams.config_for`; save to ``out``
+    (skipped for ``out=None``). Returns ``(model, record)`` where ``record`` is the manifest entry."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    torch.set_num_threads(1)  # 2 threads ran SAC ~12x slower on the 2-core CI machine
+    algo = algo.lower()
+    if timesteps is not None:
+        overrides["total_timesteps"] = int(timesteps)
+    cfg = config_for(env_id, algo, **overrides)
+    env = make_train_env(env_id, cfg, seed)
+    cls = SAC if algo == "sac" else PPO
+    model = cls(
+        "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
+    )
+    start = time.perf_counter()
+    model.learn(total_timesteps=cfg.total_timesteps, progress_bar=progress)
+    wall = time.perf_counter() - start
+    env.close()
+    record: dict[str, Any] = {
+        "env": env_id,
+        "algo": algo,
+        "seed": seed,
+        "total_timesteps": cfg.total_timesteps,
+        "train_wall_time_s": round(wall, 1),
+        "steps_per_s": round(cfg.total_timesteps / wall, 1),
+        "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()},
+    }
+    if eval_episodes > 0:
+        mean, std = evaluate_cost(model, env_id, eval_episodes)
+        record.update(eval_episodes=eval_episodes, eval_cost_mean=mean, eval_cost_std=std)
+    if out is not None:
+        path = model_path(env_id, algo, out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+        record["file"] = path.name
+        record["size_kb"] = round(path.stat().st_size / 1024, 1)
+    return model, record
+
+
+def update_manifest(out: str | os.PathLike, record: dict[str, Any]) -> Path:
+    """Insert ``record`` into ``<out>/manifest.json`` (keyed by ``file``) and rewrite ``manifest.md``."""
+    out = Path(out)
+    path = out / "manifest.json"
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data[record["file"]] = record
+    path.write_text(json.dumps(dict(sorted(data.items())), indent=2) + "\n")
+    lines = [
+        "# Shipped RL baselines",
+        "",
+        "Written by `python -m baselines.train` (see `manifest.json` for the hyperparameters). "
+        "Cost J = minus the true env return, mean ± std over the evaluation episodes.",
+        "",
+        "| file | env | algo | steps | wall time (s) | eval J | command |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in data.values():
+        j = f"{r['eval_cost_mean']:.4g} ± {r['eval_cost_std']:.2g}" if "eval_cost_mean" in r else "-"
+        lines.append(
+            f"| {r['file']} | {r['env']} | {r['algo']} | {r['total_timesteps']} | {r['train_wall_time_s']} "
+            f"| {j} | `{r['command']}` |"
+        )
+    (out / "manifest.md").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.train", description=__doc__.split("\n")[0])
+    parser.add_argument("--env", required=True, help="registered id, e.g. vsa_envs/PendulumVSA-v0 ('all': every one)")
+    parser.add_argument("--algo", required=True, choices=[*ALGOS, "all"])
+    parser.add_argument("--timesteps", type=int, default=None, help="budget (default: baselines.hyperparams)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the zip and manifest")
+    parser.add_argument("--tensorboard", default=None, help="TensorBoard log folder (needs tensorboard)")
+    parser.add_argument("--progress", action="store_true", help="progress bar (needs tqdm and rich)")
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--verbose", type=int, default=0)
+    args = parser.parse_args(argv)
+    argv_used = sys.argv[1:] if argv is None else list(argv)
+    env_ids = registered_env_ids() if args.env == "all" else [args.env]
+    algos = list(ALGOS) if args.algo == "all" else [args.algo]
+    for env_id in env_ids:
+        for algo in algos:
+            _, record = train(
+                env_id,
+                algo,
+                args.timesteps,
+                args.seed,
+                args.out,
+                args.tensorboard,
+                args.progress,
+                args.verbose,
+                args.eval_episodes,
+            )
+            one = [a for a in argv_used]
+            if args.env == "all" or args.algo == "all":
+                one = ["--env", env_id, "--algo", algo, "--seed", str(args.seed)]
+                if args.timesteps is not None:
+                    one += ["--timesteps", str(args.timesteps)]
+            record["command"] = "python -m baselines.train " + shlex.join(one)
+            record["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"
+            update_manifest(args.out, record)
+            print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,119 @@
+"""OCAgent: SB3's predict contract, evaluate_policy, plan vs env cost, feedback vs open loop, save/load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planners.agent import _TUPLE_ERROR, OCAgent, Plan
+from vsa_envs.models import Pendulum
+from vsa_envs.primitives import PeriodicPrimitive
+from vsa_envs.tasks import PeriodicTrackingTask
+
+
+# ---------------------------------------------------------------------------- contract, no env
+def _synthetic_agent(mode: str = "closed_loop") -> OCAgent:
+    """An agent with a hand-made plan: u_opt[k] = k / N, L = [-1, -2], x_opt = 0 (scale 5 N m)."""
+    task = PeriodicTrackingTask(PeriodicPrimitive.sine(0.5, 3.0), Q=[1000, 1000], R=[[0.1]], state_dim=2, dt=0.01)
+    n_steps = task.n_steps
+    plan = Plan(
+        t=np.arange(n_steps + 1) * task.dt,
+        x=np.zeros((n_steps + 1, 2)),
+        u=(np.arange(n_steps, dtype=float) / n_steps)[:, None],
+        L=np.tile(np.array([[[-1.0, -2.0]]]), (n_steps, 1, 1)),
+        cost=1.0,
+    )
+    return OCAgent(Pendulum(), task, plan, obs_dim=6, action_offset=np.zeros(1), action_gain=np.full(1, 0.2), mode=mode)
+
+
+def _obs(agent: OCAgent, x, step: int) -> np.ndarray:
+    t = step * agent.dt
+    ph = agent.task.reference.phase(t)
+    y = agent.task.x_ref(t)
+    return np.array([*x, np.sin(ph), np.cos(ph), *y], dtype=np.float32)
+
+
+def test_predict_shapes_single_and_batched():
+    agent = _synthetic_agent()
+    obs = _obs(agent, [0.1, 0.0], 0)
+    a, state = agent.predict(obs)
+    assert a.shape == (1,) and a.dtype == np.float32
+    assert state.shape == (1,) and state[0] == 1
+    batch = np.stack([obs, obs, obs])
+    a, state = agent.predict(batch, state=np.array([0, 5, 9]), episode_start=np.zeros(3, bool))
+    assert a.shape == (3, 1)
+    np.testing.assert_array_equal(state, [1, 6, 10])
+
+
+def test_predict_follows_eq10_and_state_reset():
+    agent = _synthetic_agent()
+    x = np.array([0.01, -0.02])
+    obs = np.stack([_obs(agent, x, 7)] * 2)
+    a, state = agent.predict(obs, state=np.array([7, 7]), episode_start=np.array([False, True]))
+    n = agent.plan.n_steps
+    u_expected = np.array([7 / n, 0.0]) + (-1.0 * x[0] - 2.0 * x[1])  # eq. (10)
+    np.testing.assert_allclose(a[:, 0], 0.2 * u_expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(state, [8, 1])
+
+
+def test_open_loop_ignores_state():
+    agent = _synthetic_agent("open_loop")
+    a1, _ = agent.predict(_obs(agent, [0.3, 0.3], 4), state=np.array([4]))
+    a2, _ = agent.predict(_obs(agent, [-0.3, 0.0], 4), state=np.array([4]))
+    np.testing.assert_allclose(a1, a2)
+
+
+def test_state_none_reads_the_phase():
+    agent = _synthetic_agent("open_loop")
+    for step in (0, 13, 150):
+        _, state = agent.predict(_obs(agent, [0.0, 0.0], step))
+        assert state[0] == step + 1
+
+
+def test_actions_are_clipped():
+    agent = _synthetic_agent()
+    a, _ = agent.predict(np.stack([_obs(agent, [50.0, 50.0], 3), _obs(agent, [-50.0, -50.0], 3)]))
+    np.testing.assert_array_equal(a[:, 0], [-1.0, 1.0])
+
+
+def test_tuple_observation_error_matches_sb3():
+    agent = _synthetic_agent()
+    obs = _obs(agent, [0.0, 0.0], 0)
+    with pytest.raises(ValueError) as ours:
+        agent.predict((obs, {}))
+    assert str(ours.value) == _TUPLE_ERROR
+    sb3 = pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+
+    policy = sb3.PPO("MlpPolicy", _BoxEnv(gym), device="cpu", n_steps=8, batch_size=8).policy
+    with pytest.raises(ValueError) as theirs:
+        policy.predict((np.zeros(6, np.float32), {}))
+    assert str(theirs.value) == str(ours.value)
+
+
+def _BoxEnv(gym):
+    class _E(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (6,), np.float32)
+        action_space = gym.spaces.Box(-1, 1, (1,), np.float32)
+
+    return _E()
+
+
+def test_save_load_roundtrip_without_pickle(tmp_path):
+    agent = _synthetic_agent()
+    path = tmp_path / "plan.npz"
+    agent.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        assert {"t", "x", "u", "L", "cost", "meta"} <= set(data.files)
+
+    class _Env:  # the bits of an env that load() reads
+        pass
+
+    env = _Env()
+    env.unwrapped = env
+    env.model, env.task = agent.model, agent.task
+    loaded = OCAgent.load(path, env)
+    obs = np.stack([_obs(agent, [0.05, -0.1], k) for k in (0, 17)])
+    st = np.array([0, 17])
+    np.testing.assert_array_equal(agent.predict(obs, st)[0], loaded.predict(obs, st)[0])
+    assert loaded.mode == "closed_loop" and loaded.plan.cost == agent.plan.cost

@@ -1,0 +1,236 @@
+"""Perturbation wrappers for robustness tests (paper 2 Sec. IV-C-3b: pushes during the movement).
+
+Plain :class:`gymnasium.Wrapper` subclasses, usable around any env of this package (and the ones
+that only touch actions / observations around any Box env):
+
+=====================  ===================================================================================
+wrapper                what it does
+=====================  ===================================================================================
+:class:`ImpulsePush`   a generalised-force pulse ``torque`` on ``[time, time + duration)`` through
+                       ``env.unwrapped.disturbance`` (added to the clipped control in the dynamics only)
+:class:`ParameterMismatch`  multiplies the env's nominal model parameters at each reset (reset option
+                       ``"params"``); an agent that copied the model keeps its nominal one
+:class:`ActionNoise`   Gaussian noise on the normalised action, then clipped to the action space
+:class:`ObservationNoise`  Gaussian noise on the plant-state part of the observation (the sensor)
+=====================  ===================================================================================
+
+Randomness: every wrapper with noise owns a :class:`numpy.random.Generator`. ``reset(seed=s)`` reseeds it
+from ``s`` (with a per-wrapper salt, so two wrappers draw different streams); the first reset without
+a seed spawns it from ``env.unwrapped.np_random``. Nothing uses the global NumPy state.
+
+The stiffness of :class:`vsa_envs.models.VSAPendulum` is a *state* (``[q, q', k]``, paper 1 eq. 32), not a
+parameter, so there is no stiffness "mismatch" to apply through ``params``: a perturbed initial
+stiffness is a perturbed initial state (reset option ``"state"``), which an agent measures. For the
+torque pendulum the fixed spring ``stiffness`` is a parameter and :class:`ParameterMismatch` scales it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["ActionNoise", "ImpulsePush", "ObservationNoise", "ParameterMismatch"]
+
+
+def _salted_rng(seed: int | None, salt: str, fallback: np.random.Generator | None) -> np.random.Generator:
+    """A generator from ``seed`` and ``salt``; with no seed, spawned from ``fallback``."""
+    salt_int = int.from_bytes(salt.encode()[:8].ljust(8, b"\0"), "little")
+    if seed is not None:
+        return np.random.default_rng([int(seed), salt_int])
+    if fallback is None:
+        return np.random.default_rng()
+    return np.random.default_rng([int(fallback.integers(2**63)), salt_int])
+
+
+class _SeededWrapper(gym.Wrapper):
+    """Owns ``self.rng``; reseeded on ``reset(seed=...)``."""
+
+    _salt = "seeded"
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.rng: np.random.Generator | None = None
+
+    def _reseed(self, seed: int | None) -> None:
+        if seed is not None or self.rng is None:
+            self.rng = _salted_rng(seed, self._salt, getattr(self.env.unwrapped, "np_random", None))
+
+
+class ImpulsePush(gym.Wrapper):
+    """A generalised-force pulse: ``torque`` applied on ``[time, time + duration)`` of each episode.
+
+    The pulse goes through ``env.unwrapped.disturbance`` (physical units, shape ``(m,)``), which the env
+    adds to the clipped control inside the dynamics only: the reward's control cost does not see it.
+    A control step that overlaps the pulse in part gets the torque times the overlap fraction, so the
+    impulse ``torque * duration`` is exact whatever ``dt``; for a pendulum
+    ``m l^2 (delta q') ~= torque * duration`` for a short pulse.
+
+    Args:
+        env: an env of this package (with ``unwrapped.disturbance``).
+        torque: the pulse, a float (on the first input, the joint torque) or an array of shape (m,).
+        time: start of the pulse (s, episode time).
+        duration: length of the pulse (s), > 0.
+
+    Example::
+
+        env = ImpulsePush(gym.make("vsa_envs/PendulumTrack-v0"), torque=5.0, time=0.5, duration=0.05)
+    """
+
+    def __init__(self, env: gym.Env, torque: float | np.ndarray, time: float, duration: float) -> None:
+        super().__init__(env)
+        if not hasattr(env.unwrapped, "disturbance"):
+            raise TypeError("ImpulsePush needs an env with an `unwrapped.disturbance` input")
+        if not duration > 0:
+            raise ValueError(f"duration must be positive, got {duration}")
+        m = int(np.size(env.unwrapped.disturbance))
+        t = np.asarray(torque, dtype=np.float64)
+        if t.ndim == 0:
+            vec = np.zeros(m)
+            vec[0] = float(t)
+        else:
+            vec = t.reshape(-1)
+            if vec.size != m:
+                raise ValueError(f"torque must be a float or have shape ({m},), got {t.shape}")
+        self.torque = vec
+        self.time = float(time)
+        self.duration = float(duration)
+
+    def disturbance_at(self, t: float, dt: float) -> np.ndarray:
+        """The disturbance held over the control step ``[t, t + dt)``."""
+        overlap = min(t + dt, self.time + self.duration) - max(t, self.time)
+        return self.torque * (max(overlap, 0.0) / dt)
+
+    def reset(self, **kwargs: Any):
+        out = self.env.reset(**kwargs)
+        self.env.unwrapped.disturbance = np.zeros_like(self.torque)
+        return out
+
+    def step(self, action):
+        base = self.env.unwrapped
+        base.disturbance = self.disturbance_at(float(base.t), float(base.dt))
+        try:
+            return self.env.step(action)
+        finally:
+            base.disturbance = np.zeros_like(self.torque)
+
+
+class ParameterMismatch(gym.Wrapper):
+    """Scale the env's model parameters at each reset: the plant differs from the nominal model.
+
+    The scaled values are passed as reset option ``"params"`` (merged with any the caller gives, the
+    caller's taking precedence), so the env's dynamics change and the episode's ``unwrapped.model``
+    is the perturbed one. An agent that deep-copied the nominal model at construction
+    (:class:`planners.agent.OCAgent`) keeps it: that is the mismatch.
+
+    Args:
+        env: an env of this package whose reset accepts ``options={"params": {...}}``.
+        **scales: factor per parameter name of the model's params dataclass, e.g.
+            ``mass=1.1, length=0.9, damping=1.2``.
+
+    Example::
+
+        env = ParameterMismatch(gym.make("vsa_envs/PendulumTrack-v0"), mass=1.2)
+    """
+
+    def __init__(self, env: gym.Env, **scales: float) -> None:
+        super().__init__(env)
+        params = getattr(env.unwrapped.model, "params", None)
+        if params is None or not dataclasses.is_dataclass(params):
+            raise TypeError("ParameterMismatch needs an env whose model has a params dataclass")
+        names = {f.name for f in dataclasses.fields(params)}
+        unknown = set(scales) - names
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)}; the model has {sorted(names)}")
+        self.scales = {k: float(v) for k, v in scales.items()}
+        #: the nominal parameters, read when the wrapper is made
+        self.nominal = params
+
+    @property
+    def perturbed_params(self) -> dict[str, float]:
+        """``{name: nominal * scale}``."""
+        return {k: float(getattr(self.nominal, k)) * s for k, s in self.scales.items()}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        options = dict(options or {})
+        options["params"] = {**self.perturbed_params, **dict(options.get("params") or {})}
+        return self.env.reset(seed=seed, options=options)
+
+
+class ActionNoise(_SeededWrapper):
+    """Gaussian noise on the normalised action: ``a + std * N(0, I)``, clipped to the action space.
+
+    Models actuator noise; the env's control cost sees the noisy command.
+
+    Args:
+        env: a Box-action env.
+        std: standard deviation, a float or an array of the action's shape (normalised units).
+        clip: clip the noisy action to the action space (default True).
+    """
+
+    _salt = "actnoise"
+
+    def __init__(self, env: gym.Env, std: float | np.ndarray, clip: bool = True) -> None:
+        super().__init__(env)
+        if not isinstance(env.action_space, gym.spaces.Box):
+            raise TypeError("ActionNoise needs a Box action space")
+        self.std = np.broadcast_to(np.asarray(std, dtype=np.float64), env.action_space.shape).copy()
+        if np.any(self.std < 0):
+            raise ValueError("std must be non-negative")
+        self.clip = bool(clip)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        out = self.env.reset(seed=seed, options=options)
+        self._reseed(seed)
+        return out
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64) + self.std * self.rng.standard_normal(self.std.shape)
+        if self.clip:
+            a = np.clip(a, self.action_space.low, self.action_space.high)
+        return self.env.step(a.astype(self.action_space.dtype))
+
+
+class ObservationNoise(_SeededWrapper):
+    """Gaussian noise on the observation (sensor noise).
+
+    By default only the plant-state components (the first ``n = model.state_dim`` entries) are noisy:
+    the phase and reference features are the controller's own clock, not a measurement.
+
+    Args:
+        env: a Box-observation env.
+        std: standard deviation, a float or an array of shape ``(len(indices),)``.
+        indices: observation components to perturb (default: the plant state ``0..n-1``, or all
+            components for an env without ``unwrapped.model``).
+    """
+
+    _salt = "obsnoise"
+
+    def __init__(self, env: gym.Env, std: float | np.ndarray, indices: Any = None) -> None:
+        super().__init__(env)
+        if not isinstance(env.observation_space, gym.spaces.Box):
+            raise TypeError("ObservationNoise needs a Box observation space")
+        if indices is None:
+            model = getattr(env.unwrapped, "model", None)
+            size = model.state_dim if model is not None else int(np.prod(env.observation_space.shape))
+            indices = np.arange(size)
+        self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        self.std = np.broadcast_to(np.asarray(std, dtype=np.float64), self.indices.shape).copy()
+        if np.any(self.std < 0):
+            raise ValueError("std must be non-negative")
+
+    def _noisy(self, obs):
+        out = np.array(obs, copy=True)
+        out[self.indices] = out[self.indices] + self.std * self.rng.standard_normal(self.std.shape)
+        return out.astype(self.observation_space.dtype)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._reseed(seed)
+        return self._noisy(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._noisy(obs), reward, terminated, truncated, info
