@@ -75,13 +75,29 @@ class _PendulumBase(HybridModel):
     def __init__(self, params: PendulumParams | None = None) -> None:
         self.params = params if params is not None else PendulumParams()
 
+    @property
+    def params(self) -> PendulumParams:
+        return self._params
+
+    @params.setter
+    def params(self, value: PendulumParams) -> None:
+        # the derived constants are cached here, once, instead of in every call of f
+        self._params = value
+        self._mgl = value.mass * value.gravity * value.length  # m g l (N m)
+        self._inertia = value.inertia  # m l^2 (kg m^2)
+
+    def _torque(self, q: Array, qd: Array, k: Array | float) -> Array:
+        """Restoring + friction torque ``d q' + m g l sin q + k q + kbar q^3``, eqs. (29), (31), (33)."""
+        p = self._params
+        torque = p.damping * qd + self._mgl * np.sin(q) + k * q
+        if p.cubic_stiffness:  # skipped when kbar = 0 (the term is then exactly 0)
+            torque = torque + p.cubic_stiffness * (q * q * q)
+        return torque
+
     def _accel_terms(self, q: Array, qd: Array, k: Array | float) -> tuple[Array, Array]:
         """Return (restoring + friction torque, its derivative w.r.t. q), eqs. (29), (31), (33)."""
-        p = self.params
-        mgl = p.mass * p.gravity * p.length
-        torque = p.damping * qd + mgl * np.sin(q) + k * q + p.cubic_stiffness * q**3
-        dtorque_dq = mgl * np.cos(q) + k + 3.0 * p.cubic_stiffness * q**2
-        return torque, dtorque_dq
+        dtorque_dq = self._mgl * np.cos(q) + k + 3.0 * self._params.cubic_stiffness * q**2
+        return self._torque(q, qd, k), dtorque_dq
 
     def _potential(self, q: Array, k: Array | float) -> Array:
         p = self.params
@@ -105,10 +121,10 @@ class Pendulum(_PendulumBase):
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         q, qd = x[..., 0], x[..., 1]
-        torque, _ = self._accel_terms(q, qd, self.params.stiffness)
+        torque = self._torque(q, qd, self._params.stiffness)
         out = np.empty(_out_shape(x, u, 2))
         out[..., 0] = qd
-        out[..., 1] = (u[..., 0] - torque) / self.params.inertia  # eq. (30)
+        out[..., 1] = (u[..., 0] - torque) / self._inertia  # eq. (30)
         return out
 
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
@@ -153,10 +169,10 @@ class VSAPendulum(_PendulumBase):
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         q, qd, k = x[..., 0], x[..., 1], x[..., 2]
-        torque, _ = self._accel_terms(q, qd, k)
+        torque = self._torque(q, qd, k)
         out = np.empty(_out_shape(x, u, 3))
         out[..., 0] = qd
-        out[..., 1] = (u[..., 0] - torque) / self.params.inertia  # eq. (32), row 2
+        out[..., 1] = (u[..., 0] - torque) / self._inertia  # eq. (32), row 2
         out[..., 2] = u[..., 1]  # eq. (32), row 3: k' = u2
         return out
 
