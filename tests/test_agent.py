@@ -117,3 +117,110 @@ def test_save_load_roundtrip_without_pickle(tmp_path):
     st = np.array([0, 17])
     np.testing.assert_array_equal(agent.predict(obs, st)[0], loaded.predict(obs, st)[0])
     assert loaded.mode == "closed_loop" and loaded.plan.cost == agent.plan.cost
+
+
+# ---------------------------------------------------------------------------- on the envs
+ENV_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+
+
+def _make(env_id):
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401
+
+    try:
+        import vsa_envs.registration  # noqa: F401
+    except ImportError:
+        pass
+    if env_id not in gym.registry:
+        pytest.skip(f"{env_id} not registered")
+    pytest.importorskip("planners.ilqr")
+    return gym.make(env_id)
+
+
+_AGENTS: dict[str, OCAgent] = {}
+
+
+def _agent_for(env_id, env, mode="closed_loop"):
+    """One plan per env id for the whole module (planning is the slow part)."""
+    if env_id not in _AGENTS:
+        _AGENTS[env_id] = OCAgent.from_env(env)
+    a = _AGENTS[env_id]
+    return OCAgent(
+        a.model,
+        a.task,
+        a.plan,
+        obs_dim=a.obs_dim,
+        action_offset=a.action_offset,
+        action_gain=a.action_gain,
+        mode=mode,
+        replan_every=10 if mode == "receding_horizon" else None,
+    )
+
+
+def _episode_cost(env, agent, x0=None, seed=0):
+    options = None if x0 is None else {"state": x0}
+    obs, _ = env.reset(seed=seed, options=options)
+    state, start, ret, done = None, np.ones(1, bool), 0.0, False
+    while not done:
+        action, state = agent.predict(obs[None], state=state, episode_start=start)
+        start = np.zeros(1, bool)
+        obs, r, term, trunc, _ = env.step(action[0])
+        ret += r
+        done = term or trunc
+    return -ret
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_closed_loop_env_cost_matches_planned_cost(env_id):
+    env = _make(env_id)
+    agent = _agent_for(env_id, env)
+    j_env = _episode_cost(env, agent, x0=agent.plan.x[0])
+    assert j_env == pytest.approx(agent.plan.cost, rel=0.03)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_evaluate_policy_single_env_and_vecenv(env_id):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = _make(env_id)
+    agent = _agent_for(env_id, env)
+    mean, _ = evaluate_policy(agent, env, n_eval_episodes=2, warn=False)
+    venv = make_vec_env(env_id, n_envs=2, seed=0)
+    vmean, _ = evaluate_policy(agent, venv, n_eval_episodes=4, warn=False)
+    zero = -evaluate_policy(_ZeroPolicy(env), env, n_eval_episodes=2, warn=False)[0]
+    assert -mean < zero and -vmean < zero
+
+
+class _ZeroPolicy:
+    def __init__(self, env):
+        base = env.unwrapped
+        self.a = np.asarray(base.control_to_action(np.zeros(base.model.control_dim)), np.float32)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.tile(self.a, (len(obs), 1)), None
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_feedback_beats_open_loop_under_a_push(env_id):
+    from vsa_envs.wrappers import ImpulsePush
+
+    env = _make(env_id)
+    agent = _agent_for(env_id, env)
+    inertia = env.unwrapped.model.params.inertia
+    pushed = ImpulsePush(env, torque=0.5 * inertia / 0.05, time=0.3, duration=0.05)
+    x0 = agent.plan.x[0]
+    j_closed = _episode_cost(pushed, agent, x0)
+    j_open = _episode_cost(pushed, _agent_for(env_id, env, "open_loop"), x0)
+    assert j_closed < 0.5 * j_open
+
+
+def test_receding_horizon_replans_from_the_measured_state():
+    env = _make(ENV_IDS[0])
+    agent = _agent_for(ENV_IDS[0], env, "receding_horizon")
+    x0 = agent.plan.x[0] + np.array([0.1, -0.2])
+    j_rh = _episode_cost(env, agent, x0)
+    assert agent.n_replans >= agent.plan.n_steps // agent.replan_every
+    j_closed = _episode_cost(env, _agent_for(ENV_IDS[0], env), x0)
+    assert j_rh <= 1.05 * j_closed

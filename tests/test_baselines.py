@@ -1,0 +1,75 @@
+"""SB3 baselines: hyperparameters for every env, smoke runs of SAC and PPO, the shipped models load."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import baselines  # noqa: E402
+from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids  # noqa: E402
+from baselines.train import main as train_main  # noqa: E402
+from baselines.train import train  # noqa: E402
+
+ENV_IDS = registered_env_ids()
+SHIPPED = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+
+pytestmark = pytest.mark.skipif(not ENV_IDS, reason="no vsa_envs/ env registered")
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_env_has_a_config(env_id, algo):
+    cfg = config_for(env_id, algo)
+    assert isinstance(cfg, SACConfig if algo == "sac" else PPOConfig)
+    assert cfg.total_timesteps > 0 and 0 < cfg.gamma < 1 and cfg.reward_scale > 0
+    assert config_for(env_id, algo, total_timesteps=7).total_timesteps == 7
+
+
+def _smoke_env():
+    return SHIPPED[1] if SHIPPED[1] in ENV_IDS else ENV_IDS[0]
+
+
+def test_smoke_sac_cli_saves_and_records(tmp_path):
+    env_id = _smoke_env()
+    argv = ["--env", env_id, "--algo", "sac", "--timesteps", "300", "--out", str(tmp_path), "--eval-episodes", "1"]
+    assert train_main(argv) == 0
+    name = f"{env_id.split('/')[-1]}_sac.zip"
+    rec = json.loads((tmp_path / "manifest.json").read_text())[name]
+    assert rec["total_timesteps"] == 300 and np.isfinite(rec["eval_cost_mean"])
+    assert rec["command"] == "python -m baselines.train " + " ".join(argv)
+    assert (tmp_path / "manifest.md").exists()
+    model = baselines.load(env_id, "sac", tmp_path / name)
+    env = gym.make(env_id)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert action.shape == env.action_space.shape
+
+
+def test_smoke_ppo_trains(tmp_path):
+    env_id = _smoke_env()
+    # a tiny rollout so that 256 steps make updates (n_steps * n_envs <= budget)
+    model, rec = train(env_id, "ppo", 256, out=tmp_path, eval_episodes=1, n_steps=32, batch_size=32, n_epochs=1)
+    assert model.num_timesteps >= 256 and np.isfinite(rec["eval_cost_mean"])
+    assert (tmp_path / f"{env_id.split('/')[-1]}_ppo.zip").exists()
+
+
+@pytest.mark.parametrize("env_id", SHIPPED)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_model_loads_and_acts(env_id, algo):
+    if env_id not in ENV_IDS:
+        pytest.skip(f"{env_id} not registered")
+    path = baselines.shipped_model_path(env_id, algo)
+    assert path.exists(), f"missing shipped model {path}"
+    manifest = json.loads((baselines.MODELS_DIR / "manifest.json").read_text())
+    assert path.name in manifest and manifest[path.name]["command"].startswith("python -m baselines.train")
+    model = baselines.load(env_id, algo)
+    env = gym.make(env_id)
+    assert model.observation_space.shape == env.observation_space.shape
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(np.stack([obs, obs]), deterministic=True)
+    assert action.shape == (2, *env.action_space.shape)
+    assert np.all(np.abs(action) <= 1.0 + 1e-6)

@@ -1,0 +1,107 @@
+"""Perturbation wrappers do what they say: a push is an impulse, a mismatch changes the env's
+parameter (not an agent's copy), the noise wrappers are seeded and sized."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vsa_envs  # noqa: F401
+from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
+
+ENV_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _registered():
+    try:
+        import vsa_envs.registration  # noqa: F401
+    except ImportError:
+        pass
+    missing = [e for e in ENV_IDS if e not in gym.registry]
+    if missing:
+        pytest.skip(f"envs not registered: {missing}")
+
+
+def _zero_action(env):
+    base = env.unwrapped
+    return np.asarray(base.control_to_action(np.zeros(base.model.control_dim)), dtype=np.float32)
+
+
+def _velocity_after(env, n_steps, x0):
+    env.reset(seed=0, options={"state": x0})
+    a = _zero_action(env)
+    for _ in range(n_steps):
+        env.step(a)
+    return float(env.unwrapped.state[1])
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_push_changes_velocity_by_impulse_over_inertia(env_id):
+    """m l^2 (delta q') = torque * duration, against the unpushed run (zero control, from rest)."""
+    torque, duration = 4.0, 0.05
+    plain = gym.make(env_id)
+    base = plain.unwrapped
+    x0 = np.zeros(base.model.state_dim)
+    if x0.size == 3:  # VSA: a spring, so the pushed and unpushed runs differ only by the push
+        x0[2] = 1.0
+    dt = base.dt
+    t_push = 5 * dt
+    n = int(round((t_push + duration) / dt))
+    pushed = ImpulsePush(gym.make(env_id), torque=torque, time=t_push, duration=duration)
+    dv = _velocity_after(pushed, n, x0) - _velocity_after(plain, n, x0)
+    inertia = base.model.params.inertia
+    # gravity and the spring act during the 0.05 s pulse: a few percent
+    assert dv * inertia == pytest.approx(torque * duration, rel=0.05)
+
+
+def test_push_is_exact_for_a_fractional_overlap():
+    env = ImpulsePush(gym.make(ENV_IDS[0]), torque=2.0, time=0.013, duration=0.021)
+    dt = env.unwrapped.dt
+    total = sum(env.disturbance_at(k * dt, dt)[0] * dt for k in range(100))
+    assert total == pytest.approx(2.0 * 0.021)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_mismatch_changes_env_parameter_not_agents(env_id):
+    env = gym.make(env_id)
+    agent_model = copy.deepcopy(env.unwrapped.model)  # what OCAgent keeps
+    nominal = env.unwrapped.model.params
+    wrapped = ParameterMismatch(env, mass=1.2, length=0.9, damping=1.5)
+    wrapped.reset(seed=0)
+    p = wrapped.unwrapped.model.params
+    assert p.mass == pytest.approx(1.2 * nominal.mass)
+    assert p.length == pytest.approx(0.9 * nominal.length)
+    assert p.damping == pytest.approx(1.5 * nominal.damping)
+    assert agent_model.params == nominal
+    with pytest.raises(ValueError):
+        ParameterMismatch(gym.make(env_id), not_a_param=1.1)
+
+
+def test_action_noise_seeded_and_sized():
+    def run(seed):
+        env = ActionNoise(gym.make(ENV_IDS[0]), std=0.1)
+        env.reset(seed=seed)
+        a = _zero_action(env)
+        return [env.step(a)[4]["cost_control"] for _ in range(50)]
+
+    c1, c2, c3 = run(1), run(1), run(2)
+    np.testing.assert_array_equal(c1, c2)
+    assert not np.allclose(c1, c3)
+    assert np.max(c1) > 0
+
+
+def test_observation_noise_only_on_the_plant_state():
+    env = gym.make(ENV_IDS[1])
+    noisy = ObservationNoise(gym.make(ENV_IDS[1]), std=0.05)
+    o1, _ = env.reset(seed=3)
+    o2, _ = noisy.reset(seed=3)
+    n = env.unwrapped.model.state_dim
+    np.testing.assert_array_equal(o1[n:], o2[n:])
+    d = o2[:n] - o1[:n]
+    assert np.all(d != 0) and np.all(np.abs(d) < 0.05 * 5)
+    o3, _ = ObservationNoise(gym.make(ENV_IDS[1]), std=0.05).reset(seed=3)
+    np.testing.assert_array_equal(o2, o3)
