@@ -1,0 +1,619 @@
+"""Model-agnostic array kernels of the hybrid iLQR: backward pass and linear rollouts.
+
+Two interchangeable backends with one signature each:
+
+* ``numba``: explicit small loops compiled with ``numba.njit(cache=True)`` (used when numba imports);
+* ``numpy``: the same recursions, one vectorised numpy expression per step (the fallback).
+
+Nothing here knows a model: the kernels take the linearised dynamics ``A_k, B_k``, the jump
+Jacobians ``Gamma_j``, and the dt-scaled cost derivatives as arrays.
+
+Shapes (``N`` steps, ``K`` jumps, state size ``n``, input size ``m``):
+
+* ``A (N, n, n)``, ``B (N, n, m)``: discrete-map Jacobians (paper 2 eq. 15/17);
+* ``jump_k (K,)`` int: step ``k`` whose successor node ``k+1`` is the post-jump state;
+  ``G (K, n, n)``: jump Jacobians ``Gamma`` (eq. 16/18);
+* ``lx (N, n)``, ``lu (N, m)``, ``lxx (N, n, n)``, ``luu (N, m, m)``, ``lux (N, m, n)``: running-cost
+  derivatives times ``dt_j`` (eq. 19); ``px (K, n)``, ``pxx (K, n, n)``: via-point cost derivatives at
+  the pre-jump states; ``fx (n,)``, ``fxx (n, n)``: terminal cost derivatives;
+* ``du_lo, du_hi (N, m)``: control box relative to the nominal controls (``+-inf`` if unbounded).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+try:  # numba is optional (``pip install vsa-envs[fast]``)
+    if os.environ.get("VSA_PLANNERS_NO_NUMBA"):
+        raise ImportError("disabled by VSA_PLANNERS_NO_NUMBA")
+    from numba import njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised by the numpy-backend tests via the env var
+    HAVE_NUMBA = False
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        def wrap(fn):
+            return fn
+
+        return wrap
+
+
+__all__ = ["BACKENDS", "HAVE_NUMBA", "get_backend"]
+
+#: regularisation types: LM on Quu (0) or on V_xx (1)
+REG_QUU, REG_VXX = 0, 1
+QP_MAX_ITER = 100
+
+
+# ================================================================================================
+# numba backend: explicit loops over small matrices
+# ================================================================================================
+@njit(cache=True)
+def _chol(H, out):  # pragma: no cover - compiled
+    """Cholesky factor of the SPD matrix H (k, k) into out (lower); False if not positive definite."""
+    k = H.shape[0]
+    scale = 0.0
+    for i in range(k):
+        scale = max(scale, abs(H[i, i]))
+    for i in range(k):
+        for j in range(i + 1):
+            s = H[i, j]
+            for p in range(j):
+                s -= out[i, p] * out[j, p]
+            if i == j:
+                if not s > 1e-13 * scale or not np.isfinite(s):
+                    return False
+                out[i, i] = np.sqrt(s)
+            else:
+                out[i, j] = s / out[j, j]
+    return True
+
+
+@njit(cache=True)
+def _chol_solve(Lc, b):  # pragma: no cover - compiled
+    """Solve (Lc Lc^T) x = b in place for every column of b (k, c)."""
+    k, c = b.shape
+    for col in range(c):
+        for i in range(k):
+            s = b[i, col]
+            for p in range(i):
+                s -= Lc[i, p] * b[p, col]
+            b[i, col] = s / Lc[i, i]
+        for i in range(k - 1, -1, -1):
+            s = b[i, col]
+            for p in range(i + 1, k):
+                s -= Lc[p, i] * b[p, col]
+            b[i, col] = s / Lc[i, i]
+
+
+@njit(cache=True)
+def _box_qp(H, g, lo, hi, x0, x, free):  # pragma: no cover - compiled
+    """Projected-Newton box QP ``min 0.5 x'Hx + g'x, lo <= x <= hi`` (Tassa et al. 2014).
+
+    Writes the solution into ``x`` and the free mask into ``free``; returns False if H is not
+    positive definite on the free set.
+    """
+    m = g.shape[0]
+    for i in range(m):
+        x[i] = min(max(x0[i], lo[i]), hi[i])
+        free[i] = True
+    grad = np.empty(m)
+    xc = np.empty(m)
+    search = np.empty(m)
+    old_free = np.ones(m, dtype=np.bool_)
+    value = 0.0
+    for i in range(m):
+        value += g[i] * x[i]
+        for j in range(m):
+            value += 0.5 * x[i] * H[i, j] * x[j]
+    for it in range(QP_MAX_ITER):
+        for i in range(m):
+            s = g[i]
+            for j in range(m):
+                s += H[i, j] * x[j]
+            grad[i] = s
+        nfree = 0
+        for i in range(m):
+            clamped = (x[i] <= lo[i] and grad[i] > 0.0) or (x[i] >= hi[i] and grad[i] < 0.0)
+            free[i] = not clamped
+            if free[i]:
+                nfree += 1
+        if nfree == 0:
+            return True
+        changed = it == 0
+        for i in range(m):
+            if free[i] != old_free[i]:
+                changed = True
+            old_free[i] = free[i]
+        gnorm = 0.0
+        for i in range(m):
+            if free[i]:
+                gnorm += grad[i] * grad[i]
+        if not changed and np.sqrt(gnorm) < 1e-13:
+            return True
+        idx = np.empty(nfree, dtype=np.int64)
+        c = 0
+        for i in range(m):
+            if free[i]:
+                idx[c] = i
+                c += 1
+        Hf = np.empty((nfree, nfree))
+        rhs = np.empty((nfree, 1))
+        for a in range(nfree):
+            for b in range(nfree):
+                Hf[a, b] = H[idx[a], idx[b]]
+            s = g[idx[a]]
+            for j in range(m):
+                if not free[j]:
+                    s += H[idx[a], j] * x[j]
+            rhs[a, 0] = -s
+        Lc = np.zeros((nfree, nfree))
+        if not _chol(Hf, Lc):
+            return False
+        _chol_solve(Lc, rhs)
+        for i in range(m):
+            search[i] = 0.0
+        for a in range(nfree):
+            search[idx[a]] = rhs[a, 0] - x[idx[a]]
+        sdotg = 0.0
+        for i in range(m):
+            sdotg += search[i] * grad[i]
+        if sdotg >= 0.0:  # no descent direction left: optimal
+            return True
+        step = 1.0
+        accepted = False
+        vc = value
+        while step > 1e-20:
+            for i in range(m):
+                xc[i] = min(max(x[i] + step * search[i], lo[i]), hi[i])
+            vc = 0.0
+            for i in range(m):
+                vc += g[i] * xc[i]
+                for j in range(m):
+                    vc += 0.5 * xc[i] * H[i, j] * xc[j]
+            if (vc - value) / (step * sdotg) > 0.1:
+                accepted = True
+                break
+            step *= 0.6
+        if not accepted:
+            return True
+        for i in range(m):
+            x[i] = xc[i]
+        if abs(vc - value) <= 1e-15 * (1.0 + abs(value)):
+            value = vc
+            break
+        value = vc
+    # final free set at the solution
+    for i in range(m):
+        s = g[i]
+        for j in range(m):
+            s += H[i, j] * x[j]
+        free[i] = not ((x[i] <= lo[i] and s > 0.0) or (x[i] >= hi[i] and s < 0.0))
+    return True
+
+
+@njit(cache=True)
+def _backward_numba(
+    A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded
+):  # pragma: no cover - compiled
+    N, n, m = B.shape
+    K = jump_k.shape[0]
+    l = np.zeros((N, m))
+    L = np.zeros((N, m, n))
+    dV = np.zeros(2)
+    Vx = fx.copy()
+    Vxx = fxx.copy()
+    Qx = np.empty(n)
+    Qu = np.empty(m)
+    VA = np.empty((n, n))
+    Qxx = np.empty((n, n))
+    Qux = np.empty((m, n))
+    Quu = np.empty((m, m))
+    Quu_r = np.empty((m, m))
+    Qux_r = np.empty((m, n))
+    tmp_x = np.empty(n)
+    tmp_xx = np.empty((n, n))
+    Lc = np.zeros((m, m))
+    rhs = np.empty((m, n + 1))
+    lk = np.empty(m)
+    free = np.ones(m, dtype=np.bool_)
+    jj = K - 1
+    for k in range(N - 1, -1, -1):
+        if jj >= 0 and jump_k[jj] == k:
+            # paper 2 eqs. (23)-(24): s- = psi_x + Gamma^T s+, S- = psi_xx + Gamma^T S+ Gamma
+            Gm = G[jj]
+            for i in range(n):
+                s = px[jj, i]
+                for p in range(n):
+                    s += Gm[p, i] * Vx[p]
+                tmp_x[i] = s
+            for i in range(n):
+                Vx[i] = tmp_x[i]
+            for i in range(n):
+                for j in range(n):
+                    s = 0.0
+                    for p in range(n):
+                        s += Vxx[i, p] * Gm[p, j]
+                    tmp_xx[i, j] = s
+            for i in range(n):
+                for j in range(n):
+                    s = pxx[jj, i, j]
+                    for p in range(n):
+                        s += Gm[p, i] * tmp_xx[p, j]
+                    VA[i, j] = s
+            for i in range(n):
+                for j in range(n):
+                    Vxx[i, j] = 0.5 * (VA[i, j] + VA[j, i])
+            jj -= 1
+        Ak = A[k]
+        Bk = B[k]
+        # Q-function (Bellman eq. 22 with eqs. 15, 19, 20)
+        for i in range(n):
+            s = lx[k, i]
+            for p in range(n):
+                s += Ak[p, i] * Vx[p]
+            Qx[i] = s
+        for i in range(m):
+            s = lu[k, i]
+            for p in range(n):
+                s += Bk[p, i] * Vx[p]
+            Qu[i] = s
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for p in range(n):
+                    s += Vxx[i, p] * Ak[p, j]
+                VA[i, j] = s
+        for i in range(n):
+            for j in range(n):
+                s = lxx[k, i, j]
+                for p in range(n):
+                    s += Ak[p, i] * VA[p, j]
+                Qxx[i, j] = s
+        for i in range(m):
+            for j in range(n):
+                s = lux[k, i, j]
+                for p in range(n):
+                    s += Bk[p, i] * VA[p, j]
+                Qux[i, j] = s
+                Qux_r[i, j] = s
+        for i in range(m):
+            for j in range(m):
+                s = luu[k, i, j]
+                for p in range(n):
+                    for q in range(n):
+                        s += Bk[p, i] * Vxx[p, q] * Bk[q, j]
+                Quu[i, j] = s
+                Quu_r[i, j] = s
+        if mu > 0.0:
+            if reg == REG_QUU:
+                for i in range(m):
+                    Quu_r[i, i] += mu
+            else:  # V_xx + mu I
+                for i in range(m):
+                    for j in range(m):
+                        s = 0.0
+                        for p in range(n):
+                            s += Bk[p, i] * Bk[p, j]
+                        Quu_r[i, j] += mu * s
+                    for j in range(n):
+                        s = 0.0
+                        for p in range(n):
+                            s += Bk[p, i] * Ak[p, j]
+                        Qux_r[i, j] += mu * s
+        # control law (eq. 21): l = -Quu^-1 Qu, L = -Quu^-1 Qux (box-QP on the free set if bounded)
+        if bounded:
+            if not _box_qp(Quu_r, Qu, du_lo[k], du_hi[k], l_warm[k], lk, free):
+                return l, L, dV, k
+            nf = 0
+            for i in range(m):
+                if free[i]:
+                    nf += 1
+            for i in range(m):
+                l[k, i] = lk[i]
+            if nf > 0:
+                idx = np.empty(nf, dtype=np.int64)
+                c = 0
+                for i in range(m):
+                    if free[i]:
+                        idx[c] = i
+                        c += 1
+                Hf = np.empty((nf, nf))
+                R = np.empty((nf, n))
+                for a in range(nf):
+                    for b in range(nf):
+                        Hf[a, b] = Quu_r[idx[a], idx[b]]
+                    for j in range(n):
+                        R[a, j] = -Qux_r[idx[a], j]
+                Lf = np.zeros((nf, nf))
+                if not _chol(Hf, Lf):
+                    return l, L, dV, k
+                _chol_solve(Lf, R)
+                for a in range(nf):
+                    for j in range(n):
+                        L[k, idx[a], j] = R[a, j]
+        else:
+            if not _chol(Quu_r, Lc):
+                return l, L, dV, k
+            for i in range(m):
+                rhs[i, 0] = -Qu[i]
+                for j in range(n):
+                    rhs[i, j + 1] = -Qux_r[i, j]
+            _chol_solve(Lc, rhs)
+            for i in range(m):
+                l[k, i] = rhs[i, 0]
+                for j in range(n):
+                    L[k, i, j] = rhs[i, j + 1]
+        lk2 = l[k]
+        Lk = L[k]
+        # expected reduction terms and the cost-to-go update (Tassa et al. 2012, eqs. 11)
+        for i in range(m):
+            dV[0] += lk2[i] * Qu[i]
+            for j in range(m):
+                dV[1] += 0.5 * lk2[i] * Quu[i, j] * lk2[j]
+        for i in range(m):  # tmp: Quu l + Qu  (m,)
+            s = Qu[i]
+            for j in range(m):
+                s += Quu[i, j] * lk2[j]
+            lk[i] = s
+        for i in range(n):
+            s = Qx[i]
+            for a in range(m):
+                s += Lk[a, i] * lk[a] + Qux[a, i] * lk2[a]
+            Vx[i] = s
+        for i in range(n):
+            for j in range(n):
+                s = Qxx[i, j]
+                for a in range(m):
+                    t = Qux[a, j]
+                    for b in range(m):
+                        t += Quu[a, b] * Lk[b, j]
+                    s += Lk[a, i] * t + Qux[a, i] * Lk[a, j]
+                tmp_xx[i, j] = s
+        for i in range(n):
+            for j in range(n):
+                Vxx[i, j] = 0.5 * (tmp_xx[i, j] + tmp_xx[j, i])
+    return l, L, dV, -1
+
+
+@njit(cache=True)
+def _predict_numba(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):  # pragma: no cover - compiled
+    """Closed-loop rollout of the linearised hybrid system (first guess of the parallel rollout)."""
+    N, n, m = B.shape
+    dx = np.zeros((N + 1, n))
+    dxm = np.zeros((jump_k.shape[0], n))
+    du = np.zeros((N, m))
+    for i in range(n):
+        dx[0, i] = dx0[i]
+    tmp = np.empty(n)
+    jj = 0
+    for k in range(N):
+        for a in range(m):
+            s = alpha * l[k, a]
+            for j in range(n):
+                s += L[k, a, j] * dx[k, j]
+            du[k, a] = min(max(s, du_lo[k, a]), du_hi[k, a])
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += A[k, i, j] * dx[k, j]
+            for a in range(m):
+                s += B[k, i, a] * du[k, a]
+            tmp[i] = s
+        if jj < jump_k.shape[0] and jump_k[jj] == k:
+            for i in range(n):
+                dxm[jj, i] = tmp[i]
+                s = 0.0
+                for j in range(n):
+                    s += G[jj, i, j] * tmp[j]
+                dx[k + 1, i] = s
+            jj += 1
+        else:
+            for i in range(n):
+                dx[k + 1, i] = tmp[i]
+    return dx, dxm, du
+
+
+@njit(cache=True)
+def _newton_numba(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
+    """Newton correction of a rollout: ``e_0 = 0``, ``e_{k+1} = Gamma? (A + B L) e_k + r_{k+1}``."""
+    N, n, m = B.shape
+    e = np.zeros((N + 1, n))
+    tmp = np.empty(n)
+    jj = 0
+    for k in range(N):
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                c = A[k, i, j]
+                for a in range(m):
+                    c += B[k, i, a] * Lfree[k, a, j]
+                s += c * e[k, j]
+            tmp[i] = s
+        if jj < jump_k.shape[0] and jump_k[jj] == k:
+            for i in range(n):
+                s = r[k, i]
+                for j in range(n):
+                    s += G[jj, i, j] * tmp[j]
+                e[k + 1, i] = s
+            jj += 1
+        else:
+            for i in range(n):
+                e[k + 1, i] = tmp[i] + r[k, i]
+    return e
+
+
+# ================================================================================================
+# numpy backend: the same recursions, vectorised within a step
+# ================================================================================================
+def _box_qp_numpy(H, g, lo, hi, x0):
+    """Projected-Newton box QP, numpy version of :func:`_box_qp`. Returns ``(x, free)`` or ``None``."""
+    x = np.clip(x0, lo, hi)
+    value = float(g @ x + 0.5 * x @ H @ x)
+    old_free = None
+    for _it in range(QP_MAX_ITER):
+        grad = g + H @ x
+        free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+        if not free.any():
+            return x, free
+        changed = old_free is None or bool(np.any(free != old_free))
+        old_free = free
+        if not changed and np.linalg.norm(grad[free]) < 1e-13:
+            return x, free
+        Hf = H[np.ix_(free, free)]
+        try:
+            c = np.linalg.cholesky(Hf)
+        except np.linalg.LinAlgError:
+            return None
+        if np.any(np.diag(c) ** 2 <= 1e-13 * np.abs(np.diag(Hf)).max()):
+            return None
+        rhs = -(g[free] + H[np.ix_(free, ~free)] @ x[~free])
+        search = np.zeros_like(x)
+        search[free] = np.linalg.solve(Hf, rhs) - x[free]
+        sdotg = float(search @ grad)
+        if sdotg >= 0:
+            return x, free
+        step = 1.0
+        accepted = False
+        while step > 1e-20:
+            xc = np.clip(x + step * search, lo, hi)
+            vc = float(g @ xc + 0.5 * xc @ H @ xc)
+            if (vc - value) / (step * sdotg) > 0.1:
+                accepted = True
+                break
+            step *= 0.6
+        if not accepted:
+            return x, free
+        x = xc
+        done = abs(vc - value) <= 1e-15 * (1.0 + abs(value))
+        value = vc
+        if done:
+            break
+    grad = g + H @ x
+    return x, ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+
+
+def _is_pd(H):
+    try:
+        c = np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.all(np.isfinite(c)) and np.all(np.diag(c) ** 2 > 1e-13 * np.abs(np.diag(H)).max()))
+
+
+def _backward_numpy(A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded):
+    N, n, m = B.shape
+    l = np.zeros((N, m))
+    L = np.zeros((N, m, n))
+    dV = np.zeros(2)
+    Vx = fx.copy()
+    Vxx = fxx.copy()
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    eye_m = np.eye(m)
+    for k in range(N - 1, -1, -1):
+        j = jumps.get(k)
+        if j is not None:  # eqs. (23)-(24)
+            Vx = px[j] + G[j].T @ Vx
+            Vxx = pxx[j] + G[j].T @ Vxx @ G[j]
+            Vxx = 0.5 * (Vxx + Vxx.T)
+        Ak, Bk = A[k], B[k]
+        Qx = lx[k] + Ak.T @ Vx
+        Qu = lu[k] + Bk.T @ Vx
+        VA = Vxx @ Ak
+        Qxx = lxx[k] + Ak.T @ VA
+        Qux = lux[k] + Bk.T @ VA
+        Quu = luu[k] + Bk.T @ Vxx @ Bk
+        if mu > 0 and reg == REG_QUU:
+            Quu_r, Qux_r = Quu + mu * eye_m, Qux
+        elif mu > 0:
+            Quu_r, Qux_r = Quu + mu * (Bk.T @ Bk), Qux + mu * (Bk.T @ Ak)
+        else:
+            Quu_r, Qux_r = Quu, Qux
+        if bounded:
+            sol = _box_qp_numpy(Quu_r, Qu, du_lo[k], du_hi[k], l_warm[k])
+            if sol is None:
+                return l, L, dV, k
+            lk, free = sol
+            l[k] = lk
+            if free.any():
+                Hf = Quu_r[np.ix_(free, free)]
+                if not _is_pd(Hf):
+                    return l, L, dV, k
+                L[k][free] = -np.linalg.solve(Hf, Qux_r[free])
+        else:
+            if not _is_pd(Quu_r):
+                return l, L, dV, k
+            sol = -np.linalg.solve(Quu_r, np.concatenate([Qu[:, None], Qux_r], axis=1))
+            l[k] = sol[:, 0]
+            L[k] = sol[:, 1:]
+        lk, Lk = l[k], L[k]
+        dV[0] += lk @ Qu
+        dV[1] += 0.5 * lk @ Quu @ lk
+        Vx = Qx + Lk.T @ (Quu @ lk + Qu) + Qux.T @ lk
+        Vxx = Qxx + Lk.T @ (Quu @ Lk + Qux) + Qux.T @ Lk
+        Vxx = 0.5 * (Vxx + Vxx.T)
+    return l, L, dV, -1
+
+
+def _predict_numpy(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):
+    N, n, m = B.shape
+    dx = np.zeros((N + 1, n))
+    dxm = np.zeros((len(jump_k), n))
+    du = np.zeros((N, m))
+    dx[0] = dx0
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    for k in range(N):
+        du[k] = np.minimum(np.maximum(alpha * l[k] + L[k] @ dx[k], du_lo[k]), du_hi[k])
+        nxt = A[k] @ dx[k] + B[k] @ du[k]
+        j = jumps.get(k)
+        if j is not None:
+            dxm[j] = nxt
+            nxt = G[j] @ nxt
+        dx[k + 1] = nxt
+    return dx, dxm, du
+
+
+def _newton_numpy(A, B, jump_k, G, Lfree, r):
+    N, n, _ = B.shape
+    e = np.zeros((N + 1, n))
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    M = A + B @ Lfree
+    for k in range(N):
+        nxt = M[k] @ e[k]
+        j = jumps.get(k)
+        if j is not None:
+            nxt = G[j] @ nxt
+        e[k + 1] = nxt + r[k]
+    return e
+
+
+# ================================================================================================
+BACKENDS = ("numba", "numpy")
+
+
+class _Backend:
+    def __init__(self, name, backward, predict, newton):
+        self.name = name
+        self.backward = backward
+        self.predict = predict
+        self.newton = newton
+
+
+_NUMPY = _Backend("numpy", _backward_numpy, _predict_numpy, _newton_numpy)
+_NUMBA = _Backend("numba", _backward_numba, _predict_numba, _newton_numba) if HAVE_NUMBA else None
+
+
+def get_backend(name: str = "auto") -> _Backend:
+    """The kernel backend: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable)."""
+    if name == "auto":
+        return _NUMBA if _NUMBA is not None else _NUMPY
+    if name == "numpy":
+        return _NUMPY
+    if name == "numba":
+        if _NUMBA is None:
+            raise ImportError("numba is not importable: install vsa-envs[fast] or use backend='numpy'")
+        return _NUMBA
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {name!r}")

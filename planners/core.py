@@ -1,0 +1,528 @@
+"""Functional core of the hybrid iLQR (paper 2 Sec. III-A): rollout, linearize, quadratize, backward pass.
+
+Every function takes a :class:`~planners.problem.HybridProblem` and plain arrays; the dynamics and
+costs are always those of the problem's ``vsa_envs`` objects. Shapes (``N`` steps, ``K = P - 1`` jumps,
+``n`` states, ``m`` inputs):
+
+* ``x (N+1, n)``: nodes; node ``k_j`` of phase ``j >= 1`` holds the post-jump state ``x(T_j^+)``;
+* ``x_minus (K, n)``: the pre-jump states ``x(T_j^-)`` (paper 2 eq. 2);
+* ``u (N, m)``; ``A (N, n, n)``, ``B (N, n, m)``: Jacobians of the discrete map of each step (eq. 15);
+  ``G (K, n, n)``: jump Jacobians ``Gamma_j`` (eq. 16/18).
+
+Two forward rollouts give the same trajectory:
+
+* ``sequential``: one integrator step after the other (the definition);
+* ``parallel`` (default): Newton's method on the whole trajectory at once. The residuals
+  ``x_{k+1} - Delta(F(x_k, u_k))`` are evaluated with one batched integrator call per phase, and the
+  Newton correction is the linear recursion of the linearised hybrid system (a compiled kernel).
+  The first guess is the linear prediction of the nominal's linearisation, so near convergence one
+  or two evaluations suffice; the Jacobians of the last evaluation are the next linearisation.
+  Iterates are accepted only when every residual is below ``newton_tol``; otherwise the rollout is
+  finished sequentially from the first step that is off (the prefix before it is already exact).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from planners._kernels import REG_QUU, REG_VXX, get_backend
+from planners.problem import HybridProblem
+from vsa_envs.models.hybrid import Array
+from vsa_envs.sim.integrators import euler, euler_with_jacobians, rk4, rk4_with_jacobians
+
+__all__ = [
+    "CostDerivatives",
+    "NonFiniteError",
+    "Trajectory",
+    "backward_pass",
+    "jump_k",
+    "linearize",
+    "quadratize",
+    "rollout",
+    "rollout_policy",
+    "trajectory_cost",
+]
+
+_STEP = {"rk4": rk4, "euler": euler}
+_STEP_JAC = {"rk4": rk4_with_jacobians, "euler": euler_with_jacobians}
+
+
+class NonFiniteError(FloatingPointError):
+    """The dynamics, their Jacobians or a cost returned NaN or infinity."""
+
+
+class Trajectory(NamedTuple):
+    """A hybrid trajectory and the linearisation of its discrete maps (``None`` if not computed)."""
+
+    x: Array  # (N+1, n)
+    x_minus: Array  # (K, n)
+    u: Array  # (N, m)
+    A: Array | None = None  # (N, n, n)
+    B: Array | None = None  # (N, n, m)
+    G: Array | None = None  # (K, n, n)
+
+
+class CostDerivatives(NamedTuple):
+    """dt-scaled running-cost derivatives per step and the via-point / terminal derivatives."""
+
+    lx: Array  # (N, n)
+    lu: Array  # (N, m)
+    lxx: Array  # (N, n, n)
+    luu: Array  # (N, m, m)
+    lux: Array  # (N, m, n)
+    px: Array  # (K, n)    via-point costs at x_minus
+    pxx: Array  # (K, n, n)
+    fx: Array  # (n,)      terminal cost (plus the last phase's via-point cost) at x_N
+    fxx: Array  # (n, n)
+
+
+def jump_k(problem: HybridProblem) -> Array:
+    """Step index ``k`` of each jump (node ``k+1`` is post-jump), shape (K,), int64."""
+    return np.ascontiguousarray(problem.phase_starts[1:-1] - 1, dtype=np.int64)
+
+
+# --- dynamics -------------------------------------------------------------------------------------
+def linearize(problem: HybridProblem, x: Array, u: Array) -> tuple[Array, Array, Array]:
+    """Discrete maps of every step and their Jacobians, one batched call per phase.
+
+    Args:
+        x: states at the start of each step, shape (N, n) (``x[:-1]`` of a trajectory).
+        u: controls, shape (N, m).
+
+    Returns:
+        ``(x_next (N, n), A (N, n, n), B (N, n, m))``; ``x_next`` is pre-jump at a phase's last step.
+    """
+    N, n, m = problem.n_steps, problem.state_dim, problem.control_dim
+    step = _STEP_JAC[problem.integrator]
+    if problem.n_phases == 1:
+        ph = problem.phases[0]
+        return step(problem.model, ph.mode, x, u, ph.dt)
+    x_next = np.empty((N, n))
+    A = np.empty((N, n, n))
+    B = np.empty((N, n, m))
+    for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
+        x_next[s], A[s], B[s] = step(problem.model, ph.mode, x[s], u[s], ph.dt)
+    return x_next, A, B
+
+
+def jumps(problem: HybridProblem, x_minus: Array) -> tuple[Array, Array]:
+    """Jump maps ``x+ = Delta(x-)`` (eq. 2) and their Jacobians ``Gamma`` (eq. 18) at every switch.
+
+    Returns ``(x_plus (K, n), G (K, n, n))``.
+    """
+    K, n = problem.n_phases - 1, problem.state_dim
+    x_plus = np.empty((K, n))
+    G = np.empty((K, n, n))
+    model = problem.model
+    for j in range(K):
+        tr = problem.phases[j].transition
+        x_plus[j] = model.jump(tr, x_minus[j])
+        G[j] = model.jump_jacobian(tr, x_minus[j])
+    return x_plus, G
+
+
+def _policy_controls(
+    x: Array, xbar: Array, ubar: Array, l: Array | None, L: Array | None, alpha: float, lo: Array, hi: Array
+) -> Array:
+    """``u = clip(ubar + alpha l + L (x - xbar), lo, hi)`` for all steps; shapes (N, n) -> (N, m)."""
+    u = ubar.copy()
+    if l is not None:
+        u += alpha * l
+    if L is not None:
+        u += np.einsum("kij,kj->ki", L, x - xbar)
+    return np.clip(u, lo, hi)
+
+
+def _rollout_sequential(
+    problem: HybridProblem,
+    xbar: Array,
+    ubar: Array,
+    l: Array | None,
+    L: Array | None,
+    alpha: float,
+    x_init: Array,
+    k_start: int = 0,
+) -> Trajectory | None:
+    """Step-by-step closed-loop rollout from node ``k_start`` of ``x_init`` (nodes before it kept).
+
+    Returns the trajectory without linearisation, or ``None`` at the first non-finite state.
+    """
+    N, K = problem.n_steps, problem.n_phases - 1
+    lo, hi = problem.bounds()
+    model = problem.model
+    step = _STEP[problem.integrator]
+    x = np.array(x_init, dtype=np.float64)
+    u = np.empty_like(ubar)
+    x_minus = np.empty((K, problem.state_dim))
+    starts = problem.phase_starts
+    phase_of_step = np.repeat(np.arange(problem.n_phases), np.diff(starts))
+    for j in range(K):  # pre-jump states of switches before k_start are recomputed below
+        if starts[j + 1] - 1 < k_start:
+            k = int(starts[j + 1] - 1)
+            ph = problem.phases[j]
+            x_minus[j] = step(model, ph.mode, x[k], _policy_row(xbar, ubar, l, L, alpha, lo, hi, x[k], k), ph.dt)
+    for k in range(k_start):
+        u[k] = _policy_row(xbar, ubar, l, L, alpha, lo, hi, x[k], k)
+    for k in range(k_start, N):
+        j = int(phase_of_step[k])
+        ph = problem.phases[j]
+        u[k] = _policy_row(xbar, ubar, l, L, alpha, lo, hi, x[k], k)
+        xn = step(model, ph.mode, x[k], u[k], ph.dt)
+        if k + 1 == starts[j + 1] and j < K:
+            x_minus[j] = xn
+            xn = model.jump(ph.transition, xn)
+        if not np.all(np.isfinite(xn)):
+            return None
+        x[k + 1] = xn
+    return Trajectory(x, x_minus, u)
+
+
+def _policy_row(xbar, ubar, l, L, alpha, lo, hi, xk, k):
+    u = ubar[k].copy()
+    if l is not None:
+        u += alpha * l[k]
+    if L is not None:
+        u += L[k] @ (xk - xbar[k])
+    return np.clip(u, lo, hi)
+
+
+def _with_linearization(problem: HybridProblem, traj: Trajectory) -> Trajectory:
+    _, A, B = linearize(problem, traj.x[:-1], traj.u)
+    _, G = jumps(problem, traj.x_minus)
+    return traj._replace(A=A, B=B, G=G)
+
+
+def rollout(
+    problem: HybridProblem,
+    u: Array,
+    x_guess: Array | None = None,
+    method: str = "parallel",
+    backend: str = "auto",
+    newton_tol: float = 1e-11,
+    newton_max_iter: int = 30,
+) -> Trajectory:
+    """Open-loop rollout of ``u (N, m)`` (clipped to the box) from ``problem.x0``, with linearisation.
+
+    Args:
+        u: controls, shape (N, m).
+        x_guess: first guess of the states (N+1, n) for the parallel method (default: ``x0`` at
+            every node); a previous solution's states make a good warm start.
+        method: ``"parallel"`` (Newton on the whole trajectory) or ``"sequential"``.
+
+    Raises:
+        NonFiniteError: if a state or a Jacobian becomes non-finite.
+    """
+    lo, hi = problem.bounds()
+    u = np.clip(np.asarray(u, dtype=np.float64), lo, hi)
+    N, n = problem.n_steps, problem.state_dim
+    x = np.empty((N + 1, n))
+    if x_guess is None:
+        x[:] = problem.x0
+    else:
+        x[:] = x_guess
+        x[0] = problem.x0
+    traj = None
+    if method == "parallel" and np.all(np.isfinite(x)):
+        _, A, B = linearize(problem, x[:-1], u)
+        x_minus = x[problem.phase_starts[1:-1]]
+        _, G = jumps(problem, x_minus)
+        if np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(G)):
+            guess = Trajectory(x, x_minus, u, A, B, G)
+            traj, _ = rollout_policy(
+                problem, guess, None, None, 0.0, None, "parallel", backend, newton_tol, newton_max_iter
+            )
+    if traj is None:
+        x[0] = problem.x0
+        traj = _rollout_sequential(problem, x, u, None, None, 0.0, x)
+        if traj is not None:
+            traj = _with_linearization(problem, traj)
+    if traj is None:
+        bad = _first_nonfinite_step(problem, u)
+        raise NonFiniteError(
+            f"the dynamics returned a non-finite state in the initial rollout at step {bad} "
+            f"(t = {problem.times()[bad]:.6g} s); check x0, u_init and the model"
+        )
+    _check_finite_linearization(problem, traj)
+    return traj
+
+
+def _first_nonfinite_step(problem: HybridProblem, u: Array) -> int:
+    x = np.empty((problem.n_steps + 1, problem.state_dim))
+    x[0] = problem.x0
+    lo, hi = problem.bounds()
+    step = _STEP[problem.integrator]
+    starts = problem.phase_starts
+    for j, ph in enumerate(problem.phases):
+        for k in range(int(starts[j]), int(starts[j + 1])):
+            xn = step(problem.model, ph.mode, x[k], np.clip(u[k], lo, hi), ph.dt)
+            if k + 1 == starts[j + 1] and ph.transition is not None:
+                xn = problem.model.jump(ph.transition, xn)
+            if not np.all(np.isfinite(xn)):
+                return k
+            x[k + 1] = xn
+    return -1
+
+
+def _check_finite_linearization(problem: HybridProblem, traj: Trajectory) -> None:
+    for name in ("A", "B", "G"):
+        a = getattr(traj, name)
+        if not np.all(np.isfinite(a)):
+            idx = np.argwhere(~np.isfinite(a))[0]
+            raise NonFiniteError(f"non-finite Jacobian {name} at step/switch {int(idx[0])}")
+
+
+def rollout_policy(
+    problem: HybridProblem,
+    nominal: Trajectory,
+    l: Array | None,
+    L: Array | None,
+    alpha: float = 1.0,
+    x0: Array | None = None,
+    method: str = "parallel",
+    backend: str = "auto",
+    newton_tol: float = 1e-11,
+    newton_max_iter: int = 10,
+) -> tuple[Trajectory | None, int]:
+    """Closed-loop rollout of ``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k))`` (eq. 21).
+
+    Args:
+        problem: the problem whose dynamics are rolled out (it may differ from the nominal's
+            problem in ``dt``, ``x0`` or costs, with the same step structure).
+        nominal: ``xbar, ubar`` and, for the parallel method, the linearisation used for the guess.
+        l, L: feedforward (N, m) and feedback (N, m, n) terms; ``None`` for zero.
+        alpha: line-search step on ``l``.
+        x0: initial state; default ``problem.x0``.
+        method: ``"parallel"`` (Newton on the whole trajectory) or ``"sequential"``.
+        backend: kernel backend for the parallel method.
+        newton_tol: accepted residual ``|x_{k+1} - Delta(F(x_k, u_k))| / (1 + |x_{k+1}|)``.
+        newton_max_iter: Newton iterations before the sequential fallback.
+
+    Returns:
+        ``(trajectory with linearisation, number of batched evaluations)``; the trajectory is
+        ``None`` if a state became non-finite.
+    """
+    x0 = problem.x0 if x0 is None else np.asarray(x0, dtype=np.float64)
+    xbar, ubar = nominal.x, nominal.u
+    if method == "sequential" or nominal.A is None:
+        xs = np.empty_like(xbar)
+        xs[0] = x0
+        traj = _rollout_sequential(problem, xbar, ubar, l, L, alpha, xs)
+        if traj is None:
+            return None, 0
+        traj = _with_linearization(problem, traj)
+        return (traj if _finite(traj) else None), 1
+    if method != "parallel":
+        raise ValueError(f"method must be 'parallel' or 'sequential', got {method!r}")
+    kern = get_backend(backend)
+    lo, hi = problem.bounds()
+    N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
+    jk = jump_k(problem)
+    l_arr = np.zeros((N, m)) if l is None else l
+    L_arr = np.zeros((N, m, n)) if L is None else L
+    du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - ubar)
+    du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - ubar)
+    dx, _, _ = kern.predict(nominal.A, nominal.B, jk, nominal.G, x0 - xbar[0], l_arr, L_arr, float(alpha), du_lo, du_hi)
+    x = xbar + dx
+    prev = np.inf
+    k_start = 0
+    x_eval = x  # the iterate whose residuals were checked last
+    for it in range(1, newton_max_iter + 1):
+        u = _policy_controls(x[:-1], xbar[:-1], ubar, l, L, alpha, lo, hi)
+        xn, A, B = linearize(problem, x[:-1], u)
+        if not np.all(np.isfinite(xn)):
+            k_start = 0
+            break
+        x_minus = xn[jk]
+        x_plus, G = jumps(problem, x_minus)
+        xn[jk] = x_plus
+        r = xn - x[1:]
+        err = (np.abs(r) / (1.0 + np.abs(x[1:]))).max(axis=1)
+        ok = err <= newton_tol
+        if ok.all():
+            x[1:] = xn
+            traj = Trajectory(x, x_minus, u, A, B, G)
+            return (traj if _finite(traj) else None), it
+        x_eval = x
+        k_start = int(np.flatnonzero(~ok)[0])  # nodes 0..k_start of x_eval satisfy the dynamics
+        worst = float(err.max())
+        if it >= 3 and worst > prev:  # not contracting: finish sequentially
+            break
+        prev = worst
+        free = (u > lo) & (u < hi)
+        x_next = x + kern.newton(A, B, jk, G, L_arr * free[:, :, None], np.ascontiguousarray(r))
+        if not np.all(np.isfinite(x_next)):
+            break
+        x = x_next
+    # sequential fallback from the first node that is off (the nodes before it are kept)
+    xs = np.array(x_eval)
+    xs[0] = x0
+    traj = _rollout_sequential(problem, xbar, ubar, l, L, alpha, xs, k_start)
+    if traj is None:
+        return None, newton_max_iter
+    traj = _with_linearization(problem, traj)
+    return (traj if _finite(traj) else None), newton_max_iter + 1
+
+
+def _finite(traj: Trajectory) -> bool:
+    return all(a is None or bool(np.all(np.isfinite(a))) for a in traj)
+
+
+# --- costs ----------------------------------------------------------------------------------------
+class _GridReference:
+    """A reference ``x_ref(t)`` memoised on one time grid; other times are passed through."""
+
+    def __init__(self, fn, t: Array) -> None:
+        self.fn = fn
+        self.t = np.array(t)
+        self.value = np.asarray(fn(self.t))
+        self.value.flags.writeable = False
+
+    def __call__(self, t):
+        t = np.asarray(t)
+        if t.shape == self.t.shape and np.array_equal(t, self.t):
+            return self.value
+        return self.fn(t)
+
+
+def with_cached_references(problem: HybridProblem) -> HybridProblem:
+    """The same problem with every running cost's ``reference`` memoised on its phase's step times.
+
+    Applies to cost dataclasses with a callable ``reference`` field (such as
+    :class:`~vsa_envs.costs.QuadraticRunningCost`); the cost itself is evaluated unchanged.
+    """
+    t = problem.times()
+    phases = []
+    changed = False
+    for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
+        c = ph.running_cost
+        ref = getattr(c, "reference", None)
+        if callable(ref) and not isinstance(ref, _GridReference) and dataclasses.is_dataclass(c):
+            c = dataclasses.replace(c, reference=_GridReference(ref, t[s]))
+            changed = True
+        phases.append(dataclasses.replace(ph, running_cost=c))
+    return dataclasses.replace(problem, phases=tuple(phases)) if changed else problem
+
+
+def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array) -> tuple[float, dict[str, float]]:
+    """Composite cost (paper 2 eq. 12 discretised as eq. 19) and its three parts.
+
+    Returns ``(J, {"running": ..., "via": ..., "terminal": ...})``.
+    """
+    t = problem.times()
+    running = 0.0
+    via = 0.0
+    for j, (ph, s) in enumerate(zip(problem.phases, problem.phase_slices(), strict=True)):
+        running += float(np.sum(ph.running_cost.cost(x[s], u[s], t[s]))) * ph.dt
+        if ph.via_cost is not None:
+            xv = x_minus[j] if j < problem.n_phases - 1 else x[-1]
+            via += float(ph.via_cost.cost(xv))
+    terminal = 0.0 if problem.terminal_cost is None else float(problem.terminal_cost.cost(x[-1]))
+    return running + via + terminal, {"running": running, "via": via, "terminal": terminal}
+
+
+def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
+    """Quadratic model of the composite cost along ``traj`` (paper 2 eq. 19), dt-scaled per step."""
+    x, u = traj.x, traj.u
+    N, n, m, K = problem.n_steps, problem.state_dim, problem.control_dim, problem.n_phases - 1
+    t = problem.times()
+    parts = []
+    trailing = ((n,), (m,), (n, n), (m, m), (m, n))
+    for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
+        d = ph.running_cost.derivatives(x[s], u[s], t[s])
+        nj = s.stop - s.start
+        parts.append([np.broadcast_to(a, (nj,) + tr) * ph.dt for a, tr in zip(d, trailing, strict=True)])
+    if len(parts) == 1:
+        lx, lu, lxx, luu, lux = (np.ascontiguousarray(a) for a in parts[0])
+    else:
+        lx, lu, lxx, luu, lux = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    px = np.zeros((K, n))
+    pxx = np.zeros((K, n, n))
+    for j in range(K):
+        vc = problem.phases[j].via_cost
+        if vc is not None:
+            px[j], pxx[j] = vc.derivatives(traj.x_minus[j])
+    fx = np.zeros(n)
+    fxx = np.zeros((n, n))
+    for sc in (problem.terminal_cost, problem.phases[-1].via_cost):
+        if sc is not None:
+            gx, gxx = sc.derivatives(x[-1])
+            fx += gx
+            fxx += gxx
+    out = CostDerivatives(lx, lu, lxx, luu, lux, px, pxx, fx, fxx)
+    for name, a in zip(out._fields, out, strict=True):
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError(f"non-finite cost derivative {name}")
+    assert lux.shape == (N, m, n)
+    return out
+
+
+def check_convexity(derivs: CostDerivatives, tol: float = 1e-9) -> None:
+    """Raise ``ValueError`` unless every cost Hessian is positive semi-definite.
+
+    Checked: the joint running-cost Hessian ``[[l_xx, l_xu], [l_ux, l_uu]]`` of every step, every
+    via-point Hessian and the terminal Hessian.
+    """
+    N, n = derivs.lx.shape
+    m = derivs.lu.shape[1]
+    H = np.empty((N, n + m, n + m))
+    H[:, :n, :n] = derivs.lxx
+    H[:, n:, n:] = derivs.luu
+    H[:, n:, :n] = derivs.lux
+    H[:, :n, n:] = np.swapaxes(derivs.lux, 1, 2)
+    checks = [("running cost", H), ("via-point cost", derivs.pxx), ("terminal cost", derivs.fxx[None])]
+    for name, mats in checks:
+        if mats.shape[0] == 0:
+            continue
+        asym = np.abs(mats - np.swapaxes(mats, 1, 2)).max()
+        scale = max(1.0, float(np.abs(mats).max()))
+        if asym > 1e-9 * scale:
+            raise ValueError(f"{name} Hessian is not symmetric (asymmetry {asym:.3g})")
+        ev = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
+        worst = int(np.argmin(ev.min(axis=1)))
+        if ev[worst].min() < -tol * scale:
+            raise ValueError(
+                f"{name} Hessian is not positive semi-definite at index {worst} "
+                f"(smallest eigenvalue {ev[worst].min():.3g}); iLQR needs convex cost models"
+            )
+
+
+# --- backward pass --------------------------------------------------------------------------------
+def backward_pass(
+    problem: HybridProblem,
+    traj: Trajectory,
+    derivs: CostDerivatives,
+    mu: float = 0.0,
+    regularization: str = "quu",
+    l_warm: Array | None = None,
+    backend: str = "auto",
+) -> tuple[Array, Array, Array, int]:
+    """Riccati recursion of the local LQ problem with the jump update of eqs. (23)-(24).
+
+    Levenberg-Marquardt regularisation ``mu`` on ``Q_uu`` (``"quu"``) or on ``V_xx`` (``"vxx"``,
+    Tassa et al. 2012). With a control box, each step solves the box-constrained QP in ``du``
+    (projected Newton) and the feedback rows of clamped inputs are zero.
+
+    Returns:
+        ``(l (N, m), L (N, m, n), dV (2,), fail_k)`` with the expected cost change
+        ``dV[0] alpha + dV[1] alpha^2`` and ``fail_k = -1``, or the step whose ``Q_uu`` was not
+        positive definite.
+    """
+    reg = {"quu": REG_QUU, "vxx": REG_VXX}[regularization]
+    N, m = problem.n_steps, problem.control_dim
+    lo, hi = problem.bounds()
+    bounded = problem.has_bounds
+    if bounded:
+        du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - traj.u)
+        du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - traj.u)
+    else:
+        du_lo = du_hi = np.zeros((N, m))
+    lw = np.zeros((N, m)) if l_warm is None else np.ascontiguousarray(l_warm)
+    kern = get_backend(backend)
+    d = derivs
+    return kern.backward(
+        traj.A, traj.B, jump_k(problem), traj.G, d.lx, d.lu, d.lxx, d.luu, d.lux, d.px, d.pxx, d.fx, d.fxx,
+        du_lo, du_hi, lw, float(mu), reg, bounded,
+    )  # fmt: skip
