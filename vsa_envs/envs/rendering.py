@@ -1,0 +1,136 @@
+"""Pygame drawing of a pendulum for the envs' ``render()``: ``"rgb_array"`` frames and ``"human"`` windows.
+
+The renderer knows nothing of tasks or models: it draws what it is given (angles, a normalised control,
+a stiffness fraction). pygame is imported when a renderer is made, so the envs run without it. An
+``"rgb_array"`` frame is drawn on an off-screen ``pygame.Surface``: no display is opened and no global
+pygame state is touched; only ``"human"`` initialises the display module and opens a window.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium.error import DependencyNotInstalled
+
+__all__ = ["PendulumRenderer"]
+
+WHITE = (255, 255, 255)
+ROD = (204, 77, 77)
+GHOST = (190, 190, 190)
+PIVOT = (30, 30, 30)
+CONTROL = (60, 110, 200)
+SOFT, STIFF = (90, 180, 90), (220, 120, 30)
+
+
+def _import_pygame() -> Any:
+    try:
+        import pygame
+    except ImportError as e:  # pragma: no cover - pygame is a test dependency
+        raise DependencyNotInstalled(
+            'pygame is needed to render, run `pip install pygame` (or `pip install "vsa-envs[render]"`)'
+        ) from e
+    return pygame
+
+
+class PendulumRenderer:
+    """Draws a pendulum hanging from the centre of a square canvas.
+
+    Angles are measured from the downward vertical, counter-clockwise positive (the papers' ``q``).
+    The frame shows the rod at ``q``, a grey ghost rod at the reference angle, a horizontal bar at the
+    bottom for the normalised control (right = positive), and, when a stiffness is given, a spiral
+    spring around the pivot (thicker and more orange when stiffer) with a gauge on the right.
+
+    Args:
+        render_mode: ``"rgb_array"`` (``render`` returns a ``uint8 (H, W, 3)`` array) or ``"human"``
+            (``render`` shows the frame in a window, paced at ``fps``, and returns ``None``).
+        fps: frames per second of a ``"human"`` window.
+        size: side of the square frame (pixels).
+    """
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        if render_mode not in ("rgb_array", "human"):
+            raise ValueError(f"render_mode must be 'rgb_array' or 'human', got {render_mode!r}")
+        self._pg = _import_pygame()
+        self.render_mode = render_mode
+        self.fps = float(fps)
+        self.size = int(size)
+        self._window = None
+        self._clock = None
+
+    def render(
+        self, q: float, q_ref: float, control: float = 0.0, stiffness: float | None = None
+    ) -> np.ndarray | None:
+        """Draw one frame.
+
+        Args:
+            q: pendulum angle (rad).
+            q_ref: reference angle (rad), drawn as a ghost.
+            control: first control component in action units, [-1, 1].
+            stiffness: stiffness as a fraction of its range, [0, 1]; ``None`` draws no spring.
+        """
+        surf = self._draw(float(q), float(q_ref), float(control), stiffness)
+        if self.render_mode == "rgb_array":
+            return np.ascontiguousarray(np.transpose(self._pg.surfarray.array3d(surf), (1, 0, 2)))
+        pg = self._pg
+        if self._window is None:
+            pg.display.init()
+            self._window = pg.display.set_mode((self.size, self.size))
+            pg.display.set_caption("vsa_envs pendulum")
+            self._clock = pg.time.Clock()
+        self._window.blit(surf, (0, 0))
+        pg.event.pump()
+        pg.display.flip()
+        self._clock.tick(self.fps)
+        return None
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        if self._window is not None:
+            self._pg.display.quit()
+            self._window = None
+            self._clock = None
+
+    # ------------------------------------------------------------------------------------------
+    def _draw(self, q: float, q_ref: float, control: float, stiffness: float | None) -> Any:
+        pg, s = self._pg, self.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        c = (s // 2, s // 2)
+        rod = 0.34 * s
+
+        def tip(angle: float) -> tuple[int, int]:
+            return round(c[0] + rod * math.sin(angle)), round(c[1] + rod * math.cos(angle))
+
+        # the reference, a ghost
+        pg.draw.line(surf, GHOST, c, tip(q_ref), max(2, s // 60))
+        pg.draw.circle(surf, GHOST, tip(q_ref), s // 22, max(2, s // 120))
+        # the spring of a variable stiffness actuator
+        if stiffness is not None:
+            frac = min(max(float(stiffness), 0.0), 1.0)
+            colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+            turns, r_max = 3.0, 0.09 * s
+            pts = [
+                (c[0] + r * math.cos(a), c[1] + r * math.sin(a))
+                for a, r in ((2 * math.pi * turns * i / 90, r_max * (0.15 + 0.85 * i / 90)) for i in range(91))
+            ]
+            pg.draw.lines(surf, colour, False, pts, 1 + round(5 * frac))
+            gauge = pg.Rect(round(0.92 * s), round(0.1 * s), round(0.03 * s), round(0.6 * s))
+            filled = gauge.copy()
+            filled.height = round(gauge.height * frac)
+            filled.bottom = gauge.bottom
+            pg.draw.rect(surf, colour, filled)
+            pg.draw.rect(surf, PIVOT, gauge, 1)
+        # the pendulum
+        pg.draw.line(surf, ROD, c, tip(q), max(3, s // 40))
+        pg.draw.circle(surf, ROD, tip(q), s // 22)
+        pg.draw.circle(surf, PIVOT, c, max(3, s // 70))
+        # the control, a bar from the centre of the bottom edge
+        u = min(max(control, -1.0), 1.0)
+        width = round(abs(u) * 0.4 * s)
+        if width > 0:
+            left = c[0] if u > 0 else c[0] - width
+            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), width, round(0.03 * s)))
+        pg.draw.line(surf, PIVOT, (c[0], round(0.92 * s)), (c[0], round(0.97 * s)), 1)
+        return surf
