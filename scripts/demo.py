@@ -1,0 +1,135 @@
+"""Demo: both pendulum envs under simple feedback laws; the paper's cost J of each, and a plot of q(t).
+
+    python scripts/demo.py                      # prints the table, writes outputs/demo.png
+    python scripts/demo.py --out /tmp/demo.png
+
+Controllers (none of them optimal; paper 1's ILQG results are printed alongside for scale):
+
+* ``zero``: no torque, the pendulum swings freely from the reference's initial state;
+* ``PD``: ``u = Kp (y - q) + Kd (y' - q')`` from the observation alone (model-free);
+* ``PD + feedforward``: PD plus the torque that makes the model follow the reference exactly,
+  ``u_ff = (y'' - f(x_ref, 0)_q'') / (df/du)_q''``, computed from ``env.unwrapped.model`` (its vector field
+  and input Jacobian, no equation written here);
+* ``PD + feedforward, k -> resonance`` (VSA only): as above, while the stiffness rate drives ``k`` to
+  ``omega^2 m l^2 - m g l``, where the spring alone makes the pendulum oscillate at the reference's
+  frequency (29.7 N m/rad for paper 1's pendulum), so the motor has little left to do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import vsa_envs  # noqa: E402,F401  (registers the envs)
+
+# paper 1 Sec. III-A: ILQG costs, for scale
+PAPER_J = {
+    "vsa_envs/PendulumTrack-v0": "ILQG optimum at omega = 1: J = 35.598",
+    "vsa_envs/PendulumVSA-v0": "ILQG: J = 83.348 at constant k = 20, J = 0.8130 with optimised k(t)",
+}
+GAINS = {"vsa_envs/PendulumTrack-v0": (50.0, 10.0), "vsa_envs/PendulumVSA-v0": (200.0, 20.0)}
+
+Controller = Callable[[gym.Env, np.ndarray], np.ndarray]
+
+
+def feedforward(env: gym.Env) -> float:
+    """Torque that makes the model's q'' equal the reference's y'' on the reference (inverse dynamics)."""
+    base = env.unwrapped
+    x = base.state
+    x[:2] = base.task.x_ref(base.t)  # the reference state, keeping the other components (the stiffness)
+    zero = np.zeros(base.model.control_dim)
+    passive = base.model.f(0, x, zero)[1]
+    gain = base.model.f_u(0, x, zero)[1, 0]
+    return (float(base.task.reference.yddot(base.t)) - passive) / gain
+
+
+def make_controllers(env_id: str) -> dict[str, Controller]:
+    kp, kd = GAINS[env_id]
+
+    def pd(env: gym.Env, obs: np.ndarray) -> float:
+        n = env.unwrapped.model.state_dim
+        y, ydot = obs[n + 2], obs[n + 3]
+        return kp * (y - obs[0]) + kd * (ydot - obs[1])
+
+    def action(env: gym.Env, torque: float, kdot: float = 0.0) -> np.ndarray:
+        u = np.array([torque, kdot][: env.action_space.shape[0]])
+        return env.unwrapped.control_to_action(u).astype(np.float32)
+
+    controllers: dict[str, Controller] = {
+        "zero": lambda env, obs: np.zeros(env.action_space.shape, dtype=np.float32),
+        "PD": lambda env, obs: action(env, pd(env, obs)),
+        "PD + feedforward": lambda env, obs: action(env, pd(env, obs) + feedforward(env)),
+    }
+    if env_id == "vsa_envs/PendulumVSA-v0":
+
+        def resonant(env: gym.Env, obs: np.ndarray) -> np.ndarray:
+            base = env.unwrapped
+            p, omega = base.model.params, base.task.reference.omega
+            k_res = omega**2 * p.inertia - p.mass * p.gravity * p.length
+            return action(env, pd(env, obs) + feedforward(env), 20.0 * (k_res - base.state[2]))
+
+        controllers["PD + feedforward, k -> resonance"] = resonant
+    return controllers
+
+
+def run_episode(env: gym.Env, controller: Controller) -> dict[str, np.ndarray | float]:
+    obs, _ = env.reset(seed=0)
+    t, q, y, J, J_track, J_ctrl = [0.0], [obs[0]], [obs[env.unwrapped.model.state_dim + 2]], 0.0, 0.0, 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(controller(env, obs))
+        J -= reward
+        J_track += info["cost_tracking"]
+        J_ctrl += info["cost_control"]
+        t.append(info["time"])
+        q.append(env.unwrapped.state[0])
+        y.append(float(env.unwrapped.task.reference.y(info["time"])))
+        if terminated or truncated:
+            break
+    return {"t": np.array(t), "q": np.array(q), "y": np.array(y), "J": J, "J_tracking": J_track, "J_control": J_ctrl}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("outputs/demo.png"), help="where to save the plot")
+    args = parser.parse_args(argv)
+
+    results: dict[str, dict[str, dict]] = {}
+    print(f"{'env':28s} {'controller':34s} {'J':>11s} {'J_tracking':>11s} {'J_control':>10s}")
+    for env_id in vsa_envs.ENV_IDS:
+        env = gym.make(env_id)
+        results[env_id] = {}
+        for name, controller in make_controllers(env_id).items():
+            r = results[env_id][name] = run_episode(env, controller)
+            print(f"{env_id:28s} {name:34s} {r['J']:11.4f} {r['J_tracking']:11.4f} {r['J_control']:10.4f}")
+        print(f"{'':28s} (paper 1: {PAPER_J[env_id]})")
+        env.close()
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 3.8), squeeze=False)
+    for ax, (env_id, runs) in zip(axes[0], results.items(), strict=True):
+        first = next(iter(runs.values()))
+        ax.plot(first["t"], first["y"], "k--", lw=2, label="reference y")
+        for name, r in runs.items():
+            ax.plot(r["t"], r["q"], lw=1.2, label=f"{name} (J = {r['J']:.3g})")
+        ax.set(title=env_id, xlabel="t (s)", ylabel="q (rad)")
+        ax.legend(fontsize=7, loc="lower left")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+    return results
+
+
+if __name__ == "__main__":
+    main()
