@@ -36,10 +36,10 @@ def _headless(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")
 
 
-def _actions(env: gym.Env, n: int, seed: int) -> np.ndarray:
-    """``n`` random actions, a few of them beyond the [-1, 1] box (the env clips them)."""
-    rng = np.random.default_rng(seed)
-    return rng.uniform(-1.3, 1.3, size=(n, *env.action_space.shape)).astype(np.float32)
+def _actions(env: gym.Env | gym.spaces.Box, n: int, seed: int) -> np.ndarray:
+    """``n`` random actions of an env (or action space), some beyond the [-1, 1] box (the env clips them)."""
+    shape = (env if isinstance(env, gym.spaces.Box) else env.action_space).shape
+    return np.random.default_rng(seed).uniform(-1.3, 1.3, size=(n, *shape)).astype(np.float32)
 
 
 def test_every_env_is_registered() -> None:
@@ -124,6 +124,11 @@ def test_return_is_minus_the_papers_cost(env_id: str) -> None:
         assert isinstance(r, float) and isinstance(terminated, bool) and isinstance(truncated, bool)
     assert info["time"] == pytest.approx(p["steps"] * dt)
     assert total == pytest.approx(-J, rel=1e-10)
+    # stepping on past the end: still truncated, the reference goes on
+    obs, _, _, truncated, info = env.step(actions[0])
+    ref = base.task.reference
+    np.testing.assert_allclose(obs[p["n"] + 2 :], ref.x_ref(info["time"]), rtol=1e-6, atol=1e-6)
+    assert truncated
     assert sum(costs) == pytest.approx(J, rel=1e-10)
     assert info["cost"] == pytest.approx(info["cost_tracking"] + info["cost_control"], rel=1e-12)
     assert info["events"] == []
@@ -183,6 +188,27 @@ def test_vector_env_matches_single_env(env_id: str) -> None:
     obs, r, *_ = singles[0].step(actions[N + 1, 0])
     np.testing.assert_allclose(obs_v[0], obs, rtol=1e-6, atol=1e-6)
     assert r_v[0] == pytest.approx(r, rel=1e-9)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_vector_env_matches_sync_vector_env(env_id: str) -> None:
+    """Gymnasium's SyncVectorEnv of the single env is the reference of the autoreset semantics."""
+    B, N = 2, gym.spec(env_id).make().unwrapped.max_episode_steps
+    native = gym.make_vec(env_id, num_envs=B, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec(env_id, num_envs=B, vectorization_mode="sync")
+    actions = _actions(native.single_action_space, 2 * N + 3, seed=3)
+    np.testing.assert_array_equal(native.reset(seed=0)[0], sync.reset(seed=0)[0])
+    for k in range(2 * N + 3):
+        a = np.stack([actions[k], -actions[k]])
+        out_n, out_s = native.step(a), sync.step(a)
+        np.testing.assert_allclose(out_n[0], out_s[0], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(out_n[1], out_s[1], rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(out_n[2], out_s[2])
+        np.testing.assert_array_equal(out_n[3], out_s[3])
+        mask = out_s[4].get("_cost", np.zeros(B, dtype=bool))
+        np.testing.assert_array_equal(out_n[4]["_cost"], mask)
+        if mask.any():
+            np.testing.assert_allclose(out_n[4]["cost"][mask], out_s[4]["cost"][mask], rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
