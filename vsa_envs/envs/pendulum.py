@@ -104,26 +104,27 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
 
     **Attributes a planner or an agent uses** (on ``env.unwrapped``):
 
-    ================  =================================================================================
-    ``model``         the :class:`~vsa_envs.models.HybridModel` of the current episode (a reset option
-                      ``"params"`` replaces it for that episode)
-    ``task``          the :class:`~vsa_envs.tasks.PeriodicTrackingTask` (reference, ``Q``, ``R``, ``dt``,
-                      horizon); ``task.running_cost`` is the ``h`` of the reward
-    ``simulator``     the :class:`~vsa_envs.sim.HybridSimulator` stepping ``model`` (RK4, ``substeps``)
-    ``dt``            control step (s)
-    ``t``             time of the current state (s), ``step_index * dt``
-    ``step_index``    control steps taken in this episode
-    ``state``         the plant state, physical units, float64 (a copy)
-    ``mode``          the model's current mode (always 0 for the pendulums)
-    ``control_scale`` physical control per unit action, shape (m,): ``u = clip(a, -1, 1) * control_scale``
-    ``initial_state`` the default starting state ``x0`` (a copy)
+    =====================  =================================================================================
+    ``model``              the :class:`~vsa_envs.models.HybridModel` of the current episode (a reset option
+                           ``"params"`` replaces it for that episode)
+    ``task``               the :class:`~vsa_envs.tasks.PeriodicTrackingTask` (reference, ``Q``, ``R``, ``dt``,
+                           horizon); ``task.running_cost`` is the ``h`` of the reward
+    ``simulator``          the :class:`~vsa_envs.sim.HybridSimulator` stepping ``model`` (RK4, ``substeps``)
+    ``dt``                 control step (s)
+    ``t``                  time of the current state (s), ``step_index * dt``
+    ``step_index``         control steps taken in this episode
+    ``state``              the plant state, physical units, float64 (a copy)
+    ``mode``               the model's current mode (always 0 for the pendulums)
+    ``control_scale``      physical control per unit action, shape (m,): ``u = clip(a, -1, 1) * control_scale``
+    ``initial_state``      the default starting state ``x0`` (a copy)
     ``max_episode_steps``  the episode length ``N`` in steps
-    ``disturbance``   an additive external generalised force, physical units, shape (m,), zeros by
-                      default and after every reset. It is added to the clipped physical control *in the
-                      dynamics only* (not in the cost, and not limited by the actuator), so a wrapper can
-                      apply, e.g., a torque pulse beyond ``max_torque``: set it before ``step`` (assign an
-                      array or modify it in place) and clear it afterwards.
-    ================  =================================================================================
+    ``observation_names``  the names of the observation's components
+    ``disturbance``        an additive external generalised force, physical units, shape (m,), zeros by
+                           default and after every reset. It is added to the clipped physical control *in the
+                           dynamics only* (not in the cost, and not limited by the actuator), so a wrapper can
+                           apply, e.g., a torque pulse beyond ``max_torque``: set it before ``step`` (assign an
+                           array or modify it in place) and clear it afterwards.
+    =====================  =================================================================================
 
     and the maps ``action_to_control(a)`` (clip to [-1, 1], scale) and ``control_to_action(u)`` (its
     affine inverse ``u / control_scale``, *not* clipped; ``step`` clips), both vectorised over ``(..., m)``
@@ -267,7 +268,7 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     # --- Gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        state, params = self._parse_options(options, (self._x0.size,))
+        state, params = self._parse_options(options, ((self._x0.size,),))
         self._load_params(params)
         self._x = self._x0.copy() if state is None else state
         self._step = 0
@@ -337,9 +338,10 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.concatenate([np.stack([np.sin(phase), np.cos(phase)], axis=-1), self.task.x_ref(t)], axis=-1)
 
     def _parse_options(
-        self, options: Mapping[str, Any] | None, state_shapes: tuple[tuple[int, ...] | int, ...]
+        self, options: Mapping[str, Any] | None, state_shapes: tuple[tuple[int, ...], ...]
     ) -> tuple[Array | None, dict[str, float] | None]:
-        """Check reset ``options``: ``(state or None, params overrides or None)``."""
+        """Check reset ``options`` (a state must have one of ``state_shapes``): ``(state or None, params
+        overrides or None)``."""
         if not options:
             return None, None
         if not isinstance(options, Mapping):
@@ -353,10 +355,9 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
                 state = np.array(state, dtype=np.float64)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"options['state'] must be an array of numbers, got {state!r}") from e
-            shapes = [s if isinstance(s, tuple) else (s,) for s in state_shapes]
-            if state.shape not in shapes or not np.isfinite(state).all():
-                raise ValueError(f"options['state'] must be finite with shape {' or '.join(map(str, shapes))}, "
-                                 f"got {state.shape}")
+            if state.shape not in state_shapes or not np.isfinite(state).all():
+                shapes = " or ".join(map(str, state_shapes))
+                raise ValueError(f"options['state'] must be finite with shape {shapes}, got {state!r}")
             self._check_state(state)
         if params is not None:
             if not isinstance(params, Mapping):
