@@ -1,0 +1,255 @@
+"""Reproduce paper 1 (Nakanishi, Rawlik, Vijayakumar, IROS 2011), Sec. III-A: the single pendulum.
+
+* III-A-1, temporal optimisation: track ``y = 0.5 sin(omega t)`` over one period with
+  ``Q = diag(1000, 1000)``, ``R = 0.1``, ``P_T = 0``, ``d = 0.01``, starting on the reference; optimise
+  ``omega`` from 1.0 by gradient descent through the time scaling (Algorithm 1, eq. 19); the curve
+  ``J*(omega)`` on a grid. Paper: ``omega -> 3.083`` (natural frequency 3.132), J 35.598 -> 0.001787.
+* III-A-2, stiffness optimisation: VSA pendulum ``tau = -k q + u`` with ``k`` in the state (eq. 32),
+  ``y = 1.5 sin(2 pi t)``, ``R = diag(0.1, 1e-4)``, ``k(0) = 20``. Paper: k tends to ``omega^2 - g = 29.7``,
+  J = 0.8130 vs 83.348 with constant k = 20.
+* III-A-3, nonlinear spring ``kbar q^3`` (eq. 33): time-varying stiffness vs the constant-optimal
+  stiffness (gradient descent on k with iLQR inside). Paper: J = 0.4421 vs 2.219. The paper does not
+  give ``kbar``; we use ``kbar = 10`` N m/rad^3 (see ``KBAR``).
+
+The iLQR uses the discrete RK4 map (``--euler`` switches to explicit Euler). Run
+``python scripts/reproduce_paper1_pendulum.py [--fast] [--json PATH] [--out DIR]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from planners import ILQRResult, solve, tracking_problem
+from planners.stiffness import optimize_constant_stiffness, solve_stiffness
+from planners.temporal import TemporalOptions, optimize_frequency
+from scripts._report import figure_dir, parser, print_table, pyplot, record, write_json
+from vsa_envs.models import Pendulum, PendulumParams, VSAPendulum
+from vsa_envs.primitives import PeriodicPrimitive
+from vsa_envs.tasks import PeriodicTrackingTask
+
+PAPER = {
+    "omega_opt": 3.083,
+    "omega_nat": 3.132,
+    "iterations": 74,
+    "J_omega1": 35.598,
+    "J_opt": 0.001787,
+    "k_target": 29.7,
+    "J_vsa": 0.8130,
+    "J_k20": 83.348,
+    "J_tv": 0.4421,
+    "J_const_opt": 2.219,
+}
+Q = np.diag([1000.0, 1000.0])
+#: cubic spring of eq. (33), not given in the paper. Chosen so that the spring matters at the task's
+#: amplitude without making the problem degenerate: at q = 1.5 rad, kbar q^2 = 22.5 N m/rad is of the
+#: order of omega^2 = 39.5 and of g = 9.8, so the stiffness the plant needs, omega^2 - g sin(q)/q - kbar q^2,
+#: swings between about 11 and 30 N m/rad over a period (strongly time-varying, but positive, so a
+#: VSA can realise it); with kbar = 20 it would have to turn negative.
+KBAR = 10.0
+
+
+def temporal_task(n_steps: int) -> PeriodicTrackingTask:
+    """III-A-1 at omega = 1: one period in ``n_steps`` steps (the count is kept when omega changes)."""
+    ref = PeriodicPrimitive.sine(0.5, 1.0)
+    return PeriodicTrackingTask(ref, Q=Q, R=np.array([[0.1]]), state_dim=2, dt=2 * np.pi / n_steps, P_T=np.zeros(2))
+
+
+def stiffness_tasks(dt: float = 0.01) -> tuple[PeriodicTrackingTask, PeriodicTrackingTask]:
+    """III-A-2/3: ``y = 1.5 sin(2 pi t)``, one period; the augmented task (R on [u, k']) and the plain one."""
+    ref = PeriodicPrimitive.sine(1.5, 2 * np.pi)
+    aug = PeriodicTrackingTask(ref, Q=Q, R=np.diag([0.1, 1e-4]), state_dim=3, dt=dt)
+    plain = PeriodicTrackingTask(ref, Q=Q, R=np.array([[0.1]]), state_dim=2, dt=dt)
+    return aug, plain
+
+
+def temporal(fast: bool, integrator: str):
+    n_steps = 204 if fast else 628
+    task = temporal_task(n_steps)
+    model = Pendulum()
+    opt = TemporalOptions(max_iter=200)
+    fr = optimize_frequency(model, task, options=opt, integrator=integrator)
+    J1, Jopt = float(fr.cost_history[0]), fr.cost
+    settings = f"{integrator.upper()}, N = {n_steps} steps per period, GD on beta = omega'/omega, central FD"
+    recs = [
+        record("III-A-1 temporal", "omega*", PAPER["omega_opt"], fr.omega, f"{settings}, {fr.status}"),
+        record(
+            "III-A-1 temporal", "natural frequency sqrt(g/l)", PAPER["omega_nat"], model.params.natural_frequency, ""
+        ),
+        record("III-A-1 temporal", "J(omega = 1)", PAPER["J_omega1"], J1, settings),
+        record("III-A-1 temporal", "J(omega*)", PAPER["J_opt"], Jopt, settings),
+        record(
+            "III-A-1 temporal", "J(1) / J(omega*)", PAPER["J_omega1"] / PAPER["J_opt"], J1 / Jopt, "ratio: scale-free"
+        ),
+        record("III-A-1 temporal", "gradient steps", PAPER["iterations"], fr.iterations, "adaptive learning rate"),
+        record("III-A-1 temporal", "J_paper / J_ours at omega = 1", None, PAPER["J_omega1"] / J1, "2 pi = 6.283"),
+        record("III-A-1 temporal", "J_paper / J_ours at omega*", None, PAPER["J_opt"] / Jopt, "2 pi = 6.283"),
+    ]
+    grid = np.linspace(1.0, 4.0, 13 if fast else 61)
+    curve = []
+    prev: ILQRResult | None = None
+    for om in grid:
+        t = task.with_frequency(om)
+        prev = solve(tracking_problem(model, t, integrator=integrator), u_init=prev)
+        curve.append(prev.cost)
+    curve = np.asarray(curve)
+    i = int(np.argmin(curve))
+    recs.append(
+        record(
+            "III-A-1 temporal", "argmin of J*(omega) on the grid", PAPER["omega_opt"], grid[i], f"{grid.size} points"
+        )
+    )
+    # snapshots along the descent (paper Fig. 2: initial, iterations 5, 10, 20, 40, final)
+    snaps = {}
+    for it in (0, 5, 10, 15):
+        if it < fr.omega_history.size - 1:
+            om = float(fr.omega_history[it])
+            t = task.with_frequency(om)
+            snaps[f"iteration {it}, omega = {om:.3f}"] = solve(tracking_problem(model, t, integrator=integrator))
+    snaps[f"optimised, omega = {fr.omega:.3f}"] = fr.result
+    return recs, {"grid": grid, "curve": curve, "path": (fr.omega_history, fr.cost_history), "snaps": snaps}
+
+
+def stiffness(fast: bool, integrator: str):
+    aug, plain = stiffness_tasks()
+    recs = []
+    # III-A-2: time-varying k by state augmentation vs constant k = 20
+    vsa = solve_stiffness(VSAPendulum(), aug, k0=20.0, integrator=integrator)
+    k20 = solve(tracking_problem(Pendulum(PendulumParams(stiffness=20.0)), plain, integrator=integrator))
+    k = vsa.x[:, 2]
+    half = k[k.size // 2 :]
+    s = f"{integrator.upper()}, dt = 0.01, N = {vsa.problem.n_steps}, k(0) = 20"
+    recs += [
+        record("III-A-2 stiffness", "J, optimised k(t)", PAPER["J_vsa"], vsa.cost, s),
+        record("III-A-2 stiffness", "J, constant k = 20", PAPER["J_k20"], k20.cost, s),
+        record(
+            "III-A-2 stiffness", "J(k = 20) / J(k(t))", PAPER["J_k20"] / PAPER["J_vsa"], k20.cost / vsa.cost, "ratio"
+        ),
+        record("III-A-2 stiffness", "k(T)", PAPER["k_target"], k[-1], "paper: k 'approaches' omega^2 - g"),
+        record("III-A-2 stiffness", "mean k over 2nd half", PAPER["k_target"], half.mean(), ""),
+        record("III-A-2 stiffness", "J_paper / J_ours, k(t)", None, PAPER["J_vsa"] / vsa.cost, "not a constant factor"),
+        record("III-A-2 stiffness", "J_paper / J_ours, k = 20", None, PAPER["J_k20"] / k20.cost, ""),
+    ]
+    topt = TemporalOptions(max_iter=60 if fast else 200)
+    const0 = optimize_constant_stiffness(PendulumParams(), plain, 20.0, integrator, topt)
+    recs.append(
+        record("III-A-2 stiffness", "constant-optimal k (kbar = 0)", PAPER["k_target"], const0.k, f"{s}, GD on k")
+    )
+    data = {"vsa": vsa, "k20": k20}
+    # III-A-3: nonlinear spring, time-varying vs constant-optimal stiffness
+    sweep = (KBAR,) if fast else (5.0, KBAR, 20.0)
+    for kbar in sweep:
+        p = PendulumParams(cubic_stiffness=kbar)
+        tv = solve_stiffness(VSAPendulum(p), aug, k0=20.0, integrator=integrator)
+        co = optimize_constant_stiffness(p, plain, 20.0, integrator, topt)
+        tag = "" if kbar == KBAR else " (sensitivity)"
+        s3 = f"{integrator.upper()}, kbar = {kbar:g}, k(0) = 20; constant k by GD from 20 ({co.status})"
+        recs += [
+            record(f"III-A-3 kbar = {kbar:g}{tag}", "J, time-varying k(t)", PAPER["J_tv"], tv.cost, s3),
+            record(f"III-A-3 kbar = {kbar:g}{tag}", "J, constant-optimal k", PAPER["J_const_opt"], co.cost, s3),
+            record(
+                f"III-A-3 kbar = {kbar:g}{tag}",
+                "J(const) / J(k(t))",
+                PAPER["J_const_opt"] / PAPER["J_tv"],
+                co.cost / tv.cost,
+                "ratio",
+            ),
+            record(f"III-A-3 kbar = {kbar:g}{tag}", "constant-optimal k", None, co.k, "not given in the paper"),
+        ]
+        if kbar == KBAR:
+            data["tv"], data["const"] = tv, co
+    return recs, data
+
+
+def run(fast: bool = False, integrator: str = "rk4"):
+    r1, d1 = temporal(fast, integrator)
+    r2, d2 = stiffness(fast, integrator)
+    return r1 + r2, {"temporal": d1, "stiffness": d2}
+
+
+def figures(data, out: Path) -> list[Path]:
+    plt = pyplot()
+    out = figure_dir(out)
+    paths = []
+    d = data["temporal"]
+    # Fig. 2: q and u before, during and after the optimisation of omega
+    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    for name, res in d["snaps"].items():
+        ax[0].plot(res.t, res.x[:, 0], label=name)
+        ax[1].plot(res.t[:-1], res.u[:, 0], label=name)
+    ax[0].set_title("joint angle q (rad)")
+    ax[1].set_title("control u (N m)")
+    for a in ax:
+        a.set_xlabel("t (s)")
+        a.grid(alpha=0.3)
+    ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out / "paper1_fig2_temporal.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    # J*(omega) on the grid and the descent path
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.semilogy(d["grid"], d["curve"], "-", label="J*(omega), iLQR on a grid")
+    om, J = d["path"]
+    ax.semilogy(om, J, "o", ms=3, label="gradient-descent iterates")
+    ax.axvline(PAPER["omega_opt"], color="k", ls=":", lw=1, label="paper omega* = 3.083")
+    ax.set_xlabel("omega (rad/s)")
+    ax.set_ylabel("J")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out / "paper1_J_of_omega.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    # Fig. 3: stiffness optimisation
+    s = data["stiffness"]
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6.5))
+    vsa, k20, tv, co = s["vsa"], s["k20"], s["tv"], s["const"]
+    ref = vsa.problem.phases[0].running_cost.reference(vsa.t)
+    ax[0, 0].plot(vsa.t, ref[:, 0], "k--", label="reference 1.5 sin(2 pi t)")
+    ax[0, 0].plot(vsa.t, vsa.x[:, 0], label="optimised k(t)")
+    ax[0, 0].plot(k20.t, k20.x[:, 0], label="constant k = 20")
+    ax[0, 0].set_title("(a) joint trajectory q (rad)")
+    ax[0, 1].plot(vsa.t, vsa.x[:, 2], label="stiffness k(t)")
+    ax[0, 1].axhline((2 * np.pi) ** 2 - 9.80665, color="k", ls=":", lw=1, label="omega^2 - g = 29.7")
+    ax01 = ax[0, 1].twinx()
+    ax01.plot(vsa.t[:-1], vsa.u[:, 0], color="tab:red", lw=1, label="u")
+    ax01.set_ylabel("u (N m)", color="tab:red")
+    ax[0, 1].set_title("(b) optimised stiffness k and control u")
+    ax[1, 0].plot(tv.t[:-1], tv.u[:, 0], label=f"time-varying k(t), J = {tv.cost:.3g}")
+    ax[1, 0].plot(co.result.t[:-1], co.result.u[:, 0], label=f"constant-optimal k = {co.k:.2f}, J = {co.cost:.3g}")
+    ax[1, 0].set_title(f"(c) control u, nonlinear spring kbar = {KBAR:g}")
+    ax[1, 1].plot(tv.t, tv.x[:, 2], label="time-varying k(t)")
+    ax[1, 1].axhline(co.k, color="tab:orange", label="constant-optimal k")
+    ax[1, 1].set_title("(d) stiffness profiles")
+    for a in ax.flat:
+        a.set_xlabel("t (s)")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    paths.append(out / "paper1_fig3_stiffness.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def main(argv=None) -> int:
+    p = parser(__doc__.splitlines()[0])
+    p.add_argument("--euler", action="store_true", help="explicit Euler instead of the RK4 map")
+    args = p.parse_args(argv)
+    recs, data = run(fast=args.fast, integrator="euler" if args.euler else "rk4")
+    print_table(recs, "Paper 1, Sec. III-A: single pendulum (temporal and stiffness optimisation)")
+    write_json(recs, args.json)
+    if not args.no_figures:
+        for path in figures(data, args.out):
+            print(f"saved {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,197 @@
+"""Reproduce paper 2 (Nakanishi, Radulescu, Vijayakumar, IROS 2013), Sec. IV-A, Table I and Fig. 2.
+
+The linear switching system (eqs. 31-32) with the composite cost (eq. 33): via-points
+``x1(T_1^-) = 2``, ``x1(T_2^-) = 5``, final target ``x(T_f) = (-5, 0)``, ``Q_Tj = 500``,
+``Q_Tf = diag(500, 500)``, ``R = 0.1``, ``x0 = 0``, initial times ``(T_1, T_2, T_f) = (1, 2, 3)``.
+
+* *individual* rows: each phase is optimised alone with only its own via-point (or terminal) cost,
+  starting from the previous phase's end state after the jump; J is the sum of the three costs;
+* *complete* rows: one hybrid iLQR over all three phases (jumps and via-points inside);
+* *time opt*: per-phase time scaling ``beta`` (eq. 27) by gradient descent (eq. 28), here with a
+  central-difference gradient through the converged feedback law (``planners.temporal``).
+
+The paper's optimised times are points of a gradient descent that was stopped early (the cost is
+very flat along the valley), so the table also gives J at the paper's times, and our times with
+two stopping rules. Run ``python scripts/reproduce_paper2_linear.py [--fast] [--json PATH] [--out DIR]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from planners import HybridProblem, ILQRResult, Phase, solve
+from planners.temporal import TemporalOptions, optimize_times
+from scripts._report import figure_dir, parser, print_table, pyplot, record, write_json
+from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost
+from vsa_envs.models import LinearSwitchingSystem
+
+PAPER = {
+    "ind": {"J": 41.7, "times": (1.0, 2.0, 3.0)},
+    "ind_time": {"J": 8.31, "times": (3.07, 4.57, 5.98)},
+    "comp": {"J": 34.4, "times": (1.0, 2.0, 3.0)},
+    "comp_time": {"J": 6.59, "times": (1.43, 2.65, 4.05)},
+}
+VIA_X1 = (2.0, 5.0)
+X_FINAL = np.array([-5.0, 0.0])
+
+MODEL = LinearSwitchingSystem()
+RUNNING = QuadraticRunningCost(np.zeros((2, 2)), 0.1)  # R u^2 (eq. 33)
+VIA = tuple(QuadraticStateCost(np.diag([500.0, 0.0]), np.array([x1, 0.0])) for x1 in VIA_X1)  # Q_Tj (x1 - x1*)^2
+TERMINAL = QuadraticStateCost(np.diag([500.0, 500.0]), X_FINAL)  # Q_Tf
+
+
+def complete_problem(times, steps: int = 100, integrator: str = "rk4") -> HybridProblem:
+    """The three-phase problem with switches at ``times = (T_1, T_2, T_f)``, ``steps`` steps per phase."""
+    d = np.diff(np.r_[0.0, times])
+    phases = tuple(
+        Phase(j, steps, d[j] / steps, RUNNING, VIA[j] if j < 2 else None, j if j < 2 else None) for j in range(3)
+    )
+    return HybridProblem(MODEL, phases, x0=np.zeros(2), terminal_cost=TERMINAL, integrator=integrator)
+
+
+def phase_problem(j: int, x0, t0: float, duration: float, steps: int = 100, integrator: str = "rk4") -> HybridProblem:
+    """Phase ``j`` alone (individual optimisation, eqs. 13-14): its own via-point cost as terminal cost."""
+    phase = Phase(j, steps, duration / steps, RUNNING)
+    return HybridProblem(
+        MODEL, (phase,), x0=x0, terminal_cost=VIA[j] if j < 2 else TERMINAL, t0=t0, integrator=integrator
+    )
+
+
+def individual(times, steps=100, integrator="rk4", temporal: TemporalOptions | None = None):
+    """Sequential individual optimisation; with ``temporal`` each phase's duration is optimised too.
+
+    Returns ``(J, times, [ILQRResult per phase])``.
+    """
+    x0, t0, J = np.zeros(2), 0.0, 0.0
+    durations = np.diff(np.r_[0.0, times])
+    results: list[ILQRResult] = []
+    ends = []
+    for j in range(3):
+        prob = phase_problem(j, x0, t0, durations[j], steps, integrator)
+        if temporal is None:
+            res = solve(prob)
+        else:
+            res = optimize_times(prob, options=temporal).result
+        results.append(res)
+        J += res.cost
+        t0 = res.t_final
+        ends.append(t0)
+        if j < 2:
+            x0 = MODEL.jump(j, res.x[-1])  # x(T_j^+) = Gamma x(T_j^-), eq. (32)
+    return J, np.array(ends), results
+
+
+def run(fast: bool = False):
+    """Compute Table I. Returns ``(records, data for the figure)``."""
+    steps = 50 if fast else 100
+    integ = "rk4"
+    early = TemporalOptions(tol_cost=1e-6, max_iter=600)  # stop once the decrease per step is < 1e-6 J
+    base = f"RK4, {steps} steps/phase"
+    recs = []
+    data = {}
+
+    J1, _, res1 = individual(PAPER["ind"]["times"], steps, integ)
+    recs.append(record("(1) individual, no time opt", "J", PAPER["ind"]["J"], J1, f"{base}, T = (1, 2, 3)"))
+    data["(1) individual, no time opt"] = res1
+
+    J2, T2, res2 = individual(PAPER["ind"]["times"], steps, integ, temporal=early)
+    for name, p, o in zip(("T1", "T2", "Tf"), PAPER["ind_time"]["times"], T2, strict=True):
+        recs.append(record("(2) individual, time opt", name, p, o, f"{base}, GD on beta per phase, tol_cost 1e-6"))
+    recs.append(record("(2) individual, time opt", "J", PAPER["ind_time"]["J"], J2, f"{base}, at our times"))
+    J2p, _, _ = individual(PAPER["ind_time"]["times"], steps, integ)
+    recs.append(record("(2) individual, time opt", "J at paper's times", PAPER["ind_time"]["J"], J2p, base))
+    data["(2) individual, time opt"] = res2
+
+    r3 = solve(complete_problem(PAPER["comp"]["times"], steps, integ))
+    recs.append(record("(3) complete, no time opt", "J", PAPER["comp"]["J"], r3.cost, f"{base}, T = (1, 2, 3)"))
+    data["(3) complete, no time opt"] = [r3]
+
+    t4 = optimize_times(complete_problem(PAPER["comp"]["times"], steps, integ), options=early)
+    times4 = (*t4.switch_times, t4.t_final)
+    it4 = f"{base}, GD on beta, tol_cost 1e-6 ({t4.iterations} steps)"
+    for name, p, o in zip(("T1", "T2", "Tf"), PAPER["comp_time"]["times"], times4, strict=True):
+        recs.append(record("(4) complete, time opt", name, p, o, it4))
+    recs.append(record("(4) complete, time opt", "J", PAPER["comp_time"]["J"], t4.cost, f"{base}, at our times"))
+    r4p = solve(complete_problem(PAPER["comp_time"]["times"], steps, integ))
+    recs.append(record("(4) complete, time opt", "J at paper's times", PAPER["comp_time"]["J"], r4p.cost, base))
+    data["(4) complete, time opt"] = [t4.result]
+
+    if not fast:
+        strict = optimize_times(
+            complete_problem(PAPER["comp"]["times"], steps, integ),
+            options=TemporalOptions(tol_cost=1e-10, max_iter=5000),
+        )
+        s = f"{base}, GD run on to tol_cost 1e-10 ({strict.iterations} steps, {strict.status})"
+        for name, p, o in zip(
+            ("T1", "T2", "Tf"), PAPER["comp_time"]["times"], (*strict.switch_times, strict.t_final), strict=True
+        ):
+            recs.append(record("(4') complete, time opt, long GD", name, p, o, s))
+        recs.append(record("(4') complete, time opt, long GD", "J", PAPER["comp_time"]["J"], strict.cost, s))
+        for case, key, ind in (
+            ("(1) individual, no time opt", "ind", True),
+            ("(3) complete, no time opt", "comp", False),
+        ):
+            if ind:
+                J = individual(PAPER[key]["times"], steps, "euler")[0]
+            else:
+                J = solve(complete_problem(PAPER[key]["times"], steps, "euler")).cost
+            recs.append(record(case, "J (explicit Euler, eq. 17)", PAPER[key]["J"], J, f"Euler, {steps} steps/phase"))
+    return recs, data
+
+
+def figures(data, out: Path) -> list[Path]:
+    """Paper 2 Fig. 2: position x1, velocity x2 and control u of the four cases."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    styles = {
+        "(1) individual, no time opt": ("tab:gray", ":"),
+        "(2) individual, time opt": ("tab:orange", "--"),
+        "(3) complete, no time opt": ("tab:green", "-."),
+        "(4) complete, time opt": ("tab:blue", "-"),
+    }
+    for case, results in data.items():
+        color, ls = styles[case]
+        for i, res in enumerate(results):
+            lab = case if i == 0 else None
+            axes[0].plot(res.t, res.x[:, 0], color=color, ls=ls, label=lab)
+            axes[1].plot(res.t, res.x[:, 1], color=color, ls=ls)
+            axes[2].step(res.t[:-1], res.u[:, 0], where="post", color=color, ls=ls)
+            for j, k in enumerate(res.phase_starts[1:-1]):  # via-points of the complete solutions
+                axes[0].plot(res.t[k], VIA_X1[j], "o", mfc="none", color=color)
+        last = results[-1]
+        axes[0].plot(last.t[-1], X_FINAL[0], "o", mfc="none", color=color)
+        axes[1].plot(last.t[-1], X_FINAL[1], "o", mfc="none", color=color)
+        if len(results) == 3:  # individual: via-points at each phase end
+            for j in range(2):
+                axes[0].plot(results[j].t[-1], VIA_X1[j], "o", mfc="none", color=color)
+    for ax, lab in zip(axes, ("position x1", "velocity x2", "control u"), strict=True):
+        ax.set_xlabel("t (s)")
+        ax.set_title(lab)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = figure_dir(out) / "paper2_fig2_linear_switching.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def main(argv=None) -> int:
+    args = parser(__doc__.splitlines()[0]).parse_args(argv)
+    recs, data = run(fast=args.fast)
+    print_table(recs, "Paper 2, Table I: linear switching system (J and switching times)")
+    write_json(recs, args.json)
+    if not args.no_figures:
+        for p in figures(data, args.out):
+            print(f"saved {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
