@@ -1,0 +1,110 @@
+"""Temporal optimisation: the beta-gradient against finite differences of the re-optimised cost,
+switching times from the time scaling (paper 2 eqs. 27, 29-30), and the outer loops."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planners import solve
+from planners.temporal import TemporalOptions, beta_gradient, optimize_frequency, optimize_times, time_cost
+from scripts.reproduce_paper1_pendulum import temporal_task
+from scripts.reproduce_paper2_linear import complete_problem
+from vsa_envs.models import Pendulum
+
+
+def _fd_of_optimum(make_problem, scale, result, h=1e-4):
+    """Independent reference: central differences of J* re-optimised from scratch (no warm start)."""
+    g = np.zeros(scale.size)
+    for j in range(scale.size):
+        vals = []
+        for s in (1.0, -1.0):
+            beta = np.ones(scale.size)
+            beta[j] += s * h
+            vals.append(solve(make_problem(scale * beta)).cost)
+        g[j] = (vals[0] - vals[1]) / (2 * h)
+    return g
+
+
+def test_time_scaling_gives_switching_times() -> None:
+    problem = complete_problem((1.0, 2.0, 3.0), steps=20)
+    scaled = problem.with_time_scaling([2.0, 0.5, 1.0])  # dt'_j = dt_j / beta_j (eq. 27)
+    np.testing.assert_allclose(scaled.dts, [0.025, 0.1, 0.05])
+    np.testing.assert_allclose(scaled.switch_times, [0.5, 2.5])  # eq. (29)
+    assert scaled.t_final == pytest.approx(3.5)  # eq. (30)
+    assert scaled.n_steps == problem.n_steps
+    with pytest.raises(ValueError):
+        problem.with_time_scaling([1.0, -1.0, 1.0])
+
+
+@pytest.mark.parametrize("method", ["policy", "resolve"])
+def test_beta_gradient_matches_finite_difference_multiphase(method: str) -> None:
+    problem = complete_problem((1.0, 2.0, 3.0), steps=40)
+    res = solve(problem)
+    g, _ = beta_gradient(problem.with_time_scaling, np.ones(3), res, method=method)
+    ref = _fd_of_optimum(problem.with_time_scaling, np.ones(3), res)
+    np.testing.assert_allclose(g, ref, rtol=1e-5, atol=1e-6 * np.abs(ref).max())
+    assert np.all(g > 0)  # at (1, 2, 3) every phase wants to be longer: beta < 1, dt up
+
+
+def test_beta_gradient_matches_finite_difference_frequency() -> None:
+    """Paper 1: J*(omega) changes through dt, the reference and x0 = x_ref(0); check at omega = 2."""
+    task = temporal_task(120)
+    model = Pendulum()
+    from planners import tracking_problem
+
+    def make(scale):
+        t = task.with_frequency(2.0 * float(scale[0]))
+        return tracking_problem(model, t, t.initial_state())
+
+    res = solve(make(np.ones(1)))
+    g, _ = beta_gradient(make, np.ones(1), res, method="policy")
+    ref = _fd_of_optimum(make, np.ones(1), res)
+    assert g[0] == pytest.approx(ref[0], rel=1e-5)
+    assert g[0] < 0  # omega = 2 is below the optimum
+
+
+def test_time_cost_gradient_is_analytic() -> None:
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    res = solve(problem)
+    g0, _ = beta_gradient(problem.with_time_scaling, np.ones(3), res)
+    g1, _ = beta_gradient(problem.with_time_scaling, np.ones(3), res, time_weights=[2.0, 0.0, 1.0])
+    # d/dbeta_j of w_j N_j dt_j / beta_j at beta = 1 is -w_j * duration_j
+    np.testing.assert_allclose(g1 - g0, [-2.0, 0.0, -1.0], rtol=1e-8)
+    assert time_cost(problem, 3.0) == pytest.approx(9.0)
+
+
+def test_optimize_times_decreases_cost_and_keeps_step_counts() -> None:
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    out = optimize_times(problem, options=TemporalOptions(max_iter=15))
+    assert out.iterations == 15 and out.status == "max_iter"
+    assert np.all(np.diff(out.cost_history) < 0)
+    assert out.problem.n_steps == problem.n_steps
+    np.testing.assert_allclose(out.problem.dts, problem.dts / out.scale)
+    np.testing.assert_allclose(out.switch_times, out.result.switch_times)
+    assert out.cost < 0.3 * out.cost_history[0]
+
+
+def test_time_cost_stops_the_lengthening() -> None:
+    """With a large w_T the optimal final time is shorter than without."""
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    free = optimize_times(problem, options=TemporalOptions(max_iter=40))
+    paid = optimize_times(problem, options=TemporalOptions(max_iter=40, time_weights=20.0))
+    assert paid.t_final < free.t_final
+    assert paid.cost == pytest.approx(paid.ilqr_cost + 20.0 * paid.t_final, rel=1e-12)
+
+
+def test_optimize_only_selected_phases() -> None:
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    out = optimize_times(problem, options=TemporalOptions(max_iter=5, optimize=[False, True, False]))
+    assert out.scale[0] == 1.0 and out.scale[2] == 1.0 and out.scale[1] != 1.0
+
+
+def test_frequency_optimisation_reaches_the_paper_optimum() -> None:
+    """Paper 1 Sec. III-A-1: omega from 1.0 converges to about 3.083 (natural frequency 3.132)."""
+    out = optimize_frequency(Pendulum(), temporal_task(204))
+    assert out.converged, out.message
+    assert out.omega == pytest.approx(3.083, rel=0.01)
+    assert out.omega_history[0] == 1.0 and np.all(np.diff(out.cost_history) < 0)
+    assert out.task.reference.omega == pytest.approx(out.omega)
+    np.testing.assert_allclose(out.result.x[0], [0.0, 0.5 * out.omega])  # starts on the reference
