@@ -1,6 +1,6 @@
 """Steps per second of this package's envs, single and vectorised, against Gymnasium's own, in one run.
 
-    python scripts/bench_envs.py            # full run (about a minute on 2 cores)
+    python scripts/bench_envs.py            # full run (about 30 s on 2 cores)
     python scripts/bench_envs.py --quick    # a few seconds
     python scripts/bench_envs.py --json outputs/bench_envs.json
 
@@ -112,15 +112,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--json", type=Path, help="write the records to this file")
     parser.add_argument("--repeat", type=int, default=None, help="runs per figure, the best is kept")
     args = parser.parse_args(argv)
-    single_steps, calls = (2000, {64: 200, 1024: 40}) if args.quick else (20000, {64: 2000, 1024: 300})
-    repeat = args.repeat or (2 if args.quick else 5)
+    # many short runs, the best kept: robust to other processes sharing the cores
+    single_steps, calls = (1000, {64: 100, 1024: 20}) if args.quick else (2000, {64: 200, 1024: 30})
+    repeat = args.repeat or (3 if args.quick else 15)
 
     records = [bench_single(SINGLE_BASELINE, single_steps, repeat)]
     records += [bench_single(env_id, single_steps, repeat) for env_id in OUR_IDS]
     for n, c in calls.items():
         records.append(bench_vector(VECTOR_BASELINE, n, c, repeat))
         records += [bench_vector(env_id, n, c, repeat) for env_id in OUR_IDS]
-    parts = {r["env"]: r for r in (breakdown(env_id, single_steps // 4, repeat) for env_id in OUR_IDS)}
+    parts = {r["env"]: r for r in (breakdown(env_id, single_steps // 2, repeat) for env_id in OUR_IDS)}
 
     base_single = records[0]["us_per_call"]
     base_vector = {r["num_envs"]: r["env_steps_per_s"] for r in records if r["env"] == VECTOR_BASELINE}
