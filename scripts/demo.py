@@ -3,7 +3,8 @@
     python scripts/demo.py                      # prints the table, writes outputs/demo.png
     python scripts/demo.py --out /tmp/demo.png
 
-Controllers (none of them optimal; paper 1's ILQG results are printed alongside for scale):
+Controllers (none of them optimal; paper 1's ILQG results are printed alongside, though the paper's J
+values are not on this env's scale, see ``PAPER_J``):
 
 * ``zero``: no torque, the pendulum swings freely from the reference's initial state;
 * ``PD``: ``u = Kp (y - q) + Kd (y' - q')`` from the observation alone (model-free);
@@ -28,9 +29,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import vsa_envs  # noqa: E402,F401  (registers the envs)
 
-# paper 1 Sec. III-A: ILQG costs, for scale
+# paper 1 Sec. III-A: its ILQG costs. With the weights as stated, this env's costs come out about 2 pi
+# (III-A-1) and 5-6 times (III-A-2, constant k) smaller than the paper's: compare ratios, not values.
 PAPER_J = {
-    "vsa_envs/PendulumTrack-v0": "ILQG optimum at omega = 1: J = 35.598",
+    "vsa_envs/PendulumTrack-v0": "ILQG at omega = 1: J = 35.598 (about 2 pi x this env's scale)",
     "vsa_envs/PendulumVSA-v0": "ILQG: J = 83.348 at constant k = 20, J = 0.8130 with optimised k(t)",
 }
 GAINS = {"vsa_envs/PendulumTrack-v0": (50.0, 10.0), "vsa_envs/PendulumVSA-v0": (200.0, 20.0)}

@@ -409,8 +409,10 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
     hanging at rest. The task is to follow the periodic reference ``y(t)`` of a Fourier movement
     primitive (paper 1 eqs. 2-4; by default ``y = 0.5 sin(t)``) with little torque. The defaults are
     paper 1's temporal-optimisation benchmark at its initial frequency ``omega = 1.0``, well below the
-    pendulum's natural frequency ``sqrt(g / l) = 3.13 rad/s``; the paper's optimal controller costs
-    ``J = 35.598`` there (and 0.001787 at the optimised ``omega = 3.083``).
+    pendulum's natural frequency ``sqrt(g / l) = 3.13 rad/s``. The paper reports ``J = 35.598`` for
+    its ILQG controller there (0.001787 at the optimised ``omega = 3.083``); with the weights as the
+    paper states them, the costs of this env are about ``2 pi`` times smaller (a PD law with
+    inverse-dynamics feedforward already scores ``J = 5.7``, ``scripts/demo.py``), so compare ratios.
 
     The dynamics are :class:`vsa_envs.models.Pendulum`, integrated with RK4 (``substeps`` per control
     step, the control held constant). A planner can use ``env.unwrapped.model`` and
@@ -546,7 +548,9 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
     The reference is ``y = 1.5 sin(2 pi t)`` by default: fast for the pendulum alone, but in resonance
     with it at ``k = omega^2 - g = 29.7`` N m/rad (for ``m = l = 1``), where little torque ``u`` is
     needed. The paper starts from ``k = 20`` and reports ``J = 0.8130`` for the optimised stiffness
-    profile against ``J = 83.348`` at constant ``k = 20``. ``cubic_stiffness`` adds the nonlinear spring
+    profile against ``J = 83.348`` at constant ``k = 20`` (the latter is 5-6 times what this env's cost
+    gives with the stated weights: PD with inverse-dynamics feedforward at ``k = 20`` scores
+    ``J = 17``, ``scripts/demo.py``). ``cubic_stiffness`` adds the nonlinear spring
     ``kbar q^3`` of eq. (33) (Sec. III-A-3), where no single stiffness is resonant.
 
     The dynamics are :class:`vsa_envs.models.VSAPendulum`, integrated with RK4 (``substeps`` per control
