@@ -446,6 +446,48 @@ def _newton_numba(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
     return e
 
 
+@njit(cache=True)
+def _policy_numba(x, xbar, ubar, l, L, alpha, lo, hi):  # pragma: no cover - compiled
+    """``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k), lo, hi)`` and the free mask, for k < N."""
+    N, m = ubar.shape
+    n = x.shape[1]
+    u = np.empty((N, m))
+    free = np.empty((N, m), dtype=np.bool_)
+    for k in range(N):
+        for a in range(m):
+            s = ubar[k, a] + alpha * l[k, a]
+            for j in range(n):
+                s += L[k, a, j] * (x[k, j] - xbar[k, j])
+            if s <= lo[a]:
+                u[k, a] = lo[a]
+                free[k, a] = False
+            elif s >= hi[a]:
+                u[k, a] = hi[a]
+                free[k, a] = False
+            else:
+                u[k, a] = s
+                free[k, a] = True
+    return u, free
+
+
+@njit(cache=True)
+def _residual_numba(xn, x):  # pragma: no cover - compiled
+    """``max_k |xn_k - x_{k+1}| / (1 + |x_{k+1}|)`` per row: (worst, residual rows (N, n), first row over tol)."""
+    N, n = xn.shape
+    r = np.empty((N, n))
+    err = np.empty(N)
+    for k in range(N):
+        e = 0.0
+        for i in range(n):
+            d = xn[k, i] - x[k + 1, i]
+            r[k, i] = d
+            v = abs(d) / (1.0 + abs(x[k + 1, i]))
+            if not v <= e:  # also catches NaN
+                e = v if v == v else np.inf
+        err[k] = e
+    return r, err
+
+
 # ================================================================================================
 # numpy backend: the same recursions, vectorised within a step
 # ================================================================================================
@@ -590,20 +632,39 @@ def _newton_numpy(A, B, jump_k, G, Lfree, r):
     return e
 
 
+def _policy_numpy(x, xbar, ubar, l, L, alpha, lo, hi):
+    N = ubar.shape[0]
+    raw = ubar + alpha * l + np.einsum("kij,kj->ki", L, x[:N] - xbar[:N])
+    u = np.minimum(np.maximum(raw, lo), hi)
+    return u, (raw > lo) & (raw < hi)
+
+
+def _residual_numpy(xn, x):
+    r = xn - x[1:]
+    err = (np.abs(r) / (1.0 + np.abs(x[1:]))).max(axis=1)
+    return r, np.where(np.isnan(err), np.inf, err)
+
+
 # ================================================================================================
 BACKENDS = ("numba", "numpy")
 
 
 class _Backend:
-    def __init__(self, name, backward, predict, newton):
+    def __init__(self, name, backward, predict, newton, policy, residual):
         self.name = name
         self.backward = backward
         self.predict = predict
         self.newton = newton
+        self.policy = policy
+        self.residual = residual
 
 
-_NUMPY = _Backend("numpy", _backward_numpy, _predict_numpy, _newton_numpy)
-_NUMBA = _Backend("numba", _backward_numba, _predict_numba, _newton_numba) if HAVE_NUMBA else None
+_NUMPY = _Backend("numpy", _backward_numpy, _predict_numpy, _newton_numpy, _policy_numpy, _residual_numpy)
+_NUMBA = (
+    _Backend("numba", _backward_numba, _predict_numba, _newton_numba, _policy_numba, _residual_numba)
+    if HAVE_NUMBA
+    else None
+)
 
 
 def get_backend(name: str = "auto") -> _Backend:

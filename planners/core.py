@@ -23,6 +23,7 @@ Two forward rollouts give the same trajectory:
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import NamedTuple
 
@@ -124,18 +125,6 @@ def jumps(problem: HybridProblem, x_minus: Array) -> tuple[Array, Array]:
     return x_plus, G
 
 
-def _policy_controls(
-    x: Array, xbar: Array, ubar: Array, l: Array | None, L: Array | None, alpha: float, lo: Array, hi: Array
-) -> Array:
-    """``u = clip(ubar + alpha l + L (x - xbar), lo, hi)`` for all steps; shapes (N, n) -> (N, m)."""
-    u = ubar.copy()
-    if l is not None:
-        u += alpha * l
-    if L is not None:
-        u += np.einsum("kij,kj->ki", L, x - xbar)
-    return np.clip(u, lo, hi)
-
-
 def _rollout_sequential(
     problem: HybridProblem,
     xbar: Array,
@@ -226,14 +215,10 @@ def rollout(
         x[0] = problem.x0
     traj = None
     if method == "parallel" and np.all(np.isfinite(x)):
-        _, A, B = linearize(problem, x[:-1], u)
-        x_minus = x[problem.phase_starts[1:-1]]
-        _, G = jumps(problem, x_minus)
-        if np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(G)):
-            guess = Trajectory(x, x_minus, u, A, B, G)
-            traj, _ = rollout_policy(
-                problem, guess, None, None, 0.0, None, "parallel", backend, newton_tol, newton_max_iter
-            )
+        guess = Trajectory(x, x[problem.phase_starts[1:-1]], u)  # no linearisation: Newton starts at x
+        traj, _ = rollout_policy(
+            problem, guess, None, None, 0.0, None, "parallel", backend, newton_tol, newton_max_iter
+        )
     if traj is None:
         x[0] = problem.x0
         traj = _rollout_sequential(problem, x, u, None, None, 0.0, x)
@@ -291,7 +276,8 @@ def rollout_policy(
     Args:
         problem: the problem whose dynamics are rolled out (it may differ from the nominal's
             problem in ``dt``, ``x0`` or costs, with the same step structure).
-        nominal: ``xbar, ubar`` and, for the parallel method, the linearisation used for the guess.
+        nominal: ``xbar, ubar`` and, for the parallel method, the linearisation used for the first
+            guess (its linear prediction); without one (``A`` is ``None``), Newton starts at ``xbar``.
         l, L: feedforward (N, m) and feedback (N, m, n) terms; ``None`` for zero.
         alpha: line-search step on ``l``.
         x0: initial state; default ``problem.x0``.
@@ -306,68 +292,94 @@ def rollout_policy(
     """
     x0 = problem.x0 if x0 is None else np.asarray(x0, dtype=np.float64)
     xbar, ubar = nominal.x, nominal.u
-    if method == "sequential" or nominal.A is None:
+    if method == "sequential":
         xs = np.empty_like(xbar)
         xs[0] = x0
         traj = _rollout_sequential(problem, xbar, ubar, l, L, alpha, xs)
         if traj is None:
             return None, 0
         traj = _with_linearization(problem, traj)
-        return (traj if _finite(traj) else None), 1
+        return (traj if _finite_linearization(traj) else None), 1
     if method != "parallel":
         raise ValueError(f"method must be 'parallel' or 'sequential', got {method!r}")
     kern = get_backend(backend)
     lo, hi = problem.bounds()
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
+    K = problem.n_phases - 1
+    bounded = problem.has_bounds
     jk = jump_k(problem)
     l_arr = np.zeros((N, m)) if l is None else l
     L_arr = np.zeros((N, m, n)) if L is None else L
-    du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - ubar)
-    du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - ubar)
-    dx, _, _ = kern.predict(nominal.A, nominal.B, jk, nominal.G, x0 - xbar[0], l_arr, L_arr, float(alpha), du_lo, du_hi)
-    x = xbar + dx
+    if bounded:
+        du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - ubar)
+        du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - ubar)
+    else:
+        du_lo, du_hi = _unbounded(N, m)
+    if nominal.A is not None:  # first guess: the linear prediction around the nominal
+        dx, _, _ = kern.predict(
+            nominal.A, nominal.B, jk, nominal.G, x0 - xbar[0], l_arr, L_arr, float(alpha), du_lo, du_hi
+        )
+        x = xbar + dx
+    else:  # first guess: the nominal states themselves
+        x = np.array(xbar)
+        x[0] = x0
     prev = np.inf
     k_start = 0
     x_eval = x  # the iterate whose residuals were checked last
+    G = nominal.G if nominal.G is not None else np.zeros((K, n, n))
     for it in range(1, newton_max_iter + 1):
-        u = _policy_controls(x[:-1], xbar[:-1], ubar, l, L, alpha, lo, hi)
+        u, free = kern.policy(x, xbar, ubar, l_arr, L_arr, float(alpha), lo, hi)
         xn, A, B = linearize(problem, x[:-1], u)
-        if not np.all(np.isfinite(xn)):
-            k_start = 0
-            break
-        x_minus = xn[jk]
-        x_plus, G = jumps(problem, x_minus)
-        xn[jk] = x_plus
-        r = xn - x[1:]
-        err = (np.abs(r) / (1.0 + np.abs(x[1:]))).max(axis=1)
-        ok = err <= newton_tol
-        if ok.all():
+        if K:
+            x_minus = xn[jk]
+            xn[jk], G = jumps(problem, x_minus)
+        else:
+            x_minus = np.zeros((0, n))
+        r, err = kern.residual(xn, x)
+        worst = float(err.max())
+        if worst <= newton_tol:
             x[1:] = xn
             traj = Trajectory(x, x_minus, u, A, B, G)
-            return (traj if _finite(traj) else None), it
+            return (traj if _finite_linearization(traj) else None), it
         x_eval = x
-        k_start = int(np.flatnonzero(~ok)[0])  # nodes 0..k_start of x_eval satisfy the dynamics
-        worst = float(err.max())
-        if it >= 3 and worst > prev:  # not contracting: finish sequentially
+        bad = np.flatnonzero(~(err <= newton_tol))
+        k_start = int(bad[0])  # nodes 0..k_start of x_eval satisfy the dynamics
+        if not np.isfinite(worst) or (it >= 3 and worst > prev):  # not contracting: finish sequentially
             break
         prev = worst
-        free = (u > lo) & (u < hi)
-        x_next = x + kern.newton(A, B, jk, G, L_arr * free[:, :, None], np.ascontiguousarray(r))
-        if not np.all(np.isfinite(x_next)):
-            break
-        x = x_next
+        Lf = L_arr * free[:, :, None] if bounded else L_arr
+        x = x + kern.newton(A, B, jk, G, Lf, r)
     # sequential fallback from the first node that is off (the nodes before it are kept)
     xs = np.array(x_eval)
     xs[0] = x0
+    if not np.all(np.isfinite(xs[: k_start + 1])):
+        k_start = 0
     traj = _rollout_sequential(problem, xbar, ubar, l, L, alpha, xs, k_start)
     if traj is None:
         return None, newton_max_iter
     traj = _with_linearization(problem, traj)
-    return (traj if _finite(traj) else None), newton_max_iter + 1
+    return (traj if _finite_linearization(traj) else None), newton_max_iter + 1
 
 
-def _finite(traj: Trajectory) -> bool:
-    return all(a is None or bool(np.all(np.isfinite(a))) for a in traj)
+_UNBOUNDED: dict[tuple[int, int], tuple[Array, Array]] = {}
+
+
+def _unbounded(N: int, m: int) -> tuple[Array, Array]:
+    """Read-only (N, m) arrays of -inf and +inf: the box of an unbounded problem."""
+    pair = _UNBOUNDED.get((N, m))
+    if pair is None:
+        pair = (np.full((N, m), -np.inf), np.full((N, m), np.inf))
+        for a in pair:
+            a.flags.writeable = False
+        _UNBOUNDED[(N, m)] = pair
+    return pair
+
+
+def _finite_linearization(traj: Trajectory) -> bool:
+    """The states are known finite here; check the Jacobians (one reduction each)."""
+    return bool(
+        np.isfinite(traj.A.sum()) and np.isfinite(traj.B.sum()) and (traj.G is None or np.isfinite(traj.G.sum()))
+    )
 
 
 # --- costs ----------------------------------------------------------------------------------------
@@ -391,19 +403,28 @@ def with_cached_references(problem: HybridProblem) -> HybridProblem:
     """The same problem with every running cost's ``reference`` memoised on its phase's step times.
 
     Applies to cost dataclasses with a callable ``reference`` field (such as
-    :class:`~vsa_envs.costs.QuadraticRunningCost`); the cost itself is evaluated unchanged.
+    :class:`~vsa_envs.costs.QuadraticRunningCost`); the cost itself is evaluated unchanged. The
+    copies are shallow (no re-validation) and the result is remembered on ``problem``.
     """
+    cached = problem.__dict__.get("_cached_references")
+    if cached is not None:
+        return cached
     t = problem.times()
     phases = []
-    changed = False
     for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
         c = ph.running_cost
         ref = getattr(c, "reference", None)
         if callable(ref) and not isinstance(ref, _GridReference) and dataclasses.is_dataclass(c):
-            c = dataclasses.replace(c, reference=_GridReference(ref, t[s]))
-            changed = True
-        phases.append(dataclasses.replace(ph, running_cost=c))
-    return dataclasses.replace(problem, phases=tuple(phases)) if changed else problem
+            c = copy.copy(c)
+            object.__setattr__(c, "reference", _GridReference(ref, t[s]))
+            ph = copy.copy(ph)
+            object.__setattr__(ph, "running_cost", c)
+        phases.append(ph)
+    fast = copy.copy(problem)
+    object.__setattr__(fast, "phases", tuple(phases))
+    object.__setattr__(fast, "_cached_references", fast)
+    object.__setattr__(problem, "_cached_references", fast)
+    return fast
 
 
 def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array) -> tuple[float, dict[str, float]]:
@@ -433,7 +454,12 @@ def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
     for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
         d = ph.running_cost.derivatives(x[s], u[s], t[s])
         nj = s.stop - s.start
-        parts.append([np.broadcast_to(a, (nj,) + tr) * ph.dt for a, tr in zip(d, trailing, strict=True)])
+        parts.append(
+            [
+                (a if a.shape == (nj,) + tr else np.broadcast_to(a, (nj,) + tr)) * ph.dt
+                for a, tr in zip(d, trailing, strict=True)
+            ]
+        )
     if len(parts) == 1:
         lx, lu, lxx, luu, lux = (np.ascontiguousarray(a) for a in parts[0])
     else:
@@ -452,10 +478,12 @@ def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
             fx += gx
             fxx += gxx
     out = CostDerivatives(lx, lu, lxx, luu, lux, px, pxx, fx, fxx)
-    for name, a in zip(out._fields, out, strict=True):
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"non-finite cost derivative {name}")
-    assert lux.shape == (N, m, n)
+    if not np.isfinite(sum(float(a.sum()) for a in out)):  # one reduction per array; locate on failure
+        for name, a in zip(out._fields, out, strict=True):
+            if not np.all(np.isfinite(a)):
+                raise NonFiniteError(f"non-finite cost derivative {name}")
+    if lux.shape != (N, m, n):
+        raise ValueError(f"running cost derivative l_ux has shape {lux.shape}, expected {(N, m, n)}")
     return out
 
 
@@ -467,17 +495,21 @@ def check_convexity(derivs: CostDerivatives, tol: float = 1e-9) -> None:
     """
     N, n = derivs.lx.shape
     m = derivs.lu.shape[1]
-    H = np.empty((N, n + m, n + m))
-    H[:, :n, :n] = derivs.lxx
-    H[:, n:, n:] = derivs.luu
-    H[:, n:, :n] = derivs.lux
-    H[:, :n, n:] = np.swapaxes(derivs.lux, 1, 2)
+    blocks = [derivs.lxx, derivs.luu, derivs.lux]
+    if N > 1 and all(bool((b == b[:1]).all()) for b in blocks):  # constant Hessian (quadratic costs)
+        blocks = [b[:1] for b in blocks]
+    lxx, luu, lux = blocks
+    H = np.empty((lxx.shape[0], n + m, n + m))
+    H[:, :n, :n] = lxx
+    H[:, n:, n:] = luu
+    H[:, n:, :n] = lux
+    H[:, :n, n:] = np.swapaxes(lux, 1, 2)
     checks = [("running cost", H), ("via-point cost", derivs.pxx), ("terminal cost", derivs.fxx[None])]
     for name, mats in checks:
         if mats.shape[0] == 0:
             continue
-        asym = np.abs(mats - np.swapaxes(mats, 1, 2)).max()
         scale = max(1.0, float(np.abs(mats).max()))
+        asym = np.abs(mats - np.swapaxes(mats, 1, 2)).max()
         if asym > 1e-9 * scale:
             raise ValueError(f"{name} Hessian is not symmetric (asymmetry {asym:.3g})")
         ev = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))

@@ -200,7 +200,7 @@ def solve(
         raise ValueError("u_init must be finite")
     original, problem = problem, with_cached_references(problem)
     traj = rollout(problem, u0, x_guess, opt.rollout, backend, opt.newton_tol)
-    J, _ = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)
+    J, terms = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)
     if not np.isfinite(J):
         raise NonFiniteError("the cost of the initial trajectory is not finite")
     history = [J]
@@ -254,10 +254,10 @@ def solve(
             )  # fmt: skip
             if trial is None:
                 continue
-            J_new, _ = trajectory_cost(problem, trial.x, trial.x_minus, trial.u)
+            J_new, terms_new = trajectory_cost(problem, trial.x, trial.x_minus, trial.u)
             expected = -(alpha * dV[0] + alpha**2 * dV[1])
             if np.isfinite(J_new) and J_new < J and (J - J_new) >= opt.armijo * expected:
-                accepted = (trial, J_new)
+                accepted = (trial, J_new, terms_new)
                 break
         if accepted is None:
             delta = max(opt.mu_factor, delta * opt.mu_factor)
@@ -267,15 +267,14 @@ def solve(
                 message = f"no step in alphas decreased the cost (iteration {it}); mu exceeded mu_max = {opt.mu_max:g}"
                 break
             continue
-        trial, J_new = accepted
+        trial, J_new, terms_new = accepted
         rel = (J - J_new) / max(abs(J), 1e-300)
-        traj, J = trial, J_new
+        traj, J, terms = trial, J_new, terms_new
         history.append(J)
         delta = min(1.0 / opt.mu_factor, delta / opt.mu_factor)
         mu = mu * delta if mu * delta > opt.mu_min else 0.0
         if rel < opt.tol_cost:
             cost_converged = True  # one more backward pass for gains of this nominal
-    J, terms = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)
     problem = original
     return ILQRResult(
         t=_frozen(problem.times()),
