@@ -12,11 +12,16 @@ Starting point: rl-baselines3-zoo's settings for Gymnasium's ``Pendulum-v1`` (a 
 
 What we change, and why:
 
-* ``reward_scale`` (training only, :func:`baselines.train.make_train_env`): the env's reward is
-  ``-h(x, u, t) dt`` with paper 1's ``Q = diag(1000, 1000)``, so an untrained policy's episode return is
-  ~ -1e2 .. -1e4, against ~ -1e2 .. 0 for ``Pendulum-v1``. Q-value targets that large slow SAC's critic
-  and destabilise PPO's value loss; a fixed factor keeps returns at Pendulum-v1's scale. Evaluation
-  always reports the env's true cost ``J = -return`` (no scaling).
+* ``reward_scale`` (training only, :func:`baselines.train.make_train_env`, a fixed factor on the
+  reward): kept at 1. The env's reward is ``-h(x, u, t) dt`` with paper 1's ``Q = diag(1000, 1000)``;
+  episode returns run from ~ -0.1 (optimal, VSA) and ~ -6 (optimal, torque pendulum) to ~ -1e2 .. -1e3
+  for poor policies, the same range as ``Pendulum-v1`` (~ -150 .. -1500), for which these settings were
+  tuned, so no rescaling was needed. The factor is there for tasks whose returns are not. Evaluation
+  always reports the env's true cost ``J = -return``.
+* ``init_q_std``, ``init_qdot_std`` (training only, :class:`baselines.train.PerturbInitialState`): the
+  env always starts on the reference; training episodes start at it plus N(0, 0.1 rad) and
+  N(0, 0.2 rad/s), twice the spread of the evaluation starts (``scripts/compare.py``), so the policy
+  has seen where it will be tested (the OC agent gets the same starts, and handles them by feedback).
 * ``gamma``: the tracking cost is nearly myopic (large Q), but undoing an error takes a fraction of a
   period (~0.2-0.5 s = 20-50 steps at dt = 0.01): gamma 0.98 (horizon ~50 steps) for SAC; PPO keeps
   a shorter credit horizon, 0.95 (zoo 0.9 was tuned for swing-up with 0.05 s steps).
@@ -55,12 +60,14 @@ class SACConfig:
     ent_coef: str = "auto"  # SB3 default
     use_sde: bool = False  # SB3 default
     net_arch: tuple[int, ...] = (256, 256)  # SB3 default
-    reward_scale: float = 0.1  # training only (see the module docstring)
+    reward_scale: float = 1.0  # training only (see the module docstring)
+    init_q_std: float = 0.1  # training only: initial-state noise (rad)
+    init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     n_envs: int = 1
 
     def sb3_kwargs(self) -> dict[str, Any]:
         kw = asdict(self)
-        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch"):
+        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std"):
             kw.pop(k)
         kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
         return kw
@@ -83,11 +90,13 @@ class PPOConfig:
     use_sde: bool = True  # zoo
     sde_sample_freq: int = 4  # zoo
     net_arch: tuple[int, ...] = (64, 64)  # SB3 default
-    reward_scale: float = 0.1  # training only (see the module docstring)
+    reward_scale: float = 1.0  # training only (see the module docstring)
+    init_q_std: float = 0.1  # training only: initial-state noise (rad)
+    init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         kw = asdict(self)
-        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch"):
+        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std"):
             kw.pop(k)
         kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
         return kw
@@ -97,7 +106,8 @@ _DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
 
 #: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
-    "vsa_envs/PendulumTrack-v0": {"sac": {}, "ppo": {}},
+    # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
+    "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
     "vsa_envs/PendulumVSA-v0": {"sac": {}, "ppo": {}},
 }
 

@@ -28,7 +28,16 @@ import numpy as np
 
 from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids
 
-__all__ = ["ScaleReward", "evaluate_cost", "main", "make_train_env", "model_path", "train"]
+__all__ = [
+    "PerturbInitialState",
+    "ScaleReward",
+    "evaluate_cost",
+    "main",
+    "make_train_env",
+    "model_path",
+    "perturbed_initial_states",
+    "train",
+]
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "models"
 
@@ -44,6 +53,46 @@ class ScaleReward(gym.RewardWrapper):
         return self.scale * reward
 
 
+class PerturbInitialState(gym.Wrapper):
+    """Start each training episode at the env's initial state plus Gaussian noise on ``(q, q')``
+    (``q_std`` rad, ``qdot_std`` rad/s), drawn from the env's ``np_random``: the policy sees the
+    neighbourhood of the reference it is evaluated on. Training only; a caller's ``options["state"]``
+    wins."""
+
+    def __init__(self, env: gym.Env, q_std: float, qdot_std: float) -> None:
+        super().__init__(env)
+        self.std = (float(q_std), float(qdot_std))
+
+    def reset(self, *, seed=None, options=None):
+        options = dict(options or {})
+        if "state" not in options and any(self.std):
+            self.env.reset(seed=seed)  # seeds np_random
+            seed = None
+            base = self.env.unwrapped
+            x0 = np.array(base.initial_state, dtype=np.float64)
+            iq, iqd = base.task.tracked
+            x0[iq] += self.std[0] * base.np_random.standard_normal()
+            x0[iqd] += self.std[1] * base.np_random.standard_normal()
+            options["state"] = x0
+        return self.env.reset(seed=seed, options=options)
+
+
+def perturbed_initial_states(env: gym.Env, n: int, seed: int, q_std: float = 0.05, qdot_std: float = 0.1):
+    """``n`` initial states for evaluation: the env's nominal ``x0`` first, then ``x0`` plus seeded
+    Gaussian noise of ``q_std`` (rad) and ``qdot_std`` (rad/s) on the tracked ``(q, q')``."""
+    base = env.unwrapped
+    x_nom = np.array(base.initial_state, dtype=np.float64)
+    iq, iqd = base.task.tracked
+    rng = np.random.default_rng(seed)
+    out = [x_nom.copy()]
+    for _ in range(n - 1):
+        x = x_nom.copy()
+        x[iq] += q_std * rng.standard_normal()
+        x[iqd] += qdot_std * rng.standard_normal()
+        out.append(x)
+    return out
+
+
 def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT) -> Path:
     """``<out>/<EnvName>_<algo>.zip`` for ``vsa_envs/<EnvName>``."""
     return Path(out) / f"{env_id.split('/')[-1]}_{algo.lower()}.zip"
@@ -56,6 +105,7 @@ def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     from stable_baselines3.common.monitor import Monitor
 
     def wrap(env: gym.Env) -> gym.Env:
+        env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
         return ScaleReward(Monitor(env), cfg.reward_scale)
 
     registered_env_ids()
@@ -63,20 +113,22 @@ def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
 
 
 def evaluate_cost(model: Any, env_id: str, n_episodes: int = 10, seed: int = 1000) -> tuple[float, float]:
-    """Mean and std of the true episode cost ``J = -return`` over ``n_episodes`` seeded episodes."""
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
+    """Mean and std of the true episode cost ``J = -return`` (unscaled env) over ``n_episodes``
+    episodes from :func:`perturbed_initial_states` (the nominal start first)."""
     registered_env_ids()
-    env = DummyVecEnv([lambda: Monitor(gym.make(env_id))])
-    env.seed(seed)
-    returns, _ = evaluate_policy(
-        model, env, n_eval_episodes=n_episodes, deterministic=True, return_episode_rewards=True
-    )
+    env = gym.make(env_id)
+    costs = []
+    for i, x0 in enumerate(perturbed_initial_states(env, n_episodes, seed)):
+        obs, _ = env.reset(seed=seed + i, options={"state": x0})
+        ret, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, r, term, trunc, _ = env.step(action)
+            ret += float(r)
+            done = term or trunc
+        costs.append(-ret)
     env.close()
-    costs = -np.asarray(returns, dtype=np.float64)
-    return float(costs.mean()), float(costs.std())
+    return float(np.mean(costs)), float(np.std(costs))
 
 
 def train(
@@ -133,11 +185,20 @@ def train(
 
 def update_manifest(out: str | os.PathLike, record: dict[str, Any]) -> Path:
     """Insert ``record`` into ``<out>/manifest.json`` (keyed by ``file``) and rewrite ``manifest.md``."""
+    import fcntl
+
     out = Path(out)
     path = out / "manifest.json"
-    data = json.loads(path.read_text()) if path.exists() else {}
-    data[record["file"]] = record
-    path.write_text(json.dumps(dict(sorted(data.items())), indent=2) + "\n")
+    with open(out / ".manifest.lock", "w") as lock:  # trainings run in parallel write one manifest
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = json.loads(path.read_text()) if path.exists() else {}
+        data[record["file"]] = record
+        path.write_text(json.dumps(dict(sorted(data.items())), indent=2) + "\n")
+        _write_manifest_md(out, data)
+    return path
+
+
+def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
     lines = [
         "# Shipped RL baselines",
         "",
@@ -154,7 +215,6 @@ def update_manifest(out: str | os.PathLike, record: dict[str, Any]) -> Path:
             f"| {j} | `{r['command']}` |"
         )
     (out / "manifest.md").write_text("\n".join(lines) + "\n")
-    return path
 
 
 def main(argv: list[str] | None = None) -> int:

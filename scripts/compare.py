@@ -106,29 +106,13 @@ def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
     return out
 
 
-def initial_states(env: gym.Env, n: int, seed: int, q_std: float = 0.05, qdot_std: float = 0.1) -> list[np.ndarray]:
-    """``n`` initial states: the env's nominal ``x0`` (on ``x_ref(0)``) plus Gaussian noise of
-    ``q_std`` (rad) and ``qdot_std`` (rad/s) on the tracked components; the first is the nominal one."""
-    base = env.unwrapped
-    task = base.task
-    x_nom = np.asarray(_nominal_x0(base), dtype=np.float64)
-    rng = np.random.default_rng(seed)
-    iq, iqd = task.tracked
-    out = [x_nom.copy()]
-    for _ in range(n - 1):
-        x = x_nom.copy()
-        x[iq] += q_std * rng.standard_normal()
-        x[iqd] += qdot_std * rng.standard_normal()
-        out.append(x)
-    return out
+def initial_states(env: gym.Env, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` initial states: the env's nominal ``x0`` (on ``x_ref(0)``) first, then ``x0`` plus seeded
+    Gaussian noise of 0.05 rad and 0.1 rad/s on ``(q, q')`` (:func:`baselines.train.perturbed_initial_states`,
+    the same starts the shipped models were evaluated on)."""
+    from baselines.train import perturbed_initial_states
 
-
-def _nominal_x0(base: Any) -> np.ndarray:
-    for name in ("nominal_initial_state", "initial_state"):
-        v = getattr(base, name, None)
-        if v is not None:
-            return v() if callable(v) else v
-    return base.task.initial_state()
+    return perturbed_initial_states(env, n, seed)
 
 
 def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = False) -> dict[str, Any]:
@@ -212,7 +196,7 @@ def _replan_options():
     except ImportError:
         return None
     try:
-        return ILQROptions(max_iterations=10)
+        return ILQROptions(max_iter=10)
     except TypeError:
         return None
 
