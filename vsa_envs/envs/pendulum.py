@@ -196,11 +196,13 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
 
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.dt))}
         self._renderer: Any = None
-        self._x = self._x0.copy()
-        self._step = 0
-        self._mode = 0
-        self._disturbance = np.zeros(m)
-        self._last_control = np.zeros(m)
+        self._start(self._x0.copy())
+
+    def _start(self, x: Array) -> None:
+        """Start an episode at state ``x``: time 0, mode 0, no disturbance."""
+        self._x, self._step, self._mode = x, 0, 0
+        self._disturbance = np.zeros(self.control_scale.size)
+        self._last_control = np.zeros(self.control_scale.size)
 
     # --- the hooks of the two tasks -------------------------------------------------------------
     def _extra_state_bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -270,11 +272,7 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         state, params = self._parse_options(options, ((self._x0.size,),))
         self._load_params(params)
-        self._x = self._x0.copy() if state is None else state
-        self._step = 0
-        self._mode = 0
-        self._disturbance = np.zeros_like(self._disturbance)
-        self._last_control = np.zeros_like(self._last_control)
+        self._start(self._x0.copy() if state is None else state)
         if self.render_mode == "human":
             self.render()
         return self._observe(self._x, 0), {}
@@ -701,6 +699,11 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
 
 
 # ---------------------------------------------------------------------------------------------- vector env
+def _from_template(name: str) -> property:
+    """A read-only attribute of the vector env that is its template single env's ``name``."""
+    return property(lambda self: getattr(self.template, name), doc=f"The single env's ``{name}``.")
+
+
 class PeriodicPendulumVectorEnv(VectorEnv):
     """``num_envs`` copies of a :class:`PeriodicPendulumEnv` stepped as one batch.
 
@@ -744,9 +747,12 @@ class PeriodicPendulumVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, B)
         self._env_seeds: list[int] | None = None
         self._np_randoms: tuple[np.random.Generator, ...] | None = None
-        x0 = self.template.initial_state
-        m = self.template.control_scale.size
-        self._x = np.tile(x0, (B, 1))
+        self._start(np.tile(self.template.initial_state, (B, 1)))
+
+    def _start(self, x: Array) -> None:
+        """Start every sub-env's episode at the states ``x (B, n)``: time 0, mode 0, no disturbance."""
+        B, m = self.num_envs, self.template.control_scale.size
+        self._x = x
         self._modes = np.zeros(B, dtype=np.int64)
         self._steps = np.zeros(B, dtype=np.int64)
         self._prev_done = np.zeros(B, dtype=bool)
@@ -754,33 +760,15 @@ class PeriodicPendulumVectorEnv(VectorEnv):
         self._last_control = np.zeros((B, m))
 
     # --- attributes -----------------------------------------------------------------------------
-    @property
-    def model(self) -> HybridModel:
-        return self.template.model
-
-    @property
-    def task(self) -> PeriodicTrackingTask:
-        return self.template.task
-
-    @property
-    def simulator(self) -> HybridSimulator:
-        return self.template.simulator
-
-    @property
-    def dt(self) -> float:
-        return self.template.dt
-
-    @property
-    def control_scale(self) -> Array:
-        return self.template.control_scale
-
-    @property
-    def max_episode_steps(self) -> int:
-        return self.template.max_episode_steps
-
-    @property
-    def initial_state(self) -> Array:
-        return self.template.initial_state
+    model = _from_template("model")
+    task = _from_template("task")
+    simulator = _from_template("simulator")
+    dt = _from_template("dt")
+    control_scale = _from_template("control_scale")
+    max_episode_steps = _from_template("max_episode_steps")
+    initial_state = _from_template("initial_state")
+    action_to_control = _from_template("action_to_control")
+    control_to_action = _from_template("control_to_action")
 
     @property
     def state(self) -> Array:
@@ -820,12 +808,6 @@ class PeriodicPendulumVectorEnv(VectorEnv):
             self._np_randoms = tuple(seeding.np_random(s)[0] for s in seeds)
         return self._np_randoms
 
-    def action_to_control(self, action: Any) -> Array:
-        return self.template.action_to_control(action)
-
-    def control_to_action(self, control: Any) -> Array:
-        return self.template.control_to_action(control)
-
     # --- Gymnasium vector API -------------------------------------------------------------------
     def reset(
         self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
@@ -837,15 +819,10 @@ class PeriodicPendulumVectorEnv(VectorEnv):
                 raise ValueError(f"need one seed per sub-env ({B}), got {len(seeds)}")
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
             self._env_seeds, self._np_randoms = seeds, None
-        n = tpl.initial_state.size
-        state, params = tpl._parse_options(options, ((n,), (B, n)))
+        x0 = tpl.initial_state
+        state, params = tpl._parse_options(options, ((x0.size,), (B, x0.size)))
         tpl._load_params(params)
-        self._x = np.tile(tpl.initial_state, (B, 1)) if state is None else np.array(np.broadcast_to(state, (B, n)))
-        self._modes = np.zeros(B, dtype=np.int64)
-        self._steps = np.zeros(B, dtype=np.int64)
-        self._prev_done = np.zeros(B, dtype=bool)
-        self._disturbance = np.zeros_like(self._disturbance)
-        self._last_control = np.zeros_like(self._last_control)
+        self._start(np.array(np.broadcast_to(x0 if state is None else state, (B, x0.size))))
         return tpl._observe(self._x, 0), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, Array, np.ndarray, np.ndarray, dict[str, Any]]:
