@@ -850,7 +850,7 @@ class PeriodicPendulumVectorEnv(VectorEnv):
             k = 0 if done.all() else steps
         self._x, self._modes, self._steps, self._last_control = x, modes, steps, u
         truncated = steps >= tpl.max_episode_steps
-        self._prev_done = truncated
+        self._prev_done = truncated.copy()  # the caller may change the array it gets
         stepped = ~done
         info = {
             "cost": cost,
