@@ -1,0 +1,172 @@
+"""Benchmark the hybrid iLQR: time per iteration and per solve, and the numba first-call cost.
+
+Problems:
+
+* ``pendulum``: paper 1's tracking task at ``omega = 2 pi / 2.04`` (one period of 2.04 s in N = 204
+  steps of 0.01 s, ``y = 0.5 sin(omega t)``, ``Q = diag(1000, 1000)``, ``R = 0.1``, ``x0 = x_ref(0)``,
+  ``u_init = 0``): the anchor problem, on which Crocoddyl's C++ FDDP takes about 0.55 ms per
+  iteration with Euler on this machine and a straightforward numpy iLQR about 7.5 ms;
+* ``table1``: paper 2's complete linear switching problem (3 phases, jumps, via-points,
+  T = (1, 2, 3), 100 steps per phase).
+
+Per solve: the median (and best) wall time of ``planners.solve`` over repeats; per iteration: that
+divided by the iterations, and the steady-state iteration alone (quadratize + backward pass +
+line-search rollout + cost, without the initial rollout). First call: a fresh interpreter with an
+empty numba cache (compile) and with the cache filled (load). Timings are wall-clock on a shared
+machine: the best-of-repeats figures are the least disturbed.
+
+Run ``python scripts/bench_planners.py [--fast] [--json PATH]``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from planners import ILQROptions, solve, tracking_problem
+from planners import core as ilqr_core
+from planners._kernels import HAVE_NUMBA
+from scripts._report import ROOT, parser, print_table, record, write_json
+from scripts.reproduce_paper2_linear import complete_problem
+from vsa_envs.models import Pendulum
+from vsa_envs.primitives import PeriodicPrimitive
+from vsa_envs.tasks import PeriodicTrackingTask
+
+CROCODDYL_MS_PER_IT = 0.55  # anchor: Crocoddyl FDDP, pendulum N = 204, Euler, this machine
+NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, same problem
+
+
+def pendulum_problem(integrator: str = "euler"):
+    task = PeriodicTrackingTask(
+        PeriodicPrimitive.sine(0.5, 2 * np.pi / 2.04), Q=np.diag([1000.0, 1000.0]), R=np.array([[0.1]]), state_dim=2,
+        dt=0.01,
+    )  # fmt: skip
+    return tracking_problem(Pendulum(), task, integrator=integrator)
+
+
+def _times(fn, repeats: int) -> np.ndarray:
+    out = np.empty(repeats)
+    for i in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out[i] = time.perf_counter() - t
+    return out
+
+
+def steady_iteration(problem, options: ILQROptions, repeats: int) -> np.ndarray:
+    """Wall time of one iLQR iteration (quadratize, backward pass, rollout at alpha = 1, cost)."""
+    fast = ilqr_core.with_cached_references(problem)
+    traj = ilqr_core.rollout(fast, np.zeros((problem.n_steps, problem.control_dim)), backend=options.backend)
+
+    def one():
+        d = ilqr_core.quadratize(fast, traj)
+        l, L, dV, _ = ilqr_core.backward_pass(fast, traj, d, 0.0, options.regularization, None, options.backend)
+        trial, _ = ilqr_core.rollout_policy(fast, traj, l, L, 1.0, method=options.rollout, backend=options.backend)
+        ilqr_core.trajectory_cost(fast, trial.x, trial.x_minus, trial.u)
+
+    one()
+    return _times(one, repeats)
+
+
+def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchor: float | None):
+    res = solve(problem, options=options)  # warm-up (and numba compile)
+    ts = _times(lambda: solve(problem, options=options), repeats)
+    it = max(res.iterations, 1)
+    st = steady_iteration(problem, options, repeats)
+    s = (
+        f"{problem.integrator}, N = {problem.n_steps}, backend {res.backend}, {options.rollout} rollout, "
+        f"{res.iterations} iterations, J = {res.cost:.6g}, {repeats} repeats"
+    )
+    return [
+        record(name, "solve, median (ms)", None, 1e3 * np.median(ts), s),
+        record(name, "solve, best (ms)", None, 1e3 * ts.min(), s),
+        record(name, "solve / iterations, median (ms)", anchor, 1e3 * np.median(ts) / it, s),
+        record(name, "solve / iterations, best (ms)", anchor, 1e3 * ts.min() / it, s),
+        record(name, "steady iteration, median (ms)", anchor, 1e3 * np.median(st), s),
+        record(name, "steady iteration, best (ms)", anchor, 1e3 * st.min(), s),
+    ]
+
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+from scripts.bench_planners import pendulum_problem
+from planners import solve
+t1 = time.perf_counter()
+solve(pendulum_problem("euler"))
+t2 = time.perf_counter()
+solve(pendulum_problem("euler"))
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
+"""
+
+
+def first_call(cache_dir: str | None) -> tuple[float, float, float]:
+    """(import, first solve, second solve) in seconds in a fresh interpreter."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL], cwd=ROOT, env=env, capture_output=True, text=True, check=True
+    )
+    a, b, c = (float(v) for v in out.stdout.split())
+    return a, b, c
+
+
+def run(fast: bool = False):
+    repeats = 20 if fast else 200
+    recs = []
+    cases = [
+        ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(), CROCODDYL_MS_PER_IT),
+        ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), CROCODDYL_MS_PER_IT),
+        ("table1 complete, RK4", complete_problem((1.0, 2.0, 3.0), 100, "rk4"), ILQROptions(), None),
+        ("table1 complete, Euler", complete_problem((1.0, 2.0, 3.0), 100, "euler"), ILQROptions(), None),
+    ]
+    if not fast:
+        cases += [
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), CROCODDYL_MS_PER_IT),
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy"), NUMPY_MS_PER_IT),
+            (
+                "pendulum, Euler",
+                pendulum_problem("euler"),
+                ILQROptions(backend="numpy", rollout="sequential"),
+                NUMPY_MS_PER_IT,
+            ),
+        ]
+    for name, problem, options, anchor in cases:
+        if options.backend == "numba" and not HAVE_NUMBA:
+            continue
+        recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchor)
+    if HAVE_NUMBA:
+        with tempfile.TemporaryDirectory() as tmp:
+            imp, cold, warm = first_call(tmp)  # empty cache: compiles every kernel
+            imp2, cached, warm2 = first_call(tmp)  # the cache just written
+        s = "fresh interpreter, pendulum Euler solve; first solve minus a second solve"
+        recs += [
+            record("numba first call", "compile (empty cache) (s)", None, cold - warm, s),
+            record("numba first call", "load (cache filled) (s)", None, cached - warm2, s),
+            record("numba first call", "import planners (s)", None, imp2, s),
+        ]
+    return recs
+
+
+def main(argv=None) -> int:
+    p = parser(__doc__.splitlines()[0])
+    args = p.parse_args(argv)
+    recs = run(fast=args.fast)
+    print_table(recs, "Hybrid iLQR timings ('paper' column: the anchor per-iteration time, where one applies)")
+    write_json(recs, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
