@@ -98,10 +98,15 @@ def temporal(fast: bool, integrator: str):
         prev = solve(tracking_problem(model, t, integrator=integrator), u_init=prev)
         curve.append(prev.cost)
     curve = np.asarray(curve)
-    i = int(np.argmin(curve))
+    i = int(np.clip(np.argmin(curve), 1, grid.size - 2))
+    c2, c1, _ = np.polyfit(grid[i - 1 : i + 2], np.log(curve[i - 1 : i + 2]), 2)  # parabola in log J
     recs.append(
         record(
-            "III-A-1 temporal", "argmin of J*(omega) on the grid", PAPER["omega_opt"], grid[i], f"{grid.size} points"
+            "III-A-1 temporal",
+            "argmin of J*(omega) on the grid",
+            PAPER["omega_opt"],
+            -c1 / (2 * c2),
+            f"{grid.size} points in [1, 4], parabola through the 3 lowest (log J)",
         )
     )
     # snapshots along the descent (paper Fig. 2: initial, iterations 5, 10, 20, 40, final)
@@ -142,13 +147,13 @@ def stiffness(fast: bool, integrator: str):
     )
     data = {"vsa": vsa, "k20": k20}
     # III-A-3: nonlinear spring, time-varying vs constant-optimal stiffness
-    sweep = (KBAR,) if fast else (5.0, KBAR, 20.0)
+    sweep = (KBAR,) if fast else (5.0, KBAR, 15.0)
     for kbar in sweep:
         p = PendulumParams(cubic_stiffness=kbar)
         tv = solve_stiffness(VSAPendulum(p), aug, k0=20.0, integrator=integrator)
         co = optimize_constant_stiffness(p, plain, 20.0, integrator, topt)
         tag = "" if kbar == KBAR else " (sensitivity)"
-        s3 = f"{integrator.upper()}, kbar = {kbar:g}, k(0) = 20; constant k by GD from 20 ({co.status})"
+        s3 = f"{integrator.upper()}, kbar = {kbar:g}, k(0) = 20; constant k by GD from 20 ({co.status}), k > 0 enforced"
         recs += [
             record(f"III-A-3 kbar = {kbar:g}{tag}", "J, time-varying k(t)", PAPER["J_tv"], tv.cost, s3),
             record(f"III-A-3 kbar = {kbar:g}{tag}", "J, constant-optimal k", PAPER["J_const_opt"], co.cost, s3),

@@ -133,6 +133,22 @@ def run(fast: bool = False):
         ):
             recs.append(record("(4') complete, time opt, long GD", name, p, o, s))
         recs.append(record("(4') complete, time opt, long GD", "J", PAPER["comp_time"]["J"], strict.cost, s))
+        # the descent path passes the paper's point: the closest iterate to it
+        base_problem = complete_problem(PAPER["comp"]["times"], steps, integ)
+        path = [base_problem.with_time_scaling(sc) for sc in strict.scale_history]
+        dist = [max(np.abs(np.r_[q.switch_times, q.t_final] - PAPER["comp_time"]["times"])) for q in path]
+        i = int(np.argmin(dist))
+        s_near = f"{base}, GD iterate {i} of {strict.iterations}: T = " + ", ".join(
+            f"{v:.3f}" for v in (*path[i].switch_times, path[i].t_final)
+        )
+        recs.append(
+            record("(4') complete, time opt, long GD", "max |T - T_paper| on the path (s)", 0.0, dist[i], s_near)
+        )
+        recs.append(
+            record(
+                "(4') complete, time opt, long GD", "J there", PAPER["comp_time"]["J"], strict.cost_history[i], s_near
+            )
+        )
         for case, key, ind in (
             ("(1) individual, no time opt", "ind", True),
             ("(3) complete, no time opt", "comp", False),
