@@ -6,11 +6,13 @@
 
 What is timed: ``step`` of *unwrapped* envs (no ``OrderEnforcing`` / ``PassiveEnvChecker`` wrappers,
 which add a few microseconds per step to any env), with actions drawn beforehand; a single env is reset
-when its episode ends, inside the timed loop; vector envs autoreset themselves. Each figure is the best
-of ``--repeat`` runs. Baselines, measured in the same run: Gymnasium's ``Pendulum-v1`` for single envs,
-``CartPole-v1``'s native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for
-vector envs. Goals: a single ``PendulumVSA-v0`` step at most 1.5x a ``Pendulum-v1`` step; a vector env
-at 1024 envs at least 1M env-steps/s.
+when its episode ends, inside the timed loop; vector envs autoreset themselves. The clock is this
+process's CPU time (``--clock wall`` for wall-clock time), so that other processes sharing the cores
+count less; each figure is the best of ``--repeat`` runs. Baselines, measured in the same run:
+Gymnasium's ``Pendulum-v1`` for single envs, ``CartPole-v1``'s native vector env
+(``gym.make_vec(..., vectorization_mode="vector_entry_point")``) for vector envs. Goals: a single
+``PendulumVSA-v0`` step at most 1.5x a ``Pendulum-v1`` step; a vector env at 1024 envs at least 1M
+env-steps/s.
 
 A second table splits the single env's step into its parts: the task's running cost
 (``task.running_cost.terms``), the physics (``simulator.step``, RK4 with ``substeps`` sub-steps), and the
@@ -39,13 +41,18 @@ SINGLE_GOAL_RATIO = 1.5  # at most this many Pendulum-v1 steps per PendulumVSA-v
 VECTOR_GOAL = 1e6  # env-steps/s at 1024 envs
 
 
+#: the clock of every timing: this process's CPU time (time other processes take on the cores is not
+#: counted) or wall-clock time; set by ``--clock``
+CLOCK = time.process_time
+
+
 def _best_time(fn, repeat: int) -> float:
     fn()  # warm-up
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, CLOCK() - t0)
     return best
 
 
@@ -87,23 +94,32 @@ def bench_vector(env_id: str, num_envs: int, calls: int, repeat: int) -> dict:
 
 
 def breakdown(env_id: str, steps: int, repeat: int) -> dict:
-    """Microseconds per single-env step in the running cost, the physics, and the rest."""
+    """Microseconds per single-env step: the whole step, its running cost and its physics, timed in
+    turn in each repeat (so that other load on the machine hits all three alike), best of ``repeat``."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
     x, u = env.state, env.action_to_control(np.full(env.action_space.shape, 0.3))
-    cost, sim = env.task.running_cost, env.simulator
+    a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
+    cost, sim, dt = env.task.running_cost, env.simulator, env.dt
+
+    def run_step() -> None:
+        env.reset()
+        for _ in range(steps):
+            env.step(a)
 
     def run_cost() -> None:
         for k in range(steps):
-            cost.terms(x, u, k * env.dt)
+            cost.terms(x, u, k * dt)
 
     def run_sim() -> None:
         for k in range(steps):
-            sim.step(x, 0, u, k * env.dt)
+            sim.step(x, 0, u, k * dt)
 
-    t_cost = _best_time(run_cost, repeat) / steps * 1e6
-    t_sim = _best_time(run_sim, repeat) / steps * 1e6
-    return {"env": env_id, "cost_us": t_cost, "physics_us": t_sim}
+    best = {"step_us": np.inf, "cost_us": np.inf, "physics_us": np.inf}
+    for _ in range(repeat):
+        for key, fn in (("step_us", run_step), ("cost_us", run_cost), ("physics_us", run_sim)):
+            best[key] = min(best[key], _best_time(fn, 1) / steps * 1e6)
+    return {"env": env_id, **best, "env_code_us": best["step_us"] - best["cost_us"] - best["physics_us"]}
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -111,7 +127,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--quick", action="store_true", help="a short run (fewer steps and repeats)")
     parser.add_argument("--json", type=Path, help="write the records to this file")
     parser.add_argument("--repeat", type=int, default=None, help="runs per figure, the best is kept")
+    parser.add_argument("--clock", choices=("process", "wall"), default="process",
+                        help="time this process's CPU time (default; robust to other load) or wall-clock time")
     args = parser.parse_args(argv)
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "process" else time.perf_counter
     # many short runs, the best kept: robust to other processes sharing the cores
     single_steps, calls = (1000, {64: 100, 1024: 20}) if args.quick else (2000, {64: 200, 1024: 30})
     repeat = args.repeat or (3 if args.quick else 15)
@@ -121,7 +141,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for n, c in calls.items():
         records.append(bench_vector(VECTOR_BASELINE, n, c, repeat))
         records += [bench_vector(env_id, n, c, repeat) for env_id in OUR_IDS]
-    parts = {r["env"]: r for r in (breakdown(env_id, single_steps // 2, repeat) for env_id in OUR_IDS)}
+    steps_per_episode = min(gym.make(env_id).unwrapped.max_episode_steps for env_id in OUR_IDS)
+    parts = {r["env"]: r for r in (breakdown(env_id, steps_per_episode, 2 * repeat) for env_id in OUR_IDS)}
 
     base_single = records[0]["us_per_call"]
     base_vector = {r["num_envs"]: r["env_steps_per_s"] for r in records if r["env"] == VECTOR_BASELINE}
@@ -136,11 +157,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
             r["ratio_meaning"] = "env-steps/s / CartPole-v1 vector env-steps/s"
             if r["env"] in OUR_IDS and r["num_envs"] == 1024:
                 r["goal"], r["goal_met"] = ">= 1e6 env-steps/s", r["env_steps_per_s"] >= VECTOR_GOAL
-        if r["env"] in parts:
-            r.update({k: v for k, v in parts[r["env"]].items() if k != "env"} if r["mode"] == "single" else {})
+        if r["env"] in parts and r["mode"] == "single":
+            r["breakdown_us"] = {k: v for k, v in parts[r["env"]].items() if k != "env"}
 
-    print(f"step() of unwrapped envs, best of {repeat}; numpy {np.__version__}, gymnasium {gym.__version__}, "
-          f"{os.cpu_count()} CPUs")
+    print(f"step() of unwrapped envs, best of {repeat}, {args.clock} time; numpy {np.__version__}, "
+          f"gymnasium {gym.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     head = f"{'env':28s} {'mode':6s} {'envs':>5s} {'us/call':>9s} {'env-steps/s':>12s} {'ratio':>7s}  vs / goal"
     print(head)
     print("-" * len(head))
@@ -150,12 +171,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
             note += f"; goal {r['goal']}: {'met' if r['goal_met'] else 'NOT met'}"
         print(f"{r['env']:28s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} {r['env_steps_per_s']:12,.0f} "
               f"{r['ratio']:7.2f}  {note}")
-    print("\nsingle-env step, where the time goes (us per step):")
+    print("\nsingle-env step, where the time goes (us per step, measured in turn, one episode per run):")
     print(f"{'env':28s} {'step':>8s} {'cost':>8s} {'physics':>8s} {'env code':>9s}")
-    for r in records:
-        if r["mode"] == "single" and r["env"] in parts:
-            rest = r["us_per_call"] - r["cost_us"] - r["physics_us"]
-            print(f"{r['env']:28s} {r['us_per_call']:8.2f} {r['cost_us']:8.2f} {r['physics_us']:8.2f} {rest:9.2f}")
+    for p in parts.values():
+        print(f"{p['env']:28s} {p['step_us']:8.2f} {p['cost_us']:8.2f} {p['physics_us']:8.2f} {p['env_code_us']:9.2f}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(records, indent=2))
