@@ -365,13 +365,11 @@ _UNBOUNDED: dict[tuple[int, int], tuple[Array, Array]] = {}
 
 
 def _unbounded(N: int, m: int) -> tuple[Array, Array]:
-    """Read-only (N, m) arrays of -inf and +inf: the box of an unbounded problem."""
+    """(N, m) arrays of -inf and +inf, the box of an unbounded problem (shared: never written to;
+    not flagged read-only, which would make numba compile a second variant of each kernel)."""
     pair = _UNBOUNDED.get((N, m))
     if pair is None:
-        pair = (np.full((N, m), -np.inf), np.full((N, m), np.inf))
-        for a in pair:
-            a.flags.writeable = False
-        _UNBOUNDED[(N, m)] = pair
+        pair = _UNBOUNDED[(N, m)] = (np.full((N, m), -np.inf), np.full((N, m), np.inf))
     return pair
 
 

@@ -211,10 +211,12 @@ def solve(
     converged = False
     cost_converged = False
     it = 0
+    derivs = None
     while True:
-        derivs = quadratize(problem, traj)
-        if opt.check_convexity == "always" or (opt.check_convexity == "first" and it == 0 and len(history) == 1):
-            check_convexity(derivs)
+        if derivs is None:  # the nominal changed (a failed line search keeps it)
+            derivs = quadratize(problem, traj)
+            if opt.check_convexity == "always" or (opt.check_convexity == "first" and len(history) == 1):
+                check_convexity(derivs)
         # backward pass, increasing mu until Q_uu is positive definite
         while True:
             l_new, L_new, dV, fail_k = backward_pass(problem, traj, derivs, mu, opt.regularization, l, backend)
@@ -270,6 +272,7 @@ def solve(
         trial, J_new, terms_new = accepted
         rel = (J - J_new) / max(abs(J), 1e-300)
         traj, J, terms = trial, J_new, terms_new
+        derivs = None
         history.append(J)
         delta = min(1.0 / opt.mu_factor, delta / opt.mu_factor)
         mu = mu * delta if mu * delta > opt.mu_min else 0.0
@@ -319,7 +322,8 @@ def evaluate_policy(
     """
     if problem.n_steps != result.problem.n_steps or list(problem.phase_starts) != list(result.phase_starts):
         raise ValueError("the problem must have the same phases and step counts as the result's")
-    traj, _ = rollout_policy(problem, result.trajectory, None, np.asarray(result.L), 0.0, x0, method, backend)
+    L = np.array(result.L)  # a writable copy: numba types read-only arrays apart
+    traj, _ = rollout_policy(problem, result.trajectory, None, L, 0.0, x0, method, backend)
     if traj is None:
         return float("inf"), result.trajectory
     J, _ = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)

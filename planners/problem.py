@@ -170,8 +170,8 @@ class HybridProblem:
     def bounds(self) -> tuple[Array, Array]:
         """``(u_min, u_max)`` as (m,) arrays with ``-inf`` / ``inf`` for unbounded entries."""
         m = self.control_dim
-        lo = np.full(m, -np.inf) if self.u_min is None else np.asarray(self.u_min)
-        hi = np.full(m, np.inf) if self.u_max is None else np.asarray(self.u_max)
+        lo = np.full(m, -np.inf) if self.u_min is None else np.array(self.u_min)
+        hi = np.full(m, np.inf) if self.u_max is None else np.array(self.u_max)
         return lo, hi
 
     # --- time grid (paper 2 eqs. 29-30) ----------------------------------------------------------
