@@ -14,15 +14,34 @@ Gymnasium. Public API:
 from planners.core import NonFiniteError, Trajectory
 from planners.ilqr import ILQROptions, ILQRResult, evaluate_policy, solve
 from planners.problem import HybridProblem, Phase, tracking_problem
+from planners.stiffness import ConstantStiffnessResult, optimize_constant_stiffness, solve_stiffness, stiffness_problem
+from planners.temporal import (
+    FrequencyResult,
+    TemporalOptions,
+    TemporalResult,
+    beta_gradient,
+    optimize_frequency,
+    optimize_times,
+)
 
 __all__ = [
+    "ConstantStiffnessResult",
+    "FrequencyResult",
     "HybridProblem",
     "ILQROptions",
     "ILQRResult",
     "NonFiniteError",
     "Phase",
+    "TemporalOptions",
+    "TemporalResult",
     "Trajectory",
+    "beta_gradient",
     "evaluate_policy",
+    "optimize_constant_stiffness",
+    "optimize_frequency",
+    "optimize_times",
     "solve",
+    "solve_stiffness",
+    "stiffness_problem",
     "tracking_problem",
 ]

@@ -39,12 +39,15 @@ __all__ = [
     "NonFiniteError",
     "Trajectory",
     "backward_pass",
+    "check_convexity",
     "jump_k",
+    "jumps",
     "linearize",
     "quadratize",
     "rollout",
     "rollout_policy",
     "trajectory_cost",
+    "with_cached_references",
 ]
 
 _STEP = {"rk4": rk4, "euler": euler}
