@@ -52,6 +52,11 @@ class StateCost(Protocol):
     def derivatives(self, x: Array) -> tuple[Array, Array]: ...
 
 
+def _quad(v: Array, w: Array) -> Array:
+    """``v^T W v`` over the last axis: ``(..., k), (k, k) -> (...)``."""
+    return ((v @ w) * v).sum(axis=-1)
+
+
 def _sym_matrix(a: Array | float, n: int, name: str) -> Array:
     a = np.asarray(a, dtype=np.float64)
     if a.ndim == 0:
@@ -101,10 +106,7 @@ class QuadraticRunningCost:
         """The two terms of ``h``: ``{"tracking": e^T Q e, "control": u^T R u}``."""
         e = self.error(x, t)
         u = np.asarray(u, dtype=np.float64)
-        return {
-            "tracking": np.einsum("...i,ij,...j->...", e, self.Q, e),
-            "control": np.einsum("...i,ij,...j->...", u, self.R, u),
-        }
+        return {"tracking": _quad(e, self.Q), "control": _quad(u, self.R)}
 
     def cost(self, x: Array, u: Array, t: Array | float) -> Array:
         terms = self.terms(x, u, t)
@@ -141,8 +143,7 @@ class QuadraticStateCost:
         object.__setattr__(self, "W", _sym_matrix(self.W, tgt.size, "W"))
 
     def cost(self, x: Array) -> Array:
-        e = np.asarray(x, dtype=np.float64) - self.target
-        return np.einsum("...i,ij,...j->...", e, self.W, e)
+        return _quad(np.asarray(x, dtype=np.float64) - self.target, self.W)
 
     def derivatives(self, x: Array) -> tuple[Array, Array]:
         e = np.asarray(x, dtype=np.float64) - self.target

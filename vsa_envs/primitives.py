@@ -60,6 +60,12 @@ class PeriodicPrimitive:
         if not (np.isfinite(self.omega) and self.omega > 0):
             raise ValueError(f"omega must be positive, got {self.omega}")
         object.__setattr__(self, "theta", tuple(float(v) for v in th))
+        # cached arrays for the hot path (env steps evaluate the reference every step)
+        n = np.arange(1, (th.size - 1) // 2 + 1, dtype=np.float64)
+        a, b = th[1 : n.size + 1], th[n.size + 1 :]
+        object.__setattr__(self, "_n", n)
+        object.__setattr__(self, "_ab", np.concatenate([a, b]))
+        object.__setattr__(self, "_dab", np.concatenate([n * b, -n * a]))  # d/dphi of [cos, sin] . [a, b]
 
     @classmethod
     def sine(cls, amplitude: float, omega: float, offset: float = 0.0) -> PeriodicPrimitive:
@@ -103,9 +109,14 @@ class PeriodicPrimitive:
         """``phi(t) = phase0 + omega t`` (integral of eq. 2's oscillator)."""
         return self.phase0 + self.omega * np.asarray(t, dtype=np.float64)
 
+    def _cos_sin(self, t: Array | float) -> Array:
+        """``[cos(n phi), sin(n phi)]`` for n = 1..N, shape ``(..., 2N)``."""
+        nphi = self.phase(t)[..., None] * self._n
+        return np.concatenate([np.cos(nphi), np.sin(nphi)], axis=-1)
+
     def y(self, t: Array | float) -> Array:
         """Reference ``y(t)`` (eq. 2), shape of ``t``."""
-        return self.amplitude * fourier_basis(self.phase(t), self.n_harmonics) @ np.asarray(self.theta) + self.offset
+        return self.amplitude * (self.theta[0] + self._cos_sin(t) @ self._ab) + self.offset
 
     def ydot(self, t: Array | float) -> Array:
         """Analytic ``dy/dt = r omega psi'(phi)^T theta``."""
@@ -118,8 +129,12 @@ class PeriodicPrimitive:
         return self.amplitude * self.omega**2 * (d @ np.asarray(self.theta))
 
     def x_ref(self, t: Array | float) -> Array:
-        """``x_ref = [y, y']`` of paper 1 eq. (6), shape ``(..., 2)``."""
-        return np.stack([self.y(t), self.ydot(t)], axis=-1)
+        """``x_ref = [y, y']`` of paper 1 eq. (6), shape ``(..., 2)``; one basis evaluation for both."""
+        cs = self._cos_sin(t)
+        out = np.empty(cs.shape[:-1] + (2,))
+        out[..., 0] = self.amplitude * (self.theta[0] + cs @ self._ab) + self.offset
+        out[..., 1] = (self.amplitude * self.omega) * (cs @ self._dab)
+        return out
 
     # modulation (paper 1 Sec. II-A, Fig. 1)
     def with_amplitude(self, amplitude: float) -> PeriodicPrimitive:
