@@ -186,6 +186,7 @@ class OCAgent:
         replan_options: Any = None,
         integrator: str = "rk4",
         u_init: Array | None = None,
+        temporal_options: Any = None,
     ) -> OCAgent:
         """Plan for ``env`` (a Gymnasium env of this package, wrapped or not).
 
@@ -193,12 +194,14 @@ class OCAgent:
             env: the env; its ``unwrapped.model`` is deep-copied, ``unwrapped.task`` is used as is.
             mode: one of :data:`MODES`.
             replan_every: receding horizon period K in steps (default 10).
-            optimize_frequency: first run the temporal optimisation of the reference frequency
-                (paper 1 Sec. II-C, Algorithm 1 steps 7-9) and plan at the optimal ``omega``; the
-                agent then tracks a reference the env does not score unless the env's task is set
-                to the same frequency (``agent.omega``).
-            optimize_stiffness: for a model with the stiffness in its state, also optimise the
-                initial stiffness (paper 1 Sec. II-D) where ``planners.stiffness`` offers it.
+            optimize_frequency: run the temporal optimisation of the reference frequency (paper 1
+                Sec. II-C, Algorithm 1 steps 5-10, :func:`planners.temporal.optimize_frequency`) and
+                plan at the optimal ``omega`` (``agent.omega``, ``agent.task``). The env scores its own
+                reference: evaluate such an agent on an env made with ``omega=agent.omega`` (same ``dt``).
+            optimize_stiffness: plan the time-varying stiffness by state augmentation (paper 1
+                Sec. II-D, Algorithm 1 output ``k(t)``, kept in ``agent.stiffness_schedule``); only for
+                a model with ``k`` in its state (the VSA pendulum, whose default plan is already this).
+            temporal_options: ``planners.temporal.TemporalOptions`` for ``optimize_frequency``.
             x0: initial state of the plan (default: the task's ``initial_state``, ``x_ref(0)``).
             solver_options: passed to ``planners.solve`` for the nominal plan.
             replan_options: passed to ``planners.solve`` when re-planning (default: solver_options).
@@ -216,9 +219,9 @@ class OCAgent:
         omega = None
         stiffness_schedule = None
         if optimize_frequency:
-            task, plan, omega = _optimise_frequency(model, task, x0, solver_options, integrator)
+            task, plan, omega = _optimise_frequency(model, task, x0, temporal_options, integrator, u_lo, u_hi)
         elif optimize_stiffness:
-            plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator)
+            plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator, u_lo, u_hi)
         else:
             tracking_problem, solve = _import_planner()
             problem = tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
@@ -467,9 +470,39 @@ def _params_dict(model: Any) -> dict[str, float]:
     return out
 
 
-def _optimise_frequency(model, task, x0, options, integrator):  # pragma: no cover - replaced below
-    raise NotImplementedError
+def _optimise_frequency(model, task, x0, options, integrator, u_lo, u_hi):
+    """Paper 1 Algorithm 1, temporal part (:func:`planners.temporal.optimize_frequency`): the task at
+    the optimal ``omega``, its plan, and ``omega``."""
+    from planners.ilqr import solve
+    from planners.problem import tracking_problem
+    from planners.temporal import optimize_frequency
+
+    extra = None if x0 is None else np.asarray(x0, dtype=np.float64)
+    res = optimize_frequency(
+        model, task, x0_extra=extra, options=options, integrator=integrator, u_min=u_lo, u_max=u_hi
+    )
+    # the optimiser keeps N and scales dt (eq. 19); re-plan at the env's dt, so that the plan fits an
+    # env made with omega = res.omega and its default step
+    new_task = task.with_frequency(float(res.omega), keep_steps=False)
+    problem = tracking_problem(model, new_task, new_task.initial_state(extra), integrator, u_lo, u_hi)
+    return new_task, Plan.from_result(solve(problem)), float(res.omega)
 
 
-def _optimise_stiffness(model, task, x0, options, integrator):  # pragma: no cover - replaced below
-    raise NotImplementedError
+def _optimise_stiffness(model, task, x0, options, integrator, u_lo, u_hi):
+    """Paper 1 Sec. II-D by state augmentation (:func:`planners.stiffness.solve_stiffness`): for a model
+    with the stiffness ``k`` in its state, the plan of ``[u, k']`` from ``k(0)`` of ``x0``; returns the
+    plan and the stiffness profile ``k(t)`` (N+1,)."""
+    if "k" not in getattr(model, "state_names", ()):
+        raise ValueError(
+            f"optimize_stiffness needs the stiffness in the model's state (VSAPendulum); {type(model).__name__} "
+            "has a fixed spring, a design parameter an agent cannot change"
+        )
+
+    from planners.ilqr import solve
+    from planners.problem import tracking_problem
+
+    ik = model.state_names.index("k")
+    x0 = task.initial_state() if x0 is None else np.asarray(x0, dtype=np.float64)
+    problem = tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
+    plan = Plan.from_result(solve(problem, options=options))
+    return plan, plan.x[:, ik].copy()

@@ -224,3 +224,25 @@ def test_receding_horizon_replans_from_the_measured_state():
     assert agent.n_replans >= agent.plan.n_steps // agent.replan_every
     j_closed = _episode_cost(env, _agent_for(ENV_IDS[0], env), x0)
     assert j_rh <= 1.05 * j_closed
+
+
+def test_frequency_optimised_agent_tracks_on_an_env_at_its_omega():
+    """Paper 1 Sec. III-A-1: omega from 1.0 to near the natural frequency (3.083 in the paper)."""
+    import gymnasium as gym
+
+    env = _make(ENV_IDS[0])
+    agent = OCAgent.from_env(env, optimize_frequency=True)
+    assert agent.omega == pytest.approx(3.083, rel=0.02)
+    at_omega = gym.make(ENV_IDS[0], omega=agent.omega)
+    assert _episode_cost(at_omega, agent, x0=agent.plan.x[0]) == pytest.approx(agent.plan.cost, rel=0.03)
+    assert agent.plan.cost < 0.01 * _AGENTS.get(ENV_IDS[0], OCAgent.from_env(env)).plan.cost
+
+
+def test_stiffness_profile_of_the_vsa_agent():
+    """Paper 1 Sec. III-A-2: k from 20 moves towards omega^2 - g = 29.7 (2 pi rad/s reference)."""
+    env = _make(ENV_IDS[1])
+    agent = OCAgent.from_env(env, optimize_stiffness=True)
+    k = agent.stiffness_schedule
+    assert k[0] == pytest.approx(20.0) and 27.0 < k[len(k) // 2] < 33.0
+    with pytest.raises(ValueError):
+        OCAgent.from_env(_make(ENV_IDS[0]), optimize_stiffness=True)
