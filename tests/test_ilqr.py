@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from math import factorial
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -258,7 +259,7 @@ def test_numba_and_numpy_backends_agree(bounded: bool) -> None:
     assert a.iterations == b.iterations
 
 
-def test_numpy_fallback_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_numpy_fallback_without_numba() -> None:
     """With numba not importable, the planners import and run on numpy (fresh interpreter)."""
     import subprocess
     import sys
@@ -273,7 +274,8 @@ def test_numpy_fallback_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
         "r = solve(_linear_problem('rk4', 3)[0])\n"
         "print(repr(r.cost), r.backend)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
     cost, backend = out.stdout.split()
     assert backend == "numpy"
     assert float(cost) == pytest.approx(solve(_linear_problem("rk4", 3)[0]).cost, rel=1e-12)
