@@ -505,16 +505,12 @@ def _box_qp_numpy(H, g, lo, hi, x0):
         old_free = free
         if not changed and np.linalg.norm(grad[free]) < 1e-13:
             return x, free
-        Hf = H[np.ix_(free, free)]
-        try:
-            c = np.linalg.cholesky(Hf)
-        except np.linalg.LinAlgError:
-            return None
-        if np.any(np.diag(c) ** 2 <= 1e-13 * np.abs(np.diag(Hf)).max()):
-            return None
         rhs = -(g[free] + H[np.ix_(free, ~free)] @ x[~free])
+        xf = _pd_solve(H[np.ix_(free, free)], rhs)
+        if xf is None:
+            return None
         search = np.zeros_like(x)
-        search[free] = np.linalg.solve(Hf, rhs) - x[free]
+        search[free] = xf - x[free]
         sdotg = float(search @ grad)
         if sdotg >= 0:
             return x, free
@@ -538,12 +534,19 @@ def _box_qp_numpy(H, g, lo, hi, x0):
     return x, ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
 
 
-def _is_pd(H):
+def _pd_solve(H, rhs):
+    """``H^-1 rhs`` if H is positive definite by the pivot test of :func:`_chol`, else ``None``."""
+    if H.shape[0] == 1:  # scalar: the pivot test is h > 0
+        h = H[0, 0]
+        return rhs / h if h > 0.0 and h < np.inf else None
     try:
         c = np.linalg.cholesky(H)
     except np.linalg.LinAlgError:
-        return False
-    return bool(np.all(np.isfinite(c)) and np.all(np.diag(c) ** 2 > 1e-13 * np.abs(np.diag(H)).max()))
+        return None
+    d = np.diagonal(c)
+    if not (d * d).min() > 1e-13 * np.abs(np.diagonal(H)).max():
+        return None
+    return np.linalg.solve(H, rhs)
 
 
 def _backward_numpy(A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded):
@@ -581,16 +584,16 @@ def _backward_numpy(A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du
             lk, free = sol
             l[k] = lk
             if free.any():
-                Hf = Quu_r[np.ix_(free, free)]
-                if not _is_pd(Hf):
+                Lf = _pd_solve(Quu_r[np.ix_(free, free)], Qux_r[free])
+                if Lf is None:
                     return l, L, dV, k
-                L[k][free] = -np.linalg.solve(Hf, Qux_r[free])
+                L[k][free] = -Lf
         else:
-            if not _is_pd(Quu_r):
+            sol = _pd_solve(Quu_r, np.concatenate([Qu[:, None], Qux_r], axis=1))
+            if sol is None:
                 return l, L, dV, k
-            sol = -np.linalg.solve(Quu_r, np.concatenate([Qu[:, None], Qux_r], axis=1))
-            l[k] = sol[:, 0]
-            L[k] = sol[:, 1:]
+            l[k] = -sol[:, 0]
+            L[k] = -sol[:, 1:]
         lk, Lk = l[k], L[k]
         dV[0] += lk @ Qu
         dV[1] += 0.5 * lk @ Quu @ lk
