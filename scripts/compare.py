@@ -12,7 +12,7 @@ Every agent runs the same list of initial states (seeded perturbations around ``
 nominal env and under perturbations (:mod:`vsa_envs.wrappers`): impulse pushes of several sizes,
 parameter mismatch (mass, length, damping by -20, -10, +10, +20 %), action noise and observation
 noise. For each (agent, condition) it reports the cost ``J = -return`` (mean, std) and its terms
-(tracking, control: the sum of the env's per-step ``info`` terms times ``dt``).
+(tracking, control: the sums of the env's per-step ``info`` terms ``cost_tracking``, ``cost_control``).
 
 Outputs in ``--out`` (default ``outputs/compare``): ``results.md`` (also printed), ``results.csv``,
 ``cost_vs_<family>.png`` (cost vs perturbation size per agent) and ``trajectories_<env>.png``
@@ -120,7 +120,6 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
     time, state and control traces too."""
     obs, info = env.reset(seed=seed, options={"state": np.asarray(x0, dtype=np.float64)})
     base = env.unwrapped
-    dt = float(base.dt)
     state, start = None, np.ones(1, dtype=bool)
     ret, tracking, control = 0.0, 0.0, 0.0
     ts, xs, us = [float(base.t)], [np.array(base.state, dtype=np.float64)], []
@@ -138,7 +137,8 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
             ts.append(float(base.t))
             xs.append(np.array(base.state, dtype=np.float64))
             us.append(np.asarray(base.action_to_control(np.clip(action, -1, 1)), dtype=np.float64))
-    out = {"J": -ret, "J_tracking": tracking * dt, "J_control": control * dt, "terminated": bool(terminated)}
+    # info's terms are already integrated over the step (h_term * dt)
+    out = {"J": -ret, "J_tracking": tracking, "J_control": control, "terminated": bool(terminated)}
     if record:
         out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us))
     return out
@@ -339,16 +339,23 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
     env = gym.make(env_id)
     task = env.unwrapped.task
     iq = task.tracked[0]
+    names = env.unwrapped.model.state_names
     env.close()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    extra = [i for i in range(next(iter(traces.values()))["x"].shape[1]) if i not in task.tracked]
+    fig, axes = plt.subplots(2 + len(extra), 1, figsize=(7, 5.5 + 2.2 * len(extra)), sharex=True)
+    ax1, ax2 = axes[0], axes[1]
     t_any = next(iter(traces.values()))["t"]
     ax1.plot(t_any, task.x_ref(t_any)[:, 0], "k--", lw=2, label="reference")
     for name, tr in traces.items():
         ax1.plot(tr["t"], tr["x"][:, iq], label=name)
         ax2.step(tr["t"][:-1], tr["u"][:, 0], where="post", label=name)
+        for ax, i in zip(axes[2:], extra, strict=True):
+            ax.plot(tr["t"], tr["x"][:, i], label=name)
+    for ax, i in zip(axes[2:], extra, strict=True):
+        ax.set_ylabel(names[i])
     ax1.set_ylabel("q (rad)")
     ax2.set_ylabel("u[0] (physical)")
-    ax2.set_xlabel("t (s)")
+    axes[-1].set_xlabel("t (s)")
     ax1.legend(fontsize=8, ncol=3)
     ax1.set_title(f"{env_id}: nominal episode 0")
     fig.tight_layout()
