@@ -16,8 +16,11 @@ What we change, and why:
   reward): kept at 1. The env's reward is ``-h(x, u, t) dt`` with paper 1's ``Q = diag(1000, 1000)``;
   episode returns run from ~ -0.1 (optimal, VSA) and ~ -6 (optimal, torque pendulum) to ~ -1e2 .. -1e3
   for poor policies, the same range as ``Pendulum-v1`` (~ -150 .. -1500), for which these settings were
-  tuned, so no rescaling was needed. The factor is there for tasks whose returns are not. Evaluation
-  always reports the env's true cost ``J = -return``.
+  tuned, so 1 is the default. Exception: SAC on ``PendulumVSA-v0`` uses 0.01. There a poor policy's
+  step cost reaches ~1e2 .. 1e3 (errors of several rad/s on a 9.4 rad/s reference), so the early
+  returns are ~ -1e4 and the Q targets are huge; with 0.01 the shipped model's eval J went from 168.7
+  to 66.4 (same 25k steps and seed). PPO, which normalises its advantages, did worse with it (746 vs
+  343) and keeps 1. Evaluation always reports the env's true cost ``J = -return``.
 * ``init_q_std``, ``init_qdot_std`` (training only, :class:`baselines.train.PerturbInitialState`): the
   env always starts on the reference; training episodes start at it plus N(0, 0.1 rad) and
   N(0, 0.2 rad/s), twice the spread of the evaluation starts (``scripts/compare.py``), so the policy
@@ -108,7 +111,9 @@ _DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
     "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
-    "vsa_envs/PendulumVSA-v0": {"sac": {}, "ppo": {}},
+    # reward_scale 0.01 for SAC: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0); PPO was worse
+    # with it (746 vs 343), so PPO keeps 1.0
+    "vsa_envs/PendulumVSA-v0": {"sac": {"reward_scale": 0.01}, "ppo": {}},
 }
 
 

@@ -186,10 +186,13 @@ def train(
 def update_manifest(out: str | os.PathLike, record: dict[str, Any]) -> Path:
     """Insert ``record`` into ``<out>/manifest.json`` (keyed by ``file``) and rewrite ``manifest.md``."""
     import fcntl
+    import tempfile
 
     out = Path(out)
     path = out / "manifest.json"
-    with open(out / ".manifest.lock", "w") as lock:  # trainings run in parallel write one manifest
+    with open(
+        Path(tempfile.gettempdir()) / "vsa_envs_manifest.lock", "w"
+    ) as lock:  # trainings run in parallel write one manifest
         fcntl.flock(lock, fcntl.LOCK_EX)
         data = json.loads(path.read_text()) if path.exists() else {}
         data[record["file"]] = record
@@ -203,7 +206,9 @@ def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
         "# Shipped RL baselines",
         "",
         "Written by `python -m baselines.train` (see `manifest.json` for the hyperparameters). "
-        "Cost J = minus the true env return, mean ± std over the evaluation episodes.",
+        "Cost J = minus the true env return, mean ± std over the evaluation episodes "
+        "(the nominal start, then seeded perturbed starts). The shipped models were trained two at a "
+        "time on 2 CPU cores, so their wall times include that contention.",
         "",
         "| file | env | algo | steps | wall time (s) | eval J | command |",
         "|---|---|---|---|---|---|---|",

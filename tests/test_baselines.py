@@ -49,12 +49,18 @@ def test_smoke_sac_cli_saves_and_records(tmp_path):
     assert action.shape == env.action_space.shape
 
 
-def test_smoke_ppo_trains(tmp_path):
+@pytest.mark.parametrize(
+    "algo,kwargs",
+    [
+        ("sac", {"learning_starts": 50}),  # 200 gradient steps
+        ("ppo", {"n_steps": 32, "batch_size": 32, "n_epochs": 1}),  # 2 updates of 4 x 32 steps
+    ],
+)
+def test_smoke_trains(tmp_path, algo, kwargs):
     env_id = _smoke_env()
-    # a tiny rollout so that 256 steps make updates (n_steps * n_envs <= budget)
-    model, rec = train(env_id, "ppo", 256, out=tmp_path, eval_episodes=1, n_steps=32, batch_size=32, n_epochs=1)
+    model, rec = train(env_id, algo, 256, out=tmp_path, eval_episodes=1, **kwargs)
     assert model.num_timesteps >= 256 and np.isfinite(rec["eval_cost_mean"])
-    assert (tmp_path / f"{env_id.split('/')[-1]}_ppo.zip").exists()
+    assert (tmp_path / f"{env_id.split('/')[-1]}_{algo}.zip").exists()
 
 
 @pytest.mark.parametrize("env_id", SHIPPED)
