@@ -105,3 +105,13 @@ def test_observation_noise_only_on_the_plant_state():
     assert np.all(d != 0) and np.all(np.abs(d) < 0.05 * 5)
     o3, _ = ObservationNoise(gym.make(ENV_IDS[1]), std=0.05).reset(seed=3)
     np.testing.assert_array_equal(o2, o3)
+
+
+def test_mismatch_scales_the_nominal_parameters_even_after_an_override():
+    env = gym.make("vsa_envs/PendulumTrack-v0")
+    env.reset(seed=0, options={"params": {"mass": 3.0}})  # an episode with other parameters
+    wrapped = ParameterMismatch(env, mass=1.1)
+    assert wrapped.nominal.mass == 1.0
+    wrapped.reset(seed=0)
+    assert env.unwrapped.model.params.mass == pytest.approx(1.1)
+    env.close()

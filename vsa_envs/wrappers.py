@@ -137,7 +137,8 @@ class ParameterMismatch(gym.Wrapper):
 
     def __init__(self, env: gym.Env, **scales: float) -> None:
         super().__init__(env)
-        params = getattr(env.unwrapped.model, "params", None)
+        base = env.unwrapped
+        params = getattr(getattr(base, "nominal_model", base.model), "params", None)
         if params is None or not dataclasses.is_dataclass(params):
             raise TypeError("ParameterMismatch needs an env whose model has a params dataclass")
         names = {f.name for f in dataclasses.fields(params)}
@@ -145,7 +146,7 @@ class ParameterMismatch(gym.Wrapper):
         if unknown:
             raise ValueError(f"unknown parameter(s) {sorted(unknown)}; the model has {sorted(names)}")
         self.scales = {k: float(v) for k, v in scales.items()}
-        #: the nominal parameters, read when the wrapper is made
+        #: the nominal parameters (the env's ``nominal_model``), whatever episode the env is in
         self.nominal = params
 
     @property

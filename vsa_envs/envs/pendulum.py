@@ -107,6 +107,7 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     =====================  =================================================================================
     ``model``              the :class:`~vsa_envs.models.HybridModel` of the current episode (a reset option
                            ``"params"`` replaces it for that episode)
+    ``nominal_model``      the model of the constructor's parameters, whatever the current episode uses
     ``task``               the :class:`~vsa_envs.tasks.PeriodicTrackingTask` (reference, ``Q``, ``R``, ``dt``,
                            horizon); ``task.running_cost`` is the ``h`` of the reward
     ``simulator``          the :class:`~vsa_envs.sim.HybridSimulator` stepping ``model`` (RK4, ``substeps``)
@@ -223,6 +224,11 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def model(self) -> HybridModel:
         return self._model
+
+    @property
+    def nominal_model(self) -> HybridModel:
+        """The model built from the constructor's parameters (what ``reset`` returns to without ``"params"``)."""
+        return self._nominal[0]
 
     @property
     def simulator(self) -> HybridSimulator:
