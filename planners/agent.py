@@ -41,6 +41,9 @@ from typing import Any
 
 import numpy as np
 
+from planners.ilqr import solve
+from planners.problem import tracking_problem
+from planners.temporal import optimize_frequency
 from vsa_envs.models.hybrid import Array
 
 __all__ = ["MODES", "OCAgent", "Plan"]
@@ -108,14 +111,6 @@ class Plan:
     def shifted(self, k: int) -> Array:
         """The feedforward shifted ``k`` steps left, wrapped periodically: warm start for a re-plan."""
         return np.roll(self.u, -int(k), axis=0)
-
-
-def _import_planner():
-    try:
-        from planners import solve, tracking_problem
-    except ImportError as exc:  # pragma: no cover - the planner is part of this package
-        raise ImportError("OCAgent needs planners.tracking_problem and planners.solve") from exc
-    return tracking_problem, solve
 
 
 class OCAgent:
@@ -223,7 +218,6 @@ class OCAgent:
         elif optimize_stiffness:
             plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator, u_lo, u_hi)
         else:
-            tracking_problem, solve = _import_planner()
             problem = tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
             plan = Plan.from_result(solve(problem, u_init=u_init, options=solver_options))
         return cls(
@@ -326,7 +320,6 @@ class OCAgent:
         """Plan one task horizon from the measured state ``x`` (n,) at step ``step``, tracking the
         reference from time ``t0 = step * dt`` (the problem's ``t0``: the running cost is evaluated at
         the absolute times ``t0 + k dt``)."""
-        tracking_problem, solve = _import_planner()
         lo, hi = _control_box(self.action_offset, self.action_gain)
         problem = tracking_problem(
             self.model, self.task, x0=np.asarray(x, dtype=np.float64), integrator=self.integrator, u_min=lo, u_max=hi
@@ -473,10 +466,6 @@ def _params_dict(model: Any) -> dict[str, float]:
 def _optimise_frequency(model, task, x0, options, integrator, u_lo, u_hi):
     """Paper 1 Algorithm 1, temporal part (:func:`planners.temporal.optimize_frequency`): the task at
     the optimal ``omega``, its plan, and ``omega``."""
-    from planners.ilqr import solve
-    from planners.problem import tracking_problem
-    from planners.temporal import optimize_frequency
-
     extra = None if x0 is None else np.asarray(x0, dtype=np.float64)
     res = optimize_frequency(
         model, task, x0_extra=extra, options=options, integrator=integrator, u_min=u_lo, u_max=u_hi
@@ -497,9 +486,6 @@ def _optimise_stiffness(model, task, x0, options, integrator, u_lo, u_hi):
             f"optimize_stiffness needs the stiffness in the model's state (VSAPendulum); {type(model).__name__} "
             "has a fixed spring, a design parameter an agent cannot change"
         )
-
-    from planners.ilqr import solve
-    from planners.problem import tracking_problem
 
     ik = model.state_names.index("k")
     x0 = task.initial_state() if x0 is None else np.asarray(x0, dtype=np.float64)
