@@ -13,27 +13,31 @@ Starting point: rl-baselines3-zoo's settings for Gymnasium's ``Pendulum-v1`` (a 
 What we change, and why:
 
 * ``reward_scale`` (training only, :func:`baselines.train.make_train_env`, a fixed factor on the
-  reward): kept at 1. The env's reward is ``-h(x, u, t) dt`` with paper 1's ``Q = diag(1000, 1000)``;
-  episode returns run from ~ -0.1 (optimal, VSA) and ~ -6 (optimal, torque pendulum) to ~ -1e2 .. -1e3
-  for poor policies, the same range as ``Pendulum-v1`` (~ -150 .. -1500), for which these settings were
-  tuned, so 1 is the default. Exception: SAC on ``PendulumVSA-v0`` uses 0.01. There a poor policy's
-  step cost reaches ~1e2 .. 1e3 (errors of several rad/s on a 9.4 rad/s reference), so the early
-  returns are ~ -1e4 and the Q targets are huge; with 0.01 the shipped model's eval J went from 168.7
-  to 66.4 (same 25k steps and seed). PPO, which normalises its advantages, did worse with it (746 vs
-  343) and keeps 1. Evaluation always reports the env's true cost ``J = -return``.
+  reward): 0.01 for PPO, and for SAC on ``PendulumVSA-v0`` (SAC on ``PendulumTrack-v0``, whose returns
+  stay within Pendulum-v1's range, keeps 1). The env's reward is ``-h(x, u, t) dt`` with paper 1's
+  ``Q = diag(1000, 1000)``: returns run from ~ -0.1 (optimal, VSA) and ~ -6 (optimal, torque pendulum)
+  to ~ -1e4 for poor early policies on the VSA task (errors of several rad/s on a 9.4 rad/s
+  reference), so the value targets are huge; scaled by 0.01 they are of order 1-100. SAC on
+  ``PendulumVSA-v0``: eval J 66.4 with 0.01 vs 168.7 with 1 (25k steps, seed 0). Evaluation always
+  reports the env's true cost ``J = -return``.
+* PPO: the zoo's Pendulum-v1 settings failed on ``PendulumVSA-v0``: eval J 343 after 250k steps and
+  1811 after 1M (the policy got worse with training). With ``learning_rate=3e-4`` (SB3's default),
+  ``gamma=0.98``, ``use_sde=False``, ``batch_size=256`` and ``reward_scale=0.01`` it reached J = 5.84
+  after 500k steps (160 s); on ``PendulumTrack-v0`` the same settings gave 11.6 vs 15.5 with the zoo's
+  (500k vs 250k steps). One PPO configuration now serves both envs.
 * ``init_q_std``, ``init_qdot_std`` (training only, :class:`baselines.train.PerturbInitialState`): the
   env always starts on the reference; training episodes start at it plus N(0, 0.1 rad) and
   N(0, 0.2 rad/s), twice the spread of the evaluation starts (``scripts/compare.py``), so the policy
   has seen where it will be tested (the OC agent gets the same starts, and handles them by feedback).
 * ``gamma``: the tracking cost is nearly myopic (large Q), but undoing an error takes a fraction of a
-  period (~0.2-0.5 s = 20-50 steps at dt = 0.01): gamma 0.98 (horizon ~50 steps) for SAC; PPO keeps
-  a shorter credit horizon, 0.95 (zoo 0.9 was tuned for swing-up with 0.05 s steps).
+  period (~0.2-0.5 s = 20-50 steps at dt = 0.01): gamma 0.98 (horizon ~50 steps) for both (zoo's 0.9
+  for PPO was tuned for Pendulum-v1's swing-up with 0.05 s steps).
 * ``buffer_size``: 200k, not 1e6 -- the budget never fills it and the shipped zip stays small (the
   buffer is not saved).
 * ``learning_starts``: 1000 random steps (5 episodes) before SAC updates, not 100: a first batch that
   covers the whole phase of the reference.
 * budgets: sized to this repo's CPU (2 cores, ``torch.set_num_threads(1)``): SAC ~75 steps/s, PPO with
-  4 envs ~3000 steps/s; SAC 25k steps (~6 min), PPO 250k steps (~1.5 min) per env.
+  4 envs ~3000 steps/s; SAC 25k-30k steps (~6-8 min), PPO 500k steps (~2.5 min) per env.
 * ``net_arch``: SAC keeps [256, 256]; PPO [64, 64] (SB3 default).
 """
 
@@ -80,20 +84,20 @@ class SACConfig:
 class PPOConfig:
     """PPO hyperparameters (``stable_baselines3.PPO`` keywords, plus the budget and reward scale)."""
 
-    total_timesteps: int = 250_000  # zoo Pendulum-v1: 100_000
+    total_timesteps: int = 500_000  # zoo Pendulum-v1: 100_000
     n_envs: int = 4  # zoo
     n_steps: int = 1024  # zoo
-    batch_size: int = 64  # SB3 default
+    batch_size: int = 256  # SB3 default 64
     gae_lambda: float = 0.95  # zoo
-    gamma: float = 0.95  # zoo 0.9
+    gamma: float = 0.98  # zoo 0.9
     n_epochs: int = 10  # zoo
     ent_coef: float = 0.0  # zoo
-    learning_rate: float = 1e-3  # zoo
+    learning_rate: float = 3e-4  # zoo 1e-3 (collapsed on PendulumVSA-v0); SB3 default
     clip_range: float = 0.2  # zoo
-    use_sde: bool = True  # zoo
-    sde_sample_freq: int = 4  # zoo
+    use_sde: bool = False  # zoo True
+    sde_sample_freq: int = 4  # zoo (unused without gSDE)
     net_arch: tuple[int, ...] = (64, 64)  # SB3 default
-    reward_scale: float = 1.0  # training only (see the module docstring)
+    reward_scale: float = 0.01  # training only (see the module docstring)
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
 
@@ -111,8 +115,7 @@ _DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
     "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
-    # reward_scale 0.01 for SAC: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0); PPO was worse
-    # with it (746 vs 343), so PPO keeps 1.0
+    # reward_scale 0.01 for SAC: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0)
     "vsa_envs/PendulumVSA-v0": {"sac": {"reward_scale": 0.01}, "ppo": {}},
 }
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Retrain every shipped RL baseline (baselines/models/*.zip + manifest) with the budgets of
-# baselines/hyperparams.py. About 15 minutes on 2 CPU cores (SAC ~75 steps/s, PPO ~3000 steps/s).
+# baselines/hyperparams.py. About 20 minutes on 2 CPU cores (SAC ~75 steps/s, PPO ~3000 steps/s).
 # Usage: bash scripts/train_all.sh [extra args for baselines.train, e.g. --progress]
 set -euo pipefail
 cd "$(dirname "$0")/.."
