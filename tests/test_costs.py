@@ -75,3 +75,14 @@ def test_bad_weights_raise() -> None:
         QuadraticRunningCost(Q=np.diag([1.0, -1.0]), R=1.0)  # not PSD
     with pytest.raises(ValueError):
         QuadraticStateCost(W=np.eye(3), target=np.zeros(2))
+
+
+def test_task_initial_state_uses_its_initial_extra() -> None:
+    task = PeriodicTrackingTask(
+        PeriodicPrimitive.sine(1.5, 2 * np.pi), Q=(1.0, 1.0), R=np.eye(2), state_dim=3, initial_extra=(0.0, 0.0, 20.0)
+    )
+    np.testing.assert_allclose(task.initial_state(), [0.0, 3 * np.pi, 20.0])
+    np.testing.assert_allclose(task.initial_state(np.array([0.0, 0.0, 5.0])), [0.0, 3 * np.pi, 5.0])
+    np.testing.assert_allclose(task.with_frequency(3.0).initial_state()[2], 20.0)
+    with pytest.raises(ValueError):
+        PeriodicTrackingTask(PeriodicPrimitive.sine(1.0, 1.0), Q=1.0, R=1.0, state_dim=2, initial_extra=(1.0,))

@@ -390,3 +390,12 @@ def test_observation_is_clipped_to_its_bounds(env_id: str) -> None:
     assert obs[0] == env.observation_space.high[0] and obs[1] == env.observation_space.low[1]
     assert env.unwrapped.state[0] == 100.0  # the state itself is not clipped
     assert env.unwrapped.observation_names[:n] == env.unwrapped.model.state_names
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_task_start_is_the_env_start(env_id):
+    """A planner that builds its problem from env.unwrapped.task starts where the env starts (k0 included)."""
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(env.unwrapped.task.initial_state(), env.unwrapped.state)
+    env.close()

@@ -31,6 +31,10 @@ class PeriodicTrackingTask:
         dt: control / cost step (s); the cost integral is ``sum_k h(x_k, u_k, t_k) dt`` (paper 2 eq. 19).
         n_periods: horizon in periods of the reference.
         tracked: indices of ``(q, q')`` in the state.
+        initial_extra: the state at t = 0 in the untracked components (e.g. the initial stiffness
+            ``k0`` of the VSA pendulum), shape (n,) with the tracked entries ignored; ``None`` means 0.
+            The task's start, ``initial_state()``, is ``x_ref(0)`` in the tracked components and this
+            elsewhere, so an env and a planner built from the same task start from the same state.
     """
 
     reference: PeriodicPrimitive
@@ -41,8 +45,14 @@ class PeriodicTrackingTask:
     n_periods: float = 1.0
     P_T: Array | None = None
     tracked: tuple[int, int] = (0, 1)
+    initial_extra: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.initial_extra is not None:
+            extra = tuple(float(v) for v in np.asarray(self.initial_extra, dtype=np.float64).reshape(-1))
+            if len(extra) != self.state_dim or not np.all(np.isfinite(extra)):
+                raise ValueError(f"initial_extra must be {self.state_dim} finite numbers, got {self.initial_extra!r}")
+            object.__setattr__(self, "initial_extra", extra)
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError("dt must be positive")
         if not self.n_periods > 0:
@@ -79,7 +89,10 @@ class PeriodicTrackingTask:
         return self.reference.x_ref(t) @ self._sel
 
     def initial_state(self, extra: Array | None = None) -> Array:
-        """``x0 = x_ref(0)`` in the tracked components, ``extra`` (or 0) in the others."""
+        """``x0 = x_ref(0)`` in the tracked components, ``extra`` (default :attr:`initial_extra`, else 0)
+        in the others."""
+        if extra is None:
+            extra = self.initial_extra
         x0 = np.zeros(self.state_dim) if extra is None else np.array(extra, dtype=np.float64)
         x0[list(self.tracked)] = self.x_ref(0.0)
         return x0

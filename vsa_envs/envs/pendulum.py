@@ -165,7 +165,10 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
 
         model = self.model_class(params)
         n, m = model.state_dim, model.control_dim
-        self.task = PeriodicTrackingTask(reference, Q=Q, R=R, state_dim=n, dt=float(dt), n_periods=float(n_periods))
+        self.task = PeriodicTrackingTask(
+            reference, Q=Q, R=R, state_dim=n, dt=float(dt), n_periods=float(n_periods),
+            initial_extra=self._initial_extra,
+        )  # fmt: skip
         if self.task.running_cost.m != m:
             raise ValueError(f"R must be a scalar, ({m},) or ({m}, {m}) for {m} inputs")
         self.dt = self.task.dt
@@ -180,7 +183,7 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.control_scale.flags.writeable = False
         if self.control_scale.shape != (m,):
             raise ValueError(f"control_scale must have {m} entries")
-        self._x0 = self.task.initial_state(self._initial_extra)
+        self._x0 = self.task.initial_state()
 
         # observation [x, sin phi, cos phi, y, y'] and its bounds
         y_max, ydot_max = _reference_bounds(reference)
