@@ -98,13 +98,17 @@ class QuadraticRunningCost:
         object.__setattr__(self, "n", n)
         object.__setattr__(self, "m", m)
 
-    def error(self, x: Array, t: Array | float) -> Array:
+    def error(self, x: Array, t: Array | float, x_ref: Array | None = None) -> Array:
+        """``x - x_ref(t)``; ``x_ref`` (shape (..., n)) may be given when it is already evaluated."""
         x = np.asarray(x, dtype=np.float64)
+        if x_ref is not None:
+            return x - x_ref
         return x if self.reference is None else x - self.reference(t)
 
-    def terms(self, x: Array, u: Array, t: Array | float) -> dict[str, Array]:
-        """The two terms of ``h``: ``{"tracking": e^T Q e, "control": u^T R u}``."""
-        e = self.error(x, t)
+    def terms(self, x: Array, u: Array, t: Array | float, x_ref: Array | None = None) -> dict[str, Array]:
+        """The two terms of ``h``: ``{"tracking": e^T Q e, "control": u^T R u}``; ``x_ref`` as in
+        :meth:`error` (an env that tabulates the reference over the episode passes its row)."""
+        e = self.error(x, t, x_ref)
         u = np.asarray(u, dtype=np.float64)
         return {"tracking": _quad(e, self.Q), "control": _quad(u, self.R)}
 

@@ -195,8 +195,10 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
         self.observation_names = (*model.state_names, "sin_phase", "cos_phase", "y_ref", "ydot_ref")
         self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
-        # the reference part of the observation, tabulated over the episode
-        self._ref_table = self._reference_features_at(np.arange(self.max_episode_steps + 1) * self.dt)
+        # the reference, tabulated over the episode: the observation's part and the cost's x_ref
+        t_grid = np.arange(self.max_episode_steps + 1) * self.dt
+        self._ref_table = self._reference_features_at(t_grid)
+        self._x_ref_table = self.task.x_ref_full(t_grid)
 
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.dt))}
         self._renderer: Any = None
@@ -291,7 +293,8 @@ class PeriodicPendulumEnv(gym.Env[np.ndarray, np.ndarray]):
         u = _clip_unit(a) * self.control_scale
         k, dt = self._step, self.dt
         # the cost of the step, left-point rule: h(x_k, u_k, t_k) dt (paper 1 eq. 8, paper 2 eq. 19)
-        terms = self.task.running_cost.terms(self._x, u, k * dt)
+        x_ref = self._x_ref_table[k] if k < len(self._x_ref_table) else None
+        terms = self.task.running_cost.terms(self._x, u, k * dt, x_ref)
         tracking, control = float(terms["tracking"]), float(terms["control"])
         x, self._mode, events = self._simulator.step(self._x, self._mode, u + self._disturbance, k * dt)
         self._apply_limits(x)
@@ -842,7 +845,8 @@ class PeriodicPendulumVectorEnv(VectorEnv):
         k = int(steps[0])
         if not (steps == k).all():  # sub-envs are in lockstep unless reset apart: then t per env
             k = steps
-        terms = tpl.task.running_cost.terms(self._x, u, k * dt)
+        x_ref = tpl._x_ref_table[k] if np.max(k) < len(tpl._x_ref_table) else None
+        terms = tpl.task.running_cost.terms(self._x, u, k * dt, x_ref)
         tracking, control = terms["tracking"], terms["control"]
         x, modes, events = tpl.simulator.step_batch(self._x, self._modes, u + self._disturbance, k * dt)
         tpl._apply_limits(x)
