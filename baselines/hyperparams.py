@@ -51,6 +51,17 @@ __all__ = ["ALGOS", "PPOConfig", "SACConfig", "config_for", "registered_env_ids"
 ALGOS = ("sac", "ppo")
 
 
+#: config fields that are not SB3 constructor keywords
+_NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std")
+
+
+def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
+    """The SB3 constructor keywords of a config: its fields less :data:`_NOT_SB3`, plus ``policy_kwargs``."""
+    kw = {k: v for k, v in asdict(cfg).items() if k not in _NOT_SB3}
+    kw["policy_kwargs"] = {"net_arch": list(cfg.net_arch)}
+    return kw
+
+
 @dataclass(frozen=True)
 class SACConfig:
     """SAC hyperparameters (``stable_baselines3.SAC`` keywords, plus the budget and reward scale)."""
@@ -73,11 +84,7 @@ class SACConfig:
     n_envs: int = 1
 
     def sb3_kwargs(self) -> dict[str, Any]:
-        kw = asdict(self)
-        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std"):
-            kw.pop(k)
-        kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
-        return kw
+        return _sb3_kwargs(self)
 
 
 @dataclass(frozen=True)
@@ -102,11 +109,7 @@ class PPOConfig:
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
 
     def sb3_kwargs(self) -> dict[str, Any]:
-        kw = asdict(self)
-        for k in ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std"):
-            kw.pop(k)
-        kw["policy_kwargs"] = {"net_arch": list(self.net_arch)}
-        return kw
+        return _sb3_kwargs(self)
 
 
 _DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
