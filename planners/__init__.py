@@ -13,7 +13,7 @@ Gymnasium. Public API:
 
 from planners.core import NonFiniteError, Trajectory
 from planners.ilqr import ILQROptions, ILQRResult, evaluate_policy, solve
-from planners.problem import HybridProblem, Phase, tracking_problem
+from planners.problem import HybridProblem, Phase, multiphase_problem, task_problem, tracking_problem
 from planners.stiffness import ConstantStiffnessResult, optimize_constant_stiffness, solve_stiffness, stiffness_problem
 from planners.temporal import (
     FrequencyResult,
@@ -43,5 +43,7 @@ __all__ = [
     "solve",
     "solve_stiffness",
     "stiffness_problem",
+    "task_problem",
+    "multiphase_problem",
     "tracking_problem",
 ]

@@ -24,9 +24,9 @@ import numpy as np
 
 from vsa_envs.costs import RunningCost, StateCost
 from vsa_envs.models.hybrid import Array, HybridModel
-from vsa_envs.tasks import PeriodicTrackingTask
+from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
 
-__all__ = ["HybridProblem", "Phase", "tracking_problem"]
+__all__ = ["HybridProblem", "Phase", "multiphase_problem", "task_problem", "tracking_problem"]
 
 INTEGRATORS = ("rk4", "euler")
 
@@ -264,3 +264,59 @@ def tracking_problem(
         u_min=u_min,
         u_max=u_max,
     )
+
+
+def multiphase_problem(
+    model: HybridModel,
+    task: MultiPhaseTask,
+    x0: Array | None = None,
+    integrator: str = "rk4",
+    u_min: Array | None = None,
+    u_max: Array | None = None,
+    steps_per_phase: int | Sequence[int] | None = None,
+) -> HybridProblem:
+    """The time-based switching problem of a :class:`~vsa_envs.tasks.MultiPhaseTask` (paper 2 eq. 12).
+
+    Phase ``j`` gets ``N_j`` steps of ``dt_j = duration_j / N_j``: by default ``N_j = task.phase_steps[j]``
+    (``round(duration_j / task.dt)``, so ``dt_j = task.dt`` when the schedule lies on the env's step grid and
+    an env with ``switching="time"`` scores exactly this problem); ``steps_per_phase`` overrides the counts
+    (a fixed count per phase, as paper 2's temporal optimisation keeps them). Via-point costs, jumps and
+    the terminal cost are the task's; the time cost ``w_T T_f`` is not part of the iLQR cost (the temporal
+    optimiser adds it, :func:`planners.temporal.time_cost`).
+    """
+    if model.state_dim != task.state_dim:
+        raise ValueError(f"model state size {model.state_dim} != task.state_dim {task.state_dim}")
+    if steps_per_phase is None:
+        counts = task.phase_steps
+    else:
+        counts = tuple(np.broadcast_to(np.asarray(steps_per_phase, dtype=np.int64), (task.n_phases,)).tolist())
+    phases = tuple(
+        Phase(ph.mode, int(n), ph.duration / int(n), ph.running_cost, ph.via_cost, ph.transition)
+        for ph, n in zip(task.phases, counts, strict=True)
+    )
+    return HybridProblem(
+        model=model,
+        phases=phases,
+        x0=task.initial_state() if x0 is None else np.asarray(x0, dtype=np.float64),
+        terminal_cost=task.terminal_cost,
+        integrator=integrator,
+        u_min=u_min,
+        u_max=u_max,
+    )
+
+
+def task_problem(
+    model: HybridModel,
+    task: PeriodicTrackingTask | MultiPhaseTask,
+    x0: Array | None = None,
+    integrator: str = "rk4",
+    u_min: Array | None = None,
+    u_max: Array | None = None,
+) -> HybridProblem:
+    """The planner's problem of any task an env of this package exposes as ``env.unwrapped.task``:
+    :func:`tracking_problem` for a periodic task, :func:`multiphase_problem` for a multi-phase one."""
+    if isinstance(task, PeriodicTrackingTask):
+        return tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_min, u_max=u_max)
+    if isinstance(task, MultiPhaseTask):
+        return multiphase_problem(model, task, x0=x0, integrator=integrator, u_min=u_min, u_max=u_max)
+    raise TypeError(f"no problem builder for a {type(task).__name__}")
