@@ -168,3 +168,85 @@ def test_bad_modes_and_params_raise() -> None:
         LinearSwitchingParams(stiffnesses=(1.0, 2.0))
     with pytest.raises(KeyError):
         LinearSwitchingSystem().transition_index("nope")
+
+
+# ------------------------------------------------------------------------------------------------
+# disturbance fields and guard gradients
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", MODELS)
+def test_disturbance_field_is_a_generalised_force(name: str) -> None:
+    model = MODELS[name]()
+    assert model.disturbance_dim == len(model.disturbance_names) == 1
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(5, model.state_dim))
+    W = rng.normal(size=(5, 1))
+    inertia = model.params.inertia if hasattr(model.params, "inertia") else 1.0  # m l^2; 1 for eq. (31)
+    for mode in range(model.n_modes):
+        F = model.disturbance_field(mode, X, W)
+        assert F.shape == X.shape
+        expected = np.zeros_like(X)
+        expected[:, 1] = W[:, 0] / inertia  # q'' += tau_ext / (m l^2); x2' += w
+        np.testing.assert_allclose(F, expected, rtol=1e-15, atol=0)
+        for b in range(5):
+            np.testing.assert_array_equal(model.disturbance_field(mode, X[b], W[b]), F[b])
+        # broadcasting like f: one force for the whole batch
+        one = model.disturbance_field(mode, X, W[0])
+        assert one.shape == X.shape
+        np.testing.assert_array_equal(one, np.broadcast_to(model.disturbance_field(mode, X[0], W[0]), X.shape))
+
+
+def test_models_without_disturbances_say_so() -> None:
+    class Bare(HybridModel):
+        state_names = ("a",)
+        control_names = ("u",)
+
+        def f(self, mode, x, u):
+            return np.asarray(u, dtype=float)
+
+        def jacobians(self, mode, x, u):
+            return np.zeros((1, 1)), np.ones((1, 1))
+
+    assert Bare().disturbance_dim == 0
+    with pytest.raises(NotImplementedError, match="no disturbance"):
+        Bare().disturbance_field(0, np.zeros(1), np.zeros(0))
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        LinearSwitchingParams(),
+        LinearSwitchingParams(guard_levels=(2.0, 0.0), guard_directions=(1, -1), guard_states=(0, 1)),
+        LinearSwitchingParams(guard_levels=(-1.0, 0.5), guard_states=(1, 0)),
+    ],
+)
+def test_guard_gradient_matches_finite_differences(params) -> None:
+    model = LinearSwitchingSystem(params)
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(4, 2)) * 3
+    for k in range(2):
+        G = model.guard_gradient(k, X)
+        assert G.shape == (4, 2)
+        for b in range(4):
+            fd = fd_jacobian(lambda z: np.atleast_1d(model.guard(k, z)), X[b])[0]
+            np.testing.assert_allclose(G[b], fd, rtol=0, atol=1e-9)
+            # the base class's central-difference default agrees with the analytic gradient
+            np.testing.assert_allclose(HybridModel.guard_gradient(model, k, X[b]), G[b], rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(model.guard(k, X[b]), X[b, params.guard_states[k]] - params.guard_levels[k])
+    assert model.transitions[1].direction == params.guard_directions[1]
+
+
+def test_default_guards_read_x1() -> None:
+    model = LinearSwitchingSystem()
+    x = np.array([[2.5, -7.0], [1.0, 3.0]])
+    np.testing.assert_array_equal(model.guard(0, x), x[:, 0] - 2.0)
+    np.testing.assert_array_equal(model.guard(1, x), x[:, 0] - 5.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"guard_states": (0, 2)}, {"guard_states": (0,)}, {"guard_states": (-1, 0)}, {"guard_directions": (1, 2)},
+     {"guard_levels": (float("nan"), 1.0)}, {"jump_gains": (1.0, float("inf"))}],
+)
+def test_bad_linear_switching_params_raise(kwargs) -> None:
+    with pytest.raises(ValueError):
+        LinearSwitchingParams(**kwargs)

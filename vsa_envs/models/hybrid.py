@@ -3,7 +3,13 @@
 A :class:`HybridModel` is paper 2's eqs. (1)-(2): a finite set of named *modes* ``i``, each with a
 vector field ``x' = f_i(x, u)`` and its analytic Jacobians, and a set of *transitions*
 ``i -> j``, each with a jump map ``x+ = Delta(x-)``, its Jacobian ``Gamma = dDelta/dx`` and a guard
-function whose zero crossing (in a given direction) is the event that fires it.
+function whose zero crossing (in a given direction) is the event that fires it, and its gradient
+(:meth:`HybridModel.guard_gradient`, for grazing detection and the saltation matrix).
+
+External disturbances are *generalised forces* ``w`` in the model's own coordinates (not in control
+space): :meth:`HybridModel.disturbance_field` gives their contribution to ``x'``, so the disturbed
+dynamics are ``x' = f_i(x, u) + disturbance_field(i, x, w)`` (for a mechanical model
+``x' = f(x, u) + [0; M(q)^-1 w]``).
 
 Every robot has one fixed-size state vector in every mode (paper 2 uses one state for flight and
 stance of the hopper), so trajectories of any mode sequence are arrays of one shape.
@@ -71,6 +77,8 @@ class HybridModel(abc.ABC):
     mode_names: tuple[str, ...] = ("default",)
     #: the discrete transitions between modes
     transitions: tuple[Transition, ...] = ()
+    #: names of the external generalised forces ``w`` of :meth:`disturbance_field`, length ``n_w``
+    disturbance_names: tuple[str, ...] = ()
 
     @property
     def state_dim(self) -> int:
@@ -83,6 +91,11 @@ class HybridModel(abc.ABC):
     @property
     def n_modes(self) -> int:
         return len(self.mode_names)
+
+    @property
+    def disturbance_dim(self) -> int:
+        """``n_w``, the number of external generalised forces."""
+        return len(self.disturbance_names)
 
     def transitions_from(self, mode: int) -> tuple[int, ...]:
         """Indices of the transitions that leave ``mode``."""
@@ -112,10 +125,34 @@ class HybridModel(abc.ABC):
         """``df/du``, shape ``(..., n, m)``."""
         return self.jacobians(mode, x, u)[1]
 
+    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
+        """State-derivative contribution of the external generalised force ``w``.
+
+        ``(..., n), (..., n_w) -> (..., n)``, batched like :meth:`f`; the disturbed dynamics are
+        ``x' = f(x, u) + disturbance_field(x, w)``. For a mechanical model with configuration ``q``
+        and mass matrix ``M(q)`` this is ``[0; M(q)^-1 w]``.
+        """
+        raise NotImplementedError(f"{type(self).__name__} defines no disturbance inputs")
+
     # --- discrete transitions ------------------------------------------------------------------
     def guard(self, transition: int, x: Array) -> Array:
         """Guard function of ``transition``: ``(..., n) -> (...)``; its zero crossing is the event."""
         raise NotImplementedError(f"{type(self).__name__} has no transitions")
+
+    def guard_gradient(self, transition: int, x: Array) -> Array:
+        """Gradient ``g_x = dg/dx`` of the guard of ``transition``: ``(..., n) -> (..., n)``.
+
+        The default is a central difference of :meth:`guard` (step ``eps^(1/3) max(1, |x_i|)``);
+        models override it with the analytic gradient.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape)
+        for i in range(x.shape[-1]):
+            e = np.zeros(x.shape)
+            step = np.cbrt(np.finfo(np.float64).eps) * np.maximum(1.0, np.abs(x[..., i]))
+            e[..., i] = step
+            out[..., i] = (self.guard(transition, x + e) - self.guard(transition, x - e)) / (2.0 * step)
+        return out
 
     def jump(self, transition: int, x: Array) -> Array:
         """Jump map ``Delta(x-) -> x+`` of ``transition``: ``(..., n) -> (..., n)``."""

@@ -5,9 +5,10 @@ Three modes ``x' = A_i x + B_i u`` with ``A_i = [[0, 1], [-k_i, 0]]``, ``B_i = [
 ``Gamma = diag(1, 0.5)``.
 
 Paper 2 switches this system at given times (the planners' time-based schedule). For an
-event-based run the model also carries guards: transition ``j`` fires when ``x1`` crosses
-``guard_levels[j]`` in direction ``guard_directions[j]`` (defaults: upwards through the via-points
-``x1 = 2`` and ``x1 = 5`` of eq. 33).
+event-based run the model also carries guards: transition ``j`` fires when state component
+``guard_states[j]`` crosses ``guard_levels[j]`` in direction ``guard_directions[j]``, i.e.
+``g_j(x) = x[guard_states[j]] - guard_levels[j]`` (defaults: ``x1`` upwards through the via-points
+``x1 = 2`` and ``x1 = 5`` of eq. 33). One external force ``w`` acts on ``x2``: ``x2' += w``.
 """
 
 from __future__ import annotations
@@ -28,20 +29,28 @@ class LinearSwitchingParams:
     Attributes:
         stiffnesses: ``k_i`` of ``A_i`` for the three modes (1/s^2).
         jump_gains: diagonal of ``Gamma`` (eq. 32).
-        guard_levels: ``x1`` levels of the two event guards (event-based runs only).
+        guard_levels: levels of the two event guards (event-based runs only).
         guard_directions: crossing directions of the guards (+1 upwards, -1 downwards, 0 both).
+        guard_states: the state component (0 for ``x1``, 1 for ``x2``) each guard reads.
     """
 
     stiffnesses: tuple[float, float, float] = (1.0, 2.0, 5.0)
     jump_gains: tuple[float, float] = (1.0, 0.5)
     guard_levels: tuple[float, float] = (2.0, 5.0)
     guard_directions: tuple[int, int] = (1, 1)
+    guard_states: tuple[int, int] = (0, 0)
 
     def __post_init__(self) -> None:
         if len(self.stiffnesses) != 3 or not np.all(np.isfinite(self.stiffnesses)):
             raise ValueError("stiffnesses must be three finite numbers")
         if len(self.jump_gains) != 2 or len(self.guard_levels) != 2 or len(self.guard_directions) != 2:
             raise ValueError("jump_gains, guard_levels and guard_directions must have two entries")
+        if not np.all(np.isfinite(self.jump_gains)) or not np.all(np.isfinite(self.guard_levels)):
+            raise ValueError("jump_gains and guard_levels must be finite")
+        if len(self.guard_states) != 2 or any(s not in (0, 1) or isinstance(s, bool) for s in self.guard_states):
+            raise ValueError(f"guard_states must be two state indices in (0, 1), got {self.guard_states!r}")
+        if any(d not in (-1, 0, 1) for d in self.guard_directions):
+            raise ValueError(f"guard_directions must be -1, 0 or +1, got {self.guard_directions!r}")
 
 
 class LinearSwitchingSystem(HybridModel):
@@ -50,6 +59,7 @@ class LinearSwitchingSystem(HybridModel):
     state_names = ("x1", "x2")
     control_names = ("u",)
     mode_names = ("k1", "k2", "k3")
+    disturbance_names = ("force",)
 
     def __init__(self, params: LinearSwitchingParams | None = None) -> None:
         self.params = params if params is not None else LinearSwitchingParams()
@@ -82,8 +92,24 @@ class LinearSwitchingSystem(HybridModel):
             np.broadcast_to(self.B(mode), batch + (2, 1)).copy(),
         )
 
+    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
+        """``[0, w]``: ``(..., 2), (..., 1) -> (..., 2)``."""
+        x = np.asarray(x, dtype=np.float64)
+        w = np.asarray(w, dtype=np.float64)
+        out = np.zeros(_out_shape(x, w, 2))
+        out[..., 1] = w[..., 0]
+        return out
+
     def guard(self, transition: int, x: Array) -> Array:
-        return np.asarray(x, dtype=np.float64)[..., 0] - self.params.guard_levels[transition]
+        """``x[guard_states[j]] - guard_levels[j]``: ``(..., 2) -> (...)``."""
+        i = self.params.guard_states[transition]
+        return np.asarray(x, dtype=np.float64)[..., i] - self.params.guard_levels[transition]
+
+    def guard_gradient(self, transition: int, x: Array) -> Array:
+        """The unit vector ``e_{guard_states[j]}``: ``(..., 2) -> (..., 2)``."""
+        out = np.zeros(np.shape(x))
+        out[..., self.params.guard_states[transition]] = 1.0
+        return out
 
     def jump(self, transition: int, x: Array) -> Array:
         return np.asarray(x, dtype=np.float64) @ self._gamma.T  # eq. (32)

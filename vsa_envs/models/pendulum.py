@@ -9,7 +9,8 @@ Equation of motion (paper 1 eqs. 29, 31, 33 in one)::
 * :class:`VSAPendulum`: the VSA pendulum ``tau = -k q + u`` (eqs. 22, 31) with the stiffness ``k``
   augmented into the state and its rate as an input (eq. 32): state ``[q, q', k]``, input ``[u, k']``.
 
-Both have one mode and no transitions.
+Both have one mode and no transitions. Both take one external generalised force, a torque
+``tau_ext`` on ``q`` (:meth:`~vsa_envs.models.HybridModel.disturbance_field`: ``q'' += tau_ext / (m l^2)``).
 """
 
 from __future__ import annotations
@@ -72,6 +73,8 @@ class PendulumParams:
 
 
 class _PendulumBase(HybridModel):
+    disturbance_names = ("tau_ext",)
+
     def __init__(self, params: PendulumParams | None = None) -> None:
         self.params = params if params is not None else PendulumParams()
 
@@ -85,6 +88,14 @@ class _PendulumBase(HybridModel):
         self._params = value
         self._mgl = value.mass * value.gravity * value.length  # m g l (N m)
         self._inertia = value.inertia  # m l^2 (kg m^2)
+
+    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
+        """``[0, tau_ext / (m l^2)]`` (plus ``0`` for ``k``): ``(..., n), (..., 1) -> (..., n)``."""
+        x = np.asarray(x, dtype=np.float64)
+        w = np.asarray(w, dtype=np.float64)
+        out = np.zeros(_out_shape(x, w, self.state_dim))
+        out[..., 1] = w[..., 0] / self._inertia
+        return out
 
     def _torque(self, q: Array, qd: Array, k: Array | float) -> Array:
         """Restoring + friction torque ``d q' + m g l sin q + k q + kbar q^3``, eqs. (29), (31), (33)."""

@@ -3,6 +3,10 @@
 The simulator steps with :func:`rk4`; the planners linearise the same maps with
 :func:`rk4_with_jacobians` or :func:`euler_with_jacobians` (paper 2 eq. 17). Everything is batched
 over leading dimensions: ``x: (..., n)``, ``u: (..., m)``, ``h`` a float or an array of shape ``(...)``.
+
+:func:`rk4` optionally takes an external generalised force ``w (..., n_w)``, held over the step like
+``u``; it then integrates ``f(x, u) + model.disturbance_field(x, w)``. With ``w = None`` the
+arithmetic is exactly that of the undisturbed field.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import numpy as np
 
 from vsa_envs.models.hybrid import Array, HybridModel
 
-__all__ = ["euler", "euler_with_jacobians", "rk4", "rk4_with_jacobians"]
+__all__ = ["euler", "euler_with_jacobians", "field", "rk4", "rk4_with_jacobians"]
 
 
 def _h(h: float | Array) -> float | Array:
@@ -36,13 +40,26 @@ def euler_with_jacobians(
     return euler(model, mode, x, u, h), np.eye(n) + hh * fx, hh * fu
 
 
-def rk4(model: HybridModel, mode: int, x: Array, u: Array, h: float | Array) -> Array:
-    """One classical Runge-Kutta step with the input held constant over the step."""
+def field(model: HybridModel, mode: int, x: Array, u: Array, w: Array | None = None) -> Array:
+    """``f(x, u)``, plus ``disturbance_field(x, w)`` unless ``w`` is ``None``: shape ``(..., n)``."""
+    if w is None:
+        return model.f(mode, x, u)
+    return model.f(mode, x, u) + model.disturbance_field(mode, x, w)
+
+
+def rk4(model: HybridModel, mode: int, x: Array, u: Array, h: float | Array, w: Array | None = None) -> Array:
+    """One classical Runge-Kutta step with the input ``u`` (and the force ``w``) held constant over the step."""
     hv = _h(h)
-    k1 = model.f(mode, x, u)
-    k2 = model.f(mode, x + 0.5 * hv * k1, u)
-    k3 = model.f(mode, x + 0.5 * hv * k2, u)
-    k4 = model.f(mode, x + hv * k3, u)
+    if w is None:
+        k1 = model.f(mode, x, u)
+        k2 = model.f(mode, x + 0.5 * hv * k1, u)
+        k3 = model.f(mode, x + 0.5 * hv * k2, u)
+        k4 = model.f(mode, x + hv * k3, u)
+    else:
+        k1 = field(model, mode, x, u, w)
+        k2 = field(model, mode, x + 0.5 * hv * k1, u, w)
+        k3 = field(model, mode, x + 0.5 * hv * k2, u, w)
+        k4 = field(model, mode, x + hv * k3, u, w)
     return x + (hv / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 

@@ -1,19 +1,49 @@
 """Event-locating hybrid simulator: fixed-step RK4 with sub-steps, exact mode switches inside a step.
 
-Within every RK4 sub-step of length ``h`` the guards of the transitions leaving the current mode
-are evaluated at both ends. Where one changes sign in its direction, the event time ``tau`` in
-``(0, h]`` is found by Brent's method on ``g(rk4(x, u, tau))`` to ``event_tol`` seconds, the jump
-map is applied there, and integration continues in the new mode for the remaining ``h - tau``.
-Several events in one control step are handled in turn. The control is held constant over a
-control step (zero-order hold), as in the planners' discretisation.
+Event-based switching. Within every RK4 sub-step of length ``h`` from ``x0`` the guards ``g`` of the
+transitions leaving the current mode are checked along ``gamma(s) = g(rk4(x0, u, s))``,
+``0 < s <= h`` (the RK4 interpolant of the sub-step). An event fires where ``gamma`` goes from
+strictly before its surface to on or past it, in the transition's direction (:class:`Transition`);
+its time ``tau`` is found by Brent's method on ``gamma`` to ``event_tol`` seconds, the jump map is
+applied there, and integration continues in the new mode for the remaining ``h - tau``. Several
+events in one control step are handled in turn; the earliest transition fires first. The control
+``u`` (and the external generalised force ``w``, if any) is held constant over a control step
+(zero-order hold), as in the planners' discretisation.
 
-:func:`simulate_schedule` runs the same integrator with a *time-based* switching schedule
-(paper 2 eqs. 3-5): switch at given instants, whatever the guards say. This is what the planners
-optimise; the envs run the event-based truth with :class:`HybridSimulator`.
+Grazing. A guard crossed and re-crossed inside one sub-step has the same sign at both ends. To find
+it, ``gamma`` is modelled on the sub-step by the cubic Hermite interpolant ``p`` of
+``gamma(0), gamma(h)`` and the slopes ``g_x . f`` at both ends (:meth:`HybridModel.guard_gradient`;
+the slope at ``s = 0`` is exact, ``d rk4(x0, u, s) / ds = f(x0)`` there). The true ``gamma`` is then
+evaluated at the interior extrema of ``p`` (at most two) and at ``h``, in order; the first
+consecutive pair that shows a crossing brackets the event for Brent. Stated limit: with
+``E = h^4 max|gamma''''| / 384 + (4 h / 27) |gamma'(h) - g_x(x1) . f(x1)|`` (the Hermite interpolation
+error bound plus the effect of the end-slope error; that error is the RK4 interpolant's, ``O(h^4)``,
+so ``E = O(h^4)``), every excursion past the surface that goes deeper than ``2 E`` within one
+sub-step is found (``p`` then has an interior extremum ``s_c`` with ``gamma(s_c) <= min gamma + 2 E``,
+past the surface); shallower excursions may be missed. ``gamma`` is the RK4 interpolant, so
+excursions of the exact flow are found to the integrator's accuracy. A sub-step whose ends already
+show a crossing uses the same candidates, so a cross / re-cross / cross inside one sub-step fires
+at the first crossing.
+
+Start on a guard. The crossing test needs the guard *strictly* before the surface at the earlier
+point: a sub-step that starts exactly on a surface (``g = 0``, e.g. right after an event that left the
+new mode's guard at 0, or an initial state on a guard) does not fire it at ``s = 0``, nor when it moves
+on past the surface; the transition fires later only after the trajectory has first been strictly
+before the surface (at a sub-step end or an interior extremum of ``p``) and then reaches it again.
+An event located exactly at a sub-step's end (``g(x1) = 0``) fires at that end.
+
+Zeno. More than ``max_events_per_step`` events in one control step raise :class:`ZenoError`, which
+carries the step's events so far, so an env can end the episode as a failure.
+
+Time-based switching. :meth:`HybridSimulator.step` with a ``schedule`` of ``(time, transition)``
+pairs ignores the guards and switches at exactly those instants (as the planners do); the end of
+the step counts as inside it. :func:`simulate_schedule` runs a whole trajectory that way (paper 2
+eqs. 3-5). The planners optimise the time-based problem; the envs run the event-based truth.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -21,9 +51,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from vsa_envs.models.hybrid import Array, HybridModel
-from vsa_envs.sim.integrators import rk4
+from vsa_envs.sim.integrators import field, rk4
 
-__all__ = ["Event", "HybridSimulator", "ScheduleResult", "simulate_schedule"]
+__all__ = ["Event", "HybridSimulator", "ScheduleResult", "ZenoError", "simulate_schedule"]
 
 
 @dataclass(frozen=True)
@@ -36,6 +66,8 @@ class Event:
         name: the transition's name.
         state_before: ``x(T-)``, shape (n,).
         state_after: ``x(T+) = Delta(x(T-))``, shape (n,).
+        mode_before: the mode the transition left.
+        mode_after: the mode it entered.
     """
 
     time: float
@@ -43,6 +75,36 @@ class Event:
     name: str
     state_before: Array
     state_after: Array
+    mode_before: int
+    mode_after: int
+
+
+class ZenoError(RuntimeError):
+    """More than ``max_events_per_step`` events in one control step (Zeno behaviour).
+
+    Attributes:
+        events: the step's events fired before the limit, in order (a list of :class:`Event`).
+        time: time of the event that exceeded the limit (s).
+        state: the state there, before its jump, shape (n,) (``None`` if unknown).
+        mode: the mode there.
+        index: the system's row in :meth:`HybridSimulator.step_batch` (``None`` for ``step``).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        events: Sequence[Event] = (),
+        time: float = float("nan"),
+        state: Array | None = None,
+        mode: int = -1,
+        index: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.events = list(events)
+        self.time = float(time)
+        self.state = state
+        self.mode = int(mode)
+        self.index = index
 
 
 def _crossed(direction: int, g0: Array, g1: Array) -> Array:
@@ -54,6 +116,51 @@ def _crossed(direction: int, g0: Array, g1: Array) -> Array:
     return ((g0 > 0.0) & (g1 <= 0.0)) | ((g0 < 0.0) & (g1 >= 0.0))
 
 
+def _hermite_extrema(g0: float, g1: float, d0: float, d1: float, h: float) -> list[float]:
+    """Interior critical points ``s`` in ``(0, h)`` of the cubic Hermite interpolant of ``g`` on ``[0, h]``.
+
+    ``g0, g1``: values at ``0`` and ``h``; ``d0, d1``: slopes ``dg/ds`` there. In ``theta = s / h``,
+    ``p'(theta) = 3 a theta^2 + 2 b theta + c`` with the coefficients below. Sorted, at most two.
+    """
+    c = h * d0
+    a = 2.0 * (g0 - g1) + h * (d0 + d1)
+    b = 3.0 * (g1 - g0) - h * (2.0 * d0 + d1)
+    qa, qb = 3.0 * a, 2.0 * b
+    if qa == 0.0:
+        roots = [-c / qb] if qb != 0.0 else []
+    else:
+        disc = qb * qb - 4.0 * qa * c
+        if not disc >= 0.0:
+            return []
+        q = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+        roots = [q / qa, c / q] if q != 0.0 else []
+    return sorted(h * r for r in roots if 0.0 < r < 1.0)
+
+
+def _may_have_extrema(g0: Array, g1: Array, d0: Array, d1: Array, h: float) -> Array:
+    """Vectorised, conservative version of :func:`_hermite_extrema`: True where it may find any.
+
+    A superset (small slack on the discriminant and the interval), so that a batch row it clears
+    gets the same answer as a single step.
+    """
+    with np.errstate(all="ignore"):
+        c = h * d0
+        a = 2.0 * (g0 - g1) + h * (d0 + d1)
+        b = 3.0 * (g1 - g0) - h * (2.0 * d0 + d1)
+        qa, qb = 3.0 * a, 2.0 * b
+        disc = qb * qb - 4.0 * qa * c
+        scale = qb * qb + np.abs(4.0 * qa * c)
+        real = disc >= -1e-9 * scale
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        q = -0.5 * (qb + np.copysign(sq, qb))
+        lin = -c / qb
+        r1 = np.where(qa != 0.0, q / qa, lin)
+        r2 = np.where(qa != 0.0, c / q, np.nan)
+        inside = lambda r: (r > -1e-9) & (r < 1.0 + 1e-9)  # noqa: E731
+        out = real & (inside(r1) | inside(r2))
+    return out | ~np.isfinite(disc)
+
+
 class HybridSimulator:
     """Fixed-step RK4 simulator of a :class:`HybridModel` with event location.
 
@@ -62,7 +169,7 @@ class HybridSimulator:
         dt: control step (s).
         substeps: RK4 sub-steps per control step.
         event_tol: tolerance of the event time (s).
-        max_events_per_step: a step with more events raises ``RuntimeError`` (Zeno guard).
+        max_events_per_step: a step with more events raises :class:`ZenoError`.
     """
 
     def __init__(
@@ -77,6 +184,10 @@ class HybridSimulator:
             raise ValueError(f"dt must be positive, got {dt}")
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if not (np.isfinite(event_tol) and event_tol > 0):
+            raise ValueError(f"event_tol must be positive, got {event_tol}")
+        if int(max_events_per_step) < 0:
+            raise ValueError(f"max_events_per_step must be >= 0, got {max_events_per_step}")
         self.model = model
         self.dt = float(dt)
         self.substeps = int(substeps)
@@ -85,116 +196,245 @@ class HybridSimulator:
         self.max_events_per_step = int(max_events_per_step)
         self._leaving = tuple(model.transitions_from(i) for i in range(model.n_modes))
 
+    def _check_w(self, w: Array | None, shape: tuple[int, ...]) -> Array | None:
+        """``w`` as a float array of ``shape``, or ``None`` if it is ``None`` or all zeros."""
+        if w is None:
+            return None
+        w = np.asarray(w, dtype=np.float64)
+        if w.shape != shape:
+            names = self.model.disturbance_names
+            raise ValueError(
+                f"w must have shape {shape} (the generalised forces {names} of {type(self.model).__name__}), "
+                f"got {w.shape}"
+            )
+        if not np.all(np.isfinite(w)):
+            raise ValueError("w must be finite")
+        return w if np.any(w) else None
+
     # --- single system -------------------------------------------------------------------------
-    def step(self, x: Array, mode: int, u: Array, t: float = 0.0) -> tuple[Array, int, list[Event]]:
+    def step(
+        self,
+        x: Array,
+        mode: int,
+        u: Array,
+        t: float = 0.0,
+        w: Array | None = None,
+        schedule: Sequence[tuple[float, int]] | None = None,
+    ) -> tuple[Array, int, list[Event]]:
         """Advance one control step from ``(t, x, mode)`` with input ``u`` held constant.
 
         Args:
             x: state, shape (n,).
             mode: current mode index.
             u: input, shape (m,).
-            t: current time (s), used to time-stamp events.
+            t: current time (s), used to time-stamp events (and to place the ``schedule``).
+            w: external generalised force, shape (n_w,) (``model.disturbance_names``), held over
+                the step: ``x' = f(x, u) + model.disturbance_field(x, w)``. ``None`` or zeros: none
+                (the arithmetic is then exactly the undisturbed one).
+            schedule: time-based switching instead of the guards: ``(time, transition)`` pairs;
+                each with ``t < time <= t + dt`` fires at exactly ``time`` (integrate to it, jump,
+                continue in the target mode), in time order; the step's end state is post-jump for
+                a time at ``t + dt``. The guards are ignored. A transition whose source is not the
+                mode at that time raises ``ValueError``.
 
         Returns:
             ``(x_next (n,), mode_next, events)``.
+
+        Raises:
+            ZenoError: more than ``max_events_per_step`` events in the step.
         """
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
+        w = self._check_w(w, (self.model.disturbance_dim,))
         events: list[Event] = []
+        if schedule is not None:
+            x, mode = self._scheduled_step(x, int(mode), u, float(t), w, schedule, events)
+            return x, mode, events
         for s in range(self.substeps):
-            x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events)
+            x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events, w)
         return x, mode, events
 
+    def _zeno(self, events: list[Event], t: float, x: Array, mode: int, index: int | None = None) -> ZenoError:
+        return ZenoError(
+            f"more than {self.max_events_per_step} events in one step (Zeno behaviour?) at t = {t:.6g} s "
+            f"in mode {mode}",
+            events, t, x, mode, index,
+        )  # fmt: skip
+
     def _substep(
-        self, x: Array, mode: int, u: Array, t: float, h: float, events: list[Event]
+        self,
+        x: Array,
+        mode: int,
+        u: Array,
+        t: float,
+        h: float,
+        events: list[Event],
+        w: Array | None = None,
+        index: int | None = None,
     ) -> tuple[Array, int]:
         """Integrate ``h`` seconds from ``(t, x)``, firing every event on the way."""
         remaining = h
         while True:
-            x1 = rk4(self.model, mode, x, u, remaining)
-            hit = self._first_event(x, x1, mode, u, remaining)
+            x1 = rk4(self.model, mode, x, u, remaining, w)
+            hit = self._first_event(x, x1, mode, u, remaining, w)
             if hit is None:
                 return x1, mode
             tau, k, x_minus = hit
             if len(events) >= self.max_events_per_step:
-                raise RuntimeError(
-                    f"more than {self.max_events_per_step} events in one step (Zeno behaviour?)"
-                )
+                raise self._zeno(events, t + tau, x_minus, mode, index)
             tr = self.model.transitions[k]
             x_plus = np.asarray(self.model.jump(k, x_minus), dtype=np.float64)
             t = t + tau
-            events.append(Event(float(t), k, tr.name, x_minus, x_plus))
+            events.append(Event(float(t), k, tr.name, x_minus, x_plus, int(mode), int(tr.target)))
             x, mode = x_plus, tr.target
             remaining = remaining - tau
             if remaining <= self.event_tol:
                 return x, mode
 
     def _first_event(
-        self, x0: Array, x1: Array, mode: int, u: Array, h: float
+        self, x0: Array, x1: Array, mode: int, u: Array, h: float, w: Array | None = None
     ) -> tuple[float, int, Array] | None:
-        """The earliest transition whose guard crosses on ``[0, h]``: ``(tau, k, x(tau))``."""
+        """The earliest transition whose guard crosses on ``(0, h]``: ``(tau, k, x(tau))``.
+
+        Candidates: the interior extrema of the cubic Hermite model of each guard, then ``h``
+        (module docstring, "Grazing").
+        """
+        leaving = self._leaving[mode]
+        if not leaving:
+            return None
+        model = self.model
+        f0 = field(model, mode, x0, u, w)
+        f1 = field(model, mode, x1, u, w)
         best: tuple[float, int] | None = None
-        for k in self._leaving[mode]:
-            g0 = float(self.model.guard(k, x0))
-            g1 = float(self.model.guard(k, x1))
-            if not _crossed(self.model.transitions[k].direction, np.float64(g0), np.float64(g1)):
-                continue
-            if g1 == 0.0:
-                tau = h
-            else:
-                fn = lambda s, k=k: float(self.model.guard(k, rk4(self.model, mode, x0, u, s)))  # noqa: B023
-                tau = brentq(fn, 0.0, h, xtol=self.event_tol, rtol=4 * np.finfo(float).eps)
-            if best is None or tau < best[0]:
+        for k in leaving:
+            direction = model.transitions[k].direction
+            g0 = float(model.guard(k, x0))
+            g1 = float(model.guard(k, x1))
+            d0 = float(np.dot(model.guard_gradient(k, x0), f0))
+            d1 = float(np.dot(model.guard_gradient(k, x1), f1))
+            fn = lambda s, k=k: float(model.guard(k, rk4(model, mode, x0, u, s, w)))  # noqa: E731
+            sa, ga = 0.0, g0
+            tau = None
+            for s in (*_hermite_extrema(g0, g1, d0, d1, h), h):
+                if best is not None and sa >= best[0]:
+                    break  # an earlier transition already fires
+                gs = g1 if s == h else fn(s)
+                if _crossed(direction, ga, gs):
+                    tau = s if gs == 0.0 else brentq(fn, sa, s, xtol=self.event_tol, rtol=4 * np.finfo(float).eps)
+                    break
+                sa, ga = s, gs
+            if tau is not None and (best is None or tau < best[0]):
                 best = (tau, k)
         if best is None:
             return None
         tau, k = best
-        x_minus = x1 if tau == h else rk4(self.model, mode, x0, u, tau)
+        x_minus = x1 if tau == h else rk4(model, mode, x0, u, tau, w)
         return tau, k, x_minus
+
+    def _scheduled_step(
+        self,
+        x: Array,
+        mode: int,
+        u: Array,
+        t: float,
+        w: Array | None,
+        schedule: Sequence[tuple[float, int]],
+        events: list[Event],
+    ) -> tuple[Array, int]:
+        """One control step with time-based switching (the loop of :func:`simulate_schedule`)."""
+        t_end = t + self.dt
+        pending = []
+        for item in schedule:
+            if len(item) != 2:
+                raise ValueError(f"schedule entries must be (time, transition) pairs, got {item!r}")
+            T, k = float(item[0]), int(item[1])
+            if not 0 <= k < len(self.model.transitions):
+                raise ValueError(f"schedule: transition {k} out of range")
+            if t < T <= t_end:
+                pending.append((T, k))
+        pending.sort(key=lambda p: p[0])
+        model, h, i = self.model, self.h, 0
+        while i < len(pending) or t < t_end - 1e-15:
+            t_next = min(t + h, t_end)
+            if i < len(pending) and pending[i][0] <= t_next:
+                T, k = pending[i]
+                tau = T - t
+                if tau > 0:
+                    x = rk4(model, mode, x, u, tau, w)
+                tr = model.transitions[k]
+                if tr.source != mode:
+                    raise ValueError(f"schedule: transition {tr.name!r} leaves mode {tr.source}, not {mode}")
+                if len(events) >= self.max_events_per_step:
+                    raise self._zeno(events, T, x, mode)
+                x_plus = np.asarray(model.jump(k, x), dtype=np.float64)
+                events.append(Event(T, k, tr.name, x, x_plus, int(mode), int(tr.target)))
+                x, t, mode, i = x_plus, T, tr.target, i + 1
+                continue
+            x = rk4(model, mode, x, u, t_next - t, w)
+            t = t_next
+        return x, mode
 
     # --- batch of independent systems ----------------------------------------------------------
     def step_batch(
-        self, x: Array, modes: Array, u: Array, t: Array | float = 0.0
+        self, x: Array, modes: Array, u: Array, t: Array | float = 0.0, w: Array | None = None
     ) -> tuple[Array, Array, list[list[Event]]]:
-        """Advance ``B`` independent systems one control step.
+        """Advance ``B`` independent systems one control step (event-based switching).
 
         The RK4 sub-steps are computed batched, one mode group at a time; only the systems whose
-        guards cross in a sub-step are re-integrated one by one with event location.
+        guards cross in a sub-step, or whose guard model has an interior extremum there (a
+        possible grazing event), are re-integrated one by one with event location. The result
+        equals :meth:`step` row by row.
 
         Args:
             x: states, shape (B, n).
             modes: mode indices, shape (B,), int.
             u: inputs, shape (B, m).
             t: current times, shape (B,) or a float.
+            w: external generalised forces, shape (B, n_w), or ``None``.
 
         Returns:
             ``(x_next (B, n), modes_next (B,), events)`` where ``events[b]`` lists system b's events.
+
+        Raises:
+            ZenoError: a system had more than ``max_events_per_step`` events; ``err.index`` is its row.
         """
         x = np.array(x, dtype=np.float64)
         modes = np.array(modes, dtype=np.int64)
         u = np.asarray(u, dtype=np.float64)
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), modes.shape)
+        w = self._check_w(w, (x.shape[0], self.model.disturbance_dim))
         events: list[list[Event]] = [[] for _ in range(x.shape[0])]
-        single_mode = self.model.n_modes == 1
+        model = self.model
+        single_mode = model.n_modes == 1
         for s in range(self.substeps):
             if single_mode and not self._leaving[0]:
-                x = rk4(self.model, 0, x, u, self.h)
+                x = rk4(model, 0, x, u, self.h, w)
                 continue
             x_new = np.empty_like(x)
             modes_start = modes.copy()  # group by the mode at the start of the sub-step
             for mode in np.unique(modes_start):
+                mode = int(mode)
                 idx = np.flatnonzero(modes_start == mode)
                 x0, ui = x[idx], u[idx]
-                x1 = rk4(self.model, int(mode), x0, ui, self.h)
-                crossed = np.zeros(idx.shape, dtype=bool)
-                for k in self._leaving[int(mode)]:
-                    crossed |= _crossed(
-                        self.model.transitions[k].direction, self.model.guard(k, x0), self.model.guard(k, x1)
-                    )
+                wi = None if w is None else w[idx]
+                x1 = rk4(model, mode, x0, ui, self.h, wi)
+                check = np.zeros(idx.shape, dtype=bool)
+                if self._leaving[mode]:
+                    f0 = field(model, mode, x0, ui, wi)
+                    f1 = field(model, mode, x1, ui, wi)
+                for k in self._leaving[mode]:
+                    g0, g1 = model.guard(k, x0), model.guard(k, x1)
+                    check |= _crossed(model.transitions[k].direction, g0, g1)
+                    d0 = np.sum(model.guard_gradient(k, x0) * f0, axis=-1)
+                    d1 = np.sum(model.guard_gradient(k, x1) * f1, axis=-1)
+                    check |= _may_have_extrema(g0, g1, d0, d1, self.h)
                 x_new[idx] = x1
-                for j in np.flatnonzero(crossed):
-                    b = idx[j]
-                    xb, mb = self._substep(x0[j], int(mode), ui[j], float(t[b]) + s * self.h, self.h, events[b])
+                for j in np.flatnonzero(check):
+                    b = int(idx[j])
+                    wb = None if wi is None or not np.any(wi[j]) else wi[j]
+                    xb, mb = self._substep(
+                        x0[j], mode, ui[j], float(t[b]) + s * self.h, self.h, events[b], wb, index=b
+                    )
                     x_new[b] = xb
                     modes[b] = mb
             x = x_new
@@ -261,7 +501,8 @@ def simulate_schedule(
         t_end = min(t0 + (k + 1) * dt, t_final)
         u = np.asarray(control(t, x), dtype=np.float64)
         active.append(int(modes[j]))
-        while t < t_end - 1e-15:
+        # a switch at (or within rounding of) the step's end fires in this step: its end state is post-jump
+        while t < t_end - 1e-15 or (j < len(switch_times) and switch_times[j] <= t_end):
             t_next = min(t + h, t_end)
             if j < len(switch_times) and switch_times[j] <= t_next:
                 # integrate up to the switch, jump, continue in the next phase
