@@ -4,8 +4,10 @@ Problems:
 
 * ``pendulum``: paper 1's tracking task at ``omega = 2 pi / 2.04`` (one period of 2.04 s in N = 204
   steps of 0.01 s, ``y = 0.5 sin(omega t)``, ``Q = diag(1000, 1000)``, ``R = 0.1``, ``x0 = x_ref(0)``,
-  ``u_init = 0``): the anchor problem, on which Crocoddyl's C++ FDDP takes about 0.55 ms per
-  iteration with Euler on this machine and a straightforward numpy iLQR about 7.5 ms;
+  ``u_init = 0``): the anchor problem. Anchors (the "anchor" column; constants, not measured by this
+  script): Crocoddyl's C++ FDDP at about 0.55 ms per iteration with Euler, and a straightforward numpy
+  iLQR at about 7.5 ms, both measured once on the project's 2-core development machine and recorded
+  in issue 3 (the planner issue); issue 11 asks for Crocoddyl to be measured in the same run instead;
 * ``table1``: paper 2's complete linear switching problem (3 phases, jumps, via-points,
   T = (1, 2, 3), 100 steps per phase).
 
@@ -15,7 +17,7 @@ line-search rollout + cost, without the initial rollout). First call: a fresh in
 empty numba cache (compile) and with the cache filled (load). Timings are wall-clock on a shared
 machine: the best-of-repeats figures are the least disturbed.
 
-Run ``python scripts/bench_planners.py [--fast] [--json PATH]``.
+Run ``python scripts/bench_planners.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
 """
 
 from __future__ import annotations
@@ -27,22 +29,42 @@ import tempfile
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import numpy as np
 
+from baselines.reporting import (
+    figure_dir,
+    figures_or_note,
+    parser,
+    print_table,
+    progress,
+    pyplot,
+    record,
+    say_if_compiling,
+    write_json,
+)
 from planners import ILQROptions, solve, tracking_problem
 from planners import core as ilqr_core
 from planners._kernels import HAVE_NUMBA
-from scripts._report import ROOT, parser, print_table, record, write_json
-from scripts.reproduce_paper2_linear import complete_problem
+
+try:  # python -m scripts.bench_planners
+    from scripts.reproduce_paper2_linear import complete_problem
+except ImportError:  # python scripts/bench_planners.py: the sibling script is on sys.path
+    from reproduce_paper2_linear import complete_problem
 from vsa_envs.models import Pendulum
 from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
 
-CROCODDYL_MS_PER_IT = 0.55  # anchor: Crocoddyl FDDP, pendulum N = 204, Euler, this machine
-NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, same problem
+CROCODDYL_MS_PER_IT = 0.55  # anchor: Crocoddyl FDDP, pendulum N = 204, Euler; issue 3, 2-core dev machine
+NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, same problem, same machine (issue 3)
+ANCHORS = (
+    "anchor column: constants from issue 3, measured once on the project's 2-core development machine, not in "
+    "this run: Crocoddyl C++ FDDP 0.55 ms per iteration (pendulum, N = 204, Euler; the goal: at most 1x), a "
+    "straightforward numpy iLQR 7.5 ms (for the numpy-backend rows)"
+)
+FIGURES = """figures written to --out (default outputs/bench):
+  bench_planners.png    milliseconds per iLQR iteration (solve / iterations and the steady-state
+                        iteration, best of the repeats) per case, with the Crocoddyl anchor
+"""
 
 
 def pendulum_problem(integrator: str = "euler"):
@@ -99,12 +121,19 @@ def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchor: 
 _FIRST_CALL = """
 import time
 t0 = time.perf_counter()
-from scripts.bench_planners import pendulum_problem
-from planners import solve
+import numpy as np
+from planners import solve, tracking_problem
+from vsa_envs.models import Pendulum
+from vsa_envs.primitives import PeriodicPrimitive
+from vsa_envs.tasks import PeriodicTrackingTask
 t1 = time.perf_counter()
-solve(pendulum_problem("euler"))
+def problem():
+    task = PeriodicTrackingTask(PeriodicPrimitive.sine(0.5, 2 * np.pi / 2.04), Q=np.diag([1000.0, 1000.0]),
+                                R=np.array([[0.1]]), state_dim=2, dt=0.01)
+    return tracking_problem(Pendulum(), task, integrator="euler")
+solve(problem())
 t2 = time.perf_counter()
-solve(pendulum_problem("euler"))
+solve(problem())
 t3 = time.perf_counter()
 print(t1 - t0, t2 - t1, t3 - t2)
 """
@@ -115,9 +144,7 @@ def first_call(cache_dir: str | None) -> tuple[float, float, float]:
     env = dict(os.environ)
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
-    out = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL], cwd=ROOT, env=env, capture_output=True, text=True, check=True
-    )
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
     a, b, c = (float(v) for v in out.stdout.split())
     return a, b, c
 
@@ -142,14 +169,22 @@ def run(fast: bool = False):
                 NUMPY_MS_PER_IT,
             ),
         ]
+    cases = [c for c in cases if not (c[2].backend == "numba" and not HAVE_NUMBA)]
+    say_if_compiling()
+    bar = progress(total=len(cases) + (2 if HAVE_NUMBA else 0), desc="benchmarks")
     for name, problem, options, anchor in cases:
-        if options.backend == "numba" and not HAVE_NUMBA:
-            continue
+        bar.set_postfix_str(name, refresh=False)
         recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchor)
+        bar.update(1)
     if HAVE_NUMBA:
+        bar.set_postfix_str("first call, fresh interpreters", refresh=False)
         with tempfile.TemporaryDirectory() as tmp:
             imp, cold, warm = first_call(tmp)  # empty cache: compiles every kernel
+            bar.update(1)
             imp2, cached, warm2 = first_call(tmp)  # the cache just written
+            bar.update(1)
+    bar.close()
+    if HAVE_NUMBA:
         s = "fresh interpreter, pendulum Euler solve; first solve minus a second solve"
         recs += [
             record("numba first call", "compile (empty cache) (s)", None, cold - warm, s),
@@ -159,12 +194,49 @@ def run(fast: bool = False):
     return recs
 
 
+def figures(recs, out: Path) -> list[Path]:
+    """``bench_planners.png``: ms per iteration per case (best of the repeats), with the anchors."""
+    plt = pyplot()
+    rows = [r for r in recs if r["quantity"] in ("solve / iterations, best (ms)", "steady iteration, best (ms)")]
+    labels = list(dict.fromkeys(f"{r['case']} [{r['settings'].split(', ')[2]}, {r['settings'].split(', ')[3]}]"
+                                for r in rows))
+    fig, ax = plt.subplots(figsize=(10, 0.5 * len(labels) + 1.8))
+    y = np.arange(len(labels))
+    for j, (quantity, color, name) in enumerate((
+        ("solve / iterations, best (ms)", "tab:blue", "whole solve / iterations"),
+        ("steady iteration, best (ms)", "tab:green", "one steady-state iteration"),
+    )):
+        vals = [next(r["ours"] for r in rows if r["quantity"] == quantity
+                     and f"{r['case']} [{r['settings'].split(', ')[2]}, {r['settings'].split(', ')[3]}]" == lab)
+                for lab in labels]
+        ax.barh(y + (j - 0.5) * 0.38, vals, height=0.38, color=color, label=name)
+    ax.axvline(CROCODDYL_MS_PER_IT, color="tab:red", ls="--", lw=1.2,
+               label=f"anchor: Crocoddyl FDDP {CROCODDYL_MS_PER_IT} ms (issue 3, pendulum Euler)")
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xscale("log")
+    ax.set_xlabel("time per iLQR iteration (ms, best of the repeats, log scale)")
+    ax.set_title("Hybrid iLQR: time per iteration (lower is better)")
+    ax.grid(axis="x", alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    fig.tight_layout()
+    path = figure_dir(out) / "bench_planners.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
 def main(argv=None) -> int:
-    p = parser(__doc__.splitlines()[0])
+    p = parser(__doc__.splitlines()[0], epilog=FIGURES, out_default="outputs/bench",
+               fast_help="20 repeats instead of 200 and no sequential-rollout / numpy-backend cases")
     args = p.parse_args(argv)
     recs = run(fast=args.fast)
-    print_table(recs, "Hybrid iLQR timings ('paper' column: the anchor per-iteration time, where one applies)")
+    print_table(recs, "Hybrid iLQR timings", paper_column="anchor")
+    print(ANCHORS)
+    print()
     write_json(recs, args.json)
+    if not args.no_figures:
+        figures_or_note(lambda: figures(recs, args.out))
     return 0
 
 

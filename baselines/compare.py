@@ -1,0 +1,598 @@
+"""OC vs RL: cost and robustness of every agent on the same seeded episodes.
+
+Agents (``--agents``, comma-separated):
+
+* ``oc_open``, ``oc_closed``, ``oc_rh``: :class:`planners.agent.OCAgent` in ``open_loop``,
+  ``closed_loop`` (paper 1 eq. 10) and ``receding_horizon`` mode, planned on the env's nominal model;
+* ``sac``, ``ppo``: the shipped Stable-Baselines3 models ``baselines/models/<EnvName>_<algo>.zip``
+  (skipped with a note when a zip is missing; they need the ``rl`` extra);
+* ``zero``: zero physical control.
+
+Every agent runs the same list of initial states (seeded perturbations around ``x_ref(0)``), in the
+nominal env and under perturbations (:mod:`vsa_envs.wrappers`): impulse pushes of several sizes,
+parameter mismatch (mass, length, damping by -20, -10, +10, +20 %), action noise and observation
+noise. For each (agent, condition) it reports the cost ``J = -return`` (mean, std) and its terms
+(tracking, control: the sums of the env's per-step ``info`` terms ``cost_tracking``, ``cost_control``).
+
+Usage::
+
+    vsa-compare --quick                               # or python -m scripts.compare --quick; ~1 min on 2 cores
+    vsa-compare --env vsa_envs/PendulumVSA-v0 --agents oc_closed,sac --episodes 10
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.reporting import (
+    command_line,
+    figure_dir,
+    figures_or_note,
+    fmt_sig,
+    parser,
+    progress,
+    pyplot,
+    require,
+    say_if_compiling,
+    write_json,
+)
+
+__all__ = [
+    "AGENT_LABELS",
+    "ALL_AGENTS",
+    "Condition",
+    "ZeroAgent",
+    "conditions",
+    "evaluate",
+    "initial_states",
+    "main",
+    "make_agents",
+    "markdown",
+    "rollout",
+]
+
+ALL_AGENTS = ("oc_open", "oc_closed", "oc_rh", "sac", "ppo", "zero")
+RL_AGENTS = ("sac", "ppo")
+DEFAULT_ENVS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+#: column headings of the printed table (and of the figures' legends)
+AGENT_LABELS = {
+    "oc_open": "OC open loop",
+    "oc_closed": "OC closed loop",
+    "oc_rh": "OC receding horizon",
+    "sac": "SAC",
+    "ppo": "PPO",
+    "zero": "zero action",
+}
+#: distinct colour, line style and marker per agent: every line stays visible where two coincide
+AGENT_STYLES = {
+    "oc_open": dict(color="tab:gray", ls=":", marker="s", ms=5),
+    "oc_closed": dict(color="tab:blue", ls="-", marker="o", ms=8, mfc="none", lw=2.2),
+    "oc_rh": dict(color="tab:cyan", ls="--", marker="x", ms=6, lw=1.2),
+    "sac": dict(color="tab:red", ls="-.", marker="^", ms=5),
+    "ppo": dict(color="tab:orange", ls=(0, (5, 1, 1, 1)), marker="v", ms=5),
+    "zero": dict(color="black", ls=(0, (1, 1)), marker="D", ms=4),
+}
+FAMILY_TITLES = {
+    "push": "impulse push during the episode",
+    "mass": "mass mismatch (model vs plant)",
+    "length": "length mismatch (model vs plant)",
+    "damping": "damping mismatch (model vs plant)",
+    "action_noise": "Gaussian action noise",
+    "obs_noise": "Gaussian observation noise",
+}
+FAMILY_AXES = {
+    "push": "velocity jump of the push, dq' (rad/s)",
+    "action_noise": "action noise std (fraction of the action range's half-width)",
+    "obs_noise": "observation noise std (rad, rad/s)",
+}
+STATE_LABELS = {
+    "q": "joint angle q (rad)",
+    "qdot": "joint velocity q' (rad/s)",
+    "k": "stiffness k (N m/rad)",
+}
+CONTROL_LABELS = {"tau": "torque tau (N m)", "u": "motor torque u (N m)", "kdot": "stiffness rate k' (N m/rad/s)"}
+#: rows of the table that the README shows (its excerpt of this command's output)
+README_CONDITIONS = ("nominal", "push 1 rad/s", "mass +20 %")
+
+FIGURES = """figures written to --out (default outputs/compare):
+  results.md                     the printed tables (with the command line that ran)
+  results.csv                    one row per (env, agent, condition): J mean, std, terms, wall time
+  trajectories_<EnvName>.png     reference, joint angle, controls (and stiffness) of every agent,
+                                 first nominal episode
+  cost_vs_push.png               J vs push size, one line per agent, one panel per env
+  cost_vs_mass.png, cost_vs_length.png (and cost_vs_damping.png without --quick)
+                                 J vs model/plant parameter mismatch (%)
+  cost_vs_action_noise.png, cost_vs_obs_noise.png
+                                 J vs noise std
+"""
+
+
+class ZeroAgent:
+    """Zero physical control (the passive plant): the env's ``control_to_action(0)``."""
+
+    def __init__(self, env: gym.Env) -> None:
+        base = env.unwrapped
+        m = base.model.control_dim
+        self.action = np.asarray(base.control_to_action(np.zeros(m)), dtype=np.float32).reshape(m)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation)
+        if obs.ndim == 1:
+            return self.action.copy(), None
+        return np.tile(self.action, (obs.shape[0], 1)), None
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A perturbation: ``family`` (``nominal``, ``push``, ``mass``, ...), signed ``size`` (for the
+    plot's x axis), a label and the wrapper that applies it."""
+
+    family: str
+    size: float
+    label: str
+    wrap: Callable[[gym.Env], gym.Env]
+
+
+def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
+    """The perturbations for ``env``: pushes sized on the pendulum's inertia, +-10/20 % parameter
+    mismatch, action and observation noise. ``quick`` keeps the larger sizes only."""
+    from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
+
+    base = env.unwrapped
+    period = base.task.reference.period
+    inertia = float(getattr(base.model.params, "inertia", 1.0))
+    out = [Condition("nominal", 0.0, "nominal", lambda e: e)]
+    duration = 0.05
+    # impulses giving a velocity jump dq' = impulse / (m l^2) of 0.25, 0.5 and 1 rad/s
+    dqs = (0.5, 1.0) if quick else (0.25, 0.5, 1.0)
+    for dq in dqs:
+        torque = dq * inertia / duration
+        out.append(
+            Condition(
+                "push",
+                dq,
+                f"push {dq:g} rad/s",
+                lambda e, tq=torque: ImpulsePush(e, torque=tq, time=0.25 * period, duration=duration),
+            )
+        )
+    scales = (-0.2, 0.2) if quick else (-0.2, -0.1, 0.1, 0.2)
+    families = ("mass", "length") if quick else ("mass", "length", "damping")
+    for name in families:
+        for s in scales:
+            out.append(
+                Condition(
+                    name, s, f"{name} {100 * s:+.0f} %", lambda e, n=name, f=1.0 + s: ParameterMismatch(e, **{n: f})
+                )
+            )
+    for std in (0.1,) if quick else (0.05, 0.1, 0.2):
+        out.append(Condition("action_noise", std, f"action noise {std:g}", lambda e, sd=std: ActionNoise(e, sd)))
+    for std in (0.02,) if quick else (0.01, 0.02, 0.05):
+        out.append(Condition("obs_noise", std, f"obs. noise {std:g}", lambda e, sd=std: ObservationNoise(e, sd)))
+    return out
+
+
+def initial_states(env: gym.Env, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` initial states: the env's nominal ``x0`` (on ``x_ref(0)``) first, then ``x0`` plus seeded
+    Gaussian noise of 0.05 rad and 0.1 rad/s on ``(q, q')`` (:func:`baselines.train.perturbed_initial_states`,
+    the same starts the shipped models were evaluated on)."""
+    from baselines.train import perturbed_initial_states
+
+    return perturbed_initial_states(env, n, seed)
+
+
+def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = False) -> dict[str, Any]:
+    """One episode of ``agent`` from ``x0``: ``J = -return`` and its terms; with ``record`` the
+    time, state and control traces too."""
+    obs, info = env.reset(seed=seed, options={"state": np.asarray(x0, dtype=np.float64)})
+    base = env.unwrapped
+    state, start = None, np.ones(1, dtype=bool)
+    ret, tracking, control = 0.0, 0.0, 0.0
+    ts, xs, us = [float(base.t)], [np.array(base.state, dtype=np.float64)], []
+    done = False
+    while not done:
+        action, state = agent.predict(obs[None], state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        action = np.asarray(action).reshape(env.action_space.shape)
+        obs, reward, terminated, truncated, info = env.step(action)
+        ret += float(reward)
+        tracking += float(info.get("cost_tracking", np.nan))
+        control += float(info.get("cost_control", np.nan))
+        done = terminated or truncated
+        if record:
+            ts.append(float(base.t))
+            xs.append(np.array(base.state, dtype=np.float64))
+            us.append(np.asarray(base.action_to_control(np.clip(action, -1, 1)), dtype=np.float64))
+    # info's terms are already integrated over the step (h_term * dt)
+    out = {"J": -ret, "J_tracking": tracking, "J_control": control, "terminated": bool(terminated)}
+    if record:
+        out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us))
+    return out
+
+
+def make_agents(
+    env: gym.Env, env_id: str, names: Sequence[str], models_dir: Path | None = None, replan_every: int = 20
+):
+    """``{name: agent}`` for the requested names; a missing RL zip is reported and skipped."""
+    from planners.agent import OCAgent
+
+    agents: dict[str, Any] = {}
+    notes: list[str] = []
+    oc = None
+    for name in names:
+        if name.startswith("oc_"):
+            if oc is None:
+                say_if_compiling()
+                t0 = time.perf_counter()
+                oc = OCAgent.from_env(env, mode="closed_loop")
+                notes.append(
+                    f"{env_id}: OC plan J={oc.plan.cost:.6g} in {time.perf_counter() - t0:.2f} s "
+                    f"(converged={oc.plan.converged})"
+                )
+            mode = {"oc_open": "open_loop", "oc_closed": "closed_loop", "oc_rh": "receding_horizon"}[name]
+            agents[name] = OCAgent(
+                oc.model,
+                oc.task,
+                oc.plan,
+                obs_dim=oc.obs_dim,
+                action_offset=oc.action_offset,
+                action_gain=oc.action_gain,
+                mode=mode,
+                replan_every=replan_every if mode == "receding_horizon" else None,
+                replan_options=_replan_options(),
+            )
+        elif name in RL_AGENTS:
+            import baselines
+
+            path = (Path(models_dir) if models_dir else baselines.MODELS_DIR) / f"{env_id.split('/')[-1]}_{name}.zip"
+            if not path.exists():
+                notes.append(f"{env_id}: no {name} model at {path}, skipped")
+                continue
+            agents[name] = baselines.load(env_id, name, path)
+        elif name == "zero":
+            agents[name] = ZeroAgent(env)
+        else:
+            raise ValueError(f"unknown agent {name!r}; choose from {ALL_AGENTS}")
+    return agents, notes
+
+
+def _replan_options():
+    """Cheaper iLQR settings for the receding-horizon re-plans (warm-started)."""
+    try:
+        from planners.ilqr import ILQROptions
+    except ImportError:
+        return None
+    try:
+        return ILQROptions(max_iter=10)
+    except TypeError:
+        return None
+
+
+def evaluate(
+    env_id: str,
+    agent_names: Sequence[str],
+    n_episodes: int,
+    seed: int,
+    quick: bool,
+    models_dir: Path | None = None,
+    log: Callable[[str], None] = print,
+    show_progress: bool = True,
+):
+    """Rows ``{env, agent, family, size, condition, J_mean, J_std, ...}`` and the recorded nominal
+    trajectories ``{agent: trace}``."""
+    env0 = gym.make(env_id)
+    agents, notes = make_agents(env0, env_id, agent_names, models_dir)
+    for n in notes:
+        log(n)
+    x0s = initial_states(env0, n_episodes, seed)
+    conds = conditions(env0, quick)
+    rows, traces = [], {}
+    bar = progress(
+        total=len(conds) * len(agents) * len(x0s), desc=f"{env_id.split('/')[-1]} episodes", disable=not show_progress
+    )
+    for cond in conds:
+        env = cond.wrap(gym.make(env_id))
+        for name, agent in agents.items():
+            bar.set_postfix_str(f"{cond.label}, {name}", refresh=False)
+            t0 = time.perf_counter()
+            res = []
+            for i, x0 in enumerate(x0s):
+                res.append(rollout(env, agent, x0, seed + i, record=(cond.family == "nominal" and i == 0)))
+                bar.update(1)
+            if cond.family == "nominal":
+                traces[name] = res[0]
+            js = np.array([r["J"] for r in res])
+            rows.append(
+                {
+                    "env": env_id,
+                    "agent": name,
+                    "family": cond.family,
+                    "size": cond.size,
+                    "condition": cond.label,
+                    "episodes": len(res),
+                    "J_mean": js.mean(),
+                    "J_std": js.std(),
+                    "J_tracking": float(np.mean([r["J_tracking"] for r in res])),
+                    "J_control": float(np.mean([r["J_control"] for r in res])),
+                    "terminated": int(sum(r["terminated"] for r in res)),
+                    "wall_s": time.perf_counter() - t0,
+                }
+            )
+        env.close()
+    bar.close()
+    env0.close()
+    return rows, traces, notes
+
+
+def cell(mean: float, std: float) -> str:
+    """``mean ± std``: the mean to 4 significant digits, the std to 2, in plain notation."""
+    return f"{fmt_sig(mean, 4)} ± {fmt_sig(std, 2)}"
+
+
+def table_header(agent_names: Sequence[str]) -> list[str]:
+    names = [AGENT_LABELS.get(a, a) for a in agent_names]
+    return ["| env | condition | " + " | ".join(names) + " |", "|---" * (len(names) + 2) + "|"]
+
+
+def table_rows(rows: list[dict[str, Any]], agent_names: Sequence[str]) -> list[str]:
+    """One line per (env, condition): ``| EnvName | condition | J of each agent |``."""
+    out = []
+    for env_id in dict.fromkeys(r["env"] for r in rows):
+        er = [r for r in rows if r["env"] == env_id]
+        for label in dict.fromkeys(r["condition"] for r in er):
+            cells = []
+            for a in agent_names:
+                r = next((r for r in er if r["agent"] == a and r["condition"] == label), None)
+                cells.append("-" if r is None else cell(r["J_mean"], r["J_std"]))
+            out.append(f"| {env_id.split('/')[-1]} | {label} | " + " | ".join(cells) + " |")
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], agent_names: Sequence[str]) -> str:
+    """The cost table (envs and conditions down, agents across, ``J mean ± std``), then the nominal
+    cost terms."""
+    names = [a for a in agent_names if any(r["agent"] == a for r in rows)]
+    episodes = sorted({r["episodes"] for r in rows})
+    out = [
+        f"Cost J = minus the return, mean ± std over {', '.join(map(str, episodes))} episodes per condition "
+        "(lower is better):",
+        "",
+        *table_header(names),
+        *table_rows(rows, names),
+        "",
+        "Nominal cost terms, tracking + control = J (means):",
+        "",
+        "| env | agent | tracking | control |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        if r["family"] == "nominal":
+            out.append(
+                f"| {r['env'].split('/')[-1]} | {AGENT_LABELS.get(r['agent'], r['agent'])} | "
+                f"{fmt_sig(r['J_tracking'], 4)} | {fmt_sig(r['J_control'], 4)} |"
+            )
+    return "\n".join(out)
+
+
+def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def _size_ticks(fam: str, sizes: list[float]) -> tuple[list[float], list[str]]:
+    if fam in ("mass", "length", "damping"):
+        return sizes, [f"{100 * s:+.0f} %" if s else "0" for s in sizes]
+    return sizes, [f"{s:g}" for s in sizes]
+
+
+def plot_costs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    """``cost_vs_<family>.png``: J vs perturbation size, one line per agent, one panel per env.
+
+    Log y axis; the error bars are ± std, with the lower bar clipped at mean / 10 so that it stays on the
+    axis (std > mean happens for the open loop). Agents are offset slightly along x (dodged) and drawn
+    in distinct styles, so that coinciding lines stay visible."""
+    plt = pyplot()
+    paths = []
+    envs = list(dict.fromkeys(r["env"] for r in rows))
+    for fam in dict.fromkeys(r["family"] for r in rows if r["family"] != "nominal"):
+        fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs) + 2.2, 3.9), squeeze=False)
+        handles = {}
+        for ax, env_id in zip(axes[0], envs, strict=True):
+            agents = list(dict.fromkeys(r["agent"] for r in rows if r["env"] == env_id))
+            sizes = sorted({r["size"] for r in rows if r["env"] == env_id and r["family"] in (fam, "nominal")})
+            span = (max(sizes) - min(sizes)) or 1.0
+            for j, agent in enumerate(agents):
+                pts = [
+                    r for r in rows if r["env"] == env_id and r["agent"] == agent and r["family"] in (fam, "nominal")
+                ]
+                pts.sort(key=lambda r: r["size"])
+                dodge = (j - (len(agents) - 1) / 2) * 0.012 * span
+                x = np.array([r["size"] for r in pts]) + dodge
+                y = np.array([r["J_mean"] for r in pts])
+                e = np.array([r["J_std"] for r in pts])
+                lower = np.minimum(e, 0.9 * y)
+                label = AGENT_LABELS.get(agent, agent)
+                h = ax.errorbar(x, y, yerr=[lower, e], capsize=3, label=label, **AGENT_STYLES.get(agent, {}))
+                handles.setdefault(agent, h)
+            ax.set_yscale("log")
+            ax.set_title(env_id.split("/")[-1])
+            ticks, labels = _size_ticks(fam, sizes)
+            ax.set_xticks(ticks, labels)
+            ax.set_xlabel(FAMILY_AXES.get(fam, f"{fam} of the plant relative to the model (%)"))
+            ax.set_ylabel("cost J (dimensionless, log scale)")
+            ax.grid(True, which="both", alpha=0.3)
+        fig.legend(
+            list(handles.values()),
+            [AGENT_LABELS.get(a, a) for a in handles],
+            loc="center right",
+            fontsize=8,
+            frameon=False,
+        )
+        fig.suptitle(f"Cost vs {FAMILY_TITLES.get(fam, fam)} (mean ± std; lower bar clipped at mean/10)", fontsize=10)
+        fig.tight_layout(rect=(0, 0, 1 - 2.0 / fig.get_figwidth(), 1))
+        p = out / f"cost_vs_{fam}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path) -> Path | None:
+    """Reference, joint angle, controls (and the extra states, e.g. the stiffness) of every agent on the
+    first nominal episode."""
+    if not traces:
+        return None
+    plt = pyplot()
+    env = gym.make(env_id)
+    task = env.unwrapped.task
+    iq = task.tracked[0]
+    names = env.unwrapped.model.state_names
+    controls = env.unwrapped.model.control_names
+    env.close()
+    extra = [i for i in range(next(iter(traces.values()))["x"].shape[1]) if i not in task.tracked]
+    m = next(iter(traces.values()))["u"].shape[1]
+    n_ax = 1 + m + len(extra)
+    fig, axes = plt.subplots(n_ax, 1, figsize=(9.5, 1.0 + 2.1 * n_ax), sharex=True)
+    t_any = next(iter(traces.values()))["t"]
+    # the reference: a wide light band under the curves, so that it shows where they follow it
+    axes[0].plot(t_any, task.x_ref(t_any)[:, 0], color="0.75", lw=6, solid_capstyle="butt", label="reference", zorder=0)
+    for name, tr in traces.items():
+        st = {k: v for k, v in AGENT_STYLES.get(name, {}).items() if k in ("color", "ls", "lw")}
+        st.setdefault("lw", 1.4)
+        lab = AGENT_LABELS.get(name, name)
+        axes[0].plot(tr["t"], tr["x"][:, iq], label=lab, **st)
+        for j in range(m):
+            axes[1 + j].step(tr["t"][:-1], tr["u"][:, j], where="post", label=lab, **st)
+        for ax, i in zip(axes[1 + m :], extra, strict=True):
+            ax.plot(tr["t"], tr["x"][:, i], label=lab, **st)
+    axes[0].set_ylabel(STATE_LABELS.get(names[iq], names[iq]), fontsize=9)
+    for j in range(m):
+        axes[1 + j].set_ylabel(CONTROL_LABELS.get(controls[j], controls[j]), fontsize=9)
+    for ax, i in zip(axes[1 + m :], extra, strict=True):
+        ax.set_ylabel(STATE_LABELS.get(names[i], names[i]), fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time t (s)")
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    axes[0].set_title(f"{env_id.split('/')[-1]}: first nominal episode (start on the reference)")
+    fig.tight_layout()
+    p = out / f"trajectories_{env_id.split('/')[-1]}.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def _build_parser():
+    p = parser(
+        __doc__.split("\n")[0],
+        epilog=FIGURES,
+        prog="vsa-compare",
+        out_default="outputs/compare",
+        fast_help="3 episodes and fewer perturbation sizes (alias --quick)",
+    )
+    p.add_argument("--quick", dest="fast", action="store_true", help="same as --fast")
+    p.add_argument(
+        "--env",
+        action="append",
+        metavar="ID",
+        help=f"env id, repeatable (default: {', '.join(DEFAULT_ENVS)})",
+    )
+    p.add_argument(
+        "--agents",
+        default=None,
+        help=f"comma-separated, from {','.join(ALL_AGENTS)} (default: all; sac and ppo need the rl extra)",
+    )
+    p.add_argument("--episodes", type=int, default=None, help="episodes per condition (default 10, 3 with --fast)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial states and of the env resets")
+    p.add_argument(
+        "--models", default=None, metavar="DIR", help="folder of the RL zips (default: the shipped baselines/models)"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _rl_available() -> bool:
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _build_parser().parse_args(argv)
+    cmd = command_line("python -m baselines.compare", argv)
+    names = [a.strip() for a in (args.agents or ",".join(ALL_AGENTS)).split(",") if a.strip()]
+    unknown = [a for a in names if a not in ALL_AGENTS]
+    if unknown:
+        print(f"error: unknown agent(s) {', '.join(unknown)}; choose from {','.join(ALL_AGENTS)}", file=sys.stderr)
+        return 2
+    pre_notes = []
+    if any(a in RL_AGENTS for a in names):
+        if args.agents is not None:  # asked for explicitly: an error without the rl extra
+            for mod in ("torch", "stable_baselines3"):
+                require(mod, f"agent(s) {','.join(a for a in names if a in RL_AGENTS)}")
+        elif not _rl_available():
+            names = [a for a in names if a not in RL_AGENTS]
+            pre_notes.append('sac, ppo skipped: torch / stable-baselines3 not installed (pip install -e ".[rl]")')
+    if any(a in RL_AGENTS for a in names):
+        import torch
+
+        torch.set_num_threads(1)
+    import vsa_envs  # noqa: F401  (registers the envs)
+
+    episodes = args.episodes or (3 if args.fast else 10)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for n in pre_notes:
+        print(f"note: {n}")
+    t0 = time.perf_counter()
+    rows, all_notes, all_traces = [], list(pre_notes), {}
+    for env_id in args.env or DEFAULT_ENVS:
+        r, traces, notes = evaluate(
+            env_id, names, episodes, args.seed, args.fast, args.models, show_progress=not args.no_progress
+        )
+        rows += r
+        all_notes += notes
+        all_traces[env_id] = traces
+    md = "\n".join(
+        [
+            "# OC vs RL comparison",
+            "",
+            f"Command: `{cmd}` ({time.perf_counter() - t0:.0f} s)",
+            "",
+            *[f"- {n}" for n in all_notes],
+            "",
+            markdown(rows, names),
+        ]
+    )
+    (out / "results.md").write_text(md + "\n")
+    write_csv(rows, out / "results.csv")
+    print(md)
+    print(f"\nwrote {out / 'results.md'}, {out / 'results.csv'}")
+    write_json(rows, args.json)
+    if not args.no_figures:
+
+        def make() -> list[Path]:
+            figure_dir(out)
+            paths = [plot_trajectories(env_id, tr, out) for env_id, tr in all_traces.items()]
+            return paths + plot_costs(rows, out)
+
+        figures_or_note(make)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
