@@ -1,8 +1,8 @@
 """The optimal-control agent: a hybrid-iLQR plan behind Stable-Baselines3's ``predict``.
 
 :class:`OCAgent` plans once (or repeatedly) with the hybrid iLQR of :mod:`planners` on a *copy* of the
-env's model and the env's task, and acts with the locally optimal feedback law of paper 1 eq. (10)
-(paper 2 Algorithm 1, output)::
+env's model and the env's task (:func:`planners.task_problem`), and acts with the locally optimal
+feedback law of paper 1 eq. (10) (paper 2 eq. 21, Algorithm 1 output)::
 
     u(x, t) = u_opt(t) + L(t) (x(t) - x_opt(t))
 
@@ -10,18 +10,29 @@ Modes:
 
 * ``"open_loop"``: feedforward only, ``u = u_opt(t)``.
 * ``"closed_loop"``: eq. (10) around the nominal plan.
-* ``"receding_horizon"``: every ``replan_every`` steps, re-plan from the *measured* state over one task
-  horizon tracking the reference from the current time (the problem's ``t0``), warm-started
-  with the previous plan shifted by the elapsed steps; eq. (10) around the current plan in between.
+* ``"receding_horizon"`` (periodic tasks): every ``replan_every`` steps, re-plan from the *measured* state
+  over one task horizon tracking the reference from the current time (the problem's ``t0``),
+  warm-started with the previous plan shifted by the elapsed steps; eq. (10) around the current plan.
+
+**Across events** (multi-phase tasks, paper 2 Sec. III): the plan is indexed by *phase* and by the time
+since the phase started, both read off the observation (the mode one-hot and the ``phase_time`` feature
+of the env's :class:`~vsa_envs.envs.base.ObservationLayout`). When the env reports a switch, the next
+phase of the plan starts at the detected event, wherever the planned switching instant was; a phase
+that runs past its planned end holds its last feedforward and gain until its event. Paper 2 relies on
+the feedback law to absorb this timing mismatch between the time-based plan and the event-based plant.
 
 The agent is a ``PolicyPredictor`` (``stable_baselines3.common.type_aliases``): ``predict(obs, state,
 episode_start, deterministic) -> (action, state)`` with SB3's shapes, so
 ``stable_baselines3.common.evaluation.evaluate_policy`` runs it on a single env or a VecEnv. The
-recurrent ``state`` is each env's step index, an int array ``(B,)``, reset to 0 where ``episode_start``
-is true. With ``state=None`` the step index is read off the observation's phase ``(sin, cos)``.
+recurrent ``state`` is an int array ``(B,)``: each env's step index for a periodic task (with
+``state=None`` read off the observation's phase ``(sin, cos)``), the current phase index for a
+multi-phase task; it restarts at 0 where ``episode_start`` is true.
 
-The model is deep-copied at construction: a later change of the env's parameters (e.g. the
-:class:`vsa_envs.wrappers.ParameterMismatch` wrapper) is a model *mismatch* the agent does not see.
+The agent refuses what it cannot honour, with a clear error: wrappers that change the observations or
+actions it reads (``RescaleAction``, ``NormalizeObservation``, ...; make the agent for the unwrapped
+env), NaN observations, and state limits of the env its plan cannot keep (the plan keeps them with a
+penalty, :mod:`planners.constraints`). The model is deep-copied at construction: a later change of the
+env's parameters (e.g. :class:`vsa_envs.wrappers.ParameterMismatch`) is a model *mismatch* it does not see.
 
 Example::
 
@@ -36,15 +47,20 @@ from __future__ import annotations
 import copy
 import json
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+from planners.constraints import plan_within_limits
+from planners.core import trajectory_cost
 from planners.ilqr import solve
-from planners.problem import tracking_problem
+from planners.problem import task_problem, tracking_problem
 from planners.temporal import optimize_frequency
+from vsa_envs.envs.base import ObservationLayout
 from vsa_envs.models.hybrid import Array
+from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
 
 __all__ = ["MODES", "OCAgent", "Plan"]
 
@@ -61,7 +77,15 @@ _TUPLE_ERROR = (
     "and documentation for more information: https://stable-baselines3.readthedocs.io/en/master/guide/vec_envs.html#vecenv-api-vs-gym-api"
 )
 
-_FORMAT_VERSION = 1
+_FORMAT_VERSION = 2
+
+#: wrappers that leave the observation and action an agent reads as they are (or perturb them on
+#: purpose: the noise wrappers of vsa_envs.wrappers); any other Observation/ActionWrapper is refused
+_SAFE_WRAPPERS = frozenset({
+    "TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "RecordEpisodeStatistics", "RecordVideo",
+    "HumanRendering", "RenderCollection", "ClipAction", "ImpulsePush", "ParameterMismatch", "ActionNoise",
+    "ObservationNoise", "Monitor",
+})  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -70,11 +94,13 @@ class Plan:
 
     Attributes:
         t: sample times from the plan's start (s), (N+1,).
-        x: optimal trajectory ``x_opt``, (N+1, n).
+        x: optimal trajectory ``x_opt``, (N+1, n); post-jump at a phase start.
         u: feedforward ``u_opt``, (N, m), physical units.
         L: feedback gains, (N, m, n).
-        cost: planned cost J (running + terminal) on the agent's model.
+        cost: planned cost J (running + via-point + terminal) on the agent's model.
         converged: whether the iLQR reported convergence.
+        phase_starts: node index where each phase starts, plus N at the end, (P+1,); ``(0, N)`` for one phase.
+        phase_modes: the model mode of each phase, (P,).
     """
 
     t: Array
@@ -83,21 +109,40 @@ class Plan:
     L: Array
     cost: float
     converged: bool = True
+    phase_starts: Array | None = field(default=None)
+    phase_modes: Array | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        if self.phase_starts is None:
+            object.__setattr__(self, "phase_starts", np.array([0, self.n_steps], dtype=np.int64))
+        if self.phase_modes is None:
+            object.__setattr__(self, "phase_modes", np.zeros(len(self.phase_starts) - 1, dtype=np.int64))
 
     @property
     def n_steps(self) -> int:
         return int(self.u.shape[0])
 
+    @property
+    def n_phases(self) -> int:
+        return len(self.phase_modes)
+
     @classmethod
-    def from_result(cls, result: Any) -> Plan:
-        """From an ``ILQRResult`` (fields ``t, x, u, L, cost, converged``)."""
+    def from_result(cls, result: Any, problem: Any = None, cost: float | None = None) -> Plan:
+        """From an ``ILQRResult`` (fields ``t, x, u, L, cost, converged``) of ``problem`` (for its phases);
+        ``cost`` replaces ``result.cost`` (e.g. without a constraint penalty)."""
+        starts = modes = None
+        if problem is not None:
+            starts = np.asarray(problem.phase_starts, dtype=np.int64)
+            modes = np.array([ph.mode for ph in problem.phases], dtype=np.int64)
         return cls(
             t=np.asarray(result.t, dtype=np.float64),
             x=np.asarray(result.x, dtype=np.float64),
             u=np.asarray(result.u, dtype=np.float64),
             L=np.asarray(result.L, dtype=np.float64),
-            cost=float(result.cost),
+            cost=float(result.cost if cost is None else cost),
             converged=bool(getattr(result, "converged", True)),
+            phase_starts=starts,
+            phase_modes=modes,
         )
 
     def control(self, k: Array, x: Array, feedback: bool = True) -> Array:
@@ -108,9 +153,64 @@ class Plan:
             u = u + np.einsum("bmn,bn->bm", self.L[k], x - self.x[k])
         return u
 
+    def index(self, phase: Array, phase_time: Array, dt: float) -> Array:
+        """Step index of the plan ``(B,)`` for envs in ``phase`` (B,) at ``phase_time`` (B,) s into it:
+        the phase's start node plus the nearest step, held at the phase's last step once it is over."""
+        phase = np.asarray(phase, dtype=np.int64)
+        start, end = self.phase_starts[phase], self.phase_starts[phase + 1]
+        k = start + np.rint(np.asarray(phase_time, dtype=np.float64) / dt).astype(np.int64)
+        return np.minimum(np.maximum(k, start), end - 1)
+
     def shifted(self, k: int) -> Array:
         """The feedforward shifted ``k`` steps left, wrapped periodically: warm start for a re-plan."""
         return np.roll(self.u, -int(k), axis=0)
+
+
+def _base_env(env: Any) -> Any:
+    """The env of this package behind ``env`` (a wrapped env, or a native vector env's template),
+    checking that no wrapper on the way changes the observations or actions the agent reads."""
+    e = env
+    while True:
+        name = type(e).__name__
+        inner = getattr(e, "env", None)
+        if inner is None or inner is e:
+            break
+        changes = isinstance(e, (gym.ObservationWrapper, gym.ActionWrapper))
+        vector_changes = isinstance(e, (gym.vector.VectorObservationWrapper, gym.vector.VectorActionWrapper))
+        try:
+            spaces_differ = e.observation_space != inner.observation_space or e.action_space != inner.action_space
+        except AttributeError:
+            spaces_differ = False
+        if name not in _SAFE_WRAPPERS and (changes or vector_changes or spaces_differ):
+            raise ValueError(
+                f"OCAgent cannot act through the wrapper {name}: it changes the observations or actions the "
+                "agent reads (the agent's law is in the env's own units). Build the agent for the unwrapped "
+                "env, or apply the wrapper's transformation around predict() yourself."
+            )
+        e = inner
+    base = getattr(e, "unwrapped", e)
+    if hasattr(base, "template"):  # a native vector env of this package
+        base = base.template
+    for attr in ("model", "task"):
+        if not hasattr(base, attr):
+            raise TypeError(f"OCAgent needs an env of vsa_envs (with unwrapped.{attr}); got {type(base).__name__}")
+    return base
+
+
+def _default_layout(n: int, task: Any) -> ObservationLayout:
+    if isinstance(task, MultiPhaseTask):
+        raise ValueError("an agent for a multi-phase task needs the env's observation_layout")
+    return ObservationLayout(tuple(range(n)), periodic_phase=(n, n + 1))
+
+
+def _task_summary(task: Any) -> dict[str, Any]:
+    """What ``load`` compares between a saved plan's task and an env's task."""
+    if isinstance(task, PeriodicTrackingTask):
+        ref = task.reference
+        return {"kind": "periodic", "dt": task.dt, "n_steps": task.n_steps, "omega": ref.omega,
+                "amplitude": ref.amplitude, "offset": ref.offset, "theta": list(ref.theta)}
+    return {"kind": "multiphase", "dt": task.dt, "durations": task.durations.tolist(),
+            "modes": [ph.mode for ph in task.phases]}
 
 
 class OCAgent:
@@ -118,7 +218,9 @@ class OCAgent:
 
     Build it with :meth:`from_env` (plans now) or :meth:`load` (a saved plan). Attributes of note:
     ``plan`` (the nominal :class:`Plan`), ``model`` (the agent's own copy), ``task``, ``mode``,
-    ``replan_every``, ``omega`` (the reference frequency the plan tracks).
+    ``replan_every``, ``omega`` (the reference frequency the plan tracks, periodic tasks),
+    ``layout`` (where it reads the observation), ``limit_weight`` (the state-limit penalty the plan
+    needed; 0: none).
     """
 
     def __init__(
@@ -138,6 +240,8 @@ class OCAgent:
         phase0: float = 0.0,
         omega: float | None = None,
         stiffness_schedule: Array | None = None,
+        layout: ObservationLayout | None = None,
+        limit_weight: float = 0.0,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -149,10 +253,19 @@ class OCAgent:
         self.m = int(plan.u.shape[1])
         self.obs_dim = int(obs_dim)
         self.dt = float(task.dt)
+        self.multiphase = isinstance(task, MultiPhaseTask)
+        self.layout = layout if layout is not None else _default_layout(self.n, task)
+        if len(self.layout.state) != self.n:
+            raise ValueError(f"layout.state names {len(self.layout.state)} components, the plan has {self.n}")
+        if self.multiphase and (self.layout.phase_time is None or (model.n_modes > 1 and self.layout.mode is None)):
+            raise ValueError("a multi-phase agent needs the mode and phase_time in the observation layout")
         # action = offset + gain * u (the env's control_to_action, which is affine)
         self.action_offset = np.asarray(action_offset, dtype=np.float64).reshape(self.m)
         self.action_gain = np.asarray(action_gain, dtype=np.float64).reshape(self.m)
         if mode == "receding_horizon":
+            if self.multiphase:
+                raise ValueError("receding_horizon re-plans periodic tasks only; use closed_loop on a multi-phase "
+                                 "task (its feedback law follows the switches)")
             replan_every = 10 if replan_every is None else int(replan_every)
             if replan_every < 1:
                 raise ValueError("replan_every must be >= 1")
@@ -161,8 +274,9 @@ class OCAgent:
         self.replan_options = replan_options if replan_options is not None else solver_options
         self.integrator = integrator
         self.phase0 = float(phase0)
-        self.omega = float(task.reference.omega if omega is None else omega)
+        self.omega = None if self.multiphase else float(task.reference.omega if omega is None else omega)
         self.stiffness_schedule = stiffness_schedule
+        self.limit_weight = float(limit_weight)
         # receding horizon: the current plan of each env of a batch and the step it started at
         self._rh_plans: dict[int, tuple[Plan, int]] = {}
         self.n_replans = 0
@@ -183,10 +297,11 @@ class OCAgent:
         u_init: Array | None = None,
         temporal_options: Any = None,
     ) -> OCAgent:
-        """Plan for ``env`` (a Gymnasium env of this package, wrapped or not).
+        """Plan for ``env``: an env of this package, wrapped or not, or its native vector env.
 
         Args:
-            env: the env; its ``unwrapped.model`` is deep-copied, ``unwrapped.task`` is used as is.
+            env: the env; its ``unwrapped.model`` is deep-copied, ``unwrapped.task`` is used as is, its
+                ``state_low`` / ``state_high`` limits are kept by the plan (a penalty where they bind).
             mode: one of :data:`MODES`.
             replan_every: receding horizon period K in steps (default 10).
             optimize_frequency: run the temporal optimisation of the reference frequency (paper 1
@@ -197,29 +312,38 @@ class OCAgent:
                 Sec. II-D, Algorithm 1 output ``k(t)``, kept in ``agent.stiffness_schedule``); only for
                 a model with ``k`` in its state (the VSA pendulum, whose default plan is already this).
             temporal_options: ``planners.temporal.TemporalOptions`` for ``optimize_frequency``.
-            x0: initial state of the plan (default: the task's ``initial_state``, ``x_ref(0)``).
+            x0: initial state of the plan (default: the task's ``initial_state``).
             solver_options: passed to ``planners.solve`` for the nominal plan.
             replan_options: passed to ``planners.solve`` when re-planning (default: solver_options).
             integrator: discretisation of the planner's problem.
             u_init: initial control sequence (N, m) for the nominal plan (default: zeros).
+
+        Raises:
+            ValueError: a wrapper changes the observations or actions; the plan cannot keep the env's
+                state limits; a switch of the plan is not reachable (see :func:`planners.task_problem`).
         """
-        base = env.unwrapped
+        base = _base_env(env)
         model = copy.deepcopy(base.model)
         task = base.task
-        obs_dim = int(np.prod(env.observation_space.shape))
+        space = getattr(env, "single_observation_space", None) or env.observation_space
+        obs_dim = int(np.prod(space.shape))
+        layout = getattr(base, "observation_layout", None)
         offset, gain = _affine_action_map(base, model.control_dim)
         u_lo, u_hi = _control_box(offset, gain)
         if x0 is None:
             x0 = _nominal_initial_state(base)
         omega = None
         stiffness_schedule = None
+        weight = 0.0
         if optimize_frequency:
+            if not isinstance(task, PeriodicTrackingTask):
+                raise ValueError("optimize_frequency is for periodic tasks (paper 1); see planners.optimize_times")
             task, plan, omega = _optimise_frequency(model, task, x0, temporal_options, integrator, u_lo, u_hi)
         elif optimize_stiffness:
             plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator, u_lo, u_hi)
         else:
-            problem = tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
-            plan = Plan.from_result(solve(problem, u_init=u_init, options=solver_options))
+            problem = task_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
+            plan, weight = _plan(problem, base, u_init, solver_options)
         return cls(
             model,
             task,
@@ -234,6 +358,8 @@ class OCAgent:
             integrator=integrator,
             omega=omega,
             stiffness_schedule=stiffness_schedule,
+            layout=layout,
+            limit_weight=weight,
         )
 
     # ------------------------------------------------------------------ SB3 interface
@@ -247,45 +373,57 @@ class OCAgent:
         """SB3's ``predict``: actions in the env's normalised action space, clipped to [-1, 1].
 
         Args:
-            observation: one observation ``(obs_dim,)`` or a batch ``(B, obs_dim)``.
-            state: step index of each observation, int ``(B,)`` (as returned by the previous call);
-                ``None``: read off the observation's phase.
-            episode_start: bool ``(B,)``; where true the step index restarts at 0 (and a receding
+            observation: one observation ``(obs_dim,)`` or a batch ``(B, obs_dim)``, finite.
+            state: int ``(B,)`` as returned by the previous call (the step index of a periodic task, the
+                phase of a multi-phase task); ``None``: read off the observation.
+            episode_start: bool ``(B,)``; where true the state restarts at 0 (and a receding
                 horizon agent drops its current plan for that env).
             deterministic: ignored (the law is deterministic).
 
         Returns:
             ``(action, next_state)``: action ``(m,)`` or ``(B, m)`` float32, next_state int ``(B,)``.
+
+        Raises:
+            ValueError: a tuple ``(obs, info)``, a wrong shape, or a non-finite observation.
         """
         if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
             raise ValueError(_TUPLE_ERROR)
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        if obs.shape[-1] != self.obs_dim or obs.ndim not in (1, 2):
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
             raise ValueError(
-                f"expected an observation of shape ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
+                f"observation must have shape ({self.obs_dim},) or (B, {self.obs_dim}), got {obs.shape}"
             )
+        if not np.isfinite(obs).all():
+            raise ValueError("observation must be finite (got NaN or inf): the feedback law would act on it")
         obs = obs.reshape(-1, self.obs_dim)
         batch = obs.shape[0]
-        if state is None:
-            steps = self._steps_from_phase(obs)
-            restart = steps == 0
-        else:
-            steps = np.array(state, dtype=np.int64).reshape(-1)
-            if steps.size == 1 and batch > 1:
-                steps = np.full(batch, int(steps[0]), dtype=np.int64)
-            if steps.shape != (batch,):
+        given = None
+        if state is not None:
+            given = np.array(state, dtype=np.int64).reshape(-1)
+            if given.size == 1 and batch > 1:
+                given = np.full(batch, int(given[0]), dtype=np.int64)
+            if given.shape != (batch,):
                 raise ValueError(f"state must have shape ({batch},), got {np.shape(state)}")
-            restart = np.zeros(batch, dtype=bool)
+        start = np.zeros(batch, dtype=bool)
         if episode_start is not None:
-            start = np.asarray(episode_start, dtype=bool).reshape(-1)
-            start = np.broadcast_to(start, (batch,))
+            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (batch,))
+        x = self.layout.state_of(obs)
+        if self.multiphase:
+            phase = self._phase_of(obs, None if given is None else np.where(start, 0, given))
+            k = self.plan.index(phase, obs[:, self.layout.phase_time], self.dt)
+            u = self.plan.control(k, x, feedback=self.mode == "closed_loop")
+            next_state = phase
+        else:
+            if given is None:
+                steps = self._steps_from_phase(obs)
+                restart = steps == 0
+            else:
+                steps, restart = given, np.zeros(batch, dtype=bool)
             steps = np.where(start, 0, steps)
-            restart = restart | start
-        x = obs[:, : self.n]
-        u = self.control(x, steps, restart)
+            u = self.control(x, steps, restart | start)
+            next_state = steps + 1
         action = np.clip(self.action_offset + self.action_gain * u, -1.0, 1.0).astype(np.float32)
-        next_state = steps + 1
         return (action[0] if single else action), next_state
 
     def reset(self) -> None:
@@ -293,8 +431,23 @@ class OCAgent:
         self._rh_plans.clear()
 
     # ------------------------------------------------------------------ control law
+    def _phase_of(self, obs: Array, tracked: Array | None) -> Array:
+        """The plan phase of each observation: the first phase at or after ``tracked`` (0 if ``None``)
+        whose mode is the observed mode."""
+        modes = self.layout.mode_of(obs)
+        start = np.zeros(len(obs), dtype=np.int64) if tracked is None else np.clip(tracked, 0, self.plan.n_phases - 1)
+        out = np.empty(len(obs), dtype=np.int64)
+        pm = self.plan.phase_modes
+        for b in range(len(obs)):
+            hits = np.flatnonzero(pm[start[b]:] == modes[b])
+            if hits.size == 0:
+                raise ValueError(f"the env is in mode {modes[b]}, which no phase of the plan from phase {start[b]} "
+                                 f"has (plan modes {pm.tolist()})")
+            out[b] = start[b] + hits[0]
+        return out
+
     def control(self, x: Array, steps: Array, restart: Array | None = None) -> Array:
-        """Physical control ``(B, m)`` for states ``x`` (B, n) at step indices ``steps`` (B,)."""
+        """Physical control ``(B, m)`` for states ``x`` (B, n) at step indices ``steps`` (B,) of a periodic plan."""
         x = np.asarray(x, dtype=np.float64).reshape(-1, self.n)
         steps = np.asarray(steps, dtype=np.int64).reshape(-1)
         if self.mode != "receding_horizon":
@@ -335,8 +488,8 @@ class OCAgent:
 
     def _steps_from_phase(self, obs: Array) -> Array:
         """Step index from the observation's ``(sin phi, cos phi)``, in the first period."""
-        s, c = obs[:, self.n], obs[:, self.n + 1]
-        phase = np.arctan2(s, c) - self.task.reference.phase0
+        i_sin, i_cos = self.layout.periodic_phase
+        phase = np.arctan2(obs[:, i_sin], obs[:, i_cos]) - self.task.reference.phase0
         t = np.mod(phase, 2 * np.pi) / self.task.reference.omega
         steps = np.rint(t / self.dt).astype(np.int64)
         per_period = max(1, int(round(self.task.reference.period / self.dt)))
@@ -355,7 +508,10 @@ class OCAgent:
             "obs_dim": self.obs_dim,
             "model_class": type(self.model).__name__,
             "model_params": _params_dict(self.model),
+            "task": _task_summary(self.task),
             "converged": self.plan.converged,
+            "limit_weight": self.limit_weight,
+            "layout": dataclass_dict(self.layout),
         }
         arrays = {
             "t": self.plan.t,
@@ -363,6 +519,8 @@ class OCAgent:
             "u": self.plan.u,
             "L": self.plan.L,
             "cost": np.float64(self.plan.cost),
+            "phase_starts": self.plan.phase_starts,
+            "phase_modes": self.plan.phase_modes,
             "action_offset": self.action_offset,
             "action_gain": self.action_gain,
             "meta": np.array(json.dumps(meta)),
@@ -373,53 +531,92 @@ class OCAgent:
 
     @classmethod
     def load(cls, path: str | os.PathLike, env: Any, mode: str | None = None, **overrides: Any) -> OCAgent:
-        """Load a plan saved by :meth:`save` for ``env`` (whose model is deep-copied, for re-planning,
-        and whose task the plan must match). ``mode`` and keyword ``overrides`` (``replan_every``,
-        ``replan_options``, ...) replace the saved settings."""
+        """Load a plan saved by :meth:`save` for ``env``, whose model (class and parameters), task (kind,
+        ``dt``, horizon, reference or phases) and observation size must be the plan's: a mismatch raises
+        ``ValueError`` naming it. The env's model is deep-copied (for re-planning). ``mode`` and keyword
+        ``overrides`` (``replan_every``, ``replan_options``, ...) replace the saved settings. A plan at an
+        optimised frequency is for an env made with ``omega=agent.omega``."""
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
+            starts = data["phase_starts"] if "phase_starts" in data.files else None
+            modes = data["phase_modes"] if "phase_modes" in data.files else None
             plan = Plan(
-                t=data["t"],
-                x=data["x"],
-                u=data["u"],
-                L=data["L"],
-                cost=float(data["cost"]),
-                converged=bool(meta.get("converged", True)),
-            )
+                t=data["t"], x=data["x"], u=data["u"], L=data["L"], cost=float(data["cost"]),
+                converged=bool(meta.get("converged", True)), phase_starts=starts, phase_modes=modes,
+            )  # fmt: skip
             offset, gain = data["action_offset"], data["action_gain"]
             schedule = data["stiffness_schedule"] if "stiffness_schedule" in data.files else None
-        base = env.unwrapped
+        base = _base_env(env)
         model = copy.deepcopy(base.model)
         if meta.get("model_class") != type(model).__name__:
-            raise ValueError(f"plan is for a {meta.get('model_class')}, env has a {type(model).__name__}")
+            raise ValueError(f"plan is for a {meta.get('model_class')}, the env has a {type(model).__name__}")
+        saved, ours = meta.get("model_params", {}), _params_dict(model)
+        diff = sorted(k for k in set(saved) | set(ours) if not np.isclose(saved.get(k, np.nan), ours.get(k, np.nan)))
+        if diff:
+            raise ValueError(f"plan's model parameters differ from the env's in {diff}: "
+                             f"{ {k: saved.get(k) for k in diff} } vs { {k: ours.get(k) for k in diff} }")
         if plan.x.shape[1] != model.state_dim or plan.u.shape[1] != model.control_dim:
             raise ValueError("plan shapes do not match the env's model")
         task = base.task
-        if meta.get("omega") is not None and not np.isclose(meta["omega"], task.reference.omega):
-            task = task.with_frequency(float(meta["omega"]))
+        if "task" in meta:
+            _check_task(meta["task"], _task_summary(task))
+        elif not np.isclose(meta.get("dt", task.dt), task.dt):
+            raise ValueError(f"plan's dt {meta.get('dt')} differs from the env's {task.dt}")
+        space = getattr(env, "single_observation_space", None) or env.observation_space
+        if int(meta["obs_dim"]) != int(np.prod(space.shape)):
+            raise ValueError(f"plan is for observations of size {meta['obs_dim']}, the env's are {space.shape}")
         kwargs = dict(
             mode=mode or meta["mode"],
             replan_every=meta.get("replan_every"),
             integrator=meta.get("integrator", "rk4"),
             omega=meta.get("omega"),
+            limit_weight=meta.get("limit_weight", 0.0),
+            layout=getattr(base, "observation_layout", None),
         )
         kwargs.update(overrides)
         return cls(
-            model,
-            task,
-            plan,
-            obs_dim=int(meta["obs_dim"]),
-            action_offset=offset,
-            action_gain=gain,
-            stiffness_schedule=schedule,
-            **kwargs,
-        )
+            model, task, plan, obs_dim=int(meta["obs_dim"]), action_offset=offset, action_gain=gain,
+            stiffness_schedule=schedule, **kwargs,
+        )  # fmt: skip
 
     def __repr__(self) -> str:
+        omega = "" if self.omega is None else f", omega={self.omega:.6g}"
         return (
-            f"OCAgent(mode={self.mode!r}, N={self.plan.n_steps}, J={self.plan.cost:.6g}, "
-            f"omega={self.omega:.6g}, replan_every={self.replan_every})"
+            f"OCAgent(mode={self.mode!r}, N={self.plan.n_steps}, phases={self.plan.n_phases}, "
+            f"J={self.plan.cost:.6g}{omega}, replan_every={self.replan_every})"
         )
+
+
+def dataclass_dict(obj: Any) -> dict[str, Any]:
+    import dataclasses
+
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+
+
+def _check_task(saved: dict[str, Any], ours: dict[str, Any]) -> None:
+    for key in sorted(set(saved) | set(ours)):
+        a, b = saved.get(key), ours.get(key)
+        same = a == b if isinstance(a, str) or a is None or b is None else np.allclose(a, b)
+        if not same:
+            hint = " (a frequency-optimised plan needs an env made with omega=agent.omega)" if key == "omega" else ""
+            raise ValueError(f"the plan's task differs from the env's in {key}: {a} vs {b}{hint}")
+
+
+def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[Plan, float]:
+    """Solve ``problem`` keeping the env's state limits (``state_low`` / ``state_high``) with a penalty
+    where they bind; the plan's cost is the task's J without the penalty."""
+    lo = getattr(base, "state_low", None)
+    hi = getattr(base, "state_high", None)
+
+    def run(p: Any, warm: Any = None) -> Any:
+        return solve(p, u_init=u_init if warm is None else warm.u, options=options)
+
+    if lo is None or hi is None or not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+        result, weight = run(problem), 0.0
+    else:
+        result, weight = plan_within_limits(run, problem, lo, hi)
+    cost = trajectory_cost(problem, result.x, result.x_minus, result.u)[0] if weight else None
+    return Plan.from_result(result, problem, cost), weight
 
 
 # ---------------------------------------------------------------------- helpers
@@ -474,7 +671,7 @@ def _optimise_frequency(model, task, x0, options, integrator, u_lo, u_hi):
     # env made with omega = res.omega and its default step
     new_task = task.with_frequency(float(res.omega), keep_steps=False)
     problem = tracking_problem(model, new_task, new_task.initial_state(extra), integrator, u_lo, u_hi)
-    return new_task, Plan.from_result(solve(problem)), float(res.omega)
+    return new_task, Plan.from_result(solve(problem), problem), float(res.omega)
 
 
 def _optimise_stiffness(model, task, x0, options, integrator, u_lo, u_hi):
@@ -490,5 +687,5 @@ def _optimise_stiffness(model, task, x0, options, integrator, u_lo, u_hi):
     ik = model.state_names.index("k")
     x0 = task.initial_state() if x0 is None else np.asarray(x0, dtype=np.float64)
     problem = tracking_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
-    plan = Plan.from_result(solve(problem, options=options))
+    plan = Plan.from_result(solve(problem, options=options), problem)
     return plan, plan.x[:, ik].copy()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -112,6 +113,7 @@ def test_save_load_roundtrip_without_pickle(tmp_path):
     env = _Env()
     env.unwrapped = env
     env.model, env.task = agent.model, agent.task
+    env.observation_space = gym.spaces.Box(-np.inf, np.inf, (agent.obs_dim,))
     loaded = OCAgent.load(path, env)
     obs = np.stack([_obs(agent, [0.05, -0.1], k) for k in (0, 17)])
     st = np.array([0, 17])

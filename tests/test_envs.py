@@ -1,6 +1,6 @@
-"""Gymnasium envs: API checkers, determinism, vector env == single env, return == -J, rendering, errors.
+"""The pendulum envs: determinism, vector env == single env, return == -J, rendering, errors.
 
-Every test runs over every registered ``vsa_envs/`` id. The references are independent of the env code:
+Every test runs over both pendulum ids (the generic, every-id tests are in ``test_hybrid_env.py``). The references are independent of the env code:
 the cost is recomputed with the paper's weights and a hand-written reference, the trajectory with the
 model and :func:`rk4`, the single env is the reference of the vector env.
 """
@@ -21,7 +21,7 @@ from vsa_envs.sim.integrators import rk4
 
 pygame = pytest.importorskip("pygame")
 
-ENV_IDS = sorted(k for k in gym.registry if k.startswith("vsa_envs/"))
+ENV_IDS = ["vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0"]
 # what the papers specify for each task (paper 1 Sec. III-A): reference amplitude and frequency, weights
 PAPER = {
     "vsa_envs/PendulumTrack-v0": dict(amplitude=0.5, omega=1.0, Q=(1000.0, 1000.0), R=(0.1,), n=2, steps=628),
@@ -43,11 +43,14 @@ def _actions(env: gym.Env | gym.spaces.Box, n: int, seed: int) -> np.ndarray:
 
 
 def test_every_env_is_registered() -> None:
-    assert ENV_IDS == sorted(ENV_SPECS) == sorted(vsa_envs.ENV_IDS) == sorted(PAPER)
+    assert sorted(ENV_SPECS) == sorted(vsa_envs.ENV_IDS) == sorted(k for k in gym.registry if k.startswith("vsa_envs/"))
+    assert set(PAPER) <= set(ENV_SPECS)
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
         assert isinstance(spec.entry_point, str) and isinstance(spec.vector_entry_point, str)
-        assert spec.max_episode_steps is None  # the env keeps its own time limit
+        # gym.make's TimeLimit is one period of the default reference, the env's own horizon
+        assert spec.max_episode_steps == PAPER[env_id]["steps"] == spec.make().unwrapped.task.n_steps
+        assert spec.max_episode_steps == spec.make().unwrapped.default_max_episode_steps
 
 
 def test_registration_is_idempotent() -> None:
@@ -56,7 +59,7 @@ def test_registration_is_idempotent() -> None:
         register_envs()
         register_envs()
         importlib.reload(vsa_envs)
-    assert sorted(k for k in gym.registry if k.startswith("vsa_envs/")) == ENV_IDS
+    assert sorted(k for k in gym.registry if k.startswith("vsa_envs/")) == sorted(ENV_SPECS)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -64,7 +67,7 @@ def test_gymnasium_env_checker(env_id: str) -> None:
     from gymnasium.utils.env_checker import check_env
 
     env = gym.make(env_id)
-    assert not isinstance(env, gym.wrappers.TimeLimit)
+    assert isinstance(env, gym.wrappers.TimeLimit)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)  # also makes the env in each render mode and renders it
@@ -256,12 +259,13 @@ def test_rendering(env_id: str) -> None:
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_record_video(env_id: str, tmp_path) -> None:
     pytest.importorskip("moviepy")
-    env = gym.wrappers.RecordVideo(gym.make(env_id, render_mode="rgb_array"), str(tmp_path), disable_logger=True)
+    folder = tmp_path / "videos"  # a new folder: RecordVideo warns when it overwrites an existing one
+    env = gym.wrappers.RecordVideo(gym.make(env_id, render_mode="rgb_array"), str(folder), disable_logger=True)
     env.reset(seed=0)
     for _ in range(10):
         env.step(env.action_space.sample())
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    assert list(folder.glob("*.mp4"))
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -334,8 +338,11 @@ def test_constructor_arguments(env_id: str) -> None:
     # a params dataclass, with single fields overriding it
     env = gym.make(env_id, params=PendulumParams(gravity=3.0, mass=2.0), mass=0.5)
     assert (env.unwrapped.model.params.gravity, env.unwrapped.model.params.mass) == (3.0, 0.5)
+    # or a dict of its fields (JSON-safe: the spec round trip works)
+    env = gym.make(env_id, params={"mass": 2.0, "gravity": 3.0})
+    assert (env.unwrapped.model.params.gravity, env.unwrapped.model.params.mass) == (3.0, 2.0)
     with pytest.raises(TypeError, match="PendulumParams"):
-        gym.make(env_id, params={"mass": 1.0})
+        gym.make(env_id, params=[1.0])
 
 
 def test_vsa_options() -> None:
@@ -346,7 +353,7 @@ def test_vsa_options() -> None:
     for _ in range(30):  # the stiffness rate at its limit: k is clamped at the top of the range
         obs, *_ = env.step(np.array([0.0, 1.0], dtype=np.float32))
     assert base.state[2] == 50.0 and obs[2] == 50.0
-    with pytest.raises(ValueError, match="stiffness_range"):
+    with pytest.raises(ValueError, match="actuator limits"):
         env.reset(options={"state": [0.0, 0.0, 60.0]})
     with pytest.raises(ValueError, match="k0"):
         gym.make("vsa_envs/PendulumVSA-v0", k0=200.0)
@@ -370,13 +377,14 @@ def test_action_maps_and_disturbance(env_id: str) -> None:
     _, r0, *_ = env.step(action)
     x0 = base.state
     env.reset()
-    base.disturbance = np.r_[50.0, np.zeros(m - 1)]  # beyond the actuator limit
+    assert base.model.disturbance_names == ("tau_ext",)  # a generalised force on q, not a control
+    base.disturbance = np.array([50.0])  # beyond the actuator limit
     _, r1, *_ = env.step(action)
     assert r1 == r0 and base.state[1] > x0[1] + 0.1
     env.reset()
     assert not base.disturbance.any()
     with pytest.raises(ValueError, match="disturbance"):
-        base.disturbance = np.zeros(m + 1)
+        base.disturbance = np.zeros(2)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

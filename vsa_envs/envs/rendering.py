@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
-__all__ = ["PendulumRenderer"]
+__all__ = ["LinearSwitchingRenderer", "PendulumRenderer"]
 
 WHITE = (255, 255, 255)
 ROD = (204, 77, 77)
@@ -32,6 +32,87 @@ def _import_pygame() -> Any:
             'pygame is needed to render, run `pip install pygame` (or `pip install "vsa-envs[render]"`)'
         ) from e
     return pygame
+
+
+class _Canvas:
+    """An off-screen square canvas shown as an ``rgb_array`` frame or in a ``"human"`` window."""
+
+    caption = "vsa_envs"
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        if render_mode not in ("rgb_array", "human"):
+            raise ValueError(f"render_mode must be 'rgb_array' or 'human', got {render_mode!r}")
+        self._pg = _import_pygame()
+        self.render_mode = render_mode
+        self.fps = float(fps)
+        self.size = int(size)
+        self._window = None
+        self._clock = None
+
+    def _show(self, surf: Any) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            return np.ascontiguousarray(np.transpose(self._pg.surfarray.array3d(surf), (1, 0, 2)))
+        pg = self._pg
+        if self._window is None:
+            pg.display.init()
+            self._window = pg.display.set_mode((self.size, self.size))
+            pg.display.set_caption(self.caption)
+            self._clock = pg.time.Clock()
+        self._window.blit(surf, (0, 0))
+        pg.event.pump()
+        pg.display.flip()
+        self._clock.tick(self.fps)
+        return None
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        if self._window is not None:
+            self._pg.display.quit()
+            self._window = None
+            self._clock = None
+
+
+class LinearSwitchingRenderer(_Canvas):
+    """Draws the linear switching system: a block on a horizontal track, tied to a wall by a spring
+    whose coils tighten with the mode's stiffness, the targets as ticks (reached ones filled), the force
+    as a bar at the bottom."""
+
+    caption = "vsa_envs linear switching"
+
+    def render(
+        self, x1: float, mode: int, n_modes: int, control: float, targets: list[float], reached: int
+    ) -> np.ndarray | None:
+        """Draw one frame: position ``x1`` (m), ``mode`` of ``n_modes``, ``control`` in [-1, 1], the target
+        positions in order, ``reached`` of them passed."""
+        pg, s = self._pg, self.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        span = 7.0  # metres shown each side of 0
+
+        def px(v: float) -> int:
+            return round(s / 2 + (min(max(v, -span), span) / span) * 0.45 * s)
+
+        y = round(0.5 * s)
+        pg.draw.line(surf, PIVOT, (px(-span), y + s // 25), (px(span), y + s // 25), 2)
+        for i, tgt in enumerate(targets):
+            colour = SOFT if i < reached else GHOST
+            pg.draw.circle(surf, colour, (px(tgt), y + s // 25), s // 60, 0 if i < reached else 2)
+        wall = px(-span)
+        pg.draw.line(surf, PIVOT, (wall, y - s // 10), (wall, y + s // 25), 4)
+        coils = 4 + 4 * int(mode)
+        frac = mode / max(1, n_modes - 1)
+        colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+        x_end = px(x1) - s // 30
+        pts = [(wall + (x_end - wall) * i / (2 * coils), y - (s // 40 if i % 2 else -s // 40) * (0 < i < 2 * coils))
+               for i in range(2 * coils + 1)]
+        pg.draw.lines(surf, colour, False, pts, 2)
+        pg.draw.rect(surf, ROD, pg.Rect(px(x1) - s // 30, y - s // 30, s // 15, s // 15))
+        u = min(max(control, -1.0), 1.0)
+        width = round(abs(u) * 0.4 * s)
+        if width > 0:
+            left = s // 2 if u > 0 else s // 2 - width
+            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), width, round(0.03 * s)))
+        return self._show(surf)
 
 
 class PendulumRenderer:
