@@ -7,7 +7,11 @@ costs are always those of the problem's ``vsa_envs`` objects. Shapes (``N`` step
 * ``x (N+1, n)``: nodes; node ``k_j`` of phase ``j >= 1`` holds the post-jump state ``x(T_j^+)``;
 * ``x_minus (K, n)``: the pre-jump states ``x(T_j^-)`` (paper 2 eq. 2);
 * ``u (N, m)``; ``A (N, n, n)``, ``B (N, n, m)``: Jacobians of the discrete map of each step (eq. 15);
-  ``G (K, n, n)``: jump Jacobians ``Gamma_j`` (eq. 16/18).
+  ``G (K, n, n)``: jump Jacobians ``Gamma_j`` (eq. 16/18) of the time-based map that the rollouts
+  solve. :func:`jump_linearization` gives the jump Jacobians the *feedback gains* are computed with:
+  ``Gamma_j``, or with ``problem.jump_linearization == "saltation"`` the saltation matrices ``Xi_j``
+  of state-triggered switching (:func:`vsa_envs.sim.saltation_matrix`, with the control of the step
+  ending at the jump; ``Gamma`` where the nominal's flow is tangent to the guard).
 
 Two forward rollouts give the same trajectory:
 
@@ -33,6 +37,7 @@ from planners._kernels import REG_QUU, REG_VXX, get_backend
 from planners.problem import HybridProblem
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.integrators import euler, euler_with_jacobians, rk4, rk4_with_jacobians
+from vsa_envs.sim.saltation import saltation_matrix
 
 __all__ = [
     "CostDerivatives",
@@ -41,6 +46,7 @@ __all__ = [
     "backward_pass",
     "check_convexity",
     "jump_k",
+    "jump_linearization",
     "jumps",
     "linearize",
     "quadratize",
@@ -112,20 +118,50 @@ def linearize(problem: HybridProblem, x: Array, u: Array) -> tuple[Array, Array,
     return x_next, A, B
 
 
-def jumps(problem: HybridProblem, x_minus: Array) -> tuple[Array, Array]:
-    """Jump maps ``x+ = Delta(x-)`` (eq. 2) and their Jacobians ``Gamma`` (eq. 18) at every switch.
+def jumps(
+    problem: HybridProblem, x_minus: Array, u: Array | None = None, linearization: str = "time"
+) -> tuple[Array, Array]:
+    """Jump maps ``x+ = Delta(x-)`` (eq. 2) and their linearisation at every switch.
+
+    Args:
+        x_minus: pre-jump states, shape (K, n).
+        u: the controls (N, m); needed for ``"saltation"`` (row ``jump_k[j]``, the step that ends
+            at jump ``j``, is held across it).
+        linearization: ``"time"`` (``Gamma``, eq. 18; the Jacobian of the time-based map) or
+            ``"saltation"`` (``Xi``, the event-based flow's).
 
     Returns ``(x_plus (K, n), G (K, n, n))``.
     """
     K, n = problem.n_phases - 1, problem.state_dim
+    lin = linearization
+    if lin not in ("time", "saltation"):
+        raise ValueError(f"linearization must be 'time' or 'saltation', got {lin!r}")
     x_plus = np.empty((K, n))
     G = np.empty((K, n, n))
     model = problem.model
+    if lin == "saltation" and K:
+        if u is None:
+            raise ValueError("jumps: the saltation linearisation needs the controls u (N, m)")
+        uj = np.asarray(u)[jump_k(problem)]
     for j in range(K):
         tr = problem.phases[j].transition
         x_plus[j] = model.jump(tr, x_minus[j])
-        G[j] = model.jump_jacobian(tr, x_minus[j])
+        if lin == "saltation":
+            G[j] = saltation_matrix(model, tr, x_minus[j], uj[j], on_tangent="gamma")
+        else:
+            G[j] = model.jump_jacobian(tr, x_minus[j])
     return x_plus, G
+
+
+def jump_linearization(problem: HybridProblem, traj: Trajectory) -> Array:
+    """The jump Jacobians for the feedback gains, per ``problem.jump_linearization``: ``(K, n, n)``.
+
+    ``"time"``: ``traj.G`` (``Gamma``); ``"saltation"``: the saltation matrices at ``traj.x_minus``
+    with the controls ``traj.u``.
+    """
+    if problem.jump_linearization == "time" or problem.n_phases == 1:
+        return traj.G
+    return jumps(problem, traj.x_minus, traj.u, "saltation")[1]
 
 
 def _rollout_sequential(

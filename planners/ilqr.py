@@ -39,6 +39,7 @@ from planners.core import (
     Trajectory,
     backward_pass,
     check_convexity,
+    jump_linearization,
     quadratize,
     rollout,
     rollout_policy,
@@ -117,7 +118,9 @@ class ILQRResult:
         x_minus: pre-jump states ``x(T_j^-)``, shape (K, n).
         u: nominal (feedforward) controls ``u_opt``, shape (N, m).
         l: last feedforward step of the backward pass, shape (N, m) (~0 at convergence).
-        L: feedback gains (paper 2 eq. 21), shape (N, m, n).
+        L: feedback gains (paper 2 eq. 21), shape (N, m, n); with
+            ``problem.jump_linearization == "saltation"`` from the LQ model with the saltation
+            matrices at the jumps (gains for state-triggered switching; the nominal is unchanged).
         modes: active mode of each step, shape (N,).
         phase_starts: step index where each phase starts, plus N, shape (P+1,).
         switch_times: ``T_1..T_K`` (s); t_final: ``T_f`` (s).
@@ -278,6 +281,8 @@ def solve(
         mu = mu * delta if mu * delta > opt.mu_min else 0.0
         if rel < opt.tol_cost:
             cost_converged = True  # one more backward pass for gains of this nominal
+    if problem.jump_linearization != "time" and problem.n_phases > 1:
+        L, mu, status, message = _event_gains(problem, traj, derivs, l, L, mu, opt, backend, status, message)
     problem = original
     return ILQRResult(
         t=_frozen(problem.times()),
@@ -304,6 +309,30 @@ def solve(
         problem=problem,
         trajectory=traj,
     )
+
+
+def _event_gains(problem, traj, derivs, l, L, mu, opt, backend, status, message):
+    """Feedback gains of the converged nominal from the LQ model with the saltation matrices at the jumps.
+
+    The nominal is the time-based optimum (its rollouts and iterations use ``Gamma``, the Jacobian of
+    the map they solve); only the gains see the event-based flow's linearisation. ``mu`` is raised
+    (the solver's schedule) if ``Q_uu`` is not positive definite.
+    """
+    if derivs is None:
+        derivs = quadratize(problem, traj)
+    event_traj = traj._replace(G=jump_linearization(problem, traj))
+    delta = 1.0
+    while True:
+        _, L_new, dV, fail_k = backward_pass(problem, event_traj, derivs, mu, opt.regularization, l, backend)
+        if fail_k < 0 and np.all(np.isfinite(dV)):
+            return L_new, mu, status, message
+        delta = max(opt.mu_factor, delta * opt.mu_factor)
+        mu = max(opt.mu_min, mu * delta)
+        if mu > opt.mu_max:
+            return L, mu, "regularization_failed", (
+                f"{message}; the saltation-matrix gains failed (Q_uu not positive definite at step {fail_k} "
+                f"even with mu > mu_max = {opt.mu_max:g})"
+            )
 
 
 def evaluate_policy(

@@ -83,6 +83,11 @@ class HybridProblem:
             means unbounded.
         integrator: ``"rk4"`` (default; Jacobians of the discrete RK4 map) or ``"euler"`` (paper 2
             eq. 17).
+        jump_linearization: the jump Jacobian the returned feedback gains are computed with:
+            ``"time"`` (default; ``Gamma``, eq. 18, time-based switching as in the papers) or
+            ``"saltation"`` (the saltation matrix ``Xi`` of state-triggered switching,
+            :func:`vsa_envs.sim.saltation_matrix`, with the control of the step that ends at the
+            jump). The nominal, its rollouts and iterations stay time-based (``Gamma``).
     """
 
     model: HybridModel
@@ -93,6 +98,7 @@ class HybridProblem:
     u_min: Array | None = None
     u_max: Array | None = None
     integrator: str = "rk4"
+    jump_linearization: str = "time"
     phase_starts: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -109,6 +115,8 @@ class HybridProblem:
         object.__setattr__(self, "x0", x0)
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        if self.jump_linearization not in ("time", "saltation"):
+            raise ValueError(f"jump_linearization must be 'time' or 'saltation', got {self.jump_linearization!r}")
         for j, ph in enumerate(phases):
             model.check_mode(ph.mode)
             last = j == len(phases) - 1

@@ -19,9 +19,11 @@ from scipy.optimize import lsq_linear
 
 from planners import HybridProblem, ILQROptions, NonFiniteError, Phase, evaluate_policy, solve, tracking_problem
 from planners._kernels import HAVE_NUMBA
+from planners.core import backward_pass, quadratize
 from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, RunningDerivatives
-from vsa_envs.models import LinearSwitchingSystem, Pendulum
+from vsa_envs.models import LinearSwitchingSystem, Pendulum, Transition, VSAPendulum
 from vsa_envs.primitives import PeriodicPrimitive
+from vsa_envs.sim import saltation_matrix
 from vsa_envs.tasks import PeriodicTrackingTask
 
 # ------------------------------------------------------------------------------------------------
@@ -422,3 +424,100 @@ def test_bad_problem_definitions_raise() -> None:
         Phase(0, 0, 0.1, rc)
     with pytest.raises(ValueError):
         HybridProblem(model, (Phase(0, 5, 0.1, rc),), x0=np.zeros(2), u_min=1.0, u_max=0.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# backends across jumps with m = 2; the saltation-matrix gains
+# ------------------------------------------------------------------------------------------------
+class _VSAWithKicks(VSAPendulum):
+    """The VSA pendulum (n = 3, m = 2) with two modes and jumps: a velocity loss ``q' -> 0.8 q'`` and a
+    stiffness reset ``k -> 0.5 k + 2`` (affine, so Gamma is constant but not the identity)."""
+
+    mode_names = ("a", "b")
+    transitions = (Transition("lose", 0, 1, -1), Transition("reset", 1, 0, -1))
+
+    def jump(self, transition, x):
+        x = np.array(x, dtype=float)
+        if transition == 0:
+            x[..., 1] *= 0.8
+        else:
+            x[..., 2] = 0.5 * x[..., 2] + 2.0
+        return x
+
+    def jump_jacobian(self, transition, x):
+        d = [1.0, 0.8, 1.0] if transition == 0 else [1.0, 1.0, 0.5]
+        return np.broadcast_to(np.diag(d), np.shape(x)[:-1] + (3, 3)).copy()
+
+    def guard(self, transition, x):
+        return np.asarray(x, dtype=float)[..., 0]
+
+
+def _vsa_multiphase_problem(**kw) -> HybridProblem:
+    ref = lambda t: np.stack([0.5 * np.sin(2 * t), np.cos(2 * t), 10.0 + 0 * t], axis=-1)  # noqa: E731
+    rc = QuadraticRunningCost(np.diag([100.0, 1.0, 0.01]), np.diag([0.1, 0.01]), ref)
+    via = QuadraticStateCost(np.diag([200.0, 0.0, 0.0]), np.array([0.4, 0.0, 0.0]))
+    phases = (
+        Phase(0, 30, 0.02, rc, via, 0),
+        Phase(1, 25, 0.024, rc, via, 1),
+        Phase(0, 35, 0.02, rc, None, None),
+    )
+    return HybridProblem(
+        _VSAWithKicks(), phases, x0=np.array([0.0, 1.0, 10.0]),
+        terminal_cost=QuadraticStateCost(np.diag([50.0, 5.0, 0.0]), np.array([0.0, 1.0, 0.0])), **kw,
+    )  # fmt: skip
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+@pytest.mark.parametrize("bounded", [False, True])
+def test_numba_and_numpy_backends_agree_across_jumps_with_two_inputs(bounded: bool) -> None:
+    kw = {"u_min": [-3.0, -40.0], "u_max": [3.0, 40.0]} if bounded else {}
+    problem = _vsa_multiphase_problem(**kw)
+    a = solve(problem, options=ILQROptions(backend="numba"))
+    b = solve(problem, options=ILQROptions(backend="numpy"))
+    assert a.converged and b.converged, (a.message, b.message)
+    assert (a.backend, b.backend) == ("numba", "numpy") and problem.n_phases == 3 and problem.control_dim == 2
+    assert a.iterations == b.iterations > 1
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.L, b.L, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(a.x_minus, b.x_minus, rtol=1e-10, atol=1e-10)
+    assert a.cost == pytest.approx(b.cost, rel=1e-11)
+    if bounded:
+        assert np.any(np.isclose(np.abs(a.u[:, 0]), 3.0))  # the box binds
+
+
+def _table1_problem(steps: int, jump_linearization: str = "time") -> HybridProblem:
+    """Paper 2 Table I, complete optimisation at T = (1, 2, 3) (eqs. 31-33), built here."""
+    running = QuadraticRunningCost(np.zeros((2, 2)), 0.1)
+    via = [QuadraticStateCost(np.diag([500.0, 0.0]), np.array([x1, 0.0])) for x1 in (2.0, 5.0)]
+    phases = tuple(
+        Phase(j, steps, 1.0 / steps, running, via[j] if j < 2 else None, j if j < 2 else None) for j in range(3)
+    )
+    terminal = QuadraticStateCost(np.diag([500.0, 500.0]), np.array([-5.0, 0.0]))
+    return HybridProblem(
+        LinearSwitchingSystem(), phases, x0=np.zeros(2), terminal_cost=terminal, jump_linearization=jump_linearization
+    )
+
+
+def test_saltation_gains_on_the_table_1_problem() -> None:
+    time_based = solve(_table1_problem(30))
+    problem = _table1_problem(30, "saltation")
+    res = solve(problem)
+    assert res.converged and res.status == "converged", res.message
+    assert res.mu == 0.0
+    # the nominal is the time-based optimum; J = 34.4 (Table I, row 3)
+    np.testing.assert_array_equal(res.u, time_based.u)
+    assert res.cost == time_based.cost == pytest.approx(34.43, abs=0.01)
+    # the last phase's gains see no jump; the earlier ones see Xi instead of Gamma
+    s = problem.phase_starts
+    np.testing.assert_allclose(res.L[s[2]:], time_based.L[s[2]:], rtol=1e-12, atol=1e-12)
+    assert np.abs(res.L[: s[2]] - time_based.L[: s[2]]).max() > 1e-3  # (the numbers agree to 1e-12 below)
+    # independent check: one backward pass with the saltation matrices built by vsa_envs.sim
+    k_jump = s[1:-1] - 1
+    xi = np.stack([saltation_matrix(problem.model, j, res.x_minus[j], res.u[k_jump[j]]) for j in range(2)])
+    assert np.abs(xi - np.diag([1.0, 0.5])).max() > 0.1
+    traj = res.trajectory
+    _, L, _, fail = backward_pass(problem, traj._replace(G=xi), quadratize(problem, traj))
+    assert fail < 0
+    np.testing.assert_allclose(res.L, L, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="jump_linearization"):
+        _table1_problem(10, "event")
