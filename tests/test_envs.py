@@ -1,6 +1,7 @@
 """The pendulum envs: determinism, vector env == single env, return == -J, rendering, errors.
 
-Every test runs over both pendulum ids (the generic, every-id tests are in ``test_hybrid_env.py``). The references are independent of the env code:
+Every test runs over both pendulum ids (the generic, every-id tests are in ``test_hybrid_env.py``).
+The references are independent of the env code:
 the cost is recomputed with the paper's weights and a hand-written reference, the trajectory with the
 model and :func:`rk4`, the single env is the reference of the vector env.
 """

@@ -1,85 +1,77 @@
-"""Fast versions of the paper reproductions, asserting the targets that are reproducible.
+"""The papers' reproducible numbers, computed with the library (the scripts only print and plot them).
 
-Reliable: paper 1's optimal frequency (3.083) and the ratio J(omega = 1) / J(omega*); paper 2's
-Table I costs (within 1-2 %), also at the paper's switching times. Not asserted: paper 1's absolute J
-values (off by a roughly constant 2 pi in III-A-1 and 5-6x in III-A-2 with the stated weights) and
-the paper's early-stopped switching times beyond +-0.1 s.
+Paper 2, Table I (all four rows, to 0.2 %): sequential individual and complete optimisation of the linear
+switching system, without and with temporal optimisation. Paper 1: the optimal frequency (3.083) and the
+ratio J(omega = 1) / J(omega*). Not asserted: paper 1's absolute J values (off by a roughly constant 2 pi
+in III-A-1 and 5-6x in III-A-2 with the stated weights) and the paper's early-stopped switching times beyond
++-0.1 s.
 """
 
 from __future__ import annotations
 
-import json
-
+import numpy as np
 import pytest
 
-from scripts import reproduce_paper1_pendulum as p1
-from scripts import reproduce_paper2_linear as p2
+from planners import multiphase_problem, solve
+from planners.individual import solve_individually
+from planners.temporal import TemporalOptions, optimize_frequency, optimize_times
+from vsa_envs.models import LinearSwitchingSystem, Pendulum
+from vsa_envs.tasks import linear_switching_task, pendulum_temporal_task
+
+#: paper 2 Table I: J and (T_1, T_2, T_f)
+TABLE_I = {
+    "individual": (41.7, (1.0, 2.0, 3.0)),
+    "individual, time opt": (8.31, (3.07, 4.57, 5.98)),
+    "complete": (34.4, (1.0, 2.0, 3.0)),
+    "complete, time opt": (6.59, (1.43, 2.65, 4.05)),
+}
+#: the paper's times are early-stopped points of a descent in a flat valley: stop once a step gains < 1e-6
+EARLY = TemporalOptions(tol_cost=1e-6, max_iter=600)
 
 
-def _get(records, case, quantity):
-    (r,) = [r for r in records if r["case"].startswith(case) and r["quantity"] == quantity]
-    return r
+def _table_i(steps: int) -> dict[str, tuple[float, np.ndarray]]:
+    model, task = LinearSwitchingSystem(), linear_switching_task((1.0, 2.0, 3.0))
+    out = {}
+    r = solve_individually(model, task, steps_per_phase=steps)
+    out["individual"] = (r.cost, r.times)
+    r = solve_individually(model, task, steps_per_phase=steps, temporal=EARLY)
+    out["individual, time opt"] = (r.cost, r.times)
+    problem = multiphase_problem(model, task, steps_per_phase=steps)
+    out["complete"] = (solve(problem).cost, np.r_[problem.switch_times, problem.t_final])
+    t = optimize_times(problem, options=EARLY)
+    out["complete, time opt"] = (t.cost, np.r_[t.switch_times, t.t_final])
+    return out
 
 
 @pytest.fixture(scope="module")
-def paper2():
-    return p2.run(fast=True)[0]
+def table_i():
+    return _table_i(steps=50)
 
 
-@pytest.fixture(scope="module")
-def paper1_temporal():
-    return p1.temporal(fast=True, integrator="rk4")[0]
+@pytest.mark.parametrize("row", list(TABLE_I))
+def test_table_i_costs(table_i, row) -> None:
+    assert table_i[row][0] == pytest.approx(TABLE_I[row][0], rel=2e-3)
 
 
-@pytest.mark.parametrize(
-    "case",
-    ["(1) individual, no time opt", "(2) individual, time opt", "(3) complete, no time opt", "(4) complete, time opt"],
-)
-def test_table1_costs(paper2, case) -> None:
-    r = _get(paper2, case, "J")
-    assert r["ours"] == pytest.approx(r["paper"], rel=0.015)
+@pytest.mark.parametrize("row", ["individual, time opt", "complete, time opt"])
+def test_table_i_times_within_early_stopping_band(table_i, row) -> None:
+    np.testing.assert_allclose(table_i[row][1], TABLE_I[row][1], atol=0.1)
 
 
-@pytest.mark.parametrize("case", ["(2) individual, time opt", "(4) complete, time opt"])
-def test_table1_costs_at_paper_times(paper2, case) -> None:
-    r = _get(paper2, case, "J at paper's times")
-    assert r["ours"] == pytest.approx(r["paper"], rel=0.01)
+def test_table_i_cost_at_the_papers_times() -> None:
+    """The complete optimisation at the paper's optimised times gives the paper's J."""
+    problem = multiphase_problem(LinearSwitchingSystem(), linear_switching_task(TABLE_I["complete, time opt"][1]))
+    assert solve(problem).cost == pytest.approx(6.59, rel=2e-3)
 
 
-@pytest.mark.parametrize("case", ["(2) individual, time opt", "(4) complete, time opt"])
-@pytest.mark.parametrize("quantity", ["T1", "T2", "Tf"])
-def test_table1_times_within_early_stopping_band(paper2, case, quantity) -> None:
-    r = _get(paper2, case, quantity)
-    assert abs(r["ours"] - r["paper"]) < 0.1
-
-
-def test_paper1_optimal_frequency(paper1_temporal) -> None:
-    assert _get(paper1_temporal, "III-A-1", "omega*")["ours"] == pytest.approx(3.083, rel=0.01)
-    ratio = _get(paper1_temporal, "III-A-1", "J(1) / J(omega*)")
-    assert ratio["ours"] == pytest.approx(ratio["paper"], rel=0.05)
-
-
-def test_scripts_write_json_and_figures(tmp_path) -> None:
-    out = tmp_path / "fig"
-    path = tmp_path / "t.json"
-    assert p2.main(["--fast", "--json", str(path), "--out", str(out)]) == 0
-    recs = json.loads(path.read_text())
-    assert {"case", "quantity", "paper", "ours", "settings"} <= set(recs[0])
-    assert (out / "paper2_fig2_linear_switching.png").stat().st_size > 10_000
+def test_paper1_optimal_frequency() -> None:
+    out = optimize_frequency(Pendulum(), pendulum_temporal_task(204), options=TemporalOptions(max_iter=200))
+    assert out.omega == pytest.approx(3.083, rel=0.01)
+    ratio = float(out.cost_history[0]) / out.cost
+    assert ratio == pytest.approx(35.598 / 0.001787, rel=0.05)
 
 
 @pytest.mark.slow
-def test_paper1_full_reproduction(tmp_path) -> None:
-    recs, data = p1.run(fast=False)
-    assert _get(recs, "III-A-1", "omega*")["ours"] == pytest.approx(3.083, rel=0.005)
-    r = _get(recs, "III-A-3 kbar = 10", "J(const) / J(k(t))")
-    assert r["ours"] > 3
-    assert len(p1.figures(data, tmp_path)) == 3
-
-
-@pytest.mark.slow
-def test_paper2_full_reproduction() -> None:
-    recs, _ = p2.run(fast=False)
-    for case in ("(1)", "(2)", "(3)", "(4)"):
-        r = _get(recs, case, "J")
-        assert r["ours"] == pytest.approx(r["paper"], rel=0.01)
+def test_table_i_full_resolution() -> None:
+    for row, (cost, _) in _table_i(steps=100).items():
+        assert cost == pytest.approx(TABLE_I[row][0], rel=2e-3), row

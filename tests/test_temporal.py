@@ -6,11 +6,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners import solve
+from planners import multiphase_problem, solve
 from planners.temporal import TemporalOptions, beta_gradient, optimize_frequency, optimize_times, time_cost
-from scripts.reproduce_paper1_pendulum import temporal_task
-from scripts.reproduce_paper2_linear import complete_problem
-from vsa_envs.models import Pendulum
+from vsa_envs.models import LinearSwitchingSystem, Pendulum
+from vsa_envs.tasks import linear_switching_task
+from vsa_envs.tasks import pendulum_temporal_task as temporal_task
+
+
+def complete_problem(times, steps: int):
+    """Paper 2's Table I problem (eqs. 31-33) at ``times``, ``steps`` steps per phase."""
+    return multiphase_problem(LinearSwitchingSystem(), linear_switching_task(times), steps_per_phase=steps)
 
 
 def _fd_of_optimum(make_problem, scale, result, h=1e-4):

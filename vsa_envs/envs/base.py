@@ -29,7 +29,8 @@ Episode end (both switching modes):
   ``"non_finite_state"`` / ``"state_out_of_range"`` (the step would leave ``|x| < state_bound``; the env keeps
   the last valid state), ``"zeno"`` (more events in one step than the simulator allows), ``"missed_switch"``
   (a phase lasted ``timeout_factor * duration`` without its event), ``"unexpected_event"`` (a transition the
-  task's phase sequence does not expect), or the robot's own predicate (:meth:`HybridTaskEnv._failure`).
+  task's phase sequence does not expect; a periodic task has no phase sequence, its events are only
+  reported), or the robot's own predicate (:meth:`HybridTaskEnv._failure`).
   A failure charges ``task.failure_cost`` where the task defines it (the missed via-points and the final
   cost at the state reached), so failing never pays;
 * truncation: after ``max_episode_steps`` steps (see :class:`HybridTaskEnv`).
@@ -529,9 +530,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         extra = 0.0  # via-point, final and failure costs charged in this step
         info: dict[str, Any] = {}
         terminated = False
-        if self._hybrid and failure is None:
+        if self._multiphase and events and failure is None:
             extra, failure = self._advance_phases(events)
-            self._mode = mode
         if failure is None:
             failure = self._failure(x, mode, self._phase, t1)
         if failure is None and self._multiphase:
@@ -907,7 +907,7 @@ class HybridTaskVectorEnv(VectorEnv):
         t1 = steps * dt
         extra = np.zeros(B)
         success = np.zeros(B, dtype=bool)
-        if tpl._hybrid:
+        if tpl._multiphase:
             for b in range(B):
                 if events[b] and failure[b] is None:
                     extra[b], failure[b] = self._advance_phases(b, events[b])
