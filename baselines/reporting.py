@@ -296,8 +296,8 @@ def numba_compile_pending() -> bool:
         return False
 
 
-def say_if_compiling(seconds: str = "~6 s") -> bool:
-    """Print ``compiling the planner kernels (first run only, ~6 s)...`` when :func:`numba_compile_pending`."""
+def say_if_compiling(seconds: str = "~10-20 s on 2 cores") -> bool:
+    """Print ``compiling the planner kernels (first run only, ...)...`` when :func:`numba_compile_pending`."""
     if numba_compile_pending():
         print(f"compiling the planner kernels (first run only, {seconds})...", file=sys.stderr, flush=True)
         return True

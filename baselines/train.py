@@ -3,23 +3,25 @@
 Usage::
 
     python -m baselines.train --env vsa_envs/PendulumVSA-v0 --algo sac --timesteps 25000 --seed 0 \
-        [--out baselines/models] [--tensorboard DIR] [--progress] [--eval-episodes 10]
+        [--out outputs/models] [--tensorboard DIR] [--no-progress] [--eval-episodes 10] [--json PATH]
 
 writes ``<out>/<EnvName>_<algo>.zip`` (e.g. ``PendulumVSA-v0_sac.zip``) and updates
 ``<out>/manifest.json`` with the exact command, budget, wall time and final evaluation (mean and
 std of the cost ``J = -return`` on the unscaled env). Hyperparameters come from
-:mod:`baselines.hyperparams`.
+:mod:`baselines.hyperparams`. ``--out`` defaults to the untracked ``outputs/models/``; the shipped
+models are in ``baselines/models/`` (``--out baselines/models`` replaces them, as
+``scripts/train_all.sh`` does).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import shlex
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +41,16 @@ __all__ = [
     "train",
 ]
 
-DEFAULT_OUT = Path(__file__).resolve().parent / "models"
+#: where ``--out`` writes by default: an untracked folder (the shipped models are in ``SHIPPED_DIR``)
+DEFAULT_OUT = Path("outputs/models")
+SHIPPED_DIR = Path(__file__).resolve().parent / "models"
+EPILOG = f"""files written to --out (default {DEFAULT_OUT}/, untracked):
+  <EnvName>_<algo>.zip    the trained SB3 model (e.g. PendulumVSA-v0_sac.zip)
+  manifest.json           one record per zip: command, budget, wall time, hyperparameters, eval J
+  manifest.md             the same as a table
+no figures. The shipped models are in {SHIPPED_DIR}
+(python -m baselines.train ... --out baselines/models replaces them; scripts/train_all.sh retrains all four).
+"""
 
 
 class ScaleReward(gym.RewardWrapper):
@@ -159,7 +170,9 @@ def train(
         "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
     )
     start = time.perf_counter()
-    model.learn(total_timesteps=cfg.total_timesteps, progress_bar=progress)
+    with warnings.catch_warnings():  # SB3's bar is tqdm.rich, which warns that it is experimental
+        warnings.filterwarnings("ignore", message=".*rich is experimental.*")
+        model.learn(total_timesteps=cfg.total_timesteps, progress_bar=progress)
     wall = time.perf_counter() - start
     env.close()
     record: dict[str, Any] = {
@@ -222,19 +235,68 @@ def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
     (out / "manifest.md").write_text("\n".join(lines) + "\n")
 
 
+def _have(*modules: str) -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in modules)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.train", description=__doc__.split("\n")[0])
-    parser.add_argument("--env", required=True, help="registered id, e.g. vsa_envs/PendulumVSA-v0 ('all': every one)")
-    parser.add_argument("--algo", required=True, choices=[*ALGOS, "all"])
-    parser.add_argument("--timesteps", type=int, default=None, help="budget (default: baselines.hyperparams)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help="folder for the zip and manifest")
-    parser.add_argument("--tensorboard", default=None, help="TensorBoard log folder (needs tensorboard)")
-    parser.add_argument("--progress", action="store_true", help="progress bar (needs tqdm and rich)")
-    parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--verbose", type=int, default=0)
+    from baselines.reporting import parser as common_parser
+    from baselines.reporting import require, write_json
+
+    parser = common_parser(
+        __doc__.split("\n")[0],
+        epilog=EPILOG,
+        prog="python -m baselines.train",
+        out_default=DEFAULT_OUT,
+        fast_help="a smoke run: 1000 timesteps and 2 evaluation episodes (unless given)",
+    )
+    parser.set_defaults(out=DEFAULT_OUT)
+    for action in parser._actions:  # the common parser's wording, for this command's files
+        if action.dest == "out":
+            action.help = "folder for the zip and the manifest (not a tracked folder unless asked)"
+        elif action.dest == "no_figures":
+            action.help = "accepted for uniformity: training writes no figures"
+        elif action.dest == "json":
+            action.help = "also write the manifest record(s) of this run as JSON to PATH"
+    parser.add_argument(
+        "--env", required=True, metavar="ID", help="registered id, e.g. vsa_envs/PendulumVSA-v0 ('all': every one)"
+    )
+    parser.add_argument("--algo", required=True, choices=[*ALGOS, "all"], help="the SB3 algorithm ('all': both)")
+    parser.add_argument(
+        "--timesteps", type=int, default=None, help="training budget in env steps (default: baselines.hyperparams)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the model, the envs and the evaluation")
+    parser.add_argument(
+        "--tensorboard", default=None, metavar="DIR", help='TensorBoard log folder (pip install -e ".[tensorboard]")'
+    )
+    parser.add_argument(
+        "--progress", action="store_true", help="show SB3's progress bar (the default when tqdm and rich are installed)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=None,
+        help="episodes of the final evaluation on the true cost (default 10, 2 with --fast; 0: none)",
+    )
+    parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity: 0 quiet, 1 training logs, 2 debug")
     args = parser.parse_args(argv)
+    require("torch", "training")
+    require("stable_baselines3", "training")
+    if args.tensorboard:
+        require("tensorboard", "--tensorboard")
+    if args.fast and args.timesteps is None:
+        args.timesteps = 1000
+    if args.eval_episodes is None:
+        args.eval_episodes = 2 if args.fast else 10
+    progress = not args.no_progress and (args.progress or _have("tqdm", "rich"))
+    if args.progress and not _have("tqdm", "rich"):
+        require("tqdm", "--progress")
+        require("rich", "--progress")
     argv_used = sys.argv[1:] if argv is None else list(argv)
+    records = []
     env_ids = registered_env_ids() if args.env == "all" else [args.env]
     algos = list(ALGOS) if args.algo == "all" else [args.algo]
     for env_id in env_ids:
@@ -246,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.seed,
                 args.out,
                 args.tensorboard,
-                args.progress,
+                progress,
                 args.verbose,
                 args.eval_episodes,
             )
@@ -258,7 +320,10 @@ def main(argv: list[str] | None = None) -> int:
             record["command"] = "python -m baselines.train " + shlex.join(one)
             record["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"
             update_manifest(args.out, record)
+            records.append(record)
             print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}))
+    print(f"wrote {Path(args.out) / 'manifest.json'} (shipped models: {SHIPPED_DIR})")
+    write_json(records, args.json)
     return 0
 
 

@@ -1,7 +1,7 @@
 """Demo: both pendulum envs under simple feedback laws; the paper's cost J of each, and a plot of q(t).
 
     python scripts/demo.py                      # prints the table, writes outputs/demo.png
-    python scripts/demo.py --out /tmp/demo.png
+    python scripts/demo.py --out /tmp/demo --json /tmp/demo/demo.json
 
 Controllers (none of them optimal; paper 1's ILQG results are printed alongside, though the paper's J
 values are not on this env's scale, see ``PAPER_J``):
@@ -18,16 +18,14 @@ values are not on this env's scale, see ``PAPER_J``):
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import vsa_envs  # noqa: E402,F401  (registers the envs)
+import vsa_envs  # (registers the envs)
+from baselines.reporting import figure_dir, figures_or_note, parser, pyplot, write_json
 
 # paper 1 Sec. III-A: its ILQG costs. With the weights as stated, this env's costs come out about 2 pi
 # (III-A-1) and 5-6 times (III-A-2, constant k) smaller than the paper's: compare ratios, not values.
@@ -38,6 +36,9 @@ PAPER_J = {
 GAINS = {"vsa_envs/PendulumTrack-v0": (50.0, 10.0), "vsa_envs/PendulumVSA-v0": (200.0, 20.0)}
 
 Controller = Callable[[gym.Env, np.ndarray], np.ndarray]
+FIGURES = """figures written to --out (default outputs/):
+  demo.png    joint angle q(t) of every controller against the reference, one panel per env
+"""
 
 
 def feedforward(env: gym.Env) -> float:
@@ -96,40 +97,51 @@ def run_episode(env: gym.Env, controller: Controller) -> dict[str, np.ndarray | 
     return {"t": np.array(t), "q": np.array(q), "y": np.array(y), "J": J, "J_tracking": J_track, "J_control": J_ctrl}
 
 
+def figures(results: dict, out: Path) -> list[Path]:
+    """``demo.png``: q(t) of every controller against the reference."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.6), squeeze=False)
+    styles = ["-", "--", "-.", ":"]
+    for ax, (env_id, runs) in zip(axes[0], results.items(), strict=True):
+        first = next(iter(runs.values()))
+        ax.plot(first["t"], first["y"], color="0.75", lw=6, solid_capstyle="butt", label="reference y", zorder=0)
+        for i, (name, r) in enumerate(runs.items()):
+            ax.plot(r["t"], r["q"], lw=1.4, ls=styles[i % len(styles)], label=f"{name} (J = {r['J']:.3g})")
+        ax.set(title=f"{env_id.split('/')[-1]}: simple feedback laws", xlabel="time t (s)")
+        ax.set_ylabel("joint angle q (rad)")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = figure_dir(out) / "demo.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("outputs/demo.png"), help="where to save the plot")
-    args = parser.parse_args(argv)
+    p = parser(
+        __doc__.split("\n\n")[0],
+        epilog=FIGURES,
+        fast_help="accepted for uniformity with the other scripts: the demo takes a few seconds either way",
+    )
+    args = p.parse_args(argv)
 
     results: dict[str, dict[str, dict]] = {}
+    records = []
     print(f"{'env':28s} {'controller':34s} {'J':>11s} {'J_tracking':>11s} {'J_control':>10s}")
-    for env_id in vsa_envs.ENV_IDS:
+    for env_id in (e for e in vsa_envs.ENV_IDS if e in GAINS):  # the pendulum envs
         env = gym.make(env_id)
         results[env_id] = {}
         for name, controller in make_controllers(env_id).items():
             r = results[env_id][name] = run_episode(env, controller)
             print(f"{env_id:28s} {name:34s} {r['J']:11.4f} {r['J_tracking']:11.4f} {r['J_control']:10.4f}")
+            terms = {k: float(r[k]) for k in ("J", "J_tracking", "J_control")}
+            records.append({"env": env_id, "controller": name, **terms})
         print(f"{'':28s} (paper 1: {PAPER_J[env_id]})")
         env.close()
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 3.8), squeeze=False)
-    for ax, (env_id, runs) in zip(axes[0], results.items(), strict=True):
-        first = next(iter(runs.values()))
-        ax.plot(first["t"], first["y"], "k--", lw=2, label="reference y")
-        for name, r in runs.items():
-            ax.plot(r["t"], r["q"], lw=1.2, label=f"{name} (J = {r['J']:.3g})")
-        ax.set(title=env_id, xlabel="t (s)", ylabel="q (rad)")
-        ax.legend(fontsize=7, loc="lower left")
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
+    write_json(records, args.json)
+    if not args.no_figures:
+        figures_or_note(lambda: figures(results, args.out))
     return results
 
 

@@ -17,18 +17,24 @@ The iLQR uses the discrete RK4 map (``--euler`` switches to explicit Euler). Run
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
-
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
+from baselines.reporting import (
+    figure_dir,
+    figures_or_note,
+    parser,
+    print_table,
+    progress,
+    pyplot,
+    record,
+    say_if_compiling,
+    write_json,
+)
 from planners import ILQRResult, solve, tracking_problem
 from planners.stiffness import optimize_constant_stiffness, solve_stiffness
 from planners.temporal import TemporalOptions, optimize_frequency
-from scripts._report import figure_dir, parser, print_table, pyplot, record, write_json
 from vsa_envs.models import Pendulum, PendulumParams, VSAPendulum
 from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
@@ -93,7 +99,7 @@ def temporal(fast: bool, integrator: str):
     grid = np.linspace(1.0, 4.0, 13 if fast else 61)
     curve = []
     prev: ILQRResult | None = None
-    for om in grid:
+    for om in progress(grid, desc="J*(omega) on the grid"):
         t = task.with_frequency(om)
         prev = solve(tracking_problem(model, t, integrator=integrator), u_init=prev)
         curve.append(prev.cost)
@@ -148,7 +154,7 @@ def stiffness(fast: bool, integrator: str):
     data = {"vsa": vsa, "k20": k20}
     # III-A-3: nonlinear spring, time-varying vs constant-optimal stiffness
     sweep = (KBAR,) if fast else (5.0, KBAR, 15.0)
-    for kbar in sweep:
+    for kbar in progress(sweep, desc="III-A-3, kbar"):
         p = PendulumParams(cubic_stiffness=kbar)
         tv = solve_stiffness(VSAPendulum(p), aug, k0=20.0, integrator=integrator)
         co = optimize_constant_stiffness(p, plain, 20.0, integrator, topt)
@@ -177,82 +183,121 @@ def run(fast: bool = False, integrator: str = "rk4"):
     return r1 + r2, {"temporal": d1, "stiffness": d2}
 
 
+FIGURES = """figures written to --out (default outputs/):
+  paper1_fig2_temporal.png    paper 1 Fig. 2: joint angle q and torque u along the descent on omega
+                              (initial, iterations 5, 10, 15, optimised)
+  paper1_J_of_omega.png       optimal cost J*(omega) on a grid of omega, the gradient-descent iterates,
+                              and the paper's and our omega*
+  paper1_fig3_stiffness.png   paper 1 Fig. 3: (a) q, (b) optimised k(t) and u (III-A-2), (c) u and
+                              (d) k of the nonlinear spring (III-A-3, kbar = 10)
+"""
+
+
 def figures(data, out: Path) -> list[Path]:
     plt = pyplot()
     out = figure_dir(out)
     paths = []
     d = data["temporal"]
+    styles = [dict(ls=ls, lw=lw) for ls, lw in ((":", 1.5), ("-.", 1.3), ("--", 1.3), ((0, (5, 1, 1, 1)), 1.3))]
     # Fig. 2: q and u before, during and after the optimisation of omega
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
-    for name, res in d["snaps"].items():
-        ax[0].plot(res.t, res.x[:, 0], label=name)
-        ax[1].plot(res.t[:-1], res.u[:, 0], label=name)
-    ax[0].set_title("joint angle q (rad)")
-    ax[1].set_title("control u (N m)")
+    fig, ax = plt.subplots(1, 2, figsize=(12, 3.9))
+    for i, (name, res) in enumerate(d["snaps"].items()):
+        st = styles[i] if i < len(d["snaps"]) - 1 and i < len(styles) else dict(ls="-", lw=2.2, color="k")
+        ax[0].plot(res.t, res.x[:, 0], label=name, **st)
+        ax[1].plot(res.t[:-1], res.u[:, 0], label=name, **st)
+    ax[0].set_ylabel("joint angle q (rad)")
+    ax[1].set_ylabel("torque u (N m)")
+    ax[0].set_title("Joint angle along the optimisation of omega")
+    ax[1].set_title("Torque along the optimisation of omega")
     for a in ax:
-        a.set_xlabel("t (s)")
+        a.set_xlabel("time t (s; one period, shorter as omega grows)")
         a.grid(alpha=0.3)
-    ax[1].legend(fontsize=7)
+    ax[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     paths.append(out / "paper1_fig2_temporal.png")
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     # J*(omega) on the grid and the descent path
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    ax.semilogy(d["grid"], d["curve"], "-", label="J*(omega), iLQR on a grid")
+    fig, ax = plt.subplots(figsize=(8.5, 4.0))
+    step = float(d["grid"][1] - d["grid"][0])
+    ax.semilogy(d["grid"], d["curve"], "-", marker=".", label=f"J*(omega): iLQR at grid points {step:.2g} rad/s apart")
     om, J = d["path"]
-    ax.semilogy(om, J, "o", ms=3, label="gradient-descent iterates")
+    ax.semilogy(om, J, "o", ms=4, mfc="none", color="tab:orange", label="gradient-descent iterates on omega")
+    ax.semilogy(om[-1], J[-1], "*", ms=12, color="tab:red", label=f"our omega* = {om[-1]:.4f}")
     ax.axvline(PAPER["omega_opt"], color="k", ls=":", lw=1, label="paper omega* = 3.083")
-    ax.set_xlabel("omega (rad/s)")
-    ax.set_ylabel("J")
+    ax.set_xlabel("frequency omega (rad/s)")
+    ax.set_ylabel("optimal cost J* (log scale)")
+    ax.set_title("Optimal cost vs movement frequency (III-A-1)")
+    ax.text(
+        1.03,
+        0.02,
+        "The valley around omega* is narrower\nthan the grid spacing: the grid's\n"
+        "lowest point lies above the optimum,\nwhich falls between grid points.",
+        transform=ax.transAxes,
+        fontsize=8,
+        va="bottom",
+    )
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     paths.append(out / "paper1_J_of_omega.png")
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     # Fig. 3: stiffness optimisation
     s = data["stiffness"]
-    fig, ax = plt.subplots(2, 2, figsize=(11, 6.5))
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8.2))
     vsa, k20, tv, co = s["vsa"], s["k20"], s["tv"], s["const"]
     ref = vsa.problem.phases[0].running_cost.reference(vsa.t)
-    ax[0, 0].plot(vsa.t, ref[:, 0], "k--", label="reference 1.5 sin(2 pi t)")
-    ax[0, 0].plot(vsa.t, vsa.x[:, 0], label="optimised k(t)")
-    ax[0, 0].plot(k20.t, k20.x[:, 0], label="constant k = 20")
-    ax[0, 0].set_title("(a) joint trajectory q (rad)")
-    ax[0, 1].plot(vsa.t, vsa.x[:, 2], label="stiffness k(t)")
-    ax[0, 1].axhline((2 * np.pi) ** 2 - 9.80665, color="k", ls=":", lw=1, label="omega^2 - g = 29.7")
+    ax[0, 0].plot(vsa.t, ref[:, 0], color="0.75", lw=6, solid_capstyle="butt", label="reference 1.5 sin(2 pi t)")
+    ax[0, 0].plot(vsa.t, vsa.x[:, 0], lw=1.6, label=f"optimised k(t), J = {vsa.cost:.3g}")
+    ax[0, 0].plot(k20.t, k20.x[:, 0], ls="--", lw=1.4, label=f"constant k = 20, J = {k20.cost:.3g}")
+    ax[0, 0].set_ylabel("joint angle q (rad)")
+    ax[0, 0].set_title("(a) III-A-2: joint trajectory")
+    ax[0, 1].plot(vsa.t, vsa.x[:, 2], lw=1.6, label="stiffness k(t) (left axis)")
+    ax[0, 1].axhline((2 * np.pi) ** 2 - 9.80665, color="k", ls=":", lw=1, label="omega^2 - g = 29.7 N m/rad")
+    ax[0, 1].set_ylabel("stiffness k (N m/rad)")
     ax01 = ax[0, 1].twinx()
-    ax01.plot(vsa.t[:-1], vsa.u[:, 0], color="tab:red", lw=1, label="u")
-    ax01.set_ylabel("u (N m)", color="tab:red")
-    ax[0, 1].set_title("(b) optimised stiffness k and control u")
-    ax[1, 0].plot(tv.t[:-1], tv.u[:, 0], label=f"time-varying k(t), J = {tv.cost:.3g}")
-    ax[1, 0].plot(co.result.t[:-1], co.result.u[:, 0], label=f"constant-optimal k = {co.k:.2f}, J = {co.cost:.3g}")
-    ax[1, 0].set_title(f"(c) control u, nonlinear spring kbar = {KBAR:g}")
-    ax[1, 1].plot(tv.t, tv.x[:, 2], label="time-varying k(t)")
-    ax[1, 1].axhline(co.k, color="tab:orange", label="constant-optimal k")
-    ax[1, 1].set_title("(d) stiffness profiles")
+    ax01.plot(vsa.t[:-1], vsa.u[:, 0], color="tab:red", ls="--", lw=1.2, label="torque u (right axis)")
+    ax01.set_ylabel("torque u (N m)", color="tab:red")
+    ax[0, 1].set_title("(b) III-A-2: optimised stiffness k and torque u")
+    ax[1, 0].plot(tv.t[:-1], tv.u[:, 0], lw=1.6, label=f"time-varying k(t), J = {tv.cost:.3g}")
+    label = f"constant-optimal k = {co.k:.2f}, J = {co.cost:.3g}"
+    ax[1, 0].plot(co.result.t[:-1], co.result.u[:, 0], ls="--", lw=1.4, label=label)
+    ax[1, 0].set_ylabel("torque u (N m)")
+    ax[1, 0].set_title(f"(c) III-A-3 (cubic spring, kbar = {KBAR:g} N m/rad^3): torque u")
+    ax[1, 1].plot(tv.t, tv.x[:, 2], lw=1.6, label="time-varying k(t)")
+    ax[1, 1].axhline(co.k, color="tab:orange", ls="--", lw=1.4, label=f"constant-optimal k = {co.k:.2f}")
+    ax[1, 1].set_ylabel("stiffness k (N m/rad)")
+    ax[1, 1].set_title("(d) III-A-3: stiffness profiles")
     for a in ax.flat:
-        a.set_xlabel("t (s)")
+        a.set_xlabel("time t (s)")
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, loc="lower right")
+    below = dict(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=2, frameon=False)
+    for a in (ax[0, 0], ax[1, 0], ax[1, 1]):
+        a.legend(**below)
+    h0, l0 = ax[0, 1].get_legend_handles_labels()
+    h1, l1 = ax01.get_legend_handles_labels()
+    ax[0, 1].legend(h0 + h1, l0 + l1, **below)
     fig.tight_layout()
     paths.append(out / "paper1_fig3_stiffness.png")
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     return paths
 
-
 def main(argv=None) -> int:
-    p = parser(__doc__.splitlines()[0])
+    p = parser(
+        __doc__.splitlines()[0],
+        epilog=FIGURES,
+        fast_help="204 steps per period instead of 628, a 13-point omega grid, no kbar sensitivity sweep",
+    )
     p.add_argument("--euler", action="store_true", help="explicit Euler instead of the RK4 map")
     args = p.parse_args(argv)
+    say_if_compiling()
     recs, data = run(fast=args.fast, integrator="euler" if args.euler else "rk4")
     print_table(recs, "Paper 1, Sec. III-A: single pendulum (temporal and stiffness optimisation)")
     write_json(recs, args.json)
     if not args.no_figures:
-        for path in figures(data, args.out):
-            print(f"saved {path}")
+        figures_or_note(lambda: figures(data, args.out))
     return 0
 
 

@@ -17,17 +17,22 @@ two stopping rules. Run ``python scripts/reproduce_paper2_linear.py [--fast] [--
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
-
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
+from baselines.reporting import (
+    figure_dir,
+    figures_or_note,
+    parser,
+    print_table,
+    pyplot,
+    record,
+    say_if_compiling,
+    write_json,
+)
 from planners import HybridProblem, ILQRResult, Phase, solve
 from planners.temporal import TemporalOptions, optimize_times
-from scripts._report import figure_dir, parser, print_table, pyplot, record, write_json
 from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost
 from vsa_envs.models import LinearSwitchingSystem
 
@@ -161,10 +166,16 @@ def run(fast: bool = False):
     return recs, data
 
 
+FIGURES = """figures written to --out (default outputs/):
+  paper2_fig2_linear_switching.png   paper 2 Fig. 2: position x1, velocity x2 and control u of the four
+                                     Table I cases, with the via-points and the final target (circles)
+"""
+
+
 def figures(data, out: Path) -> list[Path]:
     """Paper 2 Fig. 2: position x1, velocity x2 and control u of the four cases."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.9))
     styles = {
         "(1) individual, no time opt": ("tab:gray", ":"),
         "(2) individual, time opt": ("tab:orange", "--"),
@@ -186,11 +197,16 @@ def figures(data, out: Path) -> list[Path]:
         if len(results) == 3:  # individual: via-points at each phase end
             for j in range(2):
                 axes[0].plot(results[j].t[-1], VIA_X1[j], "o", mfc="none", color=color)
-    for ax, lab in zip(axes, ("position x1", "velocity x2", "control u"), strict=True):
-        ax.set_xlabel("t (s)")
-        ax.set_title(lab)
+    titles = ("Position x1 (circles: via-points, target)", "Velocity x2 (circle: target)", "Control u")
+    # the paper gives no units: x1 in its length unit L, time in s (k_i in 1/s^2)
+    ylabels = ("position x1 (L)", "velocity x2 (L/s)", "control u (L/s^2)")
+    for ax, title, ylab in zip(axes, titles, ylabels, strict=True):
+        ax.set_xlabel("time t (s)")
+        ax.set_ylabel(ylab)
+        ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[2].legend(*axes[0].get_legend_handles_labels(), fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                   frameon=False)
     fig.tight_layout()
     path = figure_dir(out) / "paper2_fig2_linear_switching.png"
     fig.savefig(path, dpi=120)
@@ -199,13 +215,18 @@ def figures(data, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    args = parser(__doc__.splitlines()[0]).parse_args(argv)
+    p = parser(
+        __doc__.splitlines()[0],
+        epilog=FIGURES,
+        fast_help="50 steps per phase instead of 100, no long gradient descent and no Euler rows",
+    )
+    args = p.parse_args(argv)
+    say_if_compiling()
     recs, data = run(fast=args.fast)
     print_table(recs, "Paper 2, Table I: linear switching system (J and switching times)")
     write_json(recs, args.json)
     if not args.no_figures:
-        for p in figures(data, args.out):
-            print(f"saved {p}")
+        figures_or_note(lambda: figures(data, args.out))
     return 0
 
 

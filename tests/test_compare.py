@@ -1,4 +1,4 @@
-"""scripts.compare: a tiny run writes the table, the CSV and the plots."""
+"""baselines.compare (vsa-compare): a tiny run without torch writes the table, the CSV and the plots."""
 
 from __future__ import annotations
 
@@ -6,28 +6,23 @@ import csv
 
 import gymnasium as gym
 import pytest
+from _cli import run_cli
 
 import vsa_envs  # noqa: F401
-
-try:
-    import vsa_envs.registration  # noqa: F401
-except ImportError:
-    pass
 
 ENV = "vsa_envs/PendulumTrack-v0"
 pytestmark = pytest.mark.skipif(ENV not in gym.registry, reason=f"{ENV} not registered")
 
 
-def test_compare_quick_tiny(tmp_path):
+def test_compare_tiny_without_torch(tmp_path):
     pytest.importorskip("matplotlib")
-    from scripts.compare import main
-
-    assert (
-        main(["--quick", "--env", ENV, "--agents", "oc_open,oc_closed,zero", "--episodes", "1", "--out", str(tmp_path)])
-        == 0
-    )
+    argv = ["--fast", "--env", ENV, "--agents", "oc_open,oc_closed,zero", "--episodes", "1", "--out", str(tmp_path)]
+    res = run_cli("scripts.compare", *argv, "--no-progress", block=("torch", "stable_baselines3"))
+    assert res.returncode == 0, res.stderr
+    assert "| env | condition | OC open loop | OC closed loop | zero action |" in res.stdout
     md = (tmp_path / "results.md").read_text()
-    assert "oc_closed" in md and "nominal" in md and "push" in md
+    assert "OC closed loop" in md and "| PendulumTrack-v0 | nominal |" in md and "push 1 rad/s" in md
+    assert "scripts.compare --fast --env" in md  # the command line that ran
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     families = {r["family"] for r in rows}
     assert {"nominal", "push", "mass", "length", "action_noise", "obs_noise"} <= families
@@ -36,3 +31,27 @@ def test_compare_quick_tiny(tmp_path):
     assert nominal["oc_closed"] < nominal["zero"]
     assert (tmp_path / "cost_vs_push.png").exists()
     assert (tmp_path / "trajectories_PendulumTrack-v0.png").exists()
+
+
+def test_rl_agent_without_torch_is_a_one_line_error(tmp_path):
+    res = run_cli("baselines.compare", "--agents", "sac", "--out", str(tmp_path), block=("torch",))
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        'error: agent(s) sac needs torch (not installed): pip install -e ".[rl]"'
+    ]
+
+
+def test_table_layout_and_numbers_format():
+    from baselines.compare import cell, markdown
+
+    assert cell(2886.2, 251.0) == "2886 ± 250"
+    assert cell(21720.4, 372.0) == "21720 ± 370"
+    assert cell(0.40841, 0.3612) == "0.4084 ± 0.36"
+    rows = [
+        {"env": ENV, "agent": a, "family": "nominal", "size": 0.0, "condition": "nominal", "episodes": 3,
+         "J_mean": 1.0, "J_std": 0.1, "J_tracking": 0.5, "J_control": 0.5}
+        for a in ("oc_closed", "sac")
+    ]  # fmt: skip
+    md = markdown(rows, ["oc_open", "oc_closed", "sac"])
+    assert "| env | condition | OC closed loop | SAC |" in md
+    assert "| PendulumTrack-v0 | nominal | 1.000 ± 0.10 | 1.000 ± 0.10 |" in md

@@ -1,0 +1,43 @@
+"""Run a CLI in a fresh interpreter from the repository root, optionally with modules made unimportable
+(as on a machine without an extra)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_RUNNER = """
+import runpy, sys
+blocked = set(sys.argv[1].split(",")) - {""}
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in blocked:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+sys.meta_path.insert(0, _Block())
+kind, target = sys.argv[2], sys.argv[3]
+sys.argv = [target, *sys.argv[4:]]
+if kind == "module":
+    runpy.run_module(target, run_name="__main__", alter_sys=True)
+else:
+    sys.path.insert(0, str(__import__("pathlib").Path(target).resolve().parent))  # as python <script> does
+    runpy.run_path(target, run_name="__main__")
+"""
+
+
+def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float = 120) -> subprocess.CompletedProcess:
+    """``python -m target args`` (``target`` a module) or ``python target args`` (a ``.py`` path)."""
+    kind = "path" if target.endswith(".py") else "module"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-c", _RUNNER, ",".join(block), kind, target, *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
