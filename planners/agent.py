@@ -551,7 +551,7 @@ class OCAgent:
         if meta.get("model_class") != type(model).__name__:
             raise ValueError(f"plan is for a {meta.get('model_class')}, the env has a {type(model).__name__}")
         saved, ours = meta.get("model_params", {}), _params_dict(model)
-        diff = sorted(k for k in set(saved) | set(ours) if not np.isclose(saved.get(k, np.nan), ours.get(k, np.nan)))
+        diff = sorted(k for k in set(saved) | set(ours) if not _same(saved.get(k), ours.get(k)))
         if diff:
             raise ValueError(f"plan's model parameters differ from the env's in {diff}: "
                              f"{ {k: saved.get(k) for k in diff} } vs { {k: ours.get(k) for k in diff} }")
@@ -593,8 +593,15 @@ def dataclass_dict(obj: Any) -> dict[str, Any]:
     return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
 
 
+def _same(a: Any, b: Any) -> bool:
+    if a is None or b is None or np.shape(a) != np.shape(b):
+        return a is None and b is None
+    return bool(np.allclose(a, b))
+
+
 def _check_task(saved: dict[str, Any], ours: dict[str, Any]) -> None:
-    for key in sorted(set(saved) | set(ours)):
+    keys = sorted(set(saved) | set(ours), key=lambda k: (k not in ("kind", "omega"), k))  # say omega first
+    for key in keys:
         a, b = saved.get(key), ours.get(key)
         same = a == b if isinstance(a, str) or a is None or b is None else np.allclose(a, b)
         if not same:
@@ -652,11 +659,13 @@ def _params_dict(model: Any) -> dict[str, float]:
     params = getattr(model, "params", None)
     if params is None or not hasattr(params, "__dataclass_fields__"):
         return {}
-    out = {}
+    out: dict[str, Any] = {}
     for name in params.__dataclass_fields__:
         v = getattr(params, name)
         if isinstance(v, (int, float, np.floating, np.integer)):
             out[name] = float(v)
+        elif isinstance(v, (tuple, list)) and all(isinstance(e, (int, float, np.number)) for e in v):
+            out[name] = [float(e) for e in v]
     return out
 
 

@@ -250,7 +250,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"control_scale must have {m} entries, got {len(self.control_scale)}")
         self.control_scale.flags.writeable = False
         for ph in self._phases:  # the largest control cost must be finite, or rewards overflow
-            if not math.isfinite(float(self.control_scale @ ph.running_cost.R @ self.control_scale)):
+            with np.errstate(over="ignore", invalid="ignore"):
+                top = float(self.control_scale @ ph.running_cost.R @ self.control_scale)
+            if not math.isfinite(top):
                 raise ValueError(f"control_scale {self.control_scale} makes the control cost u^T R u overflow")
 
         self.state_low = np.full(n, -np.inf) if state_low is None else np.asarray(state_low, dtype=np.float64)
@@ -380,7 +382,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """The model's vector field at the start, at zero and full control, must be finite."""
         x0 = self._x0
         for u in (np.zeros(model.control_dim), self.control_scale):
-            if not np.isfinite(model.f(self._phases[0].mode, x0, u)).all():
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                finite = np.isfinite(model.f(self._phases[0].mode, x0, u)).all()
+            if not finite:
                 raise ValueError(f"the parameters {model.params!r} give non-finite dynamics at the initial state")
 
     def _check_param_ranges(self, ranges: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, float]]:
@@ -964,6 +968,8 @@ class HybridTaskVectorEnv(VectorEnv):
             })  # fmt: skip
         for key in list(info):
             info["_" + key] = stepped.copy()
+        if not stepped.any():  # every sub-env reset: no info entries at all, as SyncVectorEnv
+            info = {}
         ended = terminated & stepped
         if ended.any():
             info["success"], info["_success"] = success & ended, ended.copy()
