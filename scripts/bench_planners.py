@@ -42,17 +42,12 @@ from baselines.reporting import (
     say_if_compiling,
     write_json,
 )
-from planners import ILQROptions, solve, tracking_problem
+from planners import ILQROptions, multiphase_problem, solve, tracking_problem
 from planners import core as ilqr_core
 from planners._kernels import HAVE_NUMBA
-
-try:  # python -m scripts.bench_planners
-    from scripts.reproduce_paper2_linear import complete_problem
-except ImportError:  # python scripts/bench_planners.py: the sibling script is on sys.path
-    from reproduce_paper2_linear import complete_problem
-from vsa_envs.models import Pendulum
+from vsa_envs.models import LinearSwitchingSystem, Pendulum
 from vsa_envs.primitives import PeriodicPrimitive
-from vsa_envs.tasks import PeriodicTrackingTask
+from vsa_envs.tasks import PeriodicTrackingTask, linear_switching_task
 
 CROCODDYL_MS_PER_IT = 0.55  # anchor: Crocoddyl FDDP, pendulum N = 204, Euler; issue 3, 2-core dev machine
 NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, same problem, same machine (issue 3)
@@ -65,6 +60,13 @@ FIGURES = """figures written to --out (default outputs/bench):
   bench_planners.png    milliseconds per iLQR iteration (solve / iterations and the steady-state
                         iteration, best of the repeats) per case, with the Crocoddyl anchor
 """
+
+
+
+def _table1(integrator: str):
+    """Paper 2's Table I problem at (1, 2, 3), 100 steps per phase."""
+    task = linear_switching_task()
+    return multiphase_problem(LinearSwitchingSystem(), task, integrator=integrator, steps_per_phase=100)
 
 
 def pendulum_problem(integrator: str = "euler"):
@@ -155,8 +157,8 @@ def run(fast: bool = False):
     cases = [
         ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(), CROCODDYL_MS_PER_IT),
         ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), CROCODDYL_MS_PER_IT),
-        ("table1 complete, RK4", complete_problem((1.0, 2.0, 3.0), 100, "rk4"), ILQROptions(), None),
-        ("table1 complete, Euler", complete_problem((1.0, 2.0, 3.0), 100, "euler"), ILQROptions(), None),
+        ("table1 complete, RK4", _table1("rk4"), ILQROptions(), None),
+        ("table1 complete, Euler", _table1("euler"), ILQROptions(), None),
     ]
     if not fast:
         cases += [

@@ -36,8 +36,7 @@ from planners import ILQRResult, solve, tracking_problem
 from planners.stiffness import optimize_constant_stiffness, solve_stiffness
 from planners.temporal import TemporalOptions, optimize_frequency
 from vsa_envs.models import Pendulum, PendulumParams, VSAPendulum
-from vsa_envs.primitives import PeriodicPrimitive
-from vsa_envs.tasks import PeriodicTrackingTask
+from vsa_envs.tasks import PAPER1_KBAR, pendulum_stiffness_tasks, pendulum_temporal_task
 
 PAPER = {
     "omega_opt": 3.083,
@@ -51,27 +50,10 @@ PAPER = {
     "J_tv": 0.4421,
     "J_const_opt": 2.219,
 }
-Q = np.diag([1000.0, 1000.0])
-#: cubic spring of eq. (33), not given in the paper. Chosen so that the spring matters at the task's
-#: amplitude without making the problem degenerate: at q = 1.5 rad, kbar q^2 = 22.5 N m/rad is of the
-#: order of omega^2 = 39.5 and of g = 9.8, so the stiffness the plant needs, omega^2 - g sin(q)/q - kbar q^2,
-#: swings between about 11 and 30 N m/rad over a period (strongly time-varying, but positive, so a
-#: VSA can realise it); with kbar = 20 it would have to turn negative.
-KBAR = 10.0
-
-
-def temporal_task(n_steps: int) -> PeriodicTrackingTask:
-    """III-A-1 at omega = 1: one period in ``n_steps`` steps (the count is kept when omega changes)."""
-    ref = PeriodicPrimitive.sine(0.5, 1.0)
-    return PeriodicTrackingTask(ref, Q=Q, R=np.array([[0.1]]), state_dim=2, dt=2 * np.pi / n_steps, P_T=np.zeros(2))
-
-
-def stiffness_tasks(dt: float = 0.01) -> tuple[PeriodicTrackingTask, PeriodicTrackingTask]:
-    """III-A-2/3: ``y = 1.5 sin(2 pi t)``, one period; the augmented task (R on [u, k']) and the plain one."""
-    ref = PeriodicPrimitive.sine(1.5, 2 * np.pi)
-    aug = PeriodicTrackingTask(ref, Q=Q, R=np.diag([0.1, 1e-4]), state_dim=3, dt=dt)
-    plain = PeriodicTrackingTask(ref, Q=Q, R=np.array([[0.1]]), state_dim=2, dt=dt)
-    return aug, plain
+#: the cubic spring of eq. (33), our choice (the paper gives none): see vsa_envs.tasks.PAPER1_KBAR
+KBAR = PAPER1_KBAR
+temporal_task = pendulum_temporal_task  # III-A-1, in the library
+stiffness_tasks = pendulum_stiffness_tasks  # III-A-2/3, in the library
 
 
 def temporal(fast: bool, integrator: str):

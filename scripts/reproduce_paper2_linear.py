@@ -31,10 +31,11 @@ from baselines.reporting import (
     say_if_compiling,
     write_json,
 )
-from planners import HybridProblem, ILQRResult, Phase, solve
+from planners import HybridProblem, multiphase_problem, solve
+from planners.individual import solve_individually
 from planners.temporal import TemporalOptions, optimize_times
-from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost
 from vsa_envs.models import LinearSwitchingSystem
+from vsa_envs.tasks import linear_switching_task
 
 PAPER = {
     "ind": {"J": 41.7, "times": (1.0, 2.0, 3.0)},
@@ -42,54 +43,23 @@ PAPER = {
     "comp": {"J": 34.4, "times": (1.0, 2.0, 3.0)},
     "comp_time": {"J": 6.59, "times": (1.43, 2.65, 4.05)},
 }
-VIA_X1 = (2.0, 5.0)
-X_FINAL = np.array([-5.0, 0.0])
-
 MODEL = LinearSwitchingSystem()
-RUNNING = QuadraticRunningCost(np.zeros((2, 2)), 0.1)  # R u^2 (eq. 33)
-VIA = tuple(QuadraticStateCost(np.diag([500.0, 0.0]), np.array([x1, 0.0])) for x1 in VIA_X1)  # Q_Tj (x1 - x1*)^2
-TERMINAL = QuadraticStateCost(np.diag([500.0, 500.0]), X_FINAL)  # Q_Tf
+VIA_X1 = (2.0, 5.0)  # the via-points of eq. (33), for the figure (the task holds them)
+X_FINAL = np.array([-5.0, 0.0])  # the target of eq. (33)
 
 
 def complete_problem(times, steps: int = 100, integrator: str = "rk4") -> HybridProblem:
-    """The three-phase problem with switches at ``times = (T_1, T_2, T_f)``, ``steps`` steps per phase."""
-    d = np.diff(np.r_[0.0, times])
-    phases = tuple(
-        Phase(j, steps, d[j] / steps, RUNNING, VIA[j] if j < 2 else None, j if j < 2 else None) for j in range(3)
-    )
-    return HybridProblem(MODEL, phases, x0=np.zeros(2), terminal_cost=TERMINAL, integrator=integrator)
-
-
-def phase_problem(j: int, x0, t0: float, duration: float, steps: int = 100, integrator: str = "rk4") -> HybridProblem:
-    """Phase ``j`` alone (individual optimisation, eqs. 13-14): its own via-point cost as terminal cost."""
-    phase = Phase(j, steps, duration / steps, RUNNING)
-    return HybridProblem(
-        MODEL, (phase,), x0=x0, terminal_cost=VIA[j] if j < 2 else TERMINAL, t0=t0, integrator=integrator
-    )
+    """The three-phase problem with switches at ``times = (T_1, T_2, T_f)``, ``steps`` steps per phase
+    (the library's :func:`planners.multiphase_problem` of :func:`vsa_envs.tasks.linear_switching_task`)."""
+    task = linear_switching_task(times)
+    return multiphase_problem(MODEL, task, integrator=integrator, steps_per_phase=steps)
 
 
 def individual(times, steps=100, integrator="rk4", temporal: TemporalOptions | None = None):
-    """Sequential individual optimisation; with ``temporal`` each phase's duration is optimised too.
-
-    Returns ``(J, times, [ILQRResult per phase])``.
-    """
-    x0, t0, J = np.zeros(2), 0.0, 0.0
-    durations = np.diff(np.r_[0.0, times])
-    results: list[ILQRResult] = []
-    ends = []
-    for j in range(3):
-        prob = phase_problem(j, x0, t0, durations[j], steps, integrator)
-        if temporal is None:
-            res = solve(prob)
-        else:
-            res = optimize_times(prob, options=temporal).result
-        results.append(res)
-        J += res.cost
-        t0 = res.t_final
-        ends.append(t0)
-        if j < 2:
-            x0 = MODEL.jump(j, res.x[-1])  # x(T_j^+) = Gamma x(T_j^-), eq. (32)
-    return J, np.array(ends), results
+    """Sequential individual optimisation (:func:`planners.individual.solve_individually`); with
+    ``temporal`` each phase's duration is optimised too. Returns ``(J, times, [ILQRResult per phase])``."""
+    r = solve_individually(MODEL, linear_switching_task(times), steps, integrator, temporal)
+    return r.cost, r.times, list(r.results)
 
 
 def run(fast: bool = False):

@@ -258,7 +258,8 @@ class MultiPhaseTask:
         d = np.diff(np.r_[0.0, t])
         if np.any(d <= 0) or not np.all(np.isfinite(d)):
             raise ValueError(f"times must be finite and increasing from 0, got {t}")
-        return replace(self, phases=tuple(replace(ph, duration=float(dj)) for ph, dj in zip(self.phases, d, strict=True)))
+        phases = tuple(replace(ph, duration=float(dj)) for ph, dj in zip(self.phases, d, strict=True))
+        return replace(self, phases=phases)
 
     def final_cost(self, x: Array, t_final: float) -> float:
         """``phi(x(T_f)) + psi_P(x(T_f)) + w_T T_f``: what the env charges at the end."""
