@@ -447,3 +447,19 @@ def test_plug_in_env_subclass_needs_no_pendulum() -> None:
     obs, _ = env.reset(seed=0)
     assert obs.shape == env.observation_space.shape == (7,)
     assert env.observation_layout.phase_time == 5 and env.observation_layout.mode == (2, 3, 4)
+
+
+def test_add_your_own_robot_example_runs() -> None:
+    """The README's plug-in example (scripts/example_own_robot.py), run as a user runs it."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "scripts/example_own_robot.py"], cwd=root, capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "event onto_sand" in out.stdout and "success = True" in out.stdout
+    planned, env_j = (float(v) for v in (out.stdout.split("planned J = ")[1].split(",")[0],
+                                         out.stdout.split("env J = ")[1].split(",")[0]))  # fmt: skip
+    assert env_j == pytest.approx(planned, rel=0.01)

@@ -260,6 +260,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.state_low.shape != (n,) or self.state_high.shape != (n,) or np.any(self.state_low >= self.state_high):
             raise ValueError(f"state_low / state_high must be (n,) = ({n},) with low < high")
         self._limited = np.flatnonzero(np.isfinite(self.state_low) | np.isfinite(self.state_high))
+        self._limits = [(int(i), float(self.state_low[i]), float(self.state_high[i])) for i in self._limited]
         self._state_bound_sq = positive(state_bound, "state_bound") ** 2
         self._param_ranges = self._check_param_ranges(param_ranges)
         self._x0 = np.asarray(task.initial_state(), dtype=np.float64)
@@ -588,6 +589,14 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _apply_limits(self, x: Array) -> None:
         """Clamp the limited state components of ``x (..., n)`` into ``[state_low, state_high]``, in place."""
+        if x.ndim == 1:  # one state: python float compares, several times cheaper than ufuncs on a (n,) array
+            for i, lo, hi in self._limits:
+                v = x[i]
+                if v < lo:
+                    x[i] = lo
+                elif v > hi:
+                    x[i] = hi
+            return
         for i in self._limited:
             xi = x[..., i]  # a view, also for x of shape (n,)
             np.maximum(xi, self.state_low[i], out=xi)
