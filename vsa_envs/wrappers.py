@@ -7,7 +7,7 @@ that only touch actions / observations around any Box env):
 wrapper                what it does
 =====================  ===================================================================================
 :class:`ImpulsePush`   a generalised-force pulse ``torque`` on ``[time, time + duration)`` through
-                       ``env.unwrapped.disturbance`` (added to the clipped control in the dynamics only)
+                       ``env.unwrapped.disturbance`` (a generalised force, in the dynamics only)
 :class:`ParameterMismatch`  multiplies the env's nominal model parameters at each reset (reset option
                        ``"params"``); an agent that copied the model keeps its nominal one
 :class:`ActionNoise`   Gaussian noise on the normalised action, then clipped to the action space
@@ -62,15 +62,17 @@ class _SeededWrapper(gym.Wrapper):
 class ImpulsePush(gym.Wrapper):
     """A generalised-force pulse: ``torque`` applied on ``[time, time + duration)`` of each episode.
 
-    The pulse goes through ``env.unwrapped.disturbance`` (physical units, shape ``(m,)``), which the env
-    adds to the clipped control inside the dynamics only: the reward's control cost does not see it.
+    The pulse goes through ``env.unwrapped.disturbance``, a generalised force in the model's coordinates
+    (``model.disturbance_names``, shape ``(n_w,)``), which enters the dynamics only: the reward's control
+    cost does not see it, and the actuator limits do not clip it.
     A control step that overlaps the pulse in part gets the torque times the overlap fraction, so the
     impulse ``torque * duration`` is exact whatever ``dt``; for a pendulum
     ``m l^2 (delta q') ~= torque * duration`` for a short pulse.
 
     Args:
         env: an env of this package (with ``unwrapped.disturbance``).
-        torque: the pulse, a float (on the first input, the joint torque) or an array of shape (m,).
+        torque: the pulse, a float (on the first generalised coordinate, e.g. the pendulum's joint) or an
+            array of shape ``(n_w,)``.
         time: start of the pulse (s, episode time).
         duration: length of the pulse (s), > 0.
 
