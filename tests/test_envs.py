@@ -186,7 +186,7 @@ def test_vector_env_matches_single_env(env_id: str) -> None:
     obs_v, r_v, term_v, trunc_v, info_v = envs.step(actions[N])
     first = singles[0].reset()[0]
     np.testing.assert_array_equal(obs_v, np.tile(first, (B, 1)))
-    assert not r_v.any() and not term_v.any() and not trunc_v.any() and not info_v["_cost"].any()
+    assert not r_v.any() and not term_v.any() and not trunc_v.any() and info_v == {}  # as SyncVectorEnv
     # ... and the one after steps again from the default initial state
     obs_v, r_v, *_ = envs.step(actions[N + 1])
     obs, r, *_ = singles[0].step(actions[N + 1, 0])
@@ -210,7 +210,7 @@ def test_vector_env_matches_sync_vector_env(env_id: str) -> None:
         np.testing.assert_array_equal(out_n[2], out_s[2])
         np.testing.assert_array_equal(out_n[3], out_s[3])
         mask = out_s[4].get("_cost", np.zeros(B, dtype=bool))
-        np.testing.assert_array_equal(out_n[4]["_cost"], mask)
+        np.testing.assert_array_equal(out_n[4].get("_cost", np.zeros(B, dtype=bool)), mask)
         if mask.any():
             np.testing.assert_allclose(out_n[4]["cost"][mask], out_s[4]["cost"][mask], rtol=1e-9, atol=1e-12)
 
