@@ -432,8 +432,11 @@ class OCAgent:
 
     # ------------------------------------------------------------------ control law
     def _phase_of(self, obs: Array, tracked: Array | None) -> Array:
-        """The plan phase of each observation: the first phase at or after ``tracked`` (0 if ``None``)
-        whose mode is the observed mode."""
+        """The plan phase of each observation: the env's phase feature where the layout has one, else the
+        first phase at or after ``tracked`` (0 if ``None``) whose mode is the observed mode."""
+        if self.layout.phase is not None:  # the env says which phase it is in
+            phase = np.rint(obs[:, self.layout.phase]).astype(np.int64)
+            return np.clip(phase, 0, self.plan.n_phases - 1)
         modes = self.layout.mode_of(obs)
         start = np.zeros(len(obs), dtype=np.int64) if tracked is None else np.clip(tracked, 0, self.plan.n_phases - 1)
         out = np.empty(len(obs), dtype=np.int64)

@@ -259,7 +259,7 @@ def test_agent_reindexes_its_plan_at_the_event(ls_agent: OCAgent) -> None:
         if info["events"] and k_event is None:
             k_event, t_event = env.unwrapped.step_index, info["events"][0].time
             phase = ls_agent._phase_of(obs[None], None)[0]
-            k = plan.index(np.array([phase]), obs[None, 5], 0.01)[0]
+            k = plan.index(np.array([phase]), obs[None, 6], 0.01)[0]
             assert phase == 1 and k == starts[1] + round((k_event * 0.01 - t_event) / 0.01)
         if term or trunc:
             break
@@ -378,12 +378,12 @@ def test_agent_refuses_wrappers_that_change_what_it_reads() -> None:
 
 
 def test_agent_rejects_nan_and_bad_shapes(ls_agent: OCAgent) -> None:
-    obs = np.zeros(7, dtype=np.float32)
+    obs = np.zeros(8, dtype=np.float32)
     obs[2] = 1.0
     with pytest.raises(ValueError, match="finite"):
-        ls_agent.predict(np.full(7, np.nan))
-    with pytest.raises(ValueError, match=r"shape \(7,\)"):
-        ls_agent.predict(np.zeros(6))
+        ls_agent.predict(np.full(8, np.nan))
+    with pytest.raises(ValueError, match=r"shape \(8,\)"):
+        ls_agent.predict(np.zeros(7))
     with pytest.raises(ValueError, match="state"):
         ls_agent.predict(np.stack([obs, obs]), state=np.zeros(3, dtype=np.int64))
 
@@ -445,8 +445,9 @@ def test_plug_in_env_subclass_needs_no_pendulum() -> None:
     """The base takes any model and task: the linear switching system with a shorter schedule."""
     env = HybridTaskEnv(LinearSwitchingSystem(), linear_switching_task((0.5, 1.0, 1.5)), control_scale=(30.0,))
     obs, _ = env.reset(seed=0)
-    assert obs.shape == env.observation_space.shape == (7,)
-    assert env.observation_layout.phase_time == 5 and env.observation_layout.mode == (2, 3, 4)
+    assert obs.shape == env.observation_space.shape == (8,)
+    layout = env.observation_layout
+    assert (layout.mode, layout.phase, layout.phase_time) == ((2, 3, 4), 5, 6)
 
 
 def test_add_your_own_robot_example_runs() -> None:
@@ -463,3 +464,27 @@ def test_add_your_own_robot_example_runs() -> None:
     planned, env_j = (float(v) for v in (out.stdout.split("planned J = ")[1].split(",")[0],
                                          out.stdout.split("env J = ")[1].split(",")[0]))  # fmt: skip
     assert env_j == pytest.approx(planned, rel=0.01)
+
+
+def test_control_offset_maps_the_action_box_onto_any_control_box() -> None:
+    env = HybridTaskEnv(LinearSwitchingSystem(), linear_switching_task(), control_scale=(2.0,), control_offset=(3.0,))
+    actions = np.array([[-1.0], [0.0], [1.0], [5.0]])
+    np.testing.assert_allclose(env.action_to_control(actions), [[1.0], [3.0], [5.0], [5.0]])
+    np.testing.assert_allclose(env.control_to_action(np.array([1.0, 3.0, 5.0])), [-1.0, 0.0, 1.0])
+    env.reset(seed=0)
+    _, r, *_ = env.step(np.zeros(1))
+    assert -r == pytest.approx(0.1 * 3.0**2 * 0.01)  # R u^2 dt with u = 3
+    with pytest.raises(ValueError, match="control_offset"):
+        HybridTaskEnv(LinearSwitchingSystem(), linear_switching_task(), control_scale=(2.0,), control_offset=(np.nan,))
+
+
+def test_a_robot_can_reject_an_expected_event(ls_agent: OCAgent) -> None:
+    from vsa_envs.envs.linear_switching import LinearSwitchingEnv
+
+    class Fragile(LinearSwitchingEnv):  # a switch faster than 1 m/s breaks the robot
+        def _event_failure(self, event):
+            return "too_fast" if abs(event.state_before[1]) > 1.0 else None
+
+    env = Fragile()
+    ret, infos, _ = _run(env, lambda o: ls_agent.predict(o)[0])
+    assert infos[-1]["failure"] == "too_fast" and infos[-1]["events"][0].name == "switch_1_2"

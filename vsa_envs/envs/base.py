@@ -30,7 +30,8 @@ Episode end (both switching modes):
   the last valid state), ``"zeno"`` (more events in one step than the simulator allows), ``"missed_switch"``
   (a phase lasted ``timeout_factor * duration`` without its event), ``"unexpected_event"`` (a transition the
   task's phase sequence does not expect; a periodic task has no phase sequence, its events are only
-  reported), or the robot's own predicate (:meth:`HybridTaskEnv._failure`).
+  reported), the robot's reason for rejecting an expected event (:meth:`HybridTaskEnv._event_failure`, e.g.
+  a grasp too fast to hold), or the robot's own predicate on the state (:meth:`HybridTaskEnv._failure`).
   A failure charges ``task.failure_cost`` where the task defines it (the missed via-points and the final
   cost at the state reached), so failing never pays;
 * truncation: after ``max_episode_steps`` steps (see :class:`HybridTaskEnv`).
@@ -140,12 +141,14 @@ class ObservationLayout:
     Attributes:
         state: index of each state component, length ``n`` (the state appears raw, physical units).
         mode: indices of the mode one-hot, or ``None`` for a one-mode model (mode 0).
+        phase: index of the task phase's number (0, 1, ...; a float feature), or ``None``.
         phase_time: index of the time since the current phase started (s), or ``None``.
         periodic_phase: ``(i_sin, i_cos)`` of a periodic reference's phase, or ``None``.
     """
 
     state: tuple[int, ...]
     mode: tuple[int, ...] | None = None
+    phase: int | None = None
     phase_time: int | None = None
     periodic_phase: tuple[int, int] | None = None
 
@@ -173,7 +176,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     Args:
         model: the nominal model (its ``params`` is a frozen dataclass).
         task: what the episode scores; ``task.dt`` is the control step.
-        control_scale: physical control per unit action, shape (m,): ``u = clip(a, -1, 1) * control_scale``.
+        control_scale: physical control per unit action, shape (m,): ``u = control_offset + clip(a, -1, 1) *
+            control_scale``.
+        control_offset: the physical control of action 0, shape (m,) (default 0): with it an action box maps
+            onto any control box ``[offset - scale, offset + scale]``.
         substeps: RK4 sub-steps per control step.
         switching: ``"event"`` (the model's guards fire the switches, the truth) or ``"time"`` (the
             task's nominal schedule ``T_1..T_K``, what the planners optimise).
@@ -201,6 +207,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         task: PeriodicTrackingTask | MultiPhaseTask,
         *,
         control_scale: Sequence[float],
+        control_offset: Sequence[float] | None = None,
         substeps: int = 2,
         switching: str = "event",
         render_mode: str | None = None,
@@ -249,9 +256,15 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.control_scale.shape != (m,):
             raise ValueError(f"control_scale must have {m} entries, got {len(self.control_scale)}")
         self.control_scale.flags.writeable = False
+        self.control_offset = np.zeros(m) if control_offset is None else np.asarray(control_offset, dtype=np.float64)
+        if self.control_offset.shape != (m,) or not np.isfinite(self.control_offset).all():
+            raise ValueError(f"control_offset must be {m} finite numbers, got {control_offset!r}")
+        self.control_offset.flags.writeable = False
+        self._offset = self.control_offset if self.control_offset.any() else None
         for ph in self._phases:  # the largest control cost must be finite, or rewards overflow
             with np.errstate(over="ignore", invalid="ignore"):
-                top = float(self.control_scale @ ph.running_cost.R @ self.control_scale)
+                big = np.abs(self.control_offset) + self.control_scale
+                top = float(big @ ph.running_cost.R @ big)
             if not math.isfinite(top):
                 raise ValueError(f"control_scale {self.control_scale} makes the control cost u^T R u overflow")
 
@@ -330,26 +343,31 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """The robot's own failure predicate on the new state (a fall, a miss): a reason, or ``None``."""
         return None
 
+    def _event_failure(self, event: Event) -> str | None:
+        """The robot's predicate on an expected event (e.g. a grasp too fast to hold): a reason, or ``None``."""
+        return None
+
     @property
     def task_feature_names(self) -> tuple[str, ...]:
         """Names of the task features at the end of the observation."""
         if self._multiphase:
-            return ("phase_time", "time")
+            return ("phase", "phase_time", "time")
         return ("sin_phase", "cos_phase", "y_ref", "ydot_ref")
 
     def _task_feature_bounds(self) -> tuple[Array, Array]:
         """Bounds of the task features."""
         if self._multiphase:
             t_max = self.task.timeout_factor * self.task.horizon + self.dt
-            return np.zeros(2), np.array([t_max, t_max])
+            return np.zeros(3), np.array([self.task.n_phases - 1, t_max, t_max])
         y_max, ydot_max = _reference_bounds(self.task.reference)
         return np.array([-1.0, -1.0, -y_max, -ydot_max]), np.array([1.0, 1.0, y_max, ydot_max])
 
-    def _task_features(self, step: Any, phase_time: Any) -> Array:
-        """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``) and times since the phase
-        started ``phase_time`` (s, float or ``(B,)``)."""
+    def _task_features(self, step: Any, phase: Any, phase_time: Any) -> Array:
+        """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``), in phases ``phase`` (int or
+        ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``)."""
         if self._multiphase:
-            return np.stack(np.broadcast_arrays(np.asarray(phase_time, dtype=np.float64),
+            return np.stack(np.broadcast_arrays(np.asarray(phase, dtype=np.float64),
+                                                np.asarray(phase_time, dtype=np.float64),
                                                 np.asarray(step) * self.dt), axis=-1)
         try:
             return self._ref_table[step]
@@ -360,7 +378,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         k = n + self._n_modes_obs
         modes = tuple(range(n, k)) if self._n_modes_obs else None
         if self._multiphase:
-            return ObservationLayout(tuple(range(n)), modes, phase_time=k)
+            return ObservationLayout(tuple(range(n)), modes, phase=k, phase_time=k + 1)
         return ObservationLayout(tuple(range(n)), modes, periodic_phase=(k, k + 1))
 
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
@@ -382,7 +400,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     def _check_model(self, model: HybridModel) -> None:
         """The model's vector field at the start, at zero and full control, must be finite."""
         x0 = self._x0
-        for u in (np.zeros(model.control_dim), self.control_scale):
+        for u in (self.control_offset, self.control_offset + self.control_scale):
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 finite = np.isfinite(model.f(self._phases[0].mode, x0, u)).all()
             if not finite:
@@ -470,12 +488,14 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._disturbance = d
 
     def action_to_control(self, action: Any) -> Array:
-        """The physical control the env applies for ``action (..., m)``: ``clip(a, -1, 1) * control_scale``."""
-        return _clip_unit(np.asarray(action, dtype=np.float64)) * self.control_scale
+        """The physical control the env applies for ``action (..., m)``:
+        ``control_offset + clip(a, -1, 1) * control_scale``."""
+        return self.control_offset + _clip_unit(np.asarray(action, dtype=np.float64)) * self.control_scale
 
     def control_to_action(self, control: Any) -> Array:
-        """The action of the physical control ``control (..., m)``: ``u / control_scale`` (not clipped)."""
-        return np.asarray(control, dtype=np.float64) / self.control_scale
+        """The action of the physical control ``control (..., m)``: ``(u - control_offset) / control_scale``
+        (not clipped)."""
+        return (np.asarray(control, dtype=np.float64) - self.control_offset) / self.control_scale
 
     # --- Gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
@@ -488,7 +508,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             self._own_limit = self._resolve_limit()
         if self.render_mode == "human":
             self.render()
-        return self._observe(self._x, self._mode, 0, 0.0), {}
+        return self._observe(self._x, self._mode, 0, 0, 0.0), {}
 
     def _resolve_limit(self) -> int:
         """The step count at which the env truncates by itself (0: never, a ``TimeLimit`` decides)."""
@@ -508,6 +528,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             gym.logger.warn("step() called after the episode terminated; call reset() first")
         a = _as_action(action, self.action_space.shape)
         u = _clip_unit(a) * self.control_scale
+        if self._offset is not None:
+            u += self._offset
         k, dt = self._step, self.dt
         t = k * dt
         phase = self._phases[self._phase]
@@ -571,7 +593,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         truncated = self._own_limit is not None and 0 < self._own_limit <= k1
-        return self._observe(x, mode, k1, t1 - self._phase_t0), -cost, terminated, truncated, info
+        return self._observe(x, mode, k1, self._phase, t1 - self._phase_t0), -cost, terminated, truncated, info
 
     def _advance_phases(self, events: Sequence[Event]) -> tuple[float, str | None]:
         """Phase bookkeeping of the step's events: the via-point cost of each phase that ended
@@ -581,6 +603,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             ph = self._phases[self._phase]
             if ph.transition != ev.transition:
                 return extra, "unexpected_event"
+            reason = self._event_failure(ev)
+            if reason is not None:
+                return extra, reason
             if ph.via_cost is not None:
                 extra += float(ph.via_cost.cost(ev.state_before))
             self._phase += 1
@@ -623,9 +648,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         return state
 
     # --- shared with the vector env: batched over leading dimensions -----------------------------
-    def _observe(self, x: Array, mode: Any, step: Any, phase_time: Any) -> np.ndarray:
-        """Observations of states ``x (..., n)`` in modes ``mode`` at step indices ``step`` with times since
-        the phase started ``phase_time``: float32 ``(..., d)``, clipped to the observation bounds."""
+    def _observe(self, x: Array, mode: Any, step: Any, phase: Any, phase_time: Any) -> np.ndarray:
+        """Observations of states ``x (..., n)`` in modes ``mode`` at step indices ``step``, in task phases
+        ``phase`` with times since the phase started ``phase_time``: float32 ``(..., d)``, clipped to the
+        observation bounds."""
         n = x.shape[-1]
         obs = np.empty(x.shape[:-1] + self._obs_low.shape)
         obs[..., :n] = x
@@ -638,7 +664,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             else:
                 onehot[np.arange(len(mode)), mode] = 1.0
             k += self._n_modes_obs
-        obs[..., k:] = self._task_features(step, phase_time)
+        obs[..., k:] = self._task_features(step, phase, phase_time)
         np.maximum(obs, self._obs_low, out=obs)
         np.minimum(obs, self._obs_high, out=obs)
         return obs.astype(np.float32)
@@ -879,7 +905,7 @@ class HybridTaskVectorEnv(VectorEnv):
                 self._set_model(b, tpl._episode_params(params, self.np_randoms[b]))
         self._start(np.array(np.broadcast_to(x0 if state is None else state, (B, x0.size))), np.ones(B, dtype=bool))
         self._needs_reset = False
-        return tpl._observe(self._x, self._modes, 0, self._phase_t0), {}
+        return tpl._observe(self._x, self._modes, 0, self._phase, self._phase_t0), {}
 
     def _set_model(self, b: int, params: Any) -> None:
         """Sub-env ``b`` runs the model of ``params`` (``None``: nominal); models are shared by equal params."""
@@ -901,6 +927,8 @@ class HybridTaskVectorEnv(VectorEnv):
         tpl, dt, B = self.template, self.dt, self.num_envs
         a = _as_action(actions, self.action_space.shape)
         u = _clip_unit(a) * tpl.control_scale
+        if tpl._offset is not None:
+            u += tpl._offset
         steps = self._steps
         k = int(steps[0])
         if not (steps == k).all():  # sub-envs are in lockstep unless reset apart: then t per env
@@ -986,7 +1014,7 @@ class HybridTaskVectorEnv(VectorEnv):
                 mask = ended & ~success
                 info["failure"], info["_failure"] = _info_array(list(failure), mask), mask
         k_obs = self._steps if not (self._steps == self._steps[0]).all() else int(self._steps[0])
-        obs = tpl._observe(self._x, self._modes, k_obs, self._steps * dt - self._phase_t0)
+        obs = tpl._observe(self._x, self._modes, k_obs, self._phase, self._steps * dt - self._phase_t0)
         return obs, -cost, terminated, truncated, info
 
     def _running_terms(self, u: Array, k: Any, t: Any) -> tuple[Array, Array]:
@@ -1056,6 +1084,9 @@ class HybridTaskVectorEnv(VectorEnv):
             ph = phases[int(self._phase[b])]
             if ph.transition != ev.transition:
                 return extra, "unexpected_event"
+            reason = self.template._event_failure(ev)
+            if reason is not None:
+                return extra, reason
             if ph.via_cost is not None:
                 extra += float(ph.via_cost.cost(ev.state_before))
             self._phase[b] += 1

@@ -52,15 +52,16 @@ class LinearSwitchingEnv(HybridTaskEnv):
 
     ## Observation Space
 
-    ``Box(float32, (7,))``, clipped to its bounds:
+    ``Box(float32, (8,))``, clipped to its bounds:
 
     | Num | Observation                                  | Min           | Max          |
     |-----|----------------------------------------------|---------------|--------------|
     | 0   | position ``x1`` (m)                          | ``-x_max``    | ``x_max``    |
     | 1   | velocity ``x2`` (m/s)                        | ``-v_max``    | ``v_max``    |
     | 2-4 | mode one-hot (``k = 1``, ``2``, ``5``)       | 0             | 1            |
-    | 5   | time since the current phase started (s)     | 0             | ``2 T_f``    |
-    | 6   | time ``t`` (s)                               | 0             | ``2 T_f``    |
+    | 5   | phase (0, 1, 2: the switches so far)         | 0             | 2            |
+    | 6   | time since the current phase started (s)     | 0             | ``2 T_f``    |
+    | 7   | time ``t`` (s)                               | 0             | ``2 T_f``    |
 
     ## Rewards
 

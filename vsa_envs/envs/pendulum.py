@@ -125,7 +125,7 @@ class PeriodicPendulumEnv(HybridTaskEnv):
             self._renderer = PendulumRenderer(render_mode, fps=self.metadata["render_fps"])
         return self._renderer.render(
             q=x[0],
-            q_ref=self._task_features(step, 0.0)[2],
+            q_ref=self._task_features(step, 0, 0.0)[2],
             control=control[0] / self.control_scale[0],
             stiffness=self._stiffness_fraction(x),
         )
