@@ -305,18 +305,20 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             state_obs_low = np.full(n, -big) if state_obs_low is None else state_obs_low
             state_obs_high = np.full(n, big) if state_obs_high is None else state_obs_high
         self._n_modes_obs = model.n_modes if model.n_modes > 1 else 0
+        self._n_extra = len(self.state_feature_names)
         if not self._multiphase:  # the reference tabulated over the episode: observation and cost share it
             t_grid = np.arange(self.max_episode_steps + 1) * self.dt
             self._ref_table = self._periodic_features_at(t_grid)
             self._x_ref_table = task.x_ref_full(t_grid)
         f_low, f_high = self._task_feature_bounds()
-        low = np.concatenate([state_obs_low, np.zeros(self._n_modes_obs), f_low]).astype(np.float32)
-        high = np.concatenate([state_obs_high, np.ones(self._n_modes_obs), f_high]).astype(np.float32)
+        e_low, e_high = self._state_feature_bounds()
+        low = np.concatenate([state_obs_low, e_low, np.zeros(self._n_modes_obs), f_low]).astype(np.float32)
+        high = np.concatenate([state_obs_high, e_high, np.ones(self._n_modes_obs), f_high]).astype(np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
         self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
         mode_names = tuple(f"mode_{name}" for name in model.mode_names) if self._n_modes_obs else ()
-        self.observation_names = (*model.state_names, *mode_names, *self.task_feature_names)
+        self.observation_names = (*model.state_names, *self.state_feature_names, *mode_names, *self.task_feature_names)
         self.observation_layout = self._make_layout(n)
 
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.dt))}
@@ -347,6 +349,18 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """The robot's predicate on an expected event (e.g. a grasp too fast to hold): a reason, or ``None``."""
         return None
 
+    #: names of the robot's features of the state, after the raw state in the observation (e.g. ``sin q``)
+    state_feature_names: tuple[str, ...] = ()
+
+    def _state_feature_bounds(self) -> tuple[Array, Array]:
+        """Bounds of the state features (:attr:`state_feature_names`)."""
+        return np.zeros(0), np.zeros(0)
+
+    def _state_features(self, x: Array, phase: Any) -> Array:
+        """The robot's features ``(..., e)`` of states ``x (..., n)`` in task phases ``phase`` (int or ``(B,)``):
+        e.g. angles as sin / cos, the gripper relative to the phase's target. None by default."""
+        return np.zeros(x.shape[:-1] + (0,))
+
     @property
     def task_feature_names(self) -> tuple[str, ...]:
         """Names of the task features at the end of the observation."""
@@ -375,8 +389,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             return self._periodic_features_at(np.asarray(step) * self.dt)
 
     def _make_layout(self, n: int) -> ObservationLayout:
-        k = n + self._n_modes_obs
-        modes = tuple(range(n, k)) if self._n_modes_obs else None
+        k0 = n + self._n_extra
+        k = k0 + self._n_modes_obs
+        modes = tuple(range(k0, k)) if self._n_modes_obs else None
         if self._multiphase:
             return ObservationLayout(tuple(range(n)), modes, phase=k, phase_time=k + 1)
         return ObservationLayout(tuple(range(n)), modes, periodic_phase=(k, k + 1))
@@ -656,8 +671,11 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         obs = np.empty(x.shape[:-1] + self._obs_low.shape)
         obs[..., :n] = x
         k = n
+        if self._n_extra:
+            obs[..., n : n + self._n_extra] = self._state_features(x, phase)
+            k += self._n_extra
         if self._n_modes_obs:
-            onehot = obs[..., n : n + self._n_modes_obs]
+            onehot = obs[..., k : k + self._n_modes_obs]
             onehot[...] = 0.0
             if np.ndim(mode) == 0:
                 onehot[..., int(mode)] = 1.0
