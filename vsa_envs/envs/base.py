@@ -103,7 +103,8 @@ def _json_value(v: Any) -> Any:
 
 def make_params(default: Any, params: Any, name: str = "params") -> Any:
     """``params`` (a dataclass instance of ``type(default)``, a ``{field: value}`` dict, or ``None``) as a
-    parameter dataclass; a dict replaces those fields of ``default``. Errors name the valid fields."""
+    parameter dataclass; a dict replaces those fields of ``default`` (a nested parameter dataclass takes a
+    nested dict, a tuple of them a list of dicts or ``None``s). Errors name the valid fields."""
     if params is None:
         return default
     if isinstance(params, type(default)):
@@ -114,10 +115,20 @@ def make_params(default: Any, params: Any, name: str = "params") -> Any:
     unknown = sorted(set(params) - set(names))
     if unknown:
         raise ValueError(f"unknown parameter(s) {unknown}; {type(default).__name__} has {names}")
-    try:
-        values = {k: _json_value(v) for k, v in params.items()}
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"{name} values must be numbers or lists of numbers, got {params!r}") from e
+    values = {}
+    for k, v in params.items():
+        current = getattr(default, k)
+        if dataclasses.is_dataclass(current) and isinstance(v, Mapping):  # a nested parameter dataclass
+            values[k] = make_params(current, v, f"{name}[{k!r}]")
+        elif (isinstance(current, tuple) and current and all(dataclasses.is_dataclass(c) for c in current)
+              and isinstance(v, (list, tuple)) and len(v) == len(current)):  # fmt: skip
+            pairs = zip(current, v, strict=True)
+            values[k] = tuple(c if e is None else make_params(c, e, f"{name}[{k!r}]") for c, e in pairs)
+        else:
+            try:
+                values[k] = _json_value(v)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{name}[{k!r}] must be a number or a list of numbers, got {v!r}") from e
     return dataclasses.replace(default, **values)  # the dataclass validates the values
 
 
