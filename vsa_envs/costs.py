@@ -23,7 +23,9 @@ __all__ = [
     "QuadraticStateCost",
     "RunningCost",
     "RunningDerivatives",
+    "SpringForceRunningCost",
     "StateCost",
+    "TaskSpaceStateCost",
 ]
 
 
@@ -152,3 +154,131 @@ class QuadraticStateCost:
     def derivatives(self, x: Array) -> tuple[Array, Array]:
         e = np.asarray(x, dtype=np.float64) - self.target
         return 2.0 * e @ self.W, np.broadcast_to(2.0 * self.W, e.shape[:-1] + self.W.shape)
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpaceStateCost:
+    """``psi(x) = (y(x) - y*)^T W (y(x) - y*)`` on an output ``y(x)``: via-point or terminal cost in task
+    space (paper 1's gripper cost ``(y(T) - y*)^T P_T (y(T) - y*)``, paper 2 eq. 39's ``Q_Tj`` terms).
+
+    :meth:`derivatives` returns the exact gradient ``l_x = 2 J^T W (y - y*)`` and the **Gauss-Newton**
+    Hessian ``l_xx = 2 J^T W J`` (``J = dy/dx``): the term ``2 sum_i [W (y - y*)]_i d^2 y_i / dx^2`` is left
+    out, so ``l_xx`` is positive semi-definite wherever it is evaluated, as iLQR's backward pass needs; it is
+    exact at ``y = y*`` and for an output linear in ``x``.
+
+    Attributes:
+        output: ``y(x)``, ``(..., n) -> (..., k)`` (e.g. ``functools.partial(model.gripper, mode)``; keep it
+            picklable, not a lambda, so envs holding the cost pickle).
+        output_jacobian: ``dy/dx``, ``(..., n) -> (..., k, n)``.
+        W: weight, (k, k) PSD (a scalar or a diagonal vector is expanded).
+        target: ``y*``, shape (k,).
+    """
+
+    output: Callable[[Array], Array]
+    output_jacobian: Callable[[Array], Array]
+    W: Array
+    target: Array
+
+    def __post_init__(self) -> None:
+        tgt = np.asarray(self.target, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(tgt)):
+            raise ValueError(f"target must be finite, got {self.target!r}")
+        object.__setattr__(self, "target", tgt)
+        object.__setattr__(self, "W", _sym_matrix(self.W, tgt.size, "W"))
+
+    @property
+    def k(self) -> int:
+        """Output size."""
+        return int(self.target.size)
+
+    def error(self, x: Array) -> Array:
+        """``y(x) - y*``, ``(..., n) -> (..., k)``."""
+        return np.asarray(self.output(np.asarray(x, dtype=np.float64)), dtype=np.float64) - self.target
+
+    def cost(self, x: Array) -> Array:
+        """``(..., n) -> (...)``."""
+        return _quad(self.error(x), self.W)
+
+    def derivatives(self, x: Array) -> tuple[Array, Array]:
+        """``(l_x (..., n), l_xx (..., n, n))``: exact gradient, Gauss-Newton Hessian ``2 J^T W J``."""
+        x = np.asarray(x, dtype=np.float64)
+        e = self.error(x)
+        jac = np.asarray(self.output_jacobian(x), dtype=np.float64)  # (..., k, n)
+        wj = np.einsum("ij,...jn->...in", self.W, jac)  # W J, (..., k, n)
+        l_x = 2.0 * np.einsum("...i,...in->...n", e, wj)
+        l_xx = 2.0 * np.einsum("...im,...in->...mn", jac, wj)
+        return l_x, l_xx
+
+
+@dataclass(frozen=True, eq=False)
+class SpringForceRunningCost:
+    """``h = u^T R1 u + R2 F(x)^2``: paper 2 eq. 39's integrand (control effort plus the squared spring
+    tension of the MACCEPA, which keeps the stiffness, and so the energy stored, low).
+
+    :meth:`derivatives` returns the exact gradients ``l_x = 2 R2 F g`` (``g = dF/dx``), ``l_u = 2 R1 u`` and the
+    **Gauss-Newton** Hessian ``l_xx = 2 R2 g g^T`` (the term ``2 R2 F d^2F/dx^2`` is left out, so ``l_xx`` is
+    PSD as iLQR needs), ``l_uu = 2 R1``, ``l_ux = 0``.
+
+    :meth:`terms` uses the env's info names: ``"tracking"`` holds the spring term ``R2 F^2`` here (there is no
+    reference to track), ``"control"`` the term ``u^T R1 u``.
+
+    Attributes:
+        R1: input weight, (m, m) PSD (a scalar or a diagonal vector is expanded; a scalar means m = 1, so pass
+            ``R1 * np.eye(m)`` for several inputs).
+        R2: weight of the squared spring force, >= 0 (1/N^2).
+        force: ``F(x)``, ``(..., n) -> (...)`` (e.g. ``functools.partial(model.spring_force, mode)``; keep it
+            picklable, not a lambda).
+        force_gradient: ``dF/dx``, ``(..., n) -> (..., n)``.
+        n: state size (8 for the MACCEPA brachiator, paper 2 eq. 11); the env checks it against the model.
+        R: ``R1`` (the attribute the env reads for the largest control cost); m: input size.
+    """
+
+    R1: Array
+    R2: float
+    force: Callable[[Array], Array]
+    force_gradient: Callable[[Array], Array]
+    n: int = 8
+    R: Array = field(init=False, repr=False)
+    m: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        r = np.asarray(self.R1, dtype=np.float64)
+        m = r.shape[0] if r.ndim else 1
+        r = _sym_matrix(r, m, "R1")
+        r2 = float(self.R2)
+        if not (np.isfinite(r2) and r2 >= 0):
+            raise ValueError(f"R2 must be finite and >= 0, got {self.R2!r}")
+        if int(self.n) != self.n or self.n < 1:
+            raise ValueError(f"n must be a positive integer, got {self.n!r}")
+        object.__setattr__(self, "R1", r)
+        object.__setattr__(self, "R", r)
+        object.__setattr__(self, "R2", r2)
+        object.__setattr__(self, "n", int(self.n))
+        object.__setattr__(self, "m", m)
+
+    def terms(self, x: Array, u: Array, t: Array | float, x_ref: Array | None = None) -> dict[str, Array]:
+        """``{"tracking": R2 F(x)^2, "control": u^T R1 u}``, each ``(...)``; ``t`` and ``x_ref`` are unused
+        (the signature of :meth:`QuadraticRunningCost.terms`)."""
+        f = np.asarray(self.force(np.asarray(x, dtype=np.float64)), dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        return {"tracking": self.R2 * f * f, "control": _quad(u, self.R1)}  # eq. (39)
+
+    def cost(self, x: Array, u: Array, t: Array | float) -> Array:
+        """``(..., n), (..., m) -> (...)`` (leading dimensions broadcast)."""
+        terms = self.terms(x, u, t)
+        return terms["tracking"] + terms["control"]
+
+    def derivatives(self, x: Array, u: Array, t: Array | float) -> RunningDerivatives:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        f = np.asarray(self.force(x), dtype=np.float64)
+        g = np.asarray(self.force_gradient(x), dtype=np.float64)  # (..., n)
+        batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+        n, m = self.n, self.m
+        return RunningDerivatives(
+            l_x=np.broadcast_to(2.0 * self.R2 * f[..., None] * g, batch + (n,)),
+            l_u=np.broadcast_to(2.0 * u @ self.R1, batch + (m,)),
+            l_xx=np.broadcast_to(2.0 * self.R2 * g[..., :, None] * g[..., None, :], batch + (n, n)),  # Gauss-Newton
+            l_uu=np.broadcast_to(2.0 * self.R1, batch + (m, m)),
+            l_ux=np.zeros(batch + (m, n)),
+        )
