@@ -583,25 +583,29 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         extra = 0.0  # via-point, final and failure costs charged in this step
         info: dict[str, Any] = {}
         terminated = False
+        success = False
         if self._multiphase and events and failure is None:
-            extra, failure = self._advance_phases(events)
-        if failure is None:
+            extra, failure, success = self._advance_phases(events)
+        if failure is None and not success:
             failure = self._failure(x, mode, self._phase, t1)
-        if failure is None and self._multiphase:
+        if failure is None and not success and self._multiphase:
             elapsed = t1 - self._phase_t0
             ph = self._phases[self._phase]
-            if ph.transition is None and elapsed >= ph.duration - 0.5 * dt:
-                terminated = True
-                extra += self.task.final_cost(x, t1)
-                info["success"] = True
-            elif ph.transition is not None and elapsed > self.task.timeout_factor * ph.duration:
+            if self._ends_by_time(self._phase) and elapsed >= ph.duration - 0.5 * dt:
+                success = True
+                extra += self.task.final_cost(x, t1) + self.task.phase_time_cost(self._phase, elapsed)
+            elif elapsed > self.task.timeout_factor * ph.duration:
                 failure = "missed_switch"
-        elif failure is None and k1 == self.task.n_steps and self.task.P_T.any():
+        elif failure is None and not self._multiphase and k1 == self.task.n_steps and self.task.P_T.any():
             extra += self.task.final_cost(x, t1, self._x_start)
+        if success:
+            terminated = True
+            info["success"] = True
         if failure is not None:
             terminated = True
             if self._multiphase:
                 extra += self.task.failure_cost(x, self._phase, t1)
+                extra += self.task.phase_time_cost(self._phase, t1 - self._phase_t0)
             info["success"] = False
             info["failure"] = failure
         self._x, self._step, self._mode, self._last_control = x, k1, mode, u
@@ -621,22 +625,43 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = self._own_limit is not None and 0 < self._own_limit <= k1
         return self._observe(x, mode, k1, self._phase, t1 - self._phase_t0), -cost, terminated, truncated, info
 
-    def _advance_phases(self, events: Sequence[Event]) -> tuple[float, str | None]:
-        """Phase bookkeeping of the step's events: the via-point cost of each phase that ended
-        (paper 2 eq. 12, ``psi_j(x(T_j^-))``), and a failure reason for an unexpected event."""
-        extra = 0.0
+    def _advance_phases(self, events: Sequence[Event]) -> tuple[float, str | None, bool]:
+        """Phase bookkeeping of the step's events: ``(cost, failure reason or None, success)``."""
+        phase, t0, extra, failure, success = self._phase_events(self._phase, self._phase_t0, events)
+        self._phase, self._phase_t0 = phase, t0
+        return extra, failure, success
+
+    def _phase_events(
+        self, phase: int, t0: float, events: Sequence[Event]
+    ) -> tuple[int, float, float, str | None, bool]:
+        """The task's bookkeeping of ``events`` from ``phase`` (started at ``t0``): each expected switch ends its
+        phase, charging its via-point cost ``psi_j(x(T_j^-))`` (paper 2 eq. 12) and its time cost; the task's
+        ``final_transition`` in the last phase ends the episode with the final cost on the pre-event state; any
+        other event, or one :meth:`_event_failure` rejects, is a failure. Returns
+        ``(phase, t0, cost, failure or None, success)``."""
+        task, extra = self.task, 0.0
+        last = len(self._phases) - 1
         for ev in events:
-            ph = self._phases[self._phase]
-            if ph.transition != ev.transition:
-                return extra, "unexpected_event"
+            ph = self._phases[phase]
+            final = phase == last and ev.transition == task.final_transition and ev.transition is not None
+            if ph.transition != ev.transition and not final:
+                return phase, t0, extra, "unexpected_event", False
             reason = self._event_failure(ev)
             if reason is not None:
-                return extra, reason
+                return phase, t0, extra, reason, False
+            extra += task.phase_time_cost(phase, float(ev.time) - t0)
+            if final:
+                return phase, t0, extra + task.final_cost(ev.state_before, float(ev.time)), None, True
             if ph.via_cost is not None:
                 extra += float(ph.via_cost.cost(ev.state_before))
-            self._phase += 1
-            self._phase_t0 = float(ev.time)
-        return extra, None
+            phase, t0 = phase + 1, float(ev.time)
+        return phase, t0, extra, None, False
+
+    def _ends_by_time(self, phase: int) -> bool:
+        """Whether ``phase`` ends when its duration has run (the last phase, unless an event ends it)."""
+        if phase != len(self._phases) - 1:
+            return False
+        return self.task.final_transition is None or self.switching == "time"
 
     def _apply_limits(self, x: Array) -> None:
         """Clamp the limited state components of ``x (..., n)`` into ``[state_low, state_high]``, in place."""
@@ -980,32 +1005,35 @@ class HybridTaskVectorEnv(VectorEnv):
         if tpl._multiphase:
             for b in range(B):
                 if events[b] and failure[b] is None:
-                    extra[b], failure[b] = self._advance_phases(b, events[b])
+                    self._phase[b], self._phase_t0[b], extra[b], failure[b], success[b] = tpl._phase_events(
+                        int(self._phase[b]), float(self._phase_t0[b]), events[b]
+                    )
         if type(tpl)._failure is not HybridTaskEnv._failure:
             for b in range(B):
-                if failure[b] is None:
+                if failure[b] is None and not success[b]:
                     failure[b] = tpl._failure(x[b], int(modes[b]), int(self._phase[b]), float(t1[b]))
-        ok = failure == None  # noqa: E711
-        terminated = ~ok
+        ok = (failure == None) & ~success  # noqa: E711
         if tpl._multiphase:
-            phases = tpl._phases
+            phases, task = tpl._phases, tpl.task
             durations = np.array([ph.duration for ph in phases])
-            last = self._phase == len(phases) - 1
+            last = len(phases) - 1
             elapsed = t1 - self._phase_t0
             dur = durations[self._phase]
-            finished = ok & last & (elapsed >= dur - 0.5 * dt)
-            missed = ok & ~last & (elapsed > tpl.task.timeout_factor * dur)
+            by_time = (self._phase == last) & tpl._ends_by_time(last)
+            finished = ok & by_time & (elapsed >= dur - 0.5 * dt)
+            missed = ok & ~finished & (elapsed > task.timeout_factor * dur)
             for b in np.flatnonzero(finished):
-                extra[b] += tpl.task.final_cost(x[b], float(t1[b]))
+                extra[b] += task.final_cost(x[b], float(t1[b])) + task.phase_time_cost(last, float(elapsed[b]))
             for b in np.flatnonzero(missed):
                 failure[b] = "missed_switch"
-            success = finished
-            terminated = terminated | finished | missed
+            success = success | finished
             for b in np.flatnonzero(failure != None):  # noqa: E711
-                extra[b] += tpl.task.failure_cost(x[b], int(self._phase[b]), float(t1[b]))
+                j = int(self._phase[b])
+                extra[b] += task.failure_cost(x[b], j, float(t1[b])) + task.phase_time_cost(j, float(elapsed[b]))
         elif tpl.task.P_T.any():
             for b in np.flatnonzero(ok & (steps == tpl.task.n_steps)):
                 extra[b] += tpl.task.final_cost(x[b], float(t1[b]), self._x_start[b])
+        terminated = success | (failure != None)  # noqa: E711
         cost = (tracking + control) * dt + extra
         cost_tracking, cost_control = tracking * dt, control * dt
         done = self._prev_done  # NEXT_STEP autoreset of the envs whose episode ended at the last step
@@ -1105,22 +1133,6 @@ class HybridTaskVectorEnv(VectorEnv):
                         xn[jj], events[j], failure[j] = xi[jj], list(e.events), "zeno"
             x[idx], modes[idx] = xn, mn
         return x, modes, events, failure
-
-    def _advance_phases(self, b: int, events: Sequence[Event]) -> tuple[float, str | None]:
-        phases = self.template._phases
-        extra = 0.0
-        for ev in events:
-            ph = phases[int(self._phase[b])]
-            if ph.transition != ev.transition:
-                return extra, "unexpected_event"
-            reason = self.template._event_failure(ev)
-            if reason is not None:
-                return extra, reason
-            if ph.via_cost is not None:
-                extra += float(ph.via_cost.cost(ev.state_before))
-            self._phase[b] += 1
-            self._phase_t0[b] = float(ev.time)
-        return extra, None
 
     @property
     def _x_start(self) -> Array:
