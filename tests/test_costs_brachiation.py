@@ -490,3 +490,61 @@ class _TorqueLikeSpringArm(SpringArm):
     def __init__(self) -> None:
         super().__init__()
         self.transitions = tuple(Transition(f"grasp_{j + 1}", 0, 0) for j in range(4))
+
+
+# ---------------------------------------------------------------------------------------------- the shipped models
+def _real():
+    return pytest.importorskip("vsa_envs.models.brachiation")
+
+
+def test_paper1_tasks_on_the_torque_brachiator() -> None:
+    br = _real()
+    model = br.TorqueBrachiator()
+    task = brachiation_task(model)
+    np.testing.assert_allclose(task.x0, [-0.6435, -1.8546, 0, 0], atol=1e-4)  # models.md §2.3
+    np.testing.assert_allclose(model.gripper(0, task.x0)[:2], [-1.2, 0.0], atol=1e-12)  # on the previous bar
+    np.testing.assert_array_equal(task.terminal_cost.target, [1.2, 0, 0, 0])
+    assert task.final_transition == model.transition_index("grasp_1")
+    q1 = np.arcsin(0.6)
+    x_grasp = np.array([q1, np.pi - 2 * q1, 0.0, 0.0])  # the mirror posture: gripper on the bar at rest
+    assert task.final_cost(x_grasp, 1.421) < 1e-20
+    assert model.guard(task.final_transition, x_grasp) < 0  # the model's grasp fires where the cost is 0
+    _problem_checks(model, task)
+    ladder = br.TorqueBrachiator(br.TorqueBrachiatorParams(bars=(1.2, 1.1, 1.0)))
+    task = brachiation_task(ladder)
+    assert [ph.transition for ph in task.phases] == [0, 1, None] and task.final_transition == 2
+    assert [ph.via_cost.target[0] for ph in task.phases[:-1]] + [task.terminal_cost.target[0]] == [1.2, 1.1, 1.0]
+    up = brachiation_swingup_task(model)
+    np.testing.assert_array_equal(up.x0, np.zeros(4))
+    assert up.time_weight == 10.0 and up.terminal_cost.target[0] == 1.2
+    _problem_checks(model, up)
+
+
+def test_paper2_task_on_the_maccepa_brachiator() -> None:
+    br = _real()
+    model = br.MACCEPABrachiator()
+    task = maccepa_brachiation_task(model)
+    assert [ph.mode for ph in task.phases] == [0, 1, 0, 1]
+    targets = [ph.via_cost.target[0] for ph in task.phases[:-1]] + [task.terminal_cost.target[0]]
+    np.testing.assert_allclose(targets, PAPER2_BAR_DISTANCES, rtol=0, atol=1e-15)  # the model's bars = S2's
+    assert task.phase_time_weights == (10.0, 0.0, 0.0, 0.0)
+    # the grasp postures of models.md §3.4 (equal 0.25 m links): q1* = arcsin(d / 0.5), q2* = pi - 2 q1*
+    for c, d, ref in zip([ph.via_cost for ph in task.phases[:-1]] + [task.terminal_cost], PAPER2_BAR_DISTANCES,
+                         [(1.1198, 0.9021), (0.9273, 1.2870), (0.9973, 1.1470), (1.0759, 0.9899)], strict=True):
+        q1 = np.arcsin(d / 0.5)
+        np.testing.assert_allclose([q1, np.pi - 2 * q1], ref, atol=1e-4)
+        x = np.zeros(8)
+        x[0], x[1] = q1, np.pi - 2 * q1
+        assert c.cost(x) < 1e-20
+    rng = np.random.default_rng(8)
+    x = np.zeros(8)
+    x[:4] = rng.normal(scale=0.3, size=4)
+    x[4:6] = [0.4, 1.0]
+    for ph in task.phases:
+        h = ph.running_cost
+        d = h.derivatives(x, np.array([0.2, 0.7]), 0.0)
+        np.testing.assert_allclose(d.l_x, fd_jacobian(lambda z: h.cost(z, np.array([0.2, 0.7]), 0.0), x),
+                                   rtol=1e-6, atol=1e-6)
+        F = model.spring_force(ph.mode, x)
+        assert h.terms(x, np.zeros(2), 0.0)["tracking"] == pytest.approx(1e-3 * F * F, rel=1e-14)
+    _problem_checks(model, task)
