@@ -1,5 +1,16 @@
 """Pure dynamics of each robot as a hybrid system (no Gymnasium here)."""
 
+from vsa_envs.models.brachiation import (
+    MACCEPABrachiator,
+    MACCEPABrachiatorParams,
+    TorqueBrachiator,
+    TorqueBrachiatorParams,
+    TwoLinkArm,
+    TwoLinkParams,
+    maccepa_arm_set_a,
+    maccepa_arm_set_a_flipped,
+    paper1_arm,
+)
 from vsa_envs.models.hybrid import Array, HybridModel, Transition
 from vsa_envs.models.linear_switching import LinearSwitchingParams, LinearSwitchingSystem
 from vsa_envs.models.pendulum import GRAVITY, Pendulum, PendulumParams, VSAPendulum
@@ -10,8 +21,17 @@ __all__ = [
     "HybridModel",
     "LinearSwitchingParams",
     "LinearSwitchingSystem",
+    "MACCEPABrachiator",
+    "MACCEPABrachiatorParams",
     "Pendulum",
     "PendulumParams",
+    "TorqueBrachiator",
+    "TorqueBrachiatorParams",
     "Transition",
+    "TwoLinkArm",
+    "TwoLinkParams",
     "VSAPendulum",
+    "maccepa_arm_set_a",
+    "maccepa_arm_set_a_flipped",
+    "paper1_arm",
 ]

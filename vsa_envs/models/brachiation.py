@@ -362,7 +362,8 @@ class TwoLinkArm:
         r1 = t1 + h * (2.0 * qd1 * qd2 + qd2 * qd2) - self._b1 * np.sin(q1) - g12 - self._d1 * qd1
         r2 = t2 - h * qd1 * qd1 - g12 - self._d2 * qd2
         inv_det = 1.0 / (m11 * self._a3 - m12 * m12)
-        return (self._a3 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
+        i11, i12, i22 = self._a3 * inv_det, -m12 * inv_det, m11 * inv_det  # M^-1 (the same arithmetic as _accel_jac)
+        return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
 
     def _accel_jac(self, q1, q2, qd1, qd2, t1, t2, dt2=None):
         """Accelerations, ``d q'' / d[q1, q2, q1', q2']`` as nested lists, and ``M^-1`` entries.
