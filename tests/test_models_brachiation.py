@@ -423,13 +423,14 @@ def test_item8_linearised_frequencies() -> None:
 def test_item9_servo_step_response(alpha: float) -> None:
     m = MACCEPABrachiator(MACCEPABrachiatorParams(alpha=(alpha, alpha)))
     u = np.array([0.7, 1.2])
-    x, h = np.zeros(8), 2.5e-4
-    for k in range(1, 1001):
+    x, h, qm = np.zeros(8), 2.5e-4, []
+    for _ in range(1000):
         x = rk4(m, 0, x, u, h)
-        t = k * h
-        expected = u * (1.0 - (1.0 + alpha * t) * math.exp(-alpha * t))
-        np.testing.assert_allclose(x[4:6], expected, atol=1e-8)
-        assert np.all(x[4:6] <= u + 1e-12)  # no overshoot
+        qm.append(x[4:6])
+    t = h * np.arange(1, 1001)[:, None]
+    expected = u * (1.0 - (1.0 + alpha * t) * np.exp(-alpha * t))
+    np.testing.assert_allclose(np.array(qm), expected, rtol=0, atol=1e-8)
+    assert np.all(np.array(qm) <= u + 1e-12)  # no overshoot
     # q_m2 >= 0 and F >= 0 for u2 >= 0 and q_m2(0) >= 0, whatever the commands do
     rng = np.random.default_rng(8)
     x = _x8(qm2=0.0)
