@@ -257,7 +257,7 @@ class TwoLinkArm:
     def forward_dynamics(self, q: Array, qd: Array, tau: Array) -> Array:
         """``q'' = M^-1 (tau - C q' - g - D q')`` for generalised forces ``tau (..., 2)`` (§2.2)."""
         q, qd, tau = (np.asarray(a, dtype=np.float64) for a in (q, qd, tau))
-        qdd1, qdd2 = self._accel(q[..., 0], q[..., 1], qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1])
+        qdd1, qdd2 = self._accel(q, qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1])
         out = np.empty(np.broadcast_shapes(q.shape[:-1], qd.shape[:-1], tau.shape[:-1]) + (2,))
         out[..., 0], out[..., 1] = qdd1, qdd2
         return out
@@ -267,7 +267,7 @@ class TwoLinkArm:
         q, qd, tau = (np.asarray(a, dtype=np.float64) for a in (q, qd, tau))
         batch = np.broadcast_shapes(q.shape[:-1], qd.shape[:-1], tau.shape[:-1])
         qdd1, qdd2, jac, (i11, i12, i22) = self._accel_jac(
-            q[..., 0], q[..., 1], qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1]
+            q, qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1]
         )
         qdd = np.empty(batch + (2,))
         qdd[..., 0], qdd[..., 1] = qdd1, qdd2
@@ -351,30 +351,35 @@ class TwoLinkArm:
         m12 = self._a3 + self._a2 * c2
         return 0.5 * (m11 * qd1 * qd1 + 2.0 * m12 * qd1 * qd2 + self._a3 * qd2 * qd2)
 
-    def _accel(self, q1, q2, qd1, qd2, t1, t2):
-        """``(q1'', q2'')`` from the components (eq. 11 of paper 1 / eq. 6 of paper 2)."""
-        s2, c2 = np.sin(q2), np.cos(q2)
-        g12 = self._b2 * np.sin(q1 + q2)
+    @staticmethod
+    def _trig(q):
+        """``(s1, c1, s2, c2, sin(q1 + q2), cos(q1 + q2))`` from ``q (..., 2)`` with two ufunc calls."""
+        s, c = np.sin(q), np.cos(q)
+        s1, s2, c1, c2 = s[..., 0], s[..., 1], c[..., 0], c[..., 1]
+        return s1, c1, s2, c2, s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
+
+    def _accel(self, q, qd1, qd2, t1, t2):
+        """``(q1'', q2'')`` from ``q (..., 2)`` and the other components (paper 1 eq. 11, paper 2 eq. 6)."""
+        s1, _, s2, c2, s12, _ = self._trig(q)
+        g12 = self._b2 * s12
         h = self._a2 * s2
         m11 = self._a1 + 2.0 * self._a2 * c2
         m12 = self._a3 + self._a2 * c2
         # b = tau - C q' - g - D q'
-        r1 = t1 + h * (2.0 * qd1 * qd2 + qd2 * qd2) - self._b1 * np.sin(q1) - g12 - self._d1 * qd1
+        r1 = t1 + h * (2.0 * qd1 * qd2 + qd2 * qd2) - self._b1 * s1 - g12 - self._d1 * qd1
         r2 = t2 - h * qd1 * qd1 - g12 - self._d2 * qd2
         inv_det = 1.0 / (m11 * self._a3 - m12 * m12)
         i11, i12, i22 = self._a3 * inv_det, -m12 * inv_det, m11 * inv_det  # M^-1 (the same arithmetic as _accel_jac)
         return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
 
-    def _accel_jac(self, q1, q2, qd1, qd2, t1, t2, dt2=None):
+    def _accel_jac(self, q, qd1, qd2, t1, t2, dt2=None):
         """Accelerations, ``d q'' / d[q1, q2, q1', q2']`` as nested lists, and ``M^-1`` entries.
 
         ``dt2``: optional ``(dtau2/dq2)`` added to the ``q2`` column (a joint-2 torque that depends on
         ``q2``, e.g. the MACCEPA's ``-K``).
         """
-        s1, c1 = np.sin(q1), np.cos(q1)
-        s2, c2 = np.sin(q2), np.cos(q2)
-        q12 = q1 + q2
-        g12, gc12 = self._b2 * np.sin(q12), self._b2 * np.cos(q12)
+        s1, c1, s2, c2, s12, c12 = self._trig(q)
+        g12, gc12 = self._b2 * s12, self._b2 * c12
         h, hc = self._a2 * s2, self._a2 * c2
         m11 = self._a1 + 2.0 * hc
         m12 = self._a3 + hc
@@ -592,7 +597,7 @@ class TorqueBrachiator(_BrachiatorBase):
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         qd1, qd2 = x[..., 2], x[..., 3]
-        qdd1, qdd2 = self._arm._accel(x[..., 0], x[..., 1], qd1, qd2, 0.0, u[..., 0])  # M q'' + ... = [0, tau]
+        qdd1, qdd2 = self._arm._accel(x[..., :2], qd1, qd2, 0.0, u[..., 0])  # M q'' + ... = [0, tau]
         out = np.empty(_out_shape(x, u, 4))
         out[..., 0], out[..., 1], out[..., 2], out[..., 3] = qd1, qd2, qdd1, qdd2
         return out
@@ -601,7 +606,7 @@ class TorqueBrachiator(_BrachiatorBase):
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         batch = _out_shape(x, u, 0)
-        _, _, jac, (_, i12, i22) = self._arm._accel_jac(x[..., 0], x[..., 1], x[..., 2], x[..., 3], 0.0, u[..., 0])
+        _, _, jac, (_, i12, i22) = self._arm._accel_jac(x[..., :2], x[..., 2], x[..., 3], 0.0, u[..., 0])
         fx = np.zeros(batch + (4, 4))
         fx[..., 0, 2] = 1.0
         fx[..., 1, 3] = 1.0
@@ -823,7 +828,7 @@ class MACCEPABrachiator(_BrachiatorBase):
         arm = self._arms[mode]
         qd1, qd2, qm1, qm2, vm1, vm2 = x[..., 2], x[..., 3], x[..., 4], x[..., 5], x[..., 6], x[..., 7]
         tau = self._spring(x[..., 1], qm1, qm2)[4]
-        qdd1, qdd2 = arm._accel(x[..., 0], x[..., 1], qd1, qd2, 0.0, tau)  # eq. (34)
+        qdd1, qdd2 = arm._accel(x[..., :2], qd1, qd2, 0.0, tau)  # eq. (34)
         a1, a2 = self._alpha_sq
         t1, t2 = self._two_alpha
         out = np.empty(_out_shape(x, u, 8))
@@ -842,7 +847,7 @@ class MACCEPABrachiator(_BrachiatorBase):
         sa, ca, gam, F, tau = self._spring(q2, qm1, qm2)
         K = self._spring_stiffness(sa, ca, gam, qm2)
         dtau_dqm2 = self._bc * sa / gam * self._krd
-        _, _, jac, (_, i12, i22) = arm._accel_jac(x[..., 0], q2, x[..., 2], x[..., 3], 0.0, tau, dt2=-K)
+        _, _, jac, (_, i12, i22) = arm._accel_jac(x[..., :2], x[..., 2], x[..., 3], 0.0, tau, dt2=-K)
         fx = np.zeros(batch + (8, 8))
         fx[..., 0, 2] = fx[..., 1, 3] = 1.0
         for c in range(4):
