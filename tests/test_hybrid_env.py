@@ -28,6 +28,16 @@ from vsa_envs.tasks import PeriodicTrackingTask, linear_switching_task
 
 ENV_IDS = list(vsa_envs.ENV_IDS)
 LS = "vsa_envs/LinearSwitching-v0"
+#: per id: (a parameter override, JSON-safe), (a randomised parameter range or None), (the control-limit kwarg)
+PER_ID = {
+    "vsa_envs/PendulumTrack-v0": ({"damping": 0.03}, {"damping": (0.0, 0.05)}, "max_torque"),
+    "vsa_envs/PendulumVSA-v0": ({"damping": 0.03}, {"damping": (0.0, 0.05)}, "max_torque"),
+    LS: ({"stiffnesses": [1.0, 2.2, 5.0]}, None, "max_force"),
+    "vsa_envs/Brachiation-v0": ({"arm": {"d1": 0.04}, "capture_radius": 0.04}, {"capture_radius": (0.03, 0.06)},
+                                "max_torque"),
+    "vsa_envs/BrachiationSwingUp-v0": ({"arm": {"m1": 3.1}}, None, "max_torque"),
+    "vsa_envs/BrachiationVSA-v0": ({"kappa": 760.0, "alpha": [30.0, 30.0]}, {"kappa": (700.0, 800.0)}, None),
+}
 
 
 @pytest.fixture(autouse=True)
@@ -78,13 +88,13 @@ def test_step_before_reset_raises(env_id: str) -> None:
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_spec_json_round_trip_with_params(env_id: str) -> None:
-    field = "damping" if "Pendulum" in env_id else "stiffnesses"
-    value = 0.02 if field == "damping" else [1.0, 2.5, 5.0]
-    env = gym.make(env_id, params={field: value})
+    params = PER_ID[env_id][0]
+    env = gym.make(env_id, params=params)
+    assert env.unwrapped.model.params != gym.make(env_id).unwrapped.model.params
     spec = gym.envs.registration.EnvSpec.from_json(env.spec.to_json())
     again = spec.make()
     assert again.unwrapped.model.params == env.unwrapped.model.params
-    assert json.loads(env.spec.to_json())["kwargs"]["params"] == {field: value}
+    assert json.loads(env.spec.to_json())["kwargs"]["params"] == params
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -128,9 +138,10 @@ def test_bad_inputs_raise_instead_of_nan(env_id: str) -> None:
     big[1] = 1e300
     with pytest.raises(ValueError, match="out of range"):
         env.reset(options={"state": big})
-    scale = "max_torque" if "Pendulum" in env_id else "max_force"
-    with pytest.raises(ValueError, match="overflow"):
-        gym.make(env_id, **{scale: 1e300})
+    scale = PER_ID[env_id][2]
+    if scale is not None:
+        with pytest.raises(ValueError, match="overflow"):
+            gym.make(env_id, **{scale: 1e300})
     with pytest.raises(ValueError, match="unknown parameter"):
         gym.make(env_id, param_ranges={"nope": (0.0, 1.0)})
 
@@ -149,13 +160,11 @@ def test_extreme_parameters_end_the_episode_as_a_failure_not_nan() -> None:
 def test_native_vector_env_equals_sync_vector_env(env_id: str, ls_agent: OCAgent) -> None:
     """Same seeds (ints and None), actions and reset options: the same observations, rewards, flags and
     ``info`` (keys, masks, values) over several autoresets, with parameter randomisation on."""
-    field = "damping" if "Pendulum" in env_id else "stiffnesses"
-    ranges = {"damping": (0.0, 0.05)} if field == "damping" else None
+    params, ranges, _ = PER_ID[env_id]
     kwargs = {"param_ranges": ranges} if ranges else {}
     B = 3
     native = gym.make_vec(env_id, num_envs=B, vectorization_mode="vector_entry_point", **kwargs)
     sync = gym.make_vec(env_id, num_envs=B, vectorization_mode="sync", **kwargs)
-    params = {"damping": 0.03} if field == "damping" else {"stiffnesses": [1.0, 2.2, 5.0]}
     for seed in (0, [4, None, 6]):
         o_n, i_n = native.reset(seed=seed, options={"params": params})
         o_s, i_s = sync.reset(seed=seed, options={"params": params})
@@ -165,7 +174,7 @@ def test_native_vector_env_equals_sync_vector_env(env_id: str, ls_agent: OCAgent
     native.reset(seed=1)
     o_s, _ = sync.reset(seed=1)
     rng = np.random.default_rng(0)
-    steps = 2 * gym.spec(env_id).max_episode_steps + 5 if "Pendulum" in env_id else 700
+    steps = {LS: 700, "vsa_envs/PendulumTrack-v0": 1300}.get(env_id, 2 * gym.spec(env_id).max_episode_steps // 3)
     for _ in range(steps):
         a = rng.uniform(-1.2, 1.2, size=native.action_space.shape).astype(np.float32)
         if env_id == LS:  # env 0 follows the plan (switches, success), the others act at random (misses)

@@ -39,6 +39,15 @@ ENV_SPECS: dict[str, EnvEntry] = {
         "vsa_envs.envs.linear_switching:LinearSwitchingVectorEnv",
         1000,
     ),
+    "vsa_envs/Brachiation-v0": EnvEntry(
+        "vsa_envs.envs.brachiation:BrachiationEnv", "vsa_envs.envs.brachiation:BrachiationVectorEnv", 500
+    ),
+    "vsa_envs/BrachiationSwingUp-v0": EnvEntry(
+        "vsa_envs.envs.brachiation:BrachiationSwingUpEnv", "vsa_envs.envs.brachiation:BrachiationSwingUpVectorEnv", 1000
+    ),
+    "vsa_envs/BrachiationVSA-v0": EnvEntry(
+        "vsa_envs.envs.brachiation:BrachiationVSAEnv", "vsa_envs.envs.brachiation:BrachiationVSAVectorEnv", 1000
+    ),
 }
 
 #: every env id this package registers

@@ -383,7 +383,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Bounds of the task features."""
         if self._multiphase:
             t_max = self.task.timeout_factor * self.task.horizon + self.dt
-            return np.zeros(3), np.array([self.task.n_phases - 1, t_max, t_max])
+            return np.zeros(3), np.array([max(1, self.task.n_phases - 1), t_max, t_max])
         y_max, ydot_max = _reference_bounds(self.task.reference)
         return np.array([-1.0, -1.0, -y_max, -ydot_max]), np.array([1.0, 1.0, y_max, ydot_max])
 
@@ -568,7 +568,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         try:
             if self.switching == "time" and self._hybrid:
                 x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w,
-                                                       schedule=self._schedule[self._phase:])
+                                                       schedule=self._schedule_from(self._phase, t))
             else:
                 x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w)
         except ZenoError as e:
@@ -656,6 +656,13 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 extra += float(ph.via_cost.cost(ev.state_before))
             phase, t0 = phase + 1, float(ev.time)
         return phase, t0, extra, None, False
+
+    def _schedule_from(self, phase: int, t: float) -> list[tuple[float, int]]:
+        """The switches of ``switching="time"`` still ahead in ``phase`` at the step from ``t``; a switch within
+        round-off of the step's end (``T_j`` vs ``(k + 1) dt``) is put exactly there, so it fires in this step."""
+        end = t + self.dt
+        tol = 1e-9 * max(1.0, abs(end))
+        return [(end if abs(T - end) <= tol else T, tr) for T, tr in self._schedule[phase:]]
 
     def _ends_by_time(self, phase: int) -> bool:
         """Whether ``phase`` ends when its duration has run (the last phase, unless an event ends it)."""
@@ -1106,7 +1113,7 @@ class HybridTaskVectorEnv(VectorEnv):
                 w = None if w_all is None else w_all[b]
                 try:
                     x[b], modes[b], events[b] = sim.step(self._x[b], int(self._modes[b]), u[b], float(t[b]), w=w,
-                                                         schedule=tpl._schedule[int(self._phase[b]):])
+                                                         schedule=tpl._schedule_from(int(self._phase[b]), float(t[b])))
                 except ZenoError as e:
                     x[b], events[b], failure[b] = self._x[b], list(e.events), "zeno"
             return x, modes, events, failure

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
-__all__ = ["LinearSwitchingRenderer", "PendulumRenderer"]
+__all__ = ["BrachiationRenderer", "LinearSwitchingRenderer", "PendulumRenderer"]
 
 WHITE = (255, 255, 255)
 ROD = (204, 77, 77)
@@ -70,6 +70,59 @@ class _Canvas:
             self._pg.display.quit()
             self._window = None
             self._clock = None
+
+
+class BrachiationRenderer(_Canvas):
+    """Draws a two-link brachiator under a row of bars: the bars (circles on a ceiling line), link 1 from the
+    handhold, link 2 to the free gripper, the elbow spring (MACCEPA: thicker and more orange with more tension),
+    and the elbow command as a bar at the bottom. World units (m) are scaled to fit the bars."""
+
+    caption = "vsa_envs brachiation"
+
+    def render(
+        self,
+        origin: float,
+        q: tuple[float, float],
+        lengths: tuple[float, float],
+        bars: Any,
+        control: float = 0.0,
+        spring: float | None = None,
+    ) -> np.ndarray | None:
+        """Draw one frame: handhold at world x ``origin`` (m, height 0), angles ``q`` (rad, from the downward
+        vertical, the second relative), link ``lengths`` (m), bar positions ``bars`` (m), the first command in
+        [-1, 1], the spring tension as a fraction of its maximum (``None``: no spring)."""
+        pg, s = self._pg, self.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        bars = np.asarray(bars, dtype=float)
+        reach = lengths[0] + lengths[1]
+        lo, hi = min(bars.min(), origin - reach) - 0.1 * reach, max(bars.max(), origin + reach) + 0.1 * reach
+        scale = 0.9 * s / (hi - lo)
+        top = round(0.15 * s)
+
+        def px(x: float, y: float) -> tuple[int, int]:
+            return round(0.05 * s + (x - lo) * scale), round(top - y * scale)
+
+        pg.draw.line(surf, GHOST, px(lo, 0.0), px(hi, 0.0), 1)
+        for b in bars:
+            pg.draw.circle(surf, PIVOT, px(float(b), 0.0), max(3, s // 80))
+        elbow = (origin + lengths[0] * math.sin(q[0]), -lengths[0] * math.cos(q[0]))
+        tip = (elbow[0] + lengths[1] * math.sin(q[0] + q[1]), elbow[1] - lengths[1] * math.cos(q[0] + q[1]))
+        width = max(3, s // 60)
+        pg.draw.line(surf, ROD, px(origin, 0.0), px(*elbow), width)
+        pg.draw.line(surf, CONTROL, px(*elbow), px(*tip), width)
+        if spring is not None:
+            frac = min(max(float(spring), 0.0), 1.0)
+            colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+            pg.draw.circle(surf, colour, px(*elbow), max(4, s // 40), 1 + round(5 * frac))
+        for p in (px(origin, 0.0), px(*elbow), px(*tip)):
+            pg.draw.circle(surf, PIVOT, p, max(3, s // 90))
+        u = min(max(control, -1.0), 1.0)
+        w = round(abs(u) * 0.4 * s)
+        if w > 0:
+            left = s // 2 if u > 0 else s // 2 - w
+            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), w, round(0.03 * s)))
+        return self._show(surf)
 
 
 class LinearSwitchingRenderer(_Canvas):

@@ -1,0 +1,92 @@
+"""The brachiation envs on the generic base: the planner's problem of each task is what the env scores with
+time-based switching; with event-based grasps the grasp ends the swing (paper 1's Fig. 4 optimum as the case).
+
+The every-id checks (env checkers, vector == SyncVectorEnv, spec round trip, ...) are in test_hybrid_env.py.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vsa_envs  # noqa: F401
+from planners import solve, task_problem
+from planners.agent import OCAgent
+
+IDS = ("vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")
+
+
+def _episode(env, policy):
+    obs, _ = env.reset(seed=0)
+    ret, infos, done = 0.0, [], False
+    while not done:
+        obs, r, term, trunc, info = env.step(policy(obs))
+        ret += r
+        infos.append(info)
+        done = term or trunc
+    return -ret, infos
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_observation_layout_and_features(env_id: str) -> None:
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    names = base.observation_names
+    x = base.state
+    np.testing.assert_allclose(obs[: x.size], x, rtol=1e-6, atol=1e-7)
+    i = names.index("sin_q1")
+    np.testing.assert_allclose(obs[i : i + 4], [np.sin(x[0]), np.cos(x[0]), np.sin(x[1]), np.cos(x[1])], atol=1e-6)
+    j = names.index("gripper_dx")
+    r = base.model.gripper(base.mode, x)[:2] - base.model.bar_position(0)
+    np.testing.assert_allclose(obs[j : j + 2], r, atol=1e-6)
+    assert base.observation_layout.phase == names.index("phase")
+
+
+def test_paper1_locomotion_plan_is_scored_exactly_with_time_switching() -> None:
+    """Paper 1 Fig. 4's optimum, T = 1.421 s: the env with the plan's discretisation (one RK4 step per dt) scores
+    the planned J (paper: 0.0067 with its own, unstated weights; ours 0.00693 with models.md's)."""
+    env = gym.make("vsa_envs/Brachiation-v0", switching="time", substeps=1)
+    base = env.unwrapped
+    result = solve(task_problem(base.model, base.task))
+    assert result.converged and result.cost == pytest.approx(0.0067, rel=0.05)
+    actions = iter(result.u / base.control_scale)
+    J, infos = _episode(env, lambda obs: next(actions))
+    assert infos[-1]["success"] and J == pytest.approx(result.cost, rel=1e-10)
+    agent = OCAgent.from_env(env)
+    J, infos = _episode(env, lambda obs: agent.predict(obs)[0])
+    assert J == pytest.approx(result.cost, rel=1e-6)
+
+
+def test_paper1_locomotion_grasps_the_bar_on_the_event_based_env() -> None:
+    """The grasp (the gripper inside the 5 cm capture disc) ends the swing before T, while the gripper still
+    moves: the event-based J is not the fixed-T planned J (see the env's docstring)."""
+    env = gym.make("vsa_envs/Brachiation-v0")
+    agent = OCAgent.from_env(env)
+    J, infos = _episode(env, lambda obs: agent.predict(obs)[0])
+    events = [e for i in infos for e in i["events"]]
+    assert infos[-1]["success"] and [e.name for e in events] == ["grasp_1"]
+    r = env.unwrapped.model.gripper(0, events[0].state_before)
+    assert np.hypot(r[0] - 1.2, r[1]) == pytest.approx(0.05, abs=1e-8)  # on the capture circle
+    assert events[0].time < 1.421
+
+
+def test_a_grasp_too_fast_is_a_failure() -> None:
+    env = gym.make("vsa_envs/Brachiation-v0", params={"max_grasp_speed": 0.1})
+    agent = OCAgent.from_env(env)
+    J, infos = _episode(env, lambda obs: agent.predict(obs)[0])
+    assert infos[-1]["failure"] == "grasp_too_fast" and J > 1.0
+
+
+def test_ladder_of_bars_rebases_on_each_grasp() -> None:
+    env = gym.make("vsa_envs/Brachiation-v0", n_bars=3, switching="time", substeps=1)
+    base = env.unwrapped
+    assert base.task.n_phases == 3 and len(base.model.transitions) == 3
+    result = solve(task_problem(base.model, base.task))
+    actions = iter(result.u / base.control_scale)
+    J, infos = _episode(env, lambda obs: next(actions))
+    events = [e for i in infos for e in i["events"]]
+    assert [e.name for e in events] == ["grasp_1", "grasp_2"] and infos[-1]["success"]
+    assert J == pytest.approx(result.cost, rel=1e-9)
+    np.testing.assert_allclose(events[0].state_after[2:], 0.0)  # the grasp absorbs the velocity
