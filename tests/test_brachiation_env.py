@@ -90,3 +90,24 @@ def test_ladder_of_bars_rebases_on_each_grasp() -> None:
     assert [e.name for e in events] == ["grasp_1", "grasp_2"] and infos[-1]["success"]
     assert J == pytest.approx(result.cost, rel=1e-9)
     np.testing.assert_allclose(events[0].state_after[2:], 0.0)  # the grasp absorbs the velocity
+
+
+def test_ladder_with_event_grasps_arms_one_bar_at_a_time() -> None:
+    """Every grasp_j guard of the ladder is the same test in the same mode; the task arms them in order, so the
+    events are grasp_1, grasp_2, grasp_3 (not grasp_1 three times), in the single and the native vector env."""
+    env = gym.make("vsa_envs/Brachiation-v0", n_bars=3, params={"capture_radius": 0.15, "max_grasp_speed": 10.0})
+    agent = OCAgent.from_env(env)
+    _, infos = _episode(env, lambda obs: agent.predict(obs)[0])
+    names = [e.name for i in infos for e in i["events"]]
+    assert names[:2] == ["grasp_1", "grasp_2"] and "unexpected_event" not in [i.get("failure") for i in infos]
+    vec = gym.make_vec("vsa_envs/Brachiation-v0", num_envs=2, vectorization_mode="vector_entry_point", n_bars=3,
+                       params={"capture_radius": 0.15, "max_grasp_speed": 10.0})  # fmt: skip
+    assert vec.unwrapped.template._needs_arming
+    obs, _ = vec.reset(seed=0)
+    seen = []
+    for _ in range(len(infos)):
+        obs, _, term, trunc, info = vec.step(agent.predict(obs)[0])
+        seen += [e.name for e in (info.get("events", [None])[0] or [])]
+        if term[0] or trunc[0]:
+            break
+    assert seen == names

@@ -310,6 +310,18 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                                                             self._phases[:-1], strict=True)
         )
 
+        # event-based switching of a multi-phase task arms the guards of its phases in order (then the final
+        # transition): phase j watches its own transition only
+        ahead = [ph.transition for ph in self._phases[:-1]]
+        if self._multiphase and task.final_transition is not None:
+            ahead.append(task.final_transition)
+        self._armed = tuple(tuple(ahead[j:]) for j in range(len(self._phases)))
+        # the batched simulator watches every guard of a mode: the same as arming when each phase's mode has
+        # exactly the transitions the task expects next leaving it
+        self._needs_arming = self._multiphase and any(
+            set(model.transitions_from(ph.mode)) != set(self._armed[j][:1]) for j, ph in enumerate(self._phases)
+        )
+
         # observation: [state part, mode one-hot (several modes only), task features]
         if state_obs_low is None or state_obs_high is None:
             big = np.float32(np.finfo(np.float32).max)
@@ -569,6 +581,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             if self.switching == "time" and self._hybrid:
                 x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w,
                                                        schedule=self._schedule_from(self._phase, t))
+            elif self._multiphase:
+                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w, armed=self._armed[self._phase])
             else:
                 x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w)
         except ZenoError as e:
@@ -1106,14 +1120,16 @@ class HybridTaskVectorEnv(VectorEnv):
         w_all = self._disturbance if self._disturbance.any() else None
         events = np.empty(B, dtype=object)
         failure = np.full(B, None, dtype=object)
-        if tpl.switching == "time" and tpl._hybrid:
+        if tpl._multiphase and (tpl.switching == "time" or tpl._needs_arming):
+            # one sub-env at a time: its own schedule, or its own armed guards
             x, modes = np.empty_like(self._x), self._modes.copy()
             for b in range(B):
                 sim = self._models[int(self._model_id[b])][1]
                 w = None if w_all is None else w_all[b]
+                j, tb = int(self._phase[b]), float(t[b])
+                kw = {"schedule": tpl._schedule_from(j, tb)} if tpl.switching == "time" else {"armed": tpl._armed[j]}
                 try:
-                    x[b], modes[b], events[b] = sim.step(self._x[b], int(self._modes[b]), u[b], float(t[b]), w=w,
-                                                         schedule=tpl._schedule_from(int(self._phase[b]), float(t[b])))
+                    x[b], modes[b], events[b] = sim.step(self._x[b], int(self._modes[b]), u[b], tb, w=w, **kw)
                 except ZenoError as e:
                     x[b], events[b], failure[b] = self._x[b], list(e.events), "zeno"
             return x, modes, events, failure

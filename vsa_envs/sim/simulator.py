@@ -220,6 +220,7 @@ class HybridSimulator:
         t: float = 0.0,
         w: Array | None = None,
         schedule: Sequence[tuple[float, int]] | None = None,
+        armed: Sequence[int] | None = None,
     ) -> tuple[Array, int, list[Event]]:
         """Advance one control step from ``(t, x, mode)`` with input ``u`` held constant.
 
@@ -236,6 +237,11 @@ class HybridSimulator:
                 continue in the target mode), in time order; the step's end state is post-jump for
                 a time at ``t + dt``. The guards are ignored. A transition whose source is not the
                 mode at that time raises ``ValueError``.
+            armed: event-based switching through a known sequence of transitions (a task's phases):
+                only ``armed[0]``'s guard is watched, and after it fires ``armed[1]``'s, and so on; the
+                other transitions of the model are not armed. ``None``: every transition leaving the
+                current mode is watched. (A ladder of identical bars needs this: every ``grasp_j`` guard
+                of the same mode is the same test, the task says which bar is next.)
 
         Returns:
             ``(x_next (n,), mode_next, events)``.
@@ -250,8 +256,9 @@ class HybridSimulator:
         if schedule is not None:
             x, mode = self._scheduled_step(x, int(mode), u, float(t), w, schedule, events)
             return x, mode, events
+        queue = None if armed is None else [int(k) for k in armed]
         for s in range(self.substeps):
-            x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events, w)
+            x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events, w, armed=queue)
         return x, mode, events
 
     def _zeno(self, events: list[Event], t: float, x: Array, mode: int, index: int | None = None) -> ZenoError:
@@ -271,12 +278,19 @@ class HybridSimulator:
         events: list[Event],
         w: Array | None = None,
         index: int | None = None,
+        armed: list[int] | None = None,
     ) -> tuple[Array, int]:
-        """Integrate ``h`` seconds from ``(t, x)``, firing every event on the way."""
+        """Integrate ``h`` seconds from ``(t, x)``, firing every event on the way (only ``armed[0]``, popped
+        when it fires, if ``armed`` is given)."""
         remaining = h
         while True:
             x1 = rk4(self.model, mode, x, u, remaining, w)
-            hit = self._first_event(x, x1, mode, u, remaining, w)
+            if armed is None:
+                hit = self._first_event(x, x1, mode, u, remaining, w)
+            elif armed and self.model.transitions[armed[0]].source == mode:
+                hit = self._first_event(x, x1, mode, u, remaining, w, leaving=(armed[0],))
+            else:
+                hit = None
             if hit is None:
                 return x1, mode
             tau, k, x_minus = hit
@@ -286,20 +300,24 @@ class HybridSimulator:
             x_plus = np.asarray(self.model.jump(k, x_minus), dtype=np.float64)
             t = t + tau
             events.append(Event(float(t), k, tr.name, x_minus, x_plus, int(mode), int(tr.target)))
+            if armed is not None:
+                armed.pop(0)
             x, mode = x_plus, tr.target
             remaining = remaining - tau
             if remaining <= self.event_tol:
                 return x, mode
 
     def _first_event(
-        self, x0: Array, x1: Array, mode: int, u: Array, h: float, w: Array | None = None
+        self, x0: Array, x1: Array, mode: int, u: Array, h: float, w: Array | None = None,
+        leaving: tuple[int, ...] | None = None,
     ) -> tuple[float, int, Array] | None:
         """The earliest transition whose guard crosses on ``(0, h]``: ``(tau, k, x(tau))``.
 
         Candidates: the interior extrema of the cubic Hermite model of each guard, then ``h``
         (module docstring, "Grazing").
         """
-        leaving = self._leaving[mode]
+        if leaving is None:
+            leaving = self._leaving[mode]
         if not leaving:
             return None
         model = self.model
