@@ -60,23 +60,44 @@ def test_paper1_locomotion_plan_is_scored_exactly_with_time_switching() -> None:
 
 
 def test_paper1_locomotion_grasps_the_bar_on_the_event_based_env() -> None:
-    """The grasp (the gripper inside the 5 cm capture disc) ends the swing before T, while the gripper still
-    moves: the event-based J is not the fixed-T planned J (see the env's docstring)."""
+    """The grasp fires at the gripper's closest approach inside the capture disc, within a step of the planned
+    T; the return is exactly the running cost plus the gripper cost on the state at the grasp (measured: env J
+    0.006864 vs the planned 0.006933, the closest approach being nearer the bar than the planned state at T)."""
     env = gym.make("vsa_envs/Brachiation-v0")
+    base = env.unwrapped
     agent = OCAgent.from_env(env)
     J, infos = _episode(env, lambda obs: agent.predict(obs)[0])
     events = [e for i in infos for e in i["events"]]
     assert infos[-1]["success"] and [e.name for e in events] == ["grasp_1"]
-    r = env.unwrapped.model.gripper(0, events[0].state_before)
-    assert np.hypot(r[0] - 1.2, r[1]) == pytest.approx(0.05, abs=1e-8)  # on the capture circle
-    assert events[0].time < 1.421
+    ev = events[0]
+    assert abs(ev.time - 1.421) < base.dt
+    y = base.model.gripper(0, ev.state_before)
+    assert np.hypot(y[0] - 1.2, y[1]) < 1e-3 and abs((y[0] - 1.2) * y[2] + y[1] * y[3]) < 1e-9  # closest approach
+    running = sum(i["cost_control"] for i in infos)
+    assert J == pytest.approx(running + base.task.terminal_cost.cost(ev.state_before), rel=1e-9)
+    assert J == pytest.approx(agent.plan.cost, rel=0.02)
+
+
+def test_closest_approach_guard_gradient_matches_finite_differences() -> None:
+    from vsa_envs.models.brachiation import TorqueBrachiator, TorqueBrachiatorParams
+
+    model = TorqueBrachiator(TorqueBrachiatorParams(grasp_rule="closest"))
+    rng = np.random.default_rng(0)
+    for x in (np.array([0.6, 1.8, 0.3, -0.2]), np.array([0.64, 1.85, 0.01, 0.02]), *rng.normal(size=(3, 4))):
+        h, g = 1e-6, np.zeros(4)
+        for i in range(4):
+            e = np.zeros(4)
+            e[i] = h
+            g[i] = (model.guard(0, x + e) - model.guard(0, x - e)) / (2 * h)
+        np.testing.assert_allclose(model.guard_gradient(0, x), g, rtol=1e-6, atol=1e-7)
+    assert model.transitions[0].direction == 1
 
 
 def test_a_grasp_too_fast_is_a_failure() -> None:
-    env = gym.make("vsa_envs/Brachiation-v0", params={"max_grasp_speed": 0.1})
+    env = gym.make("vsa_envs/Brachiation-v0", params={"max_grasp_speed": 1e-4})
     agent = OCAgent.from_env(env)
     J, infos = _episode(env, lambda obs: agent.predict(obs)[0])
-    assert infos[-1]["failure"] == "grasp_too_fast" and J > 1.0
+    assert infos[-1]["failure"] == "grasp_too_fast" and J > agent.plan.cost
 
 
 def test_ladder_of_bars_rebases_on_each_grasp() -> None:
@@ -95,13 +116,12 @@ def test_ladder_of_bars_rebases_on_each_grasp() -> None:
 def test_ladder_with_event_grasps_arms_one_bar_at_a_time() -> None:
     """Every grasp_j guard of the ladder is the same test in the same mode; the task arms them in order, so the
     events are grasp_1, grasp_2, grasp_3 (not grasp_1 three times), in the single and the native vector env."""
-    env = gym.make("vsa_envs/Brachiation-v0", n_bars=3, params={"capture_radius": 0.15, "max_grasp_speed": 10.0})
+    env = gym.make("vsa_envs/Brachiation-v0", n_bars=3)
     agent = OCAgent.from_env(env)
     _, infos = _episode(env, lambda obs: agent.predict(obs)[0])
     names = [e.name for i in infos for e in i["events"]]
-    assert names[:2] == ["grasp_1", "grasp_2"] and "unexpected_event" not in [i.get("failure") for i in infos]
-    vec = gym.make_vec("vsa_envs/Brachiation-v0", num_envs=2, vectorization_mode="vector_entry_point", n_bars=3,
-                       params={"capture_radius": 0.15, "max_grasp_speed": 10.0})  # fmt: skip
+    assert names == ["grasp_1", "grasp_2", "grasp_3"] and infos[-1]["success"]
+    vec = gym.make_vec("vsa_envs/Brachiation-v0", num_envs=2, vectorization_mode="vector_entry_point", n_bars=3)
     assert vec.unwrapped.template._needs_arming
     obs, _ = vec.reset(seed=0)
     seen = []

@@ -176,11 +176,13 @@ class BrachiationEnv(_BrachiationBase):
     its range. The capture radius (the grasp distance) is 5 cm (**assumed**). ``gym.make`` adds a
     ``TimeLimit`` (a safety cap).
 
-    The grasp fires when the gripper enters the capture disc, which the planned motion (fixed ``T``, gripper
-    at rest on the bar at ``T``) does about 0.1 s before ``T`` at about 0.9 m/s: the gripper cost charged at
-    the grasp is then far above the planned one (J = 88.5 on the event-based env against 0.0069 planned, OC
-    agent closed loop). With ``switching="time"`` the env scores the plan's J. How the paper's fixed-time cost
-    should map onto an event-based grasp is open (issue 9).
+    The grasp fires at the gripper's closest approach to the bar inside the capture disc (``grasp_rule =
+    "closest"``, **assumed**: the papers plan a fixed-time arrival at rest and state no grasp rule; see
+    :meth:`vsa_envs.models.brachiation.TorqueBrachiator.guard`); the gripper cost is charged on the state
+    there. On the planned motion that is within a step of ``T``: the OC agent's closed loop scores J = 0.006864
+    against the planned 0.006933 (the closest approach is nearer the bar than the planned state at ``T``), and
+    0.02164 against 0.02067 for a ladder of three bars. ``grasp_rule="disc"`` (on entering the disc) grasps
+    about 0.1 s early while the gripper still moves at ~0.9 m/s (J = 88.5).
 
     ## Arguments
 
@@ -225,7 +227,7 @@ class BrachiationEnv(_BrachiationBase):
         if int(n_bars) != n_bars or n_bars < 1:
             raise ValueError(f"n_bars must be a positive integer, got {n_bars!r}")
         self.max_torque = positive(max_torque, "max_torque")
-        base = TorqueBrachiatorParams(bars=(positive(bar_spacing, "bar_spacing"),) * int(n_bars))
+        base = TorqueBrachiatorParams(bars=(positive(bar_spacing, "bar_spacing"),) * int(n_bars), grasp_rule="closest")
         model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_task(model, T=T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
@@ -297,8 +299,8 @@ class BrachiationSwingUpEnv(_BrachiationBase):
         max_episode_steps: int | None = None,
     ) -> None:
         self.max_torque = positive(max_torque, "max_torque")
-        model = TorqueBrachiator(make_params(TorqueBrachiatorParams(bars=(positive(bar_spacing, "bar_spacing"),)),
-                                             params))  # fmt: skip
+        base = TorqueBrachiatorParams(bars=(positive(bar_spacing, "bar_spacing"),), grasp_rule="closest")
+        model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_swingup_task(model, T=T, w_T=w_T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
         super().__init__(
@@ -380,7 +382,7 @@ class BrachiationVSAEnv(_BrachiationBase):
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
     ) -> None:
-        base = MACCEPABrachiatorParams(alpha=tuple(float(a) for a in alpha))
+        base = MACCEPABrachiatorParams(alpha=tuple(float(a) for a in alpha), grasp_rule="closest")
         model = MACCEPABrachiator(make_params(base, params))
         task = maccepa_brachiation_task(model, times=times, dt=positive(dt, "dt"), Q=np.diag(Q), R1=R1, R2=R2, w_T=w_T)
         lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)

@@ -433,6 +433,13 @@ class TwoLinkArm:
 # ================================================================================================
 # shared hybrid-model plumbing of both robots
 # ================================================================================================
+def _check_grasp_rule(owner: str, rule: str, gain: float) -> None:
+    if rule not in ("closest", "disc"):
+        raise ValueError(f"{owner}.grasp_rule must be 'closest' or 'disc', got {rule!r}")
+    if not _finite(gain) or gain <= 0:
+        raise ValueError(f"{owner}.approach_gain must be a positive finite number (1/s), got {gain!r}")
+
+
 def _check_bars(owner: str, bars, heights, capture_radius, max_grasp_speed) -> tuple[tuple, tuple]:
     bars = tuple(float(d) for d in bars)
     if not bars or not all(math.isfinite(d) and d > 0 for d in bars):
@@ -467,14 +474,26 @@ class _BrachiatorBase(HybridModel):
         return self._arms[self.transitions[transition].source]
 
     def guard(self, transition: int, x: Array) -> Array:
-        """``|r(q) - (d_j, h_j)| - capture_radius`` (m), ``(..., n) -> (...)``."""
+        """The grasp guard of ``grasp_{transition+1}``, ``(..., n) -> (...)``, by ``params.grasp_rule``:
+
+        * ``"disc"`` (default): ``|r(q) - p_j| - capture_radius`` (m), falling through 0: the gripper enters the
+          capture disc around the bar;
+        * ``"closest"``: ``(r - p_j) . r' + k max(0, |r - p_j| - capture_radius)`` (m^2/s) rising
+          through 0: inside the disc the gripper stops approaching the bar (its closest approach, where a
+          planned arrival at rest grasps), outside it the term ``k (|r - p| - rho)`` (``k`` =
+          ``params.approach_gain``, 1/s) keeps the guard positive, so a turning point far from the bar is no
+          grasp. A swing whose closest approach stays outside the disc never grasps.
+        """
         x = np.asarray(x, dtype=np.float64)
         arm = self._guard_arm(transition)
-        rx, ry, _, _ = arm._gripper_state(x[..., 0], x[..., 1], 0.0, 0.0)
+        rx, ry, vx, vy = arm._gripper_state(x[..., 0], x[..., 1], x[..., 2], x[..., 3])
         px, py = self._bar_xy[transition]
-        return np.hypot(rx - px, ry - py) - self._radius
+        dist = np.hypot(rx - px, ry - py)
+        if self._grasp_rule == "disc":
+            return dist - self._radius
+        return (rx - px) * vx + (ry - py) * vy + self._approach_gain * np.maximum(dist - self._radius, 0.0)
 
-    def guard_gradient(self, transition: int, x: Array) -> Array:
+    def _disc_gradient(self, transition: int, x: Array) -> Array:
         """``((r - p) / |r - p|)^T J(q)`` on ``q``, 0 elsewhere (0 where ``r = p``): ``(..., n)``."""
         x = np.asarray(x, dtype=np.float64)
         arm = self._guard_arm(transition)
@@ -489,6 +508,23 @@ class _BrachiatorBase(HybridModel):
         out[..., 0] = (ex * J[..., 0, 0] + ey * J[..., 1, 0]) * inv
         out[..., 1] = (ex * J[..., 0, 1] + ey * J[..., 1, 1]) * inv
         return out
+
+    def guard_gradient(self, transition: int, x: Array) -> Array:
+        """Analytic gradient of :meth:`guard`, ``(..., n)`` (the ``"closest"`` rule's kink at the disc's edge takes
+        the outside branch's one-sided derivative)."""
+        x = np.asarray(x, dtype=np.float64)
+        grad_d = self._disc_gradient(transition, x)  # d|r - p| / dx
+        if self._grasp_rule == "disc":
+            return grad_d
+        mode = self.transitions[transition].source
+        y = self.gripper(mode, x)
+        J = self.gripper_jacobian(mode, x)  # (..., 4, n): rows r, r'
+        px, py = self._bar_xy[transition]
+        ex, ey = y[..., 0] - px, y[..., 1] - py
+        out = ex[..., None] * J[..., 2, :] + ey[..., None] * J[..., 3, :]  # e . dr'/dx
+        out += y[..., 2, None] * J[..., 0, :] + y[..., 3, None] * J[..., 1, :]  # r' . dr/dx
+        outside = (np.hypot(ex, ey) > self._radius)[..., None]
+        return out + self._approach_gain * outside * grad_d
 
     def gripper(self, mode: int, x: Array) -> Array:
         """``y = [r, r']`` of the free gripper, origin at the current handhold (m, m/s): ``(..., 4)``."""
@@ -544,6 +580,11 @@ class TorqueBrachiatorParams:
             (not in paper 1): 0.05 m.
         max_grasp_speed: gripper speed above which a grasp fails (m/s); only stored, the env
             decides. *Assumed* (not in paper 1): 1.0 m/s.
+        grasp_rule: ``"disc"`` (default: the grasp on entering the capture disc) or ``"closest"`` (at the
+            gripper's closest approach inside the disc, where a planned arrival at rest grasps; the envs' default);
+            see ``guard``. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
+        approach_gain: ``k`` of the ``"closest"`` guard (1/s), large enough that a turning point outside the
+            disc is no grasp.
     """
 
     arm: TwoLinkParams = field(default_factory=paper1_arm)
@@ -551,6 +592,8 @@ class TorqueBrachiatorParams:
     bar_heights: tuple[float, ...] | None = None
     capture_radius: float = 0.05
     max_grasp_speed: float = 1.0
+    grasp_rule: str = "disc"
+    approach_gain: float = 100.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.arm, TwoLinkParams):
@@ -558,6 +601,7 @@ class TorqueBrachiatorParams:
         bars, heights = _check_bars(
             "TorqueBrachiatorParams", self.bars, self.bar_heights, self.capture_radius, self.max_grasp_speed
         )
+        _check_grasp_rule("TorqueBrachiatorParams", self.grasp_rule, self.approach_gain)
         object.__setattr__(self, "bars", bars)
         if self.bar_heights is not None:
             object.__setattr__(self, "bar_heights", heights)
@@ -591,7 +635,10 @@ class TorqueBrachiator(_BrachiatorBase):
         heights = value.bar_heights if value.bar_heights is not None else (0.0,) * len(value.bars)
         self._bar_xy = tuple(zip(value.bars, heights, strict=True))
         self._radius = float(value.capture_radius)
-        self.transitions = tuple(Transition(f"grasp_{j + 1}", 0, 0, -1) for j in range(len(value.bars)))
+        self._grasp_rule = value.grasp_rule
+        self._approach_gain = float(value.approach_gain)
+        direction = -1 if value.grasp_rule == "disc" else 1
+        self.transitions = tuple(Transition(f"grasp_{j + 1}", 0, 0, direction) for j in range(len(value.bars)))
 
     def f(self, mode: int, x: Array, u: Array) -> Array:
         x = np.asarray(x, dtype=np.float64)
@@ -662,6 +709,11 @@ class MACCEPABrachiatorParams:
         capture_radius: grasp distance (m); *assumed* 0.02 m (not in paper 2).
         max_grasp_speed: gripper speed above which a grasp fails (m/s); only stored; *assumed*
             0.5 m/s (not in paper 2).
+        grasp_rule: ``"disc"`` (default: the grasp on entering the capture disc) or ``"closest"`` (at the
+            gripper's closest approach inside the disc, where a planned arrival at rest grasps; the envs' default);
+            see ``guard``. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
+        approach_gain: ``k`` of the ``"closest"`` guard (1/s), large enough that a turning point outside the
+            disc is no grasp.
     """
 
     arm_sets: tuple[TwoLinkParams, TwoLinkParams] = field(
@@ -678,6 +730,8 @@ class MACCEPABrachiatorParams:
     bar_heights: tuple[float, ...] | None = None
     capture_radius: float = 0.02
     max_grasp_speed: float = 0.5
+    grasp_rule: str = "disc"
+    approach_gain: float = 100.0
 
     def __post_init__(self) -> None:
         name = "MACCEPABrachiatorParams"
@@ -701,6 +755,7 @@ class MACCEPABrachiatorParams:
         if not all(lo < hi for lo, hi in zip(self.u_low, self.u_high, strict=True)):
             raise ValueError(f"{name}: u_low must be below u_high, got {self.u_low!r}, {self.u_high!r}")
         bars, heights = _check_bars(name, self.bars, self.bar_heights, self.capture_radius, self.max_grasp_speed)
+        _check_grasp_rule(name, self.grasp_rule, self.approach_gain)
         object.__setattr__(self, "bars", bars)
         if self.bar_heights is not None:
             object.__setattr__(self, "bar_heights", heights)
@@ -738,8 +793,11 @@ class MACCEPABrachiator(_BrachiatorBase):
         heights = value.bar_heights if value.bar_heights is not None else (0.0,) * len(value.bars)
         self._bar_xy = tuple(zip(value.bars, heights, strict=True))
         self._radius = float(value.capture_radius)
+        self._grasp_rule = value.grasp_rule
+        self._approach_gain = float(value.approach_gain)
         self.transitions = tuple(
-            Transition(f"grasp_{j + 1}", j % 2, (j + 1) % 2, -1) for j in range(len(value.bars))
+            Transition(f"grasp_{j + 1}", j % 2, (j + 1) % 2, -1 if value.grasp_rule == "disc" else 1)
+            for j in range(len(value.bars))
         )
         B, C = float(value.B), float(value.C)
         self._kappa = float(value.kappa)
