@@ -66,13 +66,22 @@ def _best_time(fn, repeat: int) -> float:
 def bench_single(env_id: str, steps: int, repeat: int) -> dict:
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, *env.action_space.shape)).astype(np.float32)
+    rng = np.random.default_rng(0)
+    if isinstance(env.action_space, gym.spaces.Discrete):  # Acrobot-v1
+        actions = [int(a) for a in rng.integers(0, env.action_space.n, size=steps)]
+    else:
+        actions = rng.uniform(-1, 1, size=(steps, *env.action_space.shape)).astype(np.float32)
+
+    limit = getattr(env, "max_episode_steps", None) or gym.spec(env_id).max_episode_steps or 10**9  # no TimeLimit
 
     def run() -> None:
+        k = 0
         for a in actions:
             _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
+            k += 1
+            if terminated or truncated or k >= limit:
                 env.reset()
+                k = 0
 
     seconds = _best_time(run, repeat)
     env.close()
@@ -107,12 +116,13 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
     env.reset(seed=0)
     x, u = env.state, env.action_to_control(np.full(env.action_space.shape, 0.3))
     a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
-    cost, sim, dt = env.task.running_cost, env.simulator, env.dt
+    cost, sim, dt, mode = env.task.phases[0].running_cost, env.simulator, env.dt, env.mode
 
     def run_step() -> None:
         env.reset()
         for _ in range(steps):
-            env.step(a)
+            if any(env.step(a)[2:4]):
+                env.reset()
 
     def run_cost() -> None:
         for k in range(steps):
@@ -120,7 +130,7 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
 
     def run_sim() -> None:
         for k in range(steps):
-            sim.step(x, 0, u, k * dt)
+            sim.step(x, mode, u, k * dt)
 
     best = {"step_us": np.inf, "cost_us": np.inf, "physics_us": np.inf}
     for _ in range(repeat):
@@ -178,7 +188,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     single_steps, calls = (1000, {64: 100, 1024: 20}) if args.fast else (2000, {64: 200, 1024: 30})
     repeat = args.repeat or (3 if args.fast else 15)
 
-    jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (SINGLE_BASELINE, *OUR_IDS)]
+    jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (SINGLE_BASELINE, "Acrobot-v1", *OUR_IDS)]
     for n, c in calls.items():
         jobs += [(bench_vector, (env_id, n, c, repeat)) for env_id in (VECTOR_BASELINE, *OUR_IDS)]
     steps_per_episode = min(gym.make(env_id).unwrapped.max_episode_steps for env_id in OUR_IDS)
@@ -195,6 +205,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
             r["ratio_meaning"] = "step time / Pendulum-v1 step time"
             if r["env"] == "vsa_envs/PendulumVSA-v0":
                 r["goal"], r["goal_met"] = f"ratio <= {SINGLE_GOAL_RATIO}", r["ratio"] <= SINGLE_GOAL_RATIO
+            if r["env"] == "vsa_envs/Brachiation-v0":  # issue 9: at most Acrobot-v1's step time
+                acro = next(q["us_per_call"] for q in records if q["env"] == "Acrobot-v1")
+                r["goal"] = f"<= Acrobot-v1 ({r['us_per_call'] / acro:.2f}x)"
+                r["goal_met"] = r["us_per_call"] <= acro
         else:
             r["baseline"], r["ratio"] = VECTOR_BASELINE, r["env_steps_per_s"] / base_vector[r["num_envs"]]
             r["ratio_meaning"] = "env-steps/s / CartPole-v1 vector env-steps/s"

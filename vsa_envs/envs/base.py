@@ -974,6 +974,7 @@ class HybridTaskVectorEnv(VectorEnv):
         x0 = tpl.initial_state
         state, params = tpl._parse_options(options, ((x0.size,), (B, x0.size)))
         self._models = [tpl._nominal]
+        self._phase_sims: dict[tuple[int, int], HybridSimulator] = {}  # keyed by model id: ids restart here
         self._model_id = np.zeros(B, dtype=np.int64)
         if params or tpl._param_ranges:
             for b in range(B):
@@ -1120,25 +1121,28 @@ class HybridTaskVectorEnv(VectorEnv):
         w_all = self._disturbance if self._disturbance.any() else None
         events = np.empty(B, dtype=object)
         failure = np.full(B, None, dtype=object)
-        if tpl._multiphase and (tpl.switching == "time" or tpl._needs_arming):
-            # one sub-env at a time: its own schedule, or its own armed guards
+        if tpl._multiphase and tpl.switching == "time":
+            # one sub-env at a time: its own schedule
             x, modes = np.empty_like(self._x), self._modes.copy()
             for b in range(B):
                 sim = self._models[int(self._model_id[b])][1]
                 w = None if w_all is None else w_all[b]
                 j, tb = int(self._phase[b]), float(t[b])
-                kw = {"schedule": tpl._schedule_from(j, tb)} if tpl.switching == "time" else {"armed": tpl._armed[j]}
                 try:
-                    x[b], modes[b], events[b] = sim.step(self._x[b], int(self._modes[b]), u[b], tb, w=w, **kw)
+                    x[b], modes[b], events[b] = sim.step(self._x[b], int(self._modes[b]), u[b], tb, w=w,
+                                                         schedule=tpl._schedule_from(j, tb))
                 except ZenoError as e:
                     x[b], events[b], failure[b] = self._x[b], list(e.events), "zeno"
             return x, modes, events, failure
-        groups = [np.arange(B)] if len(self._models) == 1 else [
-            np.flatnonzero(self._model_id == i) for i in np.unique(self._model_id)
-        ]
+        # one batched call per (model, armed transition): a task whose modes have other transitions leaving them
+        # than the one its phase expects steps each phase's sub-envs with a simulator watching that one only
+        key = self._model_id * (len(tpl._phases) + 1) + (self._phase if tpl._needs_arming else 0)
+        groups = [np.arange(B)] if (key == key[0]).all() else [np.flatnonzero(key == k) for k in np.unique(key)]
         x, modes = np.empty_like(self._x), np.empty_like(self._modes)
         for idx in groups:
             sim = self._models[int(self._model_id[idx[0]])][1]
+            if tpl._needs_arming:
+                sim = self._phase_simulator(int(self._model_id[idx[0]]), int(self._phase[idx[0]]))
             whole = idx.size == B
             xi, mi, ui, ti = (self._x, self._modes, u, t) if whole else (self._x[idx], self._modes[idx], u[idx], t[idx])
             wi = None if w_all is None else (w_all if whole else w_all[idx])
@@ -1156,6 +1160,18 @@ class HybridTaskVectorEnv(VectorEnv):
                         xn[jj], events[j], failure[j] = xi[jj], list(e.events), "zeno"
             x[idx], modes[idx] = xn, mn
         return x, modes, events, failure
+
+    def _phase_simulator(self, model_id: int, phase: int) -> HybridSimulator:
+        """The simulator of model ``model_id`` that watches only the transition ``phase`` expects next (so at
+        most that one event per step in the batch; the single env follows its armed sequence further)."""
+        cache = self.__dict__.setdefault("_phase_sims", {})  # reset() empties it
+        sim = cache.get((model_id, phase))
+        if sim is None:
+            tpl = self.template
+            model = self._models[model_id][0]
+            sim = HybridSimulator(model, tpl.dt, tpl._substeps, watch=tpl._armed[phase][:1])
+            cache[(model_id, phase)] = sim
+        return sim
 
     @property
     def _x_start(self) -> Array:

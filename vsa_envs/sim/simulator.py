@@ -170,6 +170,8 @@ class HybridSimulator:
         substeps: RK4 sub-steps per control step.
         event_tol: tolerance of the event time (s).
         max_events_per_step: a step with more events raises :class:`ZenoError`.
+        watch: the transitions whose guards this simulator watches (default: all); e.g. the one transition a
+            task expects next (a batched vector env keeps one such simulator per task phase).
     """
 
     def __init__(
@@ -179,6 +181,7 @@ class HybridSimulator:
         substeps: int = 1,
         event_tol: float = 1e-10,
         max_events_per_step: int = 16,
+        watch: tuple[int, ...] | None = None,
     ) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive, got {dt}")
@@ -194,7 +197,14 @@ class HybridSimulator:
         self.h = self.dt / self.substeps
         self.event_tol = float(event_tol)
         self.max_events_per_step = int(max_events_per_step)
-        self._leaving = tuple(model.transitions_from(i) for i in range(model.n_modes))
+        if watch is not None:
+            watch = tuple(int(k) for k in watch)
+            if any(not 0 <= k < len(model.transitions) for k in watch):
+                raise ValueError(f"watch: transitions out of range, got {watch}")
+        self.watch = watch
+        self._leaving = tuple(
+            tuple(k for k in model.transitions_from(i) if watch is None or k in watch) for i in range(model.n_modes)
+        )
 
     def _check_w(self, w: Array | None, shape: tuple[int, ...]) -> Array | None:
         """``w`` as a float array of ``shape``, or ``None`` if it is ``None`` or all zeros."""
