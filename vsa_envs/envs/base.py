@@ -23,8 +23,10 @@ Episode end (both switching modes):
 
 * multi-phase task: a phase with a transition ends at its event (``switching="event"``, the model's
   guard) or at its scheduled instant ``T_{j+1}`` (``switching="time"``); the last phase ends
-  ``duration`` after it started, at the first control step with ``t - t_start >= duration - dt / 2``:
-  ``terminated = True``, ``info["success"] = True``, and the final cost (terminal + ``w_T T``) is charged;
+  ``duration`` after it started, at the first control step with ``t - t_start >= duration - dt / 2``, or at the
+  event of the task's ``final_transition`` (e.g. the last grasp; the step's running cost is then charged up to
+  the event only): ``terminated = True``, ``info["success"] = True``, and the final cost (terminal + ``w_T T``)
+  is charged;
 * failure (``terminated = True``, ``info["success"] = False``, the reason in ``info["failure"]``):
   ``"non_finite_state"`` / ``"state_out_of_range"`` (the step would leave ``|x| < state_bound``; the env keeps
   the last valid state), ``"zeno"`` (more events in one step than the simulator allows), ``"missed_switch"``
@@ -600,6 +602,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         success = False
         if self._multiphase and events and failure is None:
             extra, failure, success = self._advance_phases(events)
+            if success:  # the final event ends the movement inside the step: its running cost stops there
+                frac = min(max((self._phase_t0 - t) / dt, 0.0), 1.0)
+                tracking, control = tracking * frac, control * frac
         if failure is None and not success:
             failure = self._failure(x, mode, self._phase, t1)
         if failure is None and not success and self._multiphase:
@@ -665,7 +670,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 return phase, t0, extra, reason, False
             extra += task.phase_time_cost(phase, float(ev.time) - t0)
             if final:
-                return phase, t0, extra + task.final_cost(ev.state_before, float(ev.time)), None, True
+                # the episode ends at the event: t0 returns its time (the running cost stops there)
+                return phase, float(ev.time), extra + task.final_cost(ev.state_before, float(ev.time)), None, True
             if ph.via_cost is not None:
                 extra += float(ph.via_cost.cost(ev.state_before))
             phase, t0 = phase + 1, float(ev.time)
@@ -1030,6 +1036,10 @@ class HybridTaskVectorEnv(VectorEnv):
                     self._phase[b], self._phase_t0[b], extra[b], failure[b], success[b] = tpl._phase_events(
                         int(self._phase[b]), float(self._phase_t0[b]), events[b]
                     )
+                    if success[b]:  # the final event: the running cost stops at it (as the single env)
+                        tb = float(np.broadcast_to(t, (B,))[b])
+                        frac = min(max((self._phase_t0[b] - tb) / dt, 0.0), 1.0)
+                        tracking[b], control[b] = tracking[b] * frac, control[b] * frac
         if type(tpl)._failure is not HybridTaskEnv._failure:
             for b in range(B):
                 if failure[b] is None and not success[b]:
