@@ -1,0 +1,70 @@
+"""``scripts/reproduce_paper2_brachiation.py`` (paper 2 Sec. IV-B, Figs. 4-5), run as a subprocess: the layout of
+its JSON records, and that the complete optimisation with temporal optimisation beats the sequential individual
+one (paper 2: J = 33.10 vs 94.65). The paper's absolute J and times are not asserted: its weights are not given
+(models.md §3.4), so the script only reports them."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from planners.initial_guess import pumping_controls
+from tests._cli import run_cli
+
+SCRIPT = "scripts/reproduce_paper2_brachiation.py"
+KEYS = {"case", "quantity", "paper", "ours", "settings"}
+
+
+def _records(tmp_path, *args: str, timeout: float) -> list[dict]:
+    path = tmp_path / "out.json"
+    proc = run_cli(SCRIPT, *args, "--no-figures", "--json", str(path), timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Paper 2, Sec. IV-B" in proc.stdout
+    return json.loads(path.read_text())
+
+
+def _get(recs: list[dict], case: str, quantity: str) -> dict:
+    hits = [r for r in recs if r["case"] == case and r["quantity"] == quantity]
+    assert len(hits) == 1, (case, quantity)
+    return hits[0]
+
+
+def _check(recs: list[dict]) -> None:
+    assert recs and all(set(r) == KEYS for r in recs)
+    assert all(isinstance(r["ours"], float) and np.isfinite(r["ours"]) for r in recs)
+    ind = _get(recs, "individual, fixed times", "J")
+    comp = _get(recs, "complete, time opt", "J")
+    assert ind["paper"] == 94.65 and comp["paper"] == 33.10
+    times = [_get(recs, "complete, time opt", q) for q in ("T1", "T2", "T3", "Tf")]
+    assert [t["paper"] for t in times] == [2.073, 2.852, 3.463, 4.230]
+    assert np.all(np.diff([t["ours"] for t in times]) > 0)
+    ratio = _get(recs, "ratio", "J individual / J complete time opt")
+    assert ratio["ours"] == pytest.approx(ind["ours"] / comp["ours"])
+    assert comp["ours"] < ind["ours"]  # the complete optimisation beats the sequential one
+    assert _get(recs, "complete, fixed times", "J")["ours"] < ind["ours"]
+    for switching in ("time", "event"):
+        _get(recs, f"OC agent, env switching={switching}", "J (env)")
+        _get(recs, f"OC agent, env switching={switching}", "bars reached (of 4)")
+    # time-based switching on the plan's grid scores the agent's plan (float32 observations)
+    assert _get(recs, "OC agent, env switching=time", "|J env - J plan| / J plan")["ours"] < 1e-5
+
+
+def test_pumping_controls_leave_the_stationary_point() -> None:
+    t = np.arange(0.0, 1.0, 0.01)
+    u = pumping_controls(t, amplitude=2.0, u_min=(-np.pi / 2, 0.0), u_max=(np.pi / 2, np.pi / 2))
+    assert u.shape == (100, 2)
+    assert np.all(u[:, 1] == np.pi / 4) and np.abs(u[:, 0]).max() == pytest.approx(np.pi / 2)
+    assert u[1, 0] == pytest.approx(2.0 * np.sin(5.7 * 0.01))
+
+
+def test_fast_run_records(tmp_path) -> None:
+    _check(_records(tmp_path, "--fast", timeout=300))
+
+
+@pytest.mark.slow
+def test_full_run(tmp_path) -> None:
+    recs = _records(tmp_path, timeout=1800)
+    _check(recs)
+    _get(recs, "complete, at the paper's times", "J")
