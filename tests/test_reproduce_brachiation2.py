@@ -59,11 +59,12 @@ def test_pumping_controls_leave_the_stationary_point() -> None:
     assert u[1, 0] == pytest.approx(2.0 * np.sin(5.7 * 0.01))
 
 
+@pytest.mark.slow  # ~90 s on 2 cores: CI's slow job runs it
 def test_fast_run_records(tmp_path) -> None:
     _check(_records(tmp_path, "--fast", timeout=300))
 
 
-@pytest.mark.slow
+@pytest.mark.full  # ~4 min on 2 cores: `pytest -m full` (not in CI, which runs the --fast run above)
 def test_full_run(tmp_path) -> None:
     recs = _records(tmp_path, timeout=1800)
     _check(recs)
