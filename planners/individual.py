@@ -76,9 +76,13 @@ def solve_individually(
     temporal: TemporalOptions | None = None,
     u_min: Array | None = None,
     u_max: Array | None = None,
+    u_init: Sequence[Array | None] | None = None,
 ) -> IndividualResult:
     """Optimise the phases of ``task`` one after the other (paper 2 eqs. 13-14); with ``temporal``, each
     phase's duration is optimised too (paper 2 Algorithm 1 on the one-phase problem, Table I row 2).
+
+    ``u_init``: an initial control sequence ``(N_j, m)`` (or ``None``) per phase, e.g. a pumping start for a
+    swing-up whose ``u = 0`` is a stationary point; default zeros everywhere.
 
     The state passed on is ``Delta_j(x(T_j^-))``, the jump of the phase's end state (eq. 2).
     """
@@ -88,10 +92,11 @@ def solve_individually(
     results, problems, ends = [], [], []
     for j in range(P):
         prob = phase_problem(model, task, j, x0, t0, steps[j], integrator, u_min, u_max)
+        guess = None if u_init is None else u_init[j]
         if temporal is None:
-            res = solve(prob)
+            res = solve(prob, u_init=guess)
         else:
-            out = optimize_times(prob, options=temporal)
+            out = optimize_times(prob, u_init=guess, options=temporal)
             res, prob = out.result, out.problem
         results.append(res)
         problems.append(prob)

@@ -75,3 +75,13 @@ def test_paper1_optimal_frequency() -> None:
 def test_table_i_full_resolution() -> None:
     for row, (cost, _) in _table_i(steps=100).items():
         assert cost == pytest.approx(TABLE_I[row][0], rel=2e-3), row
+
+
+def test_individual_optimisation_takes_an_initial_guess() -> None:
+    """A warm start at the solution changes nothing (each phase is already optimal), a zero start is the default."""
+    model, task = LinearSwitchingSystem(), linear_switching_task((1.0, 2.0, 3.0))
+    cold = solve_individually(model, task, steps_per_phase=20)
+    warm = solve_individually(model, task, steps_per_phase=20, u_init=[r.u for r in cold.results])
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-10)
+    with pytest.raises(ValueError, match="reshape"):  # a guess of the wrong length for its phase
+        solve_individually(model, task, steps_per_phase=20, u_init=[np.zeros((3, 1)), None, None])
