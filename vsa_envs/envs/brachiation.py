@@ -109,6 +109,14 @@ class _BrachiationBase(HybridTaskEnv):
         bars = self.nominal_model.params.bars
         return float(sum(bars[:phase]))
 
+    def _init_torque_robot(self, model, task, substeps, switching, render_mode, max_episode_steps, param_ranges):
+        """The base's constructor for paper 1's torque-driven robot (``self.max_torque`` set)."""
+        super().__init__(
+            model, task, control_scale=(self.max_torque,), substeps=substeps, switching=switching,
+            render_mode=render_mode, max_episode_steps=max_episode_steps, param_ranges=param_ranges,
+            state_obs_low=-_TORQUE_OBS, state_obs_high=_TORQUE_OBS,
+        )  # fmt: skip
+
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
         if self._renderer is None:
             from vsa_envs.envs.rendering import BrachiationRenderer
@@ -231,11 +239,7 @@ class BrachiationEnv(_BrachiationBase):
         model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_task(model, T=T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
-        super().__init__(
-            model, task, control_scale=(self.max_torque,), substeps=substeps, switching=switching,
-            render_mode=render_mode, max_episode_steps=max_episode_steps, param_ranges=param_ranges,
-            state_obs_low=-_TORQUE_OBS, state_obs_high=_TORQUE_OBS,
-        )  # fmt: skip
+        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges)
 
 
 class BrachiationSwingUpEnv(_BrachiationBase):
@@ -303,11 +307,7 @@ class BrachiationSwingUpEnv(_BrachiationBase):
         model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_swingup_task(model, T=T, w_T=w_T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
-        super().__init__(
-            model, task, control_scale=(self.max_torque,), substeps=substeps, switching=switching,
-            render_mode=render_mode, max_episode_steps=max_episode_steps, param_ranges=param_ranges,
-            state_obs_low=-_TORQUE_OBS, state_obs_high=_TORQUE_OBS,
-        )  # fmt: skip
+        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges)
 
 
 # ---------------------------------------------------------------------------------------------- paper 2

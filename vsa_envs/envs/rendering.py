@@ -34,6 +34,16 @@ def _import_pygame() -> Any:
     return pygame
 
 
+def control_bar(pg: Any, surf: Any, control: float) -> None:
+    """The normalised control in [-1, 1] as a bar from the centre of the bottom edge (right = positive)."""
+    s = surf.get_width()
+    u = min(max(float(control), -1.0), 1.0)
+    width = round(abs(u) * 0.4 * s)
+    if width > 0:
+        left = s // 2 if u > 0 else s // 2 - width
+        pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), width, round(0.03 * s)))
+
+
 class _Canvas:
     """An off-screen square canvas shown as an ``rgb_array`` frame or in a ``"human"`` window."""
 
@@ -117,11 +127,7 @@ class BrachiationRenderer(_Canvas):
             pg.draw.circle(surf, colour, px(*elbow), max(4, s // 40), 1 + round(5 * frac))
         for p in (px(origin, 0.0), px(*elbow), px(*tip)):
             pg.draw.circle(surf, PIVOT, p, max(3, s // 90))
-        u = min(max(control, -1.0), 1.0)
-        w = round(abs(u) * 0.4 * s)
-        if w > 0:
-            left = s // 2 if u > 0 else s // 2 - w
-            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), w, round(0.03 * s)))
+        control_bar(pg, surf, control)
         return self._show(surf)
 
 
@@ -160,11 +166,7 @@ class LinearSwitchingRenderer(_Canvas):
                for i in range(2 * coils + 1)]
         pg.draw.lines(surf, colour, False, pts, 2)
         pg.draw.rect(surf, ROD, pg.Rect(px(x1) - s // 30, y - s // 30, s // 15, s // 15))
-        u = min(max(control, -1.0), 1.0)
-        width = round(abs(u) * 0.4 * s)
-        if width > 0:
-            left = s // 2 if u > 0 else s // 2 - width
-            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), width, round(0.03 * s)))
+        control_bar(pg, surf, control)
         return self._show(surf)
 
 
@@ -261,10 +263,6 @@ class PendulumRenderer:
         pg.draw.circle(surf, ROD, tip(q), s // 22)
         pg.draw.circle(surf, PIVOT, c, max(3, s // 70))
         # the control, a bar from the centre of the bottom edge
-        u = min(max(control, -1.0), 1.0)
-        width = round(abs(u) * 0.4 * s)
-        if width > 0:
-            left = c[0] if u > 0 else c[0] - width
-            pg.draw.rect(surf, CONTROL, pg.Rect(left, round(0.93 * s), width, round(0.03 * s)))
+        control_bar(pg, surf, control)
         pg.draw.line(surf, PIVOT, (c[0], round(0.92 * s)), (c[0], round(0.97 * s)), 1)
         return surf
