@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -462,6 +463,16 @@ class _BrachiatorBase(HybridModel):
     _bar_xy: tuple[tuple[float, float], ...]
     _radius: float
 
+    def _set_grasps(self, value: Any, modes: Any) -> None:
+        """The ladder, the grasp rule and the transitions ``grasp_j`` (``modes(j) -> (source, target)``)."""
+        heights = value.bar_heights if value.bar_heights is not None else (0.0,) * len(value.bars)
+        self._bar_xy = tuple(zip(value.bars, heights, strict=True))
+        self._radius = float(value.capture_radius)
+        self._grasp_rule = value.grasp_rule
+        self._approach_gain = float(value.approach_gain)
+        direction = -1 if value.grasp_rule == "disc" else 1
+        self.transitions = tuple(Transition(f"grasp_{j + 1}", *modes(j), direction) for j in range(len(value.bars)))
+
     def arm(self, mode: int) -> TwoLinkArm:
         """The rigid arm of ``mode``."""
         return self._arms[self.check_mode(mode)]
@@ -632,13 +643,7 @@ class TorqueBrachiator(_BrachiatorBase):
         self._params = value
         self._arm = TwoLinkArm(value.arm)
         self._arms = (self._arm,)
-        heights = value.bar_heights if value.bar_heights is not None else (0.0,) * len(value.bars)
-        self._bar_xy = tuple(zip(value.bars, heights, strict=True))
-        self._radius = float(value.capture_radius)
-        self._grasp_rule = value.grasp_rule
-        self._approach_gain = float(value.approach_gain)
-        direction = -1 if value.grasp_rule == "disc" else 1
-        self.transitions = tuple(Transition(f"grasp_{j + 1}", 0, 0, direction) for j in range(len(value.bars)))
+        self._set_grasps(value, lambda j: (0, 0))  # one mode: every grasp 0 -> 0
 
     def f(self, mode: int, x: Array, u: Array) -> Array:
         x = np.asarray(x, dtype=np.float64)
@@ -790,15 +795,7 @@ class MACCEPABrachiator(_BrachiatorBase):
     def params(self, value: MACCEPABrachiatorParams) -> None:
         self._params = value
         self._arms = (TwoLinkArm(value.arm_sets[0]), TwoLinkArm(value.arm_sets[1]))
-        heights = value.bar_heights if value.bar_heights is not None else (0.0,) * len(value.bars)
-        self._bar_xy = tuple(zip(value.bars, heights, strict=True))
-        self._radius = float(value.capture_radius)
-        self._grasp_rule = value.grasp_rule
-        self._approach_gain = float(value.approach_gain)
-        self.transitions = tuple(
-            Transition(f"grasp_{j + 1}", j % 2, (j + 1) % 2, -1 if value.grasp_rule == "disc" else 1)
-            for j in range(len(value.bars))
-        )
+        self._set_grasps(value, lambda j: (j % 2, (j + 1) % 2))  # the link set flips at each grasp
         B, C = float(value.B), float(value.C)
         self._kappa = float(value.kappa)
         self._bc = B * C
