@@ -170,7 +170,7 @@ class LinearSwitchingRenderer(_Canvas):
         return self._show(surf)
 
 
-class PendulumRenderer:
+class PendulumRenderer(_Canvas):
     """Draws a pendulum hanging from the centre of a square canvas.
 
     Angles are measured from the downward vertical, counter-clockwise positive (the papers' ``q``).
@@ -185,15 +185,7 @@ class PendulumRenderer:
         size: side of the square frame (pixels).
     """
 
-    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
-        if render_mode not in ("rgb_array", "human"):
-            raise ValueError(f"render_mode must be 'rgb_array' or 'human', got {render_mode!r}")
-        self._pg = _import_pygame()
-        self.render_mode = render_mode
-        self.fps = float(fps)
-        self.size = int(size)
-        self._window = None
-        self._clock = None
+    caption = "vsa_envs pendulum"
 
     def render(
         self, q: float, q_ref: float, control: float = 0.0, stiffness: float | None = None
@@ -206,27 +198,7 @@ class PendulumRenderer:
             control: first control component in action units, [-1, 1].
             stiffness: stiffness as a fraction of its range, [0, 1]; ``None`` draws no spring.
         """
-        surf = self._draw(float(q), float(q_ref), float(control), stiffness)
-        if self.render_mode == "rgb_array":
-            return np.ascontiguousarray(np.transpose(self._pg.surfarray.array3d(surf), (1, 0, 2)))
-        pg = self._pg
-        if self._window is None:
-            pg.display.init()
-            self._window = pg.display.set_mode((self.size, self.size))
-            pg.display.set_caption("vsa_envs pendulum")
-            self._clock = pg.time.Clock()
-        self._window.blit(surf, (0, 0))
-        pg.event.pump()
-        pg.display.flip()
-        self._clock.tick(self.fps)
-        return None
-
-    def close(self) -> None:
-        """Close the window, if one is open."""
-        if self._window is not None:
-            self._pg.display.quit()
-            self._window = None
-            self._clock = None
+        return self._show(self._draw(float(q), float(q_ref), float(control), stiffness))
 
     # ------------------------------------------------------------------------------------------
     def _draw(self, q: float, q_ref: float, control: float, stiffness: float | None) -> Any:
