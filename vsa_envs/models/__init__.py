@@ -11,6 +11,7 @@ from vsa_envs.models.brachiation import (
     maccepa_arm_set_a_flipped,
     paper1_arm,
 )
+from vsa_envs.models.hopper import HopperParams, PassiveGait, VSAHopper, passive_gait, run_strides
 from vsa_envs.models.hybrid import Array, HybridModel, Transition
 from vsa_envs.models.linear_switching import LinearSwitchingParams, LinearSwitchingSystem
 from vsa_envs.models.pendulum import GRAVITY, Pendulum, PendulumParams, VSAPendulum
@@ -18,11 +19,13 @@ from vsa_envs.models.pendulum import GRAVITY, Pendulum, PendulumParams, VSAPendu
 __all__ = [
     "GRAVITY",
     "Array",
+    "HopperParams",
     "HybridModel",
     "LinearSwitchingParams",
     "LinearSwitchingSystem",
     "MACCEPABrachiator",
     "MACCEPABrachiatorParams",
+    "PassiveGait",
     "Pendulum",
     "PendulumParams",
     "TorqueBrachiator",
@@ -30,8 +33,11 @@ __all__ = [
     "Transition",
     "TwoLinkArm",
     "TwoLinkParams",
+    "VSAHopper",
     "VSAPendulum",
     "maccepa_arm_set_a",
     "maccepa_arm_set_a_flipped",
     "paper1_arm",
+    "passive_gait",
+    "run_strides",
 ]

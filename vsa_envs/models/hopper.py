@@ -1,0 +1,750 @@
+"""Paper 2's one-legged hopper with a variable-stiffness hip and leg (Sec. IV-C, eqs. 40-46).
+
+Everything here follows ``models.md`` §4; (D) marks what was derived there, (A) what was assumed.
+
+Coordinates (models.md §4.1, D, fixed by paper 2 eq. 46): planar, x forward, y up, ground at
+``y = 0``. ``(x, y)`` is the hip, which is the body's COM (paper 2's ``x_com, y_com``). ``theta`` is
+the **absolute leg angle from the downward vertical, CCW positive** (``theta > 0``: foot ahead of the
+hip), ``phi`` the absolute body angle in the same convention, ``r`` the hip-to-foot leg length. The
+foot is at ``(x + r sin(theta), y - r cos(theta))``. The leg's COM sits ``d`` below the hip on the leg
+(default ``d = 0``, A), the foot is massless, the leg is locked at ``r0`` in flight.
+
+One 10-dim state in both modes (paper 2 uses one state): ``x = [q, q']`` with
+``q = [x, y, theta, phi, r]``. Modes ``flight`` (paper 2's ``i = 1``, ``q1 = [x, y, theta, phi]``,
+``r = r0`` and ``r' = 0`` held) and ``stance`` (``i = 2``, ``q2 = [theta, phi, r]`` about the fixed foot;
+``x, y, x', y'`` follow kinematically, and the foot point ``x_f = x + r sin(theta)`` is an invariant of
+the stance flow, so it needs no state of its own).
+
+Inputs (paper 2 eqs. 41-42, Table II; no motor dynamics): ``u = [u1, u2, u3, u4]``, the hip torque
+(N m), the leg force (N), the hip stiffness (N m/rad) and the leg stiffness (N/m)::
+
+    tau_hip = u1 - u3 (phi - theta)      # paper 2 eq. 41: +tau on the body, -tau on the leg
+    tau_leg = u2 - u4 (r - r0)           # paper 2 eq. 42: along the leg, positive extends it
+
+The dynamics evaluate these formulas as they stand for any ``u``: a negative stiffness is *not*
+clipped inside ``f``. Keeping ``u`` in ``[u_low, u_high]`` (A, models.md §4.7) is the caller's job
+(:meth:`VSAHopper.clip_control`, :meth:`VSAHopper.stiffness_ok`).
+
+Transitions (models.md §4.4-4.5, D): ``touchdown`` (flight -> stance) when the foot height
+``y - r0 cos(theta)`` falls through 0; the rigid no-slip impact map (the ground impulse is normal to
+the leg) with ``mu+ = 0``. ``liftoff`` (stance -> flight) when ``r - r0`` rises through 0; the hip
+velocity is kept and ``r = r0``, ``r' = 0``.
+
+Disturbance (models.md §4.6, A): one horizontal force ``F_push`` (N) at the hip.
+
+Also here: :func:`passive_gait`, the passive periodic gait of models.md §4.8 (a reconstruction of the
+Hyon-Emura synchronisation condition, D), with an optional Newton polish on the return map, and
+:func:`run_strides`, a scipy event integration that counts passive strides until a failure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vsa_envs.models.hybrid import Array, HybridModel, Transition, _out_shape
+from vsa_envs.models.pendulum import GRAVITY
+
+__all__ = ["FLIGHT", "LIFTOFF", "STANCE", "TOUCHDOWN", "HopperParams", "PassiveGait", "VSAHopper",
+           "passive_gait", "run_strides"]  # fmt: skip
+
+#: mode indices
+FLIGHT, STANCE = 0, 1
+#: transition indices
+TOUCHDOWN, LIFTOFF = 0, 1
+
+
+def _finite(v: float) -> bool:
+    return isinstance(v, int | float | np.floating | np.integer) and math.isfinite(float(v))
+
+
+@dataclass(frozen=True)
+class HopperParams:
+    """Physical parameters, nominal stiffness, command limits and failure thresholds (models.md §4.7).
+
+    All physical values are A/D placeholders chosen so that an exact passive gait exists at paper 2's
+    lift-off condition (the Ahmadi-Buehler table was not retrieved, models.md §4.9).
+
+    Attributes:
+        M: body mass (kg), its COM at the hip, > 0.
+        J: body inertia about the hip (kg m^2), > 0.
+        m: leg mass (kg), >= 0.
+        I: leg inertia about the leg's COM (kg m^2), >= 0.
+        d: hip to leg COM along the leg (m), in ``[0, r0)``; 0 by default (A).
+        r0: leg spring rest length = flight leg length (m), > 0.
+        g: gravity (m/s^2), >= 0.
+        k_hip: nominal hip stiffness ``u3`` (N m/rad), the flight synchronisation of §4.8 (D).
+        k_leg: nominal leg stiffness ``u4`` (N/m), the stance synchronisation of §4.8 (D).
+        u_low, u_high: command limits of ``[u1, u2, u3, u4]``; *assumed* (models.md §4.7: not in paper 2).
+            Stored for the env / planner, not applied in the dynamics.
+        max_leg_angle: :func:`run_strides` counts ``|theta|`` at or above this as a fall (rad), 60 deg (A).
+        min_hip_height: ... a hip height ``y`` at or below this as a fall (m), ``r0 / 2`` (A).
+        min_phase: ... a flight or stance phase shorter than this as a failure (s), 1 ms (models.md §4.8b).
+        max_phase: ... no event within this time as a failure (s), 3 s (A).
+    """
+
+    M: float = 12.0
+    J: float = 0.5
+    m: float = 1.5
+    I: float = 0.1  # noqa: E741
+    d: float = 0.0
+    r0: float = 0.75
+    g: float = GRAVITY
+    k_hip: float = 13.681912119099964
+    k_leg: float = 22061.214046499706
+    u_low: tuple[float, float, float, float] = (-10.0, -200.0, 0.0, 1e4)
+    u_high: tuple[float, float, float, float] = (10.0, 200.0, 50.0, 4e4)
+    max_leg_angle: float = math.pi / 3
+    min_hip_height: float = 0.375
+    min_phase: float = 1e-3
+    max_phase: float = 3.0
+
+    def __post_init__(self) -> None:
+        for name in ("M", "J", "r0", "max_leg_angle", "min_phase", "max_phase"):
+            v = getattr(self, name)
+            if not _finite(v) or v <= 0:
+                raise ValueError(f"HopperParams.{name} must be a positive finite number, got {v!r}")
+        for name in ("m", "I", "d", "g", "k_hip", "k_leg", "min_hip_height"):
+            v = getattr(self, name)
+            if not _finite(v) or v < 0:
+                raise ValueError(f"HopperParams.{name} must be a non-negative finite number, got {v!r}")
+        if not self.d < self.r0:
+            raise ValueError(f"HopperParams.d must be below r0, got d={self.d}, r0={self.r0}")
+        if not self.I_eff > 0:
+            raise ValueError("HopperParams: the leg needs inertia (I > 0, or m > 0 and d > 0)")
+        for name in ("u_low", "u_high"):
+            v = tuple(float(a) for a in getattr(self, name))
+            if len(v) != 4 or not all(math.isfinite(a) for a in v):
+                raise ValueError(f"HopperParams.{name} must be four finite numbers, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        if not all(lo < hi for lo, hi in zip(self.u_low, self.u_high, strict=True)):
+            raise ValueError(f"HopperParams: u_low must be below u_high, got {self.u_low!r}, {self.u_high!r}")
+
+    @property
+    def M_total(self) -> float:
+        """``M_t = M + m`` (kg)."""
+        return self.M + self.m
+
+    @property
+    def I_eff(self) -> float:
+        """``I + m M d^2 / M_t`` (kg m^2), the leg's inertia about the whole robot's COM (models.md §4.4)."""
+        return self.I + self.m * self.M * self.d**2 / (self.M + self.m)
+
+    @property
+    def sigma(self) -> float:
+        """Impact coefficient ``sigma = 1/M_t + (r0 - m d/M_t)^2 / I_eff`` (1/kg, models.md §4.4)."""
+        return 1.0 / self.M_total + (self.r0 - self.m * self.d / self.M_total) ** 2 / self.I_eff
+
+    @property
+    def u_nominal(self) -> Array:
+        """The passive command ``[0, 0, k_hip, k_leg]``, shape (4,)."""
+        return np.array([0.0, 0.0, self.k_hip, self.k_leg])
+
+
+class VSAHopper(HybridModel):
+    """Paper 2's VSA hopper (Sec. IV-C; models.md §4) as a two-mode hybrid system, batched.
+
+    State ``[x, y, theta, phi, r, x', y', theta', phi', r']`` (m, rad, m/s, rad/s), input
+    ``[u1, u2, u3, u4]`` (N m, N, N m/rad, N/m). Modes ``flight``, ``stance``; transitions
+    ``touchdown`` (0 -> 1, guard ``y - r0 cos(theta)``, direction -1) and ``liftoff`` (1 -> 0, guard
+    ``r - r0``, direction +1). Both vector fields have the form ``x' = [q', q'']``, except that flight
+    holds the leg: ``r' = r'' = 0`` (row 4 and 9 of ``f`` are 0 in flight).
+    """
+
+    state_names = ("x", "y", "theta", "phi", "r", "xdot", "ydot", "thetadot", "phidot", "rdot")
+    control_names = ("u1", "u2", "u3", "u4")
+    mode_names = ("flight", "stance")
+    transitions = (Transition("touchdown", FLIGHT, STANCE, -1), Transition("liftoff", STANCE, FLIGHT, 1))
+    disturbance_names = ("F_push",)
+
+    def __init__(self, params: HopperParams | None = None) -> None:
+        self.params = params if params is not None else HopperParams()
+
+    @property
+    def params(self) -> HopperParams:
+        return self._params
+
+    @params.setter
+    def params(self, value: HopperParams) -> None:
+        self._params = p = value
+        self._Mt = p.M_total
+        self._k = p.m * p.d / p.M_total  # hip to robot COM offset along the leg (m)
+        self._Ieff = p.I_eff
+        self._sigma = p.sigma
+        self._w_theta = (p.r0 - self._k) / p.I_eff  # w = M1^-1 a (models.md §4.4)
+        self._w_xy = (1.0 - p.m * p.d * self._w_theta) / p.M_total
+        self._u_low, self._u_high = np.array(p.u_low), np.array(p.u_high)
+
+    # --- VSA (paper 2 eqs. 41-42) ----------------------------------------------------------------
+    def hip_torque(self, x: Array, u: Array) -> Array:
+        """``tau_hip = u1 - u3 (phi - theta)`` (N m), ``(...)``."""
+        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
+        return u[..., 0] - u[..., 2] * (x[..., 3] - x[..., 2])  # paper 2 eq. 41
+
+    def leg_force(self, x: Array, u: Array) -> Array:
+        """``tau_leg = u2 - u4 (r - r0)`` (N), ``(...)``."""
+        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
+        return u[..., 1] - u[..., 3] * (x[..., 4] - self._params.r0)  # paper 2 eq. 42
+
+    def stiffness_ok(self, u: Array) -> Array:
+        """Whether both stiffness commands are physical (``u3 >= 0`` and ``u4 >= 0``): ``(..., 4) -> (...)``."""
+        u = np.asarray(u, dtype=np.float64)
+        return (u[..., 2] >= 0.0) & (u[..., 3] >= 0.0)
+
+    def clip_control(self, u: Array) -> Array:
+        """``u`` clipped to ``[u_low, u_high]`` (the assumed limits, models.md §4.7)."""
+        return np.clip(np.asarray(u, dtype=np.float64), self._u_low, self._u_high)
+
+    # --- dynamics ----------------------------------------------------------------------------------
+    def _flight_acc(self, x, u):
+        """``(x'', y'', theta'', phi'')`` of models.md §4.2 solved in closed form (gravity drops out of theta'')."""
+        s, c, thd = np.sin(x[..., 2]), np.cos(x[..., 2]), x[..., 7]
+        tau = self.hip_torque(x, u)
+        thdd = -tau / self._Ieff
+        xdd = self._k * (s * thd * thd - c * thdd)
+        ydd = -self._params.g - self._k * (c * thd * thd + s * thdd)
+        return xdd, ydd, thdd, tau / self._params.J
+
+    def _stance_acc(self, x, u):
+        """``(theta'', phi'', r'')`` of models.md §4.3 and the kinematic ``(x'', y'')``; also ``A, M_theta``."""
+        p = self._params
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        r, thd, rd = x[..., 4], x[..., 7], x[..., 9]
+        A = p.M * r + p.m * (r - p.d)
+        Mth = p.M * r * r + p.m * (r - p.d) ** 2 + p.I
+        tau = self.hip_torque(x, u)
+        thdd = (-tau - 2.0 * A * rd * thd + A * p.g * s) / Mth
+        rdd = (self.leg_force(x, u) + A * thd * thd - self._Mt * p.g * c) / self._Mt
+        xdd = -rdd * s - 2.0 * rd * c * thd + r * s * thd * thd - r * c * thdd
+        ydd = rdd * c - 2.0 * rd * s * thd - r * c * thd * thd - r * s * thdd
+        return xdd, ydd, thdd, tau / p.J, rdd, A, Mth
+
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        """``x' = f_i(x, u)``: ``(..., 10), (..., 4) -> (..., 10)`` (paper 2 eq. 40; models.md §4.2-4.3)."""
+        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
+        out = np.zeros(_out_shape(x, u, 10))
+        if self.check_mode(mode) == FLIGHT:
+            out[..., 0:4] = x[..., 5:9]
+            out[..., 5], out[..., 6], out[..., 7], out[..., 8] = self._flight_acc(x, u)
+        else:
+            out[..., 0:5] = x[..., 5:10]
+            xdd, ydd, thdd, phdd, rdd, _, _ = self._stance_acc(x, u)
+            out[..., 5], out[..., 6], out[..., 7], out[..., 8], out[..., 9] = xdd, ydd, thdd, phdd, rdd
+        return out
+
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        """Analytic ``(f_x (..., 10, 10), f_u (..., 10, 4))``."""
+        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
+        batch = _out_shape(x, u, 0)
+        p = self._params
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        u3, dphi = u[..., 2], x[..., 3] - x[..., 2]
+        fx, fu = np.zeros(batch + (10, 10)), np.zeros(batch + (10, 4))
+        # the hip torque: d tau / d[theta, phi] = [u3, -u3], d tau / d[u1, u3] = [1, -(phi - theta)]
+        dth, dthu = np.zeros(batch + (10,)), np.zeros(batch + (4,))  # d theta'' / dx, du
+        if self.check_mode(mode) == FLIGHT:
+            for i in range(4):
+                fx[..., i, 5 + i] = 1.0
+            xdd, ydd, thdd, _ = self._flight_acc(x, u)
+            thd, k = x[..., 7], self._k
+            dth[..., 2], dth[..., 3] = -u3 / self._Ieff, u3 / self._Ieff
+            dthu[..., 0], dthu[..., 2] = -1.0 / self._Ieff, dphi / self._Ieff
+            dxdd = -(k * c)[..., None] * dth
+            dxdd[..., 2] += k * (c * thd * thd + s * thdd)
+            dxdd[..., 7] += 2.0 * k * s * thd
+            dydd = -(k * s)[..., None] * dth
+            dydd[..., 2] += -k * (-s * thd * thd + c * thdd)
+            dydd[..., 7] += -2.0 * k * c * thd
+            fu[..., 5, :] = -(k * c)[..., None] * dthu
+            fu[..., 6, :] = -(k * s)[..., None] * dthu
+        else:
+            for i in range(5):
+                fx[..., i, 5 + i] = 1.0
+            _, _, thdd, _, rdd, A, Mth = self._stance_acc(x, u)
+            r, thd, rd, Mt = x[..., 4], x[..., 7], x[..., 9], self._Mt
+            dth[..., 2] = (-u3 + A * p.g * c) / Mth
+            dth[..., 3] = u3 / Mth
+            dth[..., 4] = (-2.0 * Mt * rd * thd + Mt * p.g * s - 2.0 * A * thdd) / Mth  # dM_theta/dr = 2 A
+            dth[..., 7] = -2.0 * A * rd / Mth
+            dth[..., 9] = -2.0 * A * thd / Mth
+            dthu[..., 0], dthu[..., 2] = -1.0 / Mth, dphi / Mth
+            drr = np.zeros(batch + (10,))  # d r'' / dx
+            drr[..., 2] = p.g * s
+            drr[..., 4] = (-u[..., 3] + Mt * thd * thd) / Mt  # dA/dr = M_t
+            drr[..., 7] = 2.0 * A * thd / Mt
+            drru = np.zeros(batch + (4,))
+            drru[..., 1], drru[..., 3] = 1.0 / Mt, -(r - p.r0) / Mt
+            # x'' = -r'' s - 2 r' c theta' + r s theta'^2 - r c theta'',  y'' = r'' c - 2 r' s theta' - ...
+            dxdd = -s[..., None] * drr - (r * c)[..., None] * dth
+            dxdd[..., 2] += -rdd * c + 2.0 * rd * s * thd + r * c * thd * thd + r * s * thdd
+            dxdd[..., 4] += s * thd * thd - c * thdd
+            dxdd[..., 7] += -2.0 * rd * c + 2.0 * r * s * thd
+            dxdd[..., 9] += -2.0 * c * thd
+            dydd = c[..., None] * drr - (r * s)[..., None] * dth
+            dydd[..., 2] += -rdd * s - 2.0 * rd * c * thd + r * s * thd * thd - r * c * thdd
+            dydd[..., 4] += -c * thd * thd - s * thdd
+            dydd[..., 7] += -2.0 * rd * s - 2.0 * r * c * thd
+            dydd[..., 9] += -2.0 * s * thd
+            fx[..., 9, :] = drr
+            fu[..., 9, :] = drru
+            fu[..., 5, :] = -s[..., None] * drru - (r * c)[..., None] * dthu
+            fu[..., 6, :] = c[..., None] * drru - (r * s)[..., None] * dthu
+        fx[..., 5, :], fx[..., 6, :], fx[..., 7, :] = dxdd, dydd, dth
+        fx[..., 8, 2], fx[..., 8, 3] = u3 / p.J, -u3 / p.J  # phi'' = tau_hip / J
+        fu[..., 7, :] = dthu
+        fu[..., 8, 0], fu[..., 8, 2] = 1.0 / p.J, -dphi / p.J
+        return fx, fu
+
+    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
+        """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6), ``(..., 10)``.
+
+        Flight: generalised force ``[F, 0, 0, 0]`` on ``q1``, i.e. ``M1^-1 [F, 0, 0, 0]``. Stance:
+        ``[-r cos(theta) F, 0, -sin(theta) F]`` on ``q2``, mapped to ``x'', y''`` by the kinematic rows.
+        """
+        x, w = np.asarray(x, dtype=np.float64), np.asarray(w, dtype=np.float64)
+        F = w[..., 0]
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        out = np.zeros(_out_shape(x, w, 10))
+        if self.check_mode(mode) == FLIGHT:
+            thdd = -self._k * c * F / self._Ieff
+            out[..., 5] = F / self._Mt - self._k * c * thdd
+            out[..., 6] = -self._k * s * thdd
+        else:
+            p, r = self._params, x[..., 4]
+            thdd = -r * c * F / (p.M * r * r + p.m * (r - p.d) ** 2 + p.I)
+            rdd = -s * F / self._Mt
+            out[..., 5] = -s * rdd - r * c * thdd
+            out[..., 6] = c * rdd - r * s * thdd
+            out[..., 9] = rdd
+        out[..., 7] = thdd
+        return out
+
+    # --- transitions -------------------------------------------------------------------------------
+    def guard(self, transition: int, x: Array) -> Array:
+        """``touchdown``: the foot height ``y - r0 cos(theta)`` (m); ``liftoff``: ``r - r0`` (m). ``(...)``."""
+        x = np.asarray(x, dtype=np.float64)
+        if transition == TOUCHDOWN:
+            return x[..., 1] - self._params.r0 * np.cos(x[..., 2])
+        return x[..., 4] - self._params.r0
+
+    def guard_gradient(self, transition: int, x: Array) -> Array:
+        """Analytic ``dg/dx``, ``(..., 10)``."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.zeros(x.shape)
+        if transition == TOUCHDOWN:
+            out[..., 1] = 1.0
+            out[..., 2] = self._params.r0 * np.sin(x[..., 2])
+        else:
+            out[..., 4] = 1.0
+        return out
+
+    def jump(self, transition: int, x: Array) -> Array:
+        """``touchdown``: the impact map (models.md §4.4); ``liftoff``: the reset (§4.5). ``(..., 10)``.
+
+        Touchdown: ``q1'+ = q1'- - w mu- / sigma`` with ``w = M1^-1 a``, ``a = [c, s, r0, 0]``, so
+        ``mu+ = 0`` and ``phi'`` is unchanged; ``r'+ = -s x' + c y'`` (the hip's velocity along the leg,
+        the same before and after); positions unchanged. Lift-off: ``x' = -r' s - r0 c theta'``,
+        ``y' = r' c - r0 s theta'`` (the hip velocity at ``r = r0``), then ``r = r0``, ``r' = 0``.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        out = x.copy()
+        if transition == TOUCHDOWN:
+            mu = self.mu(x) / self._sigma
+            out[..., 5] = x[..., 5] - self._w_xy * c * mu
+            out[..., 6] = x[..., 6] - self._w_xy * s * mu
+            out[..., 7] = x[..., 7] - self._w_theta * mu
+            out[..., 9] = -s * x[..., 5] + c * x[..., 6]
+        else:
+            r0, thd, rd = self._params.r0, x[..., 7], x[..., 9]
+            out[..., 5] = -rd * s - r0 * c * thd
+            out[..., 6] = rd * c - r0 * s * thd
+            out[..., 4] = r0
+            out[..., 9] = 0.0
+        return out
+
+    def jump_jacobian(self, transition: int, x: Array) -> Array:
+        """``Gamma = dDelta/dx`` of :meth:`jump`, ``(..., 10, 10)``.
+
+        On the velocities ``[x', y', theta', phi']`` the touchdown block is ``I_4 - w a^T / sigma`` plus the
+        ``theta`` column; row ``r'`` is ``[-s, c]`` on ``[x', y']`` (S2's 5x5 matrix, models.md §4.4).
+        """
+        x = np.asarray(x, dtype=np.float64)
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        xd, yd, thd, rd = x[..., 5], x[..., 6], x[..., 7], x[..., 9]
+        r0 = self._params.r0
+        out = np.zeros(x.shape + (10,))
+        for i in range(10):
+            out[..., i, i] = 1.0
+        if transition == TOUCHDOWN:
+            sig, wxy, wth = self._sigma, self._w_xy, self._w_theta
+            mu = c * xd + s * yd + r0 * thd
+            vr = -s * xd + c * yd  # d mu / d theta, also r'+
+            w = (wxy * c, wxy * s, wth)
+            dw = (-wxy * s, wxy * c, 0.0)  # d w / d theta
+            da = (c, s, r0)  # d mu / d[x', y', theta']
+            for i in range(3):
+                out[..., 5 + i, 2] = -(dw[i] * mu + w[i] * vr) / sig
+                for j in range(3):
+                    out[..., 5 + i, 5 + j] = (i == j) - w[i] * da[j] / sig
+            out[..., 9, 2] = -c * xd - s * yd
+            out[..., 9, 5], out[..., 9, 6], out[..., 9, 9] = -s, c, 0.0
+        else:
+            out[..., 5, 2] = -rd * c + r0 * s * thd
+            out[..., 5, 5], out[..., 5, 7], out[..., 5, 9] = 0.0, -r0 * c, -s
+            out[..., 6, 2] = -rd * s - r0 * c * thd
+            out[..., 6, 6], out[..., 6, 7], out[..., 6, 9] = 0.0, -r0 * s, c
+            out[..., 4, 4] = out[..., 9, 9] = 0.0
+        return out
+
+    # --- energy and outputs ------------------------------------------------------------------------
+    def energy(self, mode: int, x: Array, u: Array | None = None) -> Array:
+        """Total energy (J, datum: the ground) with the springs at the stiffness ``u3, u4`` of ``u``.
+
+        ``u = None``: the nominal ``k_hip, k_leg``. Flight: ``E1`` of models.md §4.2; stance: ``E2`` of
+        §4.3 (both include ``u3 (phi - theta)^2 / 2``, ``E2`` also ``u4 (r - r0)^2 / 2``). Conserved with
+        ``u1 = u2 = 0`` and constant ``u3, u4``; the constant parts ``u1, u2`` are not counted.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        p = self._params
+        k3, k4 = (p.k_hip, p.k_leg) if u is None else (np.asarray(u)[..., 2], np.asarray(u)[..., 3])
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        xd, yd, thd, phd, r, rd = x[..., 5], x[..., 6], x[..., 7], x[..., 8], x[..., 4], x[..., 9]
+        hip = 0.5 * k3 * (x[..., 3] - x[..., 2]) ** 2 + 0.5 * p.J * phd * phd
+        if self.check_mode(mode) == FLIGHT:
+            return (0.5 * self._Mt * (xd * xd + yd * yd) + p.m * p.d * thd * (xd * c + yd * s)
+                    + 0.5 * (p.I + p.m * p.d**2) * thd * thd + self._Mt * p.g * x[..., 1]
+                    - p.m * p.g * p.d * c + hip)  # fmt: skip
+        A = p.M * r + p.m * (r - p.d)
+        Mth = p.M * r * r + p.m * (r - p.d) ** 2 + p.I
+        return 0.5 * self._Mt * rd * rd + 0.5 * Mth * thd * thd + A * p.g * c + 0.5 * k4 * (r - p.r0) ** 2 + hip
+
+    def foot_position(self, x: Array) -> Array:
+        """``(x + r sin(theta), y - r cos(theta))`` (m), ``(..., 2)``; in stance ``(x_f, 0)``, constant."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape[:-1] + (2,))
+        out[..., 0] = x[..., 0] + x[..., 4] * np.sin(x[..., 2])
+        out[..., 1] = x[..., 1] - x[..., 4] * np.cos(x[..., 2])
+        return out
+
+    def mu(self, x: Array) -> Array:
+        """Energy-dissipation coefficient ``mu = x' cos(theta) + y' sin(theta) + r0 theta'`` (m/s), ``(...)``."""
+        x = np.asarray(x, dtype=np.float64)
+        th = x[..., 2]
+        return x[..., 5] * np.cos(th) + x[..., 6] * np.sin(th) + self._params.r0 * x[..., 7]  # paper 2 eq. 46
+
+    def impact_sigma(self) -> float:
+        """``sigma = a^T M1^-1 a`` (1/kg), constant; 5.6991 for the defaults (models.md §4.4)."""
+        return self._sigma
+
+    def impact_energy_loss(self, x: Array) -> Array:
+        """Energy lost at a touchdown from ``x-``: ``mu-^2 / (2 sigma)`` (J), ``(...)`` (models.md §4.4)."""
+        return self.mu(x) ** 2 / (2.0 * self._sigma)
+
+    def com_position(self, x: Array) -> Array:
+        """Whole-robot COM ``p_G = hip + (m d / M_t) (sin(theta), -cos(theta))`` (m), ``(..., 2)``."""
+        x = np.asarray(x, dtype=np.float64)
+        out = x[..., 0:2].copy()
+        out[..., 0] += self._k * np.sin(x[..., 2])
+        out[..., 1] -= self._k * np.cos(x[..., 2])
+        return out
+
+    def com_velocity(self, x: Array) -> Array:
+        """``p_G'`` (m/s), ``(..., 2)``."""
+        x = np.asarray(x, dtype=np.float64)
+        out = x[..., 5:7].copy()
+        out[..., 0] += self._k * np.cos(x[..., 2]) * x[..., 7]
+        out[..., 1] += self._k * np.sin(x[..., 2]) * x[..., 7]
+        return out
+
+    def angular_momentum_com(self, x: Array) -> Array:
+        """Angular momentum about the whole COM, ``I_eff theta' + J phi'`` (kg m^2/s), ``(...)``, both modes."""
+        x = np.asarray(x, dtype=np.float64)
+        return self._Ieff * x[..., 7] + self._params.J * x[..., 8]
+
+    def angular_momentum_about(self, x: Array, point: Array) -> Array:
+        """Angular momentum about a fixed ``point (..., 2)``: ``L_G + M_t (p_G - point) x p_G'``, ``(...)``."""
+        rel = self.com_position(x) - np.asarray(point, dtype=np.float64)
+        v = self.com_velocity(x)
+        return self.angular_momentum_com(x) + self._Mt * (rel[..., 0] * v[..., 1] - rel[..., 1] * v[..., 0])
+
+    def ground_reaction(self, x: Array, u: Array, w: Array | None = None) -> Array:
+        """Stance ground reaction ``M_t p_G'' + M_t g y_hat - F_push x_hat`` (N), ``(..., 2)`` (models.md §4.3).
+
+        ``w``: the push ``[F_push]`` acting at the same time (its force is not the ground's). The normal
+        force is ``[..., 1]``; it should stay ``>= 0``.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        acc = self.f(STANCE, x, u)
+        F = 0.0
+        if w is not None:
+            acc = acc + self.disturbance_field(STANCE, x, w)
+            F = np.asarray(w, dtype=np.float64)[..., 0]
+        s, c, thd, thdd = np.sin(x[..., 2]), np.cos(x[..., 2]), x[..., 7], acc[..., 7]
+        out = np.empty(acc.shape[:-1] + (2,))
+        out[..., 0] = self._Mt * (acc[..., 5] + self._k * (c * thdd - s * thd * thd)) - F
+        out[..., 1] = self._Mt * (acc[..., 6] + self._k * (s * thdd + c * thd * thd) + self._params.g)
+        return out
+
+
+# ================================================================================================
+# passive running (models.md §4.8): scipy event integration, a model utility (not the env simulator)
+# ================================================================================================
+@dataclass(frozen=True)
+class _Stride:
+    """One lift-off-to-lift-off stride; ``failure`` is '' or why it failed."""
+
+    failure: str
+    t_touchdown: float = math.nan
+    x_touchdown: Array | None = None  # x(T1-), (10,)
+    x_impact: Array | None = None  # x(T1+)
+    t_liftoff: float = math.nan  # from the start of the stride
+    x_liftoff: Array | None = None  # after the lift-off reset
+    max_compression: float = math.nan
+    peak_leg_force: float = math.nan
+
+
+def _event(fn, direction, terminal=True):
+    fn.direction, fn.terminal = direction, terminal
+    return fn
+
+
+def _stride(
+    model: VSAHopper, x0: Array, u: Array, rtol: float = 1e-12, atol: float = 1e-12, normal_force: bool = False
+) -> _Stride:
+    """Integrate flight then stance from the lift-off state ``x0 (10,)`` with DOP853 and the guards as events."""
+    from scipy.integrate import solve_ivp
+
+    p = model.params
+    falls = [_event(lambda t, x: abs(x[2]) - p.max_leg_angle, 1), _event(lambda t, x: x[1] - p.min_hip_height, -1)]
+    touchdown = _event(lambda t, x: model.guard(TOUCHDOWN, x), -1)
+    kw = dict(method="DOP853", rtol=rtol, atol=atol)
+    fl = solve_ivp(lambda t, x: model.f(FLIGHT, x, u), (0.0, p.max_phase), x0, events=[touchdown, *falls], **kw)
+    if not fl.t_events[0].size:
+        return _Stride("leg angle" if fl.t_events[1].size else "hip height" if fl.t_events[2].size else "no touchdown")
+    t1, xm = float(fl.t_events[0][0]), fl.y_events[0][0]
+    xp = model.jump(TOUCHDOWN, xm)
+    if t1 < p.min_phase or xp[9] >= 0.0:
+        return _Stride("degenerate touchdown")
+    liftoff = _event(lambda t, x: model.guard(LIFTOFF, x), 1)
+    normal = _event((lambda t, x: model.ground_reaction(x, u)[1]) if normal_force else (lambda t, x: 1.0), -1)
+    bottom = _event(lambda t, x: x[9], 1, terminal=False)
+    st = solve_ivp(lambda t, x: model.f(STANCE, x, u), (t1, t1 + p.max_phase), xp,
+                   events=[liftoff, *falls, normal, bottom], **kw)  # fmt: skip
+    if not st.t_events[0].size:
+        why = ("leg angle", "hip height", "negative normal force")
+        return _Stride(next((w for w, e in zip(why, st.t_events[1:4], strict=True) if e.size), "no lift-off"))
+    t2 = float(st.t_events[0][0])
+    if t2 - t1 < p.min_phase:
+        return _Stride("short stance")
+    r_min = float(st.y_events[4][0][4]) if st.t_events[4].size else math.nan
+    return _Stride("", t1, xm, xp, t2, model.jump(LIFTOFF, st.y_events[0][0]), p.r0 - r_min,
+                   float(model.leg_force(st.y_events[4][0], u)) if st.t_events[4].size else math.nan)  # fmt: skip
+
+
+def _liftoff_state(p: HopperParams, z: Array) -> Array:
+    """The lift-off state ``(10,)`` from ``z = [theta, phi, x', y', theta', phi']``: foot on the ground at x = 0."""
+    th, ph, xd, yd, thd, phd = z
+    return np.array([0.0, p.r0 * math.cos(th), th, ph, p.r0, xd, yd, thd, phd, 0.0])
+
+
+_Z = [2, 3, 5, 6, 7, 8]  # the components of the return map's coordinates z in the state
+
+
+@dataclass(frozen=True, eq=False)
+class PassiveGait:
+    """A passive periodic gait (models.md §4.8) and its stride.
+
+    Attributes:
+        params: the hopper's parameters with ``k_hip, k_leg`` set to the gait's springs.
+        x0: lift-off state ``[0, y0, theta0, phi0, r0, x0', y0', theta0', phi0', 0]``, shape (10,).
+        k_hip, k_leg: the gait's stiffness (N m/rad, N/m); the passive command is ``[0, 0, k_hip, k_leg]``.
+        t_flight, t_stance, period: phase durations (s).
+        stride: x advance over one stride (m).
+        max_compression: ``r0 - min r`` in stance (m); peak_leg_force: ``k_leg`` times it (N).
+        energy: total energy (J, datum: the ground).
+        residual: ``max |x(T) - x0|`` after one stride, on every component but ``x``.
+        multipliers: eigenvalues of the return map on ``z = [theta, phi, x', y', theta', phi']`` at lift-off
+            (``y = r0 cos(theta)``, ``x = 0``, ``r = r0``, ``r' = 0``), shape (6,), sorted by modulus
+            (descending); ``None`` if not computed.
+        polished: whether the Newton polish (step 6) was applied.
+    """
+
+    params: HopperParams
+    x0: Array
+    k_hip: float
+    k_leg: float
+    t_flight: float
+    t_stance: float
+    period: float
+    stride: float
+    max_compression: float
+    peak_leg_force: float
+    energy: float
+    residual: float
+    multipliers: Array | None
+    polished: bool
+
+
+def _return_map(p: HopperParams, z: Array) -> Array:
+    s = _stride(VSAHopper(p), _liftoff_state(p, z), p.u_nominal)
+    if s.failure:
+        raise RuntimeError(f"passive_gait: the stride failed ({s.failure})")
+    return s.x_liftoff[_Z]
+
+
+def _fd_columns(fn, z: Array, steps: Array) -> Array:
+    cols = []
+    for j, h in enumerate(steps):
+        e = np.zeros(len(z))
+        e[j] = h
+        cols.append((fn(z + e) - fn(z - e)) / (2.0 * h))
+    return np.stack(cols, axis=-1)
+
+
+def passive_gait(
+    params: HopperParams | None = None,
+    xdot0: float = 2.0,
+    theta0: float = math.radians(-6.0),
+    t_flight: float = 0.41,
+    variant: str = "B",
+    polish: bool = True,
+    multipliers: bool = True,
+) -> PassiveGait:
+    """The passive gait of models.md §4.8 from the lift-off speed and leg angle ``(x0', theta0)`` (paper 2 Sec. IV-C-3).
+
+    Steps (for any ``d``: the flight step uses ``I_eff`` and the COM's vertical speed):
+
+    1. foot on the ground at lift-off: ``x0 = 0``, ``y0 = r0 cos(theta0)``, ``r = r0``, ``r' = 0``;
+    2. ``mu = 0`` (eq. 46) gives ``theta0'``;
+    3. zero angular momentum about the COM: ``phi0 = -(I_eff/J) theta0``, ``phi0' = -(I_eff/J) theta0'``;
+    4. flight synchronisation ``theta0'/theta0 = -w_h cot(w_h T_fl / 2)``, ``w_h T_fl / 2 in (pi/2, pi)``,
+       ``w_h^2 = k_h (I_eff + J) / (I_eff J)``, ``T_fl = 2 y_G0' / g``: variant ``"B"`` solves it for ``k_h``
+       at the given ``t_flight``; variant ``"A"`` keeps ``params.k_hip`` and solves for ``y0'``
+       (``t_flight`` is then ignored);
+    5. stance synchronisation (variant B): ``k_l`` such that ``theta = 0`` where ``r' = 0``; variant A keeps
+       ``params.k_leg``;
+    6. ``polish``: Gauss-Newton on the lift-off-to-lift-off return map. Variant B keeps ``x0', theta0,
+       y0'`` (so ``T_fl``) and adjusts ``phi0, phi0', k_h, k_l``; variant A keeps the springs and ``x0'``
+       and adjusts ``theta0, phi0, y0', phi0'``.
+
+    Uses ``scipy.integrate.solve_ivp`` (DOP853, tol 1e-12) with the guards as events and ``brentq``.
+    """
+    from scipy.optimize import brentq
+
+    p = params if params is not None else HopperParams()
+    if variant not in ("A", "B"):
+        raise ValueError(f"variant must be 'A' or 'B', got {variant!r}")
+    ie, J, g, r0, kc = p.I_eff, p.J, p.g, p.r0, p.m * p.d / p.M_total
+    s0, c0 = math.sin(theta0), math.cos(theta0)
+
+    def state(yG):  # steps 1-3 for the COM's vertical lift-off speed yG
+        thd = -(c0 * xdot0 + s0 * yG) / (r0 - kc * s0 * s0)  # mu = 0 with the hip's y' = yG - kc s theta'
+        return np.array([theta0, -ie / J * theta0, xdot0, yG - kc * s0 * thd, thd, -ie / J * thd])
+
+    reduced = ie * J / (ie + J)
+    if variant == "B":
+        yG = g * t_flight / 2.0
+        ratio = state(yG)[4] / theta0
+        half = 0.5 * t_flight  # step 4: solve for w_h in (pi / T, 2 pi / T)
+        lo, hi = (math.pi + 1e-9) / t_flight, (2 * math.pi - 1e-9) / t_flight
+        wh = brentq(lambda w: w / math.tan(w * half) + ratio, lo, hi, xtol=1e-15)
+        p = replace(p, k_hip=wh * wh * reduced)
+    else:
+        wh = math.sqrt(p.k_hip / reduced)
+        yG = brentq(lambda v: math.tan(wh * v / g) * state(v)[4] / theta0 + wh,
+                    (math.pi / 2 + 1e-9) * g / wh, (math.pi - 1e-9) * g / wh, xtol=1e-15)  # fmt: skip
+    z = state(yG)
+    if variant == "B":  # step 5: theta = 0 at maximum compression
+        from scipy.integrate import solve_ivp
+
+        model = VSAHopper(p)
+        first = _stride(model, _liftoff_state(p, z), p.u_nominal)
+        x_td = first.x_impact
+
+        def theta_at_bottom(kl):
+            u = np.array([0.0, 0.0, p.k_hip, kl])
+            sol = solve_ivp(lambda t, x: model.f(STANCE, x, u), (0.0, 1.0), x_td, method="DOP853", rtol=1e-12,
+                            atol=1e-12, events=_event(lambda t, x: x[9], 1))  # fmt: skip
+            return float(sol.y_events[0][0][2])
+
+        grid = np.geomspace(2e3, 2e5, 25)
+        vals = [theta_at_bottom(k) for k in grid]
+        j = next(i for i in range(len(grid) - 1) if vals[i] * vals[i + 1] < 0)
+        p = replace(p, k_leg=brentq(theta_at_bottom, grid[j], grid[j + 1], xtol=1e-12, rtol=1e-15))
+
+    if polish:
+        free = [1, 5] if variant == "B" else [0, 1, 3, 5]  # indices into z (variant B adds k_h, k_l)
+
+        def unpack(v):
+            zz = z.copy()
+            zz[free] = v[: len(free)]
+            pp = replace(p, k_hip=v[len(free)], k_leg=v[len(free) + 1]) if variant == "B" else p
+            th, xd, yd = zz[0], zz[2], zz[3]
+            zz[4] = -(xd * math.cos(th) + yd * math.sin(th)) / r0  # mu = 0 at lift-off
+            return pp, zz
+
+        def residual(v):
+            pp, zz = unpack(v)
+            return _return_map(pp, zz) - zz
+
+        v = np.r_[z[free], [p.k_hip, p.k_leg]] if variant == "B" else z[free].copy()
+        res = residual(v)
+        for _ in range(8):
+            if np.max(np.abs(res)) < 1e-12:
+                break
+            jac = _fd_columns(residual, v, 1e-6 * np.maximum(1.0, np.abs(v)))
+            v_new = v - np.linalg.lstsq(jac, res, rcond=None)[0]
+            res_new = residual(v_new)
+            if not np.max(np.abs(res_new)) < np.max(np.abs(res)):
+                break
+            v, res = v_new, res_new
+        p, z = unpack(v)
+
+    model = VSAHopper(p)
+    x0 = _liftoff_state(p, z)
+    s = _stride(model, x0, p.u_nominal)
+    if s.failure:
+        raise RuntimeError(f"passive_gait: the stride failed ({s.failure})")
+    mults = None
+    if multipliers:
+        dP = _fd_columns(lambda zz: _return_map(p, zz), z, np.full(6, 1e-6))
+        ev = np.linalg.eigvals(dP)
+        mults = ev[np.argsort(-np.abs(ev), kind="stable")]
+    return PassiveGait(
+        params=p, x0=x0, k_hip=p.k_hip, k_leg=p.k_leg, t_flight=s.t_touchdown, t_stance=s.t_liftoff - s.t_touchdown,
+        period=s.t_liftoff, stride=float(s.x_liftoff[0]), max_compression=s.max_compression,
+        peak_leg_force=s.peak_leg_force, energy=float(model.energy(FLIGHT, x0)),
+        residual=float(np.max(np.abs((s.x_liftoff - x0)[1:]))), multipliers=mults, polished=polish,
+    )  # fmt: skip
+
+
+def run_strides(
+    params: HopperParams,
+    x0: Array,
+    max_strides: int = 200,
+    u: Array | None = None,
+    rtol: float = 1e-11,
+    normal_force: bool = False,
+) -> tuple[int, str]:
+    """Run passive (constant ``u``, default ``params.u_nominal``) strides from the lift-off state ``x0 (10,)``.
+
+    Returns ``(completed strides, why it stopped)``; the reason is ``"ok"`` after ``max_strides``, else one
+    of ``"no touchdown"``, ``"degenerate touchdown"`` (``r'+ >= 0`` or a flight shorter than
+    ``params.min_phase``, models.md §4.8b), ``"leg angle"``, ``"hip height"``, ``"negative normal force"``,
+    ``"no lift-off"``, ``"short stance"`` (thresholds in :class:`HopperParams`). ``normal_force=True`` adds the
+    rule "the normal ground force falls through 0 in stance" (the ground would have to pull on the foot). It
+    is off by default: at touchdown and lift-off the spring is unloaded and the normal force is ~0 (mN), so
+    the rule fires on tiny dips at the ends of stance, some strides before the gait visibly fails.
+    """
+    model = VSAHopper(params)
+    u = params.u_nominal if u is None else np.asarray(u, dtype=np.float64)
+    x = np.asarray(x0, dtype=np.float64)
+    for n in range(max_strides):
+        s = _stride(model, x, u, rtol=rtol, atol=rtol, normal_force=normal_force)
+        if s.failure:
+            return n, s.failure
+        x = s.x_liftoff
+    return max_strides, "ok"
