@@ -101,7 +101,7 @@ def test_flow_jacobians_match_finite_differences(name, mode) -> None:
         np.testing.assert_allclose(fx, fx_fd, rtol=1e-6, atol=1e-6 * np.abs(fx).max())
         np.testing.assert_allclose(fu, fu_fd, rtol=1e-6, atol=1e-6 * np.abs(fu).max())
         worst = max(worst, np.abs(fx - fx_fd).max() / np.abs(fx).max(), np.abs(fu - fu_fd).max() / np.abs(fu).max())
-    assert worst < 1e-7  # measured ~1e-9 relative to the largest entry
+    assert worst < 1e-8  # measured 3e-11 (f_x) to 2e-9 (f_u) relative to the largest entry
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -396,9 +396,10 @@ def test_simulator_events_match_solve_ivp(gait) -> None:
         events += ev
         t += sim.dt
     assert [e.name for e in events] == ["touchdown", "liftoff"]
-    assert events[0].time == pytest.approx(t1, abs=1e-9)  # measured ~1e-12 s
-    assert events[1].time == pytest.approx(t2, abs=1e-9)
-    np.testing.assert_allclose(events[0].state_before, x1m, atol=1e-8)  # measured ~1e-10
-    np.testing.assert_allclose(events[0].state_after, model.jump(TOUCHDOWN, x1m), atol=1e-8)
-    np.testing.assert_allclose(events[1].state_before, x2m, atol=1e-7)
-    np.testing.assert_allclose(events[1].state_after, model.jump(LIFTOFF, x2m), atol=1e-7)
+    # measured with h = 0.25 ms: touchdown time 2e-15 s, lift-off time 1e-11 s; states 3e-12 / 7e-11
+    assert events[0].time == pytest.approx(t1, abs=1e-12)
+    assert events[1].time == pytest.approx(t2, abs=1e-10)
+    np.testing.assert_allclose(events[0].state_before, x1m, atol=1e-10)
+    np.testing.assert_allclose(events[0].state_after, model.jump(TOUCHDOWN, x1m), atol=1e-10)
+    np.testing.assert_allclose(events[1].state_before, x2m, atol=1e-9)
+    np.testing.assert_allclose(events[1].state_after, model.jump(LIFTOFF, x2m), atol=1e-9)
