@@ -12,7 +12,7 @@ foot is at ``(x + r sin(theta), y - r cos(theta))``. The leg's COM sits ``d`` be
 One 10-dim state in both modes (paper 2 uses one state): ``x = [q, q']`` with
 ``q = [x, y, theta, phi, r]``. Modes ``flight`` (paper 2's ``i = 1``, ``q1 = [x, y, theta, phi]``,
 ``r = r0`` and ``r' = 0`` held) and ``stance`` (``i = 2``, ``q2 = [theta, phi, r]`` about the fixed foot;
-``x, y, x', y'`` follow kinematically: ``x'' , y''`` are the time derivatives of the hip velocity
+``x, y, x', y'`` follow kinematically: ``x'', y''`` are the time derivatives of the hip velocity
 ``(-r' s - r c theta', r' c - r s theta')``, so with the consistent ``x', y'`` the touchdown map leaves, the
 foot point ``(x + r sin(theta), y - r cos(theta)) = (x_f, 0)`` is an invariant of the stance flow and
 needs no state of its own).
