@@ -8,16 +8,22 @@ Agents (``--agents``, comma-separated):
   (skipped with a note when a zip is missing; they need the ``rl`` extra);
 * ``zero``: zero physical control.
 
-Every agent runs the same list of initial states (seeded perturbations around ``x_ref(0)``), in the
-nominal env and under perturbations (:mod:`vsa_envs.wrappers`): impulse pushes of several sizes,
-parameter mismatch (mass, length, damping by -20, -10, +10, +20 %), action noise and observation
-noise. For each (agent, condition) it reports the cost ``J = -return`` (mean, std) and its terms
-(tracking, control: the sums of the env's per-step ``info`` terms ``cost_tracking``, ``cost_control``).
+Envs: the pendulums (``--quick``) and the three brachiators (the default adds them). Every agent runs the
+same list of initial states (the env's start, then seeded perturbations of its coordinates and rates), in
+the nominal env and under perturbations (:mod:`vsa_envs.wrappers`): impulse pushes of several sizes (on the
+first coordinate: the pendulum's joint, the brachiator's shoulder), model-plant mismatch of the families
+each env lists (``mismatch_parameters``: mass, length, damping by -20, -10, +10, +20 %; the brachiators'
+link lengths by +-5 and 10 %; the MACCEPA servo bandwidth 20 -> 50 1/s), action and observation noise
+(on the state; the features derived from it see it). For each (agent, condition) it reports the cost
+``J = -return`` (mean, std), its terms (tracking, control: the sums of the env's per-step ``info`` terms
+``cost_tracking``, ``cost_control``) and, for tasks with switches, the success rate: bars grasped of bars
+to grasp. The receding horizon re-plans periodic tasks only (skipped on the brachiators, with a note).
 
 Usage::
 
     vsa-compare --quick                               # or python -m scripts.compare --quick; ~1 min on 2 cores
     vsa-compare --env vsa_envs/PendulumVSA-v0 --agents oc_closed,sac --episodes 10
+    vsa-compare --env vsa_envs/Brachiation-v0 --episodes 5
 """
 
 from __future__ import annotations
@@ -62,7 +68,9 @@ __all__ = [
 
 ALL_AGENTS = ("oc_open", "oc_closed", "oc_rh", "sac", "ppo", "zero")
 RL_AGENTS = ("sac", "ppo")
-DEFAULT_ENVS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+#: the envs of ``--quick`` (a minute): the pendulums; the full run adds the brachiators
+QUICK_ENVS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+DEFAULT_ENVS = (*QUICK_ENVS, "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")
 #: column headings of the printed table (and of the figures' legends)
 AGENT_LABELS = {
     "oc_open": "OC open loop",
@@ -98,8 +106,20 @@ STATE_LABELS = {
     "q": "joint angle q (rad)",
     "qdot": "joint velocity q' (rad/s)",
     "k": "stiffness k (N m/rad)",
+    "q1": "shoulder q1 (rad)",
+    "q2": "elbow q2 (rad)",
+    "qm1": "servo 1 qm1 (rad)",
+    "qm2": "servo 2 qm2 (rad)",
+    "qm1dot": "servo 1 rate (rad/s)",
+    "qm2dot": "servo 2 rate (rad/s)",
 }
-CONTROL_LABELS = {"tau": "torque tau (N m)", "u": "motor torque u (N m)", "kdot": "stiffness rate k' (N m/rad/s)"}
+CONTROL_LABELS = {
+    "tau": "torque tau (N m)",
+    "u": "motor torque u (N m)",
+    "kdot": "stiffness rate k' (N m/rad/s)",
+    "u1": "servo 1 command u1 (rad)",
+    "u2": "servo 2 command u2 (rad)",
+}
 #: rows of the table that the README shows (its excerpt of this command's output)
 README_CONDITIONS = ("nominal", "push 1 rad/s", "mass +20 %")
 
@@ -142,17 +162,28 @@ class Condition:
     wrap: Callable[[gym.Env], gym.Env]
 
 
+def _push_time(base: Any) -> float:
+    """When the comparison's push starts: a quarter into the movement (the reference's period, or the first
+    phase of a multi-phase task)."""
+    ref = getattr(base.task, "reference", None)
+    if ref is not None:
+        return 0.25 * float(ref.period)
+    return 0.25 * float(base.task.phases[0].duration)
+
+
 def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
-    """The perturbations for ``env``: pushes sized on the pendulum's inertia, +-10/20 % parameter
-    mismatch, action and observation noise. ``quick`` keeps the larger sizes only."""
+    """The perturbations for ``env``: pushes sized on the inertia of its first coordinate
+    (``push_inertia``), model-plant mismatch of each family the env lists (``mismatch_parameters``: mass,
+    length, damping by +-10 / 20 %; the env's own factors where it gives them, e.g. the MACCEPA servo bandwidth
+    20 -> 50 1/s), action and observation noise. ``quick`` keeps the larger sizes and skips damping."""
     from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
 
     base = env.unwrapped
-    period = base.task.reference.period
-    inertia = float(getattr(base.model.params, "inertia", 1.0))
+    t_push = _push_time(base)
+    inertia = float(base.push_inertia)
     out = [Condition("nominal", 0.0, "nominal", lambda e: e)]
     duration = 0.05
-    # impulses giving a velocity jump dq' = impulse / (m l^2) of 0.25, 0.5 and 1 rad/s
+    # impulses giving a velocity jump dq' = impulse / inertia of 0.25, 0.5 and 1 rad/s
     dqs = (0.5, 1.0) if quick else (0.25, 0.5, 1.0)
     for dq in dqs:
         torque = dq * inertia / duration
@@ -161,16 +192,23 @@ def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
                 "push",
                 dq,
                 f"push {dq:g} rad/s",
-                lambda e, tq=torque: ImpulsePush(e, torque=tq, time=0.25 * period, duration=duration),
+                lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=duration),
             )
         )
-    scales = (-0.2, 0.2) if quick else (-0.2, -0.1, 0.1, 0.2)
-    families = ("mass", "length") if quick else ("mass", "length", "damping")
-    for name in families:
-        for s in scales:
+    default = (0.8, 1.2) if quick else (0.8, 0.9, 1.1, 1.2)
+    for name, paths in base.mismatch_parameters.items():
+        own = base.mismatch_factors.get(name)
+        if quick and own is None and name == "damping":
+            continue
+        factors = own or default
+        if quick and len(factors) > 2:
+            factors = (factors[0], factors[-1])
+        for f in factors:
+            what = name.replace("_", " ")
+            label = f"{what} x{f:g}" if abs(f - 1) >= 1 else f"{what} {100 * (f - 1):+.0f} %"
             out.append(
                 Condition(
-                    name, s, f"{name} {100 * s:+.0f} %", lambda e, n=name, f=1.0 + s: ParameterMismatch(e, **{n: f})
+                    name, f - 1.0, label, lambda e, p=paths, f=f: ParameterMismatch(e, dict.fromkeys(p, f))
                 )
             )
     for std in (0.1,) if quick else (0.05, 0.1, 0.2):
@@ -212,7 +250,16 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
             xs.append(np.array(base.state, dtype=np.float64))
             us.append(np.asarray(base.action_to_control(np.clip(action, -1, 1)), dtype=np.float64))
     # info's terms are already integrated over the step (h_term * dt)
-    out = {"J": -ret, "J_tracking": tracking, "J_control": control, "terminated": bool(terminated)}
+    success = bool(info.get("success", False))
+    out = {
+        "J": -ret,
+        "J_tracking": tracking,
+        "J_control": control,
+        "terminated": bool(terminated),
+        "failure": info.get("failure"),
+        "reached": base.events_reached(success),
+        "goal": base.n_goal_events,
+    }
     if record:
         out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us))
     return out
@@ -238,16 +285,12 @@ def make_agents(
                     f"(converged={oc.plan.converged})"
                 )
             mode = {"oc_open": "open_loop", "oc_closed": "closed_loop", "oc_rh": "receding_horizon"}[name]
-            agents[name] = OCAgent(
-                oc.model,
-                oc.task,
-                oc.plan,
-                obs_dim=oc.obs_dim,
-                action_offset=oc.action_offset,
-                action_gain=oc.action_gain,
-                mode=mode,
-                replan_every=replan_every if mode == "receding_horizon" else None,
-                replan_options=_replan_options(),
+            if mode == "receding_horizon" and not hasattr(oc.task, "reference"):
+                notes.append(f"{env_id}: {name} skipped (the receding horizon re-plans periodic tasks only)")
+                continue
+            rh = mode == "receding_horizon"
+            agents[name] = oc.with_mode(
+                mode, replan_every=replan_every if rh else None, replan_options=_replan_options() if rh else None
             )
         elif name in RL_AGENTS:
             import baselines
@@ -323,6 +366,14 @@ def evaluate(
                     "J_tracking": float(np.mean([r["J_tracking"] for r in res])),
                     "J_control": float(np.mean([r["J_control"] for r in res])),
                     "terminated": int(sum(r["terminated"] for r in res)),
+                    "failures": int(sum(r["failure"] is not None for r in res)),
+                    "goal_events": res[0]["goal"],
+                    # bars grasped of bars to grasp (the task's switches); 1 - failures for a tracking task
+                    "success": (
+                        sum(r["reached"] for r in res) / sum(r["goal"] for r in res)
+                        if res[0]["goal"]
+                        else 1.0 - sum(r["failure"] is not None for r in res) / len(res)
+                    ),
                     "wall_s": time.perf_counter() - t0,
                 }
             )
@@ -351,7 +402,12 @@ def table_rows(rows: list[dict[str, Any]], agent_names: Sequence[str]) -> list[s
             cells = []
             for a in agent_names:
                 r = next((r for r in er if r["agent"] == a and r["condition"] == label), None)
-                cells.append("-" if r is None else cell(r["J_mean"], r["J_std"]))
+                if r is None:
+                    cells.append("-")
+                elif r.get("goal_events"):  # bars grasped of bars to grasp next to J
+                    cells.append(f"{cell(r['J_mean'], r['J_std'])} ({100 * r['success']:.0f} %)")
+                else:
+                    cells.append(cell(r["J_mean"], r["J_std"]))
             out.append(f"| {env_id.split('/')[-1]} | {label} | " + " | ".join(cells) + " |")
     return out
 
@@ -361,9 +417,12 @@ def markdown(rows: list[dict[str, Any]], agent_names: Sequence[str]) -> str:
     cost terms."""
     names = [a for a in agent_names if any(r["agent"] == a for r in rows)]
     episodes = sorted({r["episodes"] for r in rows})
+    goals = any(r.get("goal_events") for r in rows)
     out = [
         f"Cost J = minus the return, mean ± std over {', '.join(map(str, episodes))} episodes per condition "
-        "(lower is better):",
+        "(lower is better)"
+        + ("; in brackets, for tasks with switches (the bars of brachiation), the switches reached of those to "
+           "reach, over the episodes:" if goals else ":"),
         "",
         *table_header(names),
         *table_rows(rows, names),
@@ -455,37 +514,44 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
         return None
     plt = pyplot()
     env = gym.make(env_id)
-    task = env.unwrapped.task
-    iq = task.tracked[0]
-    names = env.unwrapped.model.state_names
-    controls = env.unwrapped.model.control_names
+    base = env.unwrapped
+    task = base.task
+    iqs, iqds = base.coordinate_indices
+    names = base.model.state_names
+    controls = base.model.control_names
     env.close()
-    extra = [i for i in range(next(iter(traces.values()))["x"].shape[1]) if i not in task.tracked]
+    n = next(iter(traces.values()))["x"].shape[1]
+    extra = [i for i in range(n) if i not in iqs and i not in iqds]  # e.g. the stiffness, the servo states
     m = next(iter(traces.values()))["u"].shape[1]
-    n_ax = 1 + m + len(extra)
+    nq = len(iqs)
+    n_ax = nq + m + len(extra)
     fig, axes = plt.subplots(n_ax, 1, figsize=(9.5, 1.0 + 2.1 * n_ax), sharex=True)
     t_any = next(iter(traces.values()))["t"]
-    # the reference: a wide light band under the curves, so that it shows where they follow it
-    axes[0].plot(t_any, task.x_ref(t_any)[:, 0], color="0.75", lw=6, solid_capstyle="butt", label="reference", zorder=0)
+    if hasattr(task, "x_ref"):  # the reference: a wide light band under the curves, where they follow it
+        axes[0].plot(t_any, task.x_ref(t_any)[:, 0], color="0.75", lw=6, solid_capstyle="butt", label="reference",
+                     zorder=0)  # fmt: skip
     for name, tr in traces.items():
         st = {k: v for k, v in AGENT_STYLES.get(name, {}).items() if k in ("color", "ls", "lw")}
         st.setdefault("lw", 1.4)
         lab = AGENT_LABELS.get(name, name)
-        axes[0].plot(tr["t"], tr["x"][:, iq], label=lab, **st)
-        for j in range(m):
-            axes[1 + j].step(tr["t"][:-1], tr["u"][:, j], where="post", label=lab, **st)
-        for ax, i in zip(axes[1 + m :], extra, strict=True):
+        for ax, i in zip(axes[:nq], iqs, strict=True):
             ax.plot(tr["t"], tr["x"][:, i], label=lab, **st)
-    axes[0].set_ylabel(STATE_LABELS.get(names[iq], names[iq]), fontsize=9)
+        for j in range(m):
+            axes[nq + j].step(tr["t"][:-1], tr["u"][:, j], where="post", label=lab, **st)
+        for ax, i in zip(axes[nq + m :], extra, strict=True):
+            ax.plot(tr["t"], tr["x"][:, i], label=lab, **st)
+    for ax, i in zip(axes[:nq], iqs, strict=True):
+        ax.set_ylabel(STATE_LABELS.get(names[i], names[i]), fontsize=9)
     for j in range(m):
-        axes[1 + j].set_ylabel(CONTROL_LABELS.get(controls[j], controls[j]), fontsize=9)
-    for ax, i in zip(axes[1 + m :], extra, strict=True):
+        axes[nq + j].set_ylabel(CONTROL_LABELS.get(controls[j], controls[j]), fontsize=9)
+    for ax, i in zip(axes[nq + m :], extra, strict=True):
         ax.set_ylabel(STATE_LABELS.get(names[i], names[i]), fontsize=9)
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time t (s)")
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    axes[0].set_title(f"{env_id.split('/')[-1]}: first nominal episode (start on the reference)")
+    start = "start on the reference" if hasattr(task, "x_ref") else "nominal start; the angles re-base at each grasp"
+    axes[0].set_title(f"{env_id.split('/')[-1]}: first nominal episode ({start})")
     fig.tight_layout()
     p = out / f"trajectories_{env_id.split('/')[-1]}.png"
     fig.savefig(p, dpi=110)
@@ -506,7 +572,7 @@ def _build_parser():
         "--env",
         action="append",
         metavar="ID",
-        help=f"env id, repeatable (default: {', '.join(DEFAULT_ENVS)})",
+        help=f"env id, repeatable (default: {', '.join(DEFAULT_ENVS)}; with --quick: {', '.join(QUICK_ENVS)})",
     )
     p.add_argument(
         "--agents",
@@ -560,7 +626,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"note: {n}")
     t0 = time.perf_counter()
     rows, all_notes, all_traces = [], list(pre_notes), {}
-    for env_id in args.env or DEFAULT_ENVS:
+    for env_id in args.env or (QUICK_ENVS if args.fast else DEFAULT_ENVS):
         r, traces, notes = evaluate(
             env_id, names, episodes, args.seed, args.fast, args.models, show_progress=not args.no_progress
         )

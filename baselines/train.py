@@ -81,25 +81,26 @@ class PerturbInitialState(gym.Wrapper):
             seed = None
             base = self.env.unwrapped
             x0 = np.array(base.initial_state, dtype=np.float64)
-            iq, iqd = base.task.tracked
-            x0[iq] += self.std[0] * base.np_random.standard_normal()
-            x0[iqd] += self.std[1] * base.np_random.standard_normal()
+            iq, iqd = base.coordinate_indices
+            x0[list(iq)] += self.std[0] * base.np_random.standard_normal(len(iq))
+            x0[list(iqd)] += self.std[1] * base.np_random.standard_normal(len(iqd))
             options["state"] = x0
         return self.env.reset(seed=seed, options=options)
 
 
 def perturbed_initial_states(env: gym.Env, n: int, seed: int, q_std: float = 0.05, qdot_std: float = 0.1):
     """``n`` initial states for evaluation: the env's nominal ``x0`` first, then ``x0`` plus seeded
-    Gaussian noise of ``q_std`` (rad) and ``qdot_std`` (rad/s) on the tracked ``(q, q')``."""
+    Gaussian noise of ``q_std`` (rad) and ``qdot_std`` (rad/s) on the coordinates and rates ``(q, q')``
+    (the env's ``coordinate_indices``)."""
     base = env.unwrapped
     x_nom = np.array(base.initial_state, dtype=np.float64)
-    iq, iqd = base.task.tracked
+    iq, iqd = (list(i) for i in base.coordinate_indices)
     rng = np.random.default_rng(seed)
     out = [x_nom.copy()]
     for _ in range(n - 1):
         x = x_nom.copy()
-        x[iq] += q_std * rng.standard_normal()
-        x[iqd] += qdot_std * rng.standard_normal()
+        x[iq] += q_std * rng.standard_normal(len(iq))
+        x[iqd] += qdot_std * rng.standard_normal(len(iqd))
         out.append(x)
     return out
 

@@ -426,6 +426,17 @@ class OCAgent:
         action = np.clip(self.action_offset + self.action_gain * u, -1.0, 1.0).astype(np.float32)
         return (action[0] if single else action), next_state
 
+    def with_mode(self, mode: str, replan_every: int | None = None, replan_options: Any = None) -> OCAgent:
+        """The same plan run in another ``mode`` (a new agent; the plan, the model and the task are shared, not
+        copied): e.g. the open loop and the receding horizon of one closed-loop plan, as a comparison runs them."""
+        return type(self)(
+            self.model, self.task, self.plan, obs_dim=self.obs_dim, action_offset=self.action_offset,
+            action_gain=self.action_gain, mode=mode, replan_every=replan_every, solver_options=self.solver_options,
+            replan_options=replan_options if replan_options is not None else self.replan_options,
+            integrator=self.integrator, phase0=self.phase0, omega=self.omega,
+            stiffness_schedule=self.stiffness_schedule, layout=self.layout, limit_weight=self.limit_weight,
+        )  # fmt: skip
+
     def reset(self) -> None:
         """Forget the receding-horizon plans (every env restarts from the nominal plan)."""
         self._rh_plans.clear()

@@ -55,3 +55,23 @@ def test_table_layout_and_numbers_format():
     md = markdown(rows, ["oc_open", "oc_closed", "sac"])
     assert "| env | condition | OC closed loop | SAC |" in md
     assert "| PendulumTrack-v0 | nominal | 1.000 ± 0.10 | 1.000 ± 0.10 |" in md
+
+
+def test_brachiation_conditions_and_success_column():
+    from baselines.compare import conditions, markdown
+
+    env = gym.make("vsa_envs/BrachiationVSA-v0")
+    labels = [c.label for c in conditions(env, quick=False)]
+    assert "servo bandwidth x2.5" in labels  # the plant's servos at 50 1/s, the model's at 20
+    assert {"length -10 %", "length +10 %", "mass -20 %", "damping +20 %"} <= set(labels)
+    quick = [c.label for c in conditions(gym.make("vsa_envs/Brachiation-v0"), quick=True)]
+    assert "length -10 %" in quick and "length -5 %" not in quick and not any("damping" in q for q in quick)
+    # a push of 1 rad/s on the shoulder: torque * duration = M_11(q0) * 1 rad/s
+    push = next(c for c in conditions(env, quick=True) if c.label == "push 1 rad/s").wrap(env)
+    assert push.torque[0] * push.duration == pytest.approx(env.unwrapped.push_inertia)
+    rows = [
+        {"env": "vsa_envs/BrachiationVSA-v0", "agent": "oc_closed", "family": "nominal", "size": 0.0,
+         "condition": "nominal", "episodes": 2, "J_mean": 40.0, "J_std": 1.0, "J_tracking": 1.0, "J_control": 39.0,
+         "goal_events": 4, "success": 0.875}
+    ]  # fmt: skip
+    assert "| BrachiationVSA-v0 | nominal | 40.00 ± 1.0 (88 %) |" in markdown(rows, ["oc_closed"])

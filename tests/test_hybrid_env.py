@@ -497,3 +497,20 @@ def test_a_robot_can_reject_an_expected_event(ls_agent: OCAgent) -> None:
     env = Fragile()
     ret, infos, _ = _run(env, lambda o: ls_agent.predict(o)[0])
     assert infos[-1]["failure"] == "too_fast" and infos[-1]["events"][0].name == "switch_1_2"
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "goal"),
+    [
+        ("vsa_envs/PendulumTrack-v0", {}, 0),
+        ("vsa_envs/LinearSwitching-v0", {}, 2),
+        ("vsa_envs/Brachiation-v0", {"n_bars": 3}, 3),
+        ("vsa_envs/BrachiationVSA-v0", {}, 4),
+        ("vsa_envs/BrachiationVSA-v0", {"switching": "time"}, 3),
+    ],
+)
+def test_goal_events_count_the_switches_to_reach(env_id, kwargs, goal):
+    env = gym.make(env_id, **kwargs).unwrapped
+    env.reset(seed=0)
+    assert env.n_goal_events == goal
+    assert env.events_reached(True) == goal and env.events_reached(False) == 0

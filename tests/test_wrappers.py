@@ -115,3 +115,47 @@ def test_mismatch_scales_the_nominal_parameters_even_after_an_override():
     wrapped.reset(seed=0)
     assert env.unwrapped.model.params.mass == pytest.approx(1.1)
     env.close()
+
+
+def test_mismatch_of_nested_parameters_brachiation():
+    env = gym.make("vsa_envs/Brachiation-v0")
+    nominal = env.unwrapped.model.params.arm
+    wrapped = ParameterMismatch(env, {"arm.m1": 1.2, "arm.l2": 0.9})
+    wrapped.reset(seed=0)
+    arm = wrapped.unwrapped.model.params.arm
+    assert arm.m1 == pytest.approx(1.2 * nominal.m1) and arm.l2 == pytest.approx(0.9 * nominal.l2)
+    assert arm.m2 == nominal.m2 and arm.l1 == nominal.l1
+    with pytest.raises(ValueError, match="unknown parameter"):
+        ParameterMismatch(env, {"arm.mass": 1.1})
+    with pytest.raises(ValueError, match="below a value"):
+        ParameterMismatch(env, {"arm.m1.x": 1.1})
+
+
+def test_mismatch_over_every_link_set_and_a_tuple_field():
+    env = gym.make("vsa_envs/BrachiationVSA-v0")
+    p0 = env.unwrapped.model.params
+    wrapped = ParameterMismatch(env, {"arm_sets.*.m2": 1.1, "alpha": 2.5})
+    assert wrapped.perturbed_params["alpha"] == pytest.approx((50.0, 50.0))
+    wrapped.reset(seed=0)
+    p = wrapped.unwrapped.model.params
+    assert p.alpha == pytest.approx((2.5 * p0.alpha[0], 2.5 * p0.alpha[1]))
+    for s, s0 in zip(p.arm_sets, p0.arm_sets, strict=True):
+        assert s.m2 == pytest.approx(1.1 * s0.m2) and s.m1 == s0.m1
+    # the caller's own params win over the mismatch, field by field
+    wrapped.reset(seed=0, options={"params": {"alpha": [30.0, 30.0]}})
+    p = wrapped.unwrapped.model.params
+    assert p.alpha == (30.0, 30.0) and p.arm_sets[0].m2 == pytest.approx(1.1 * p0.arm_sets[0].m2)
+
+
+def test_observation_noise_reaches_the_features_derived_from_the_state():
+    env = ObservationNoise(gym.make("vsa_envs/Brachiation-v0"), std=0.05)
+    obs, _ = env.reset(seed=1)
+    base = env.unwrapped
+    x = base.state
+    names = base.observation_names
+    q1 = float(obs[0])
+    assert q1 != pytest.approx(float(x[0]), abs=1e-6)  # noisy
+    assert obs[names.index("sin_q1")] == pytest.approx(np.sin(q1), abs=1e-6)  # from the noisy q1
+    # the clock features are not a measurement
+    clean = base.observe_state(x)
+    np.testing.assert_array_equal(obs[base.model.state_dim + 6 :], clean[base.model.state_dim + 6 :])

@@ -119,6 +119,60 @@ class ImpulsePush(gym.Wrapper):
             base.disturbance = np.zeros_like(self.torque)
 
 
+def _expand(params: Any, path: str) -> list[tuple[str | int, ...]]:
+    """The concrete paths of a dotted ``path`` into a params dataclass (``"arm.m1"``, ``"arm_sets.*.m1"``,
+    ``"arm_sets.0.m1"``), as tuples of field names and tuple indices; ``ValueError`` names a wrong step."""
+    out: list[tuple[str | int, ...]] = [()]
+    for seg in path.split("."):
+        nxt = []
+        for p in out:
+            node = _get(params, p)
+            if isinstance(node, tuple) and node and all(dataclasses.is_dataclass(n) for n in node):
+                idx = range(len(node)) if seg == "*" else [int(seg)] if seg.isdigit() and int(seg) < len(node) else []
+                if not idx:
+                    raise ValueError(f"{path!r}: {seg!r} is not an index of a tuple of {len(node)} parameter sets")
+                nxt += [p + (i,) for i in idx]
+            elif dataclasses.is_dataclass(node):
+                names = [f.name for f in dataclasses.fields(node)]
+                if seg not in names:
+                    raise ValueError(f"unknown parameter {path!r}: {type(node).__name__} has {names}")
+                nxt.append(p + (seg,))
+            else:
+                raise ValueError(f"{path!r}: {seg!r} goes below a value")
+        out = nxt
+    return out
+
+
+def _get(params: Any, path: tuple[str | int, ...]) -> Any:
+    for seg in path:
+        params = params[seg] if isinstance(seg, int) else getattr(params, seg)
+    return params
+
+
+def _override(params: Any, path: tuple[str | int, ...], value: Any) -> dict:
+    """The nested reset-option dict that sets ``path`` of ``params`` to ``value`` (a tuple of parameter sets
+    takes a list with ``None`` for the sets it leaves alone, as :func:`vsa_envs.envs.base.make_params` reads)."""
+    head, rest = path[0], path[1:]
+    if not rest:
+        return {head: value}
+    node = getattr(params, head)
+    if isinstance(rest[0], int):
+        items: list[Any] = [None] * len(node)
+        i = rest[0]
+        items[i] = _override(node[i], rest[1:], value) if rest[1:] else value
+        return {head: items}
+    return {head: _override(node, rest, value)}
+
+
+def _merge(a: Any, b: Any) -> Any:
+    """``b`` over ``a`` for nested override dicts (lists merged item by item, ``None`` keeping the other)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return {k: _merge(a[k], b[k]) if k in a and k in b else (b[k] if k in b else a[k]) for k in {**a, **b}}
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [x if y is None else y if x is None else _merge(x, y) for x, y in zip(a, b, strict=True)]
+    return b
+
+
 class ParameterMismatch(gym.Wrapper):
     """Scale the env's model parameters at each reset: the plant differs from the nominal model.
 
@@ -129,36 +183,52 @@ class ParameterMismatch(gym.Wrapper):
 
     Args:
         env: an env of this package whose reset accepts ``options={"params": {...}}``.
-        **scales: factor per parameter name of the model's params dataclass, e.g.
-            ``mass=1.1, length=0.9, damping=1.2``.
+        scales: factor per parameter: a field of the model's params dataclass, or a dotted path into a nested
+            parameter dataclass (``"arm.m1"``; ``"*"`` runs over a tuple of parameter sets, ``"arm_sets.*.m1"``);
+            a tuple-valued field (a servo bandwidth per servo) is scaled entry by entry.
+        **kw_scales: the same as keywords, for plain field names: ``mass=1.1, length=0.9, damping=1.2``.
 
     Example::
 
         env = ParameterMismatch(gym.make("vsa_envs/PendulumTrack-v0"), mass=1.2)
+        env = ParameterMismatch(gym.make("vsa_envs/Brachiation-v0"), {"arm.m1": 1.2, "arm.m2": 1.2})
     """
 
-    def __init__(self, env: gym.Env, **scales: float) -> None:
+    def __init__(self, env: gym.Env, scales: dict[str, float] | None = None, **kw_scales: float) -> None:
         super().__init__(env)
         base = env.unwrapped
         params = getattr(getattr(base, "nominal_model", base.model), "params", None)
         if params is None or not dataclasses.is_dataclass(params):
             raise TypeError("ParameterMismatch needs an env whose model has a params dataclass")
-        names = {f.name for f in dataclasses.fields(params)}
-        unknown = set(scales) - names
-        if unknown:
-            raise ValueError(f"unknown parameter(s) {sorted(unknown)}; the model has {sorted(names)}")
-        self.scales = {k: float(v) for k, v in scales.items()}
+        self.scales = {k: float(v) for k, v in {**(scales or {}), **kw_scales}.items()}
+        self._paths = {k: _expand(params, k) for k in self.scales}  # validates every name
         #: the nominal parameters (the env's ``nominal_model``), whatever episode the env is in
         self.nominal = params
 
     @property
-    def perturbed_params(self) -> dict[str, float]:
-        """``{name: nominal * scale}``."""
-        return {k: float(getattr(self.nominal, k)) * s for k, s in self.scales.items()}
+    def perturbed_params(self) -> dict[str, Any]:
+        """``{name: nominal * scale}`` per name given (a list over the sets a ``"*"`` path covers)."""
+        out: dict[str, Any] = {}
+        for k, s in self.scales.items():
+            vals = [self._scaled(p, s) for p in self._paths[k]]
+            out[k] = vals[0] if len(vals) == 1 and "*" not in k else vals
+        return out
+
+    def _scaled(self, path: tuple[str | int, ...], s: float) -> Any:
+        v = _get(self.nominal, path)
+        return tuple(float(e) * s for e in v) if isinstance(v, tuple) else float(v) * s
+
+    def params_override(self) -> dict[str, Any]:
+        """The nested reset-option ``"params"`` dict of the scaled parameters."""
+        out: dict[str, Any] = {}
+        for k, s in self.scales.items():
+            for p in self._paths[k]:
+                out = _merge(out, _override(self.nominal, p, self._scaled(p, s)))
+        return out
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
-        options["params"] = {**self.perturbed_params, **dict(options.get("params") or {})}
+        options["params"] = _merge(self.params_override(), dict(options.get("params") or {}))
         return self.env.reset(seed=seed, options=options)
 
 
@@ -199,7 +269,9 @@ class ActionNoise(_SeededWrapper):
 class ObservationNoise(_SeededWrapper):
     """Gaussian noise on the observation (sensor noise).
 
-    By default only the plant-state components (the first ``n = model.state_dim`` entries) are noisy:
+    By default only the plant state is noisy (the first ``n = model.state_dim`` entries): for an env of this
+    package the noise goes on its state and the observation is the env's ``observe_state`` of the noisy state,
+    so the features it derives from the state (``sin q``, the gripper relative to the bar) see the same noise;
     the phase and reference features are the controller's own clock, not a measurement.
 
     Args:
@@ -215,6 +287,9 @@ class ObservationNoise(_SeededWrapper):
         super().__init__(env)
         if not isinstance(env.observation_space, gym.spaces.Box):
             raise TypeError("ObservationNoise needs a Box observation space")
+        #: the noise is on the plant state, and the observation is the env's for the noisy state (with the
+        #: derived features, e.g. ``sin q`` or the gripper relative to the bar, computed from it)
+        self._on_state = indices is None and hasattr(env.unwrapped, "observe_state")
         if indices is None:
             model = getattr(env.unwrapped, "model", None)
             size = model.state_dim if model is not None else int(np.prod(env.observation_space.shape))
@@ -225,8 +300,14 @@ class ObservationNoise(_SeededWrapper):
             raise ValueError("std must be non-negative")
 
     def _noisy(self, obs):
+        noise = self.std * self.rng.standard_normal(self.std.shape)
+        base = self.env.unwrapped
+        if self._on_state:  # a noisy plant state, and the features the env derives from it
+            x = np.array(base.state, dtype=np.float64)
+            x[self.indices] += noise
+            return np.asarray(base.observe_state(x), dtype=self.observation_space.dtype)
         out = np.array(obs, copy=True)
-        out[self.indices] = out[self.indices] + self.std * self.rng.standard_normal(self.std.shape)
+        out[self.indices] = out[self.indices] + noise
         return out.astype(self.observation_space.dtype)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

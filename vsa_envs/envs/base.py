@@ -213,6 +213,13 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
     #: the registered default time limit of the id this class serves (set by subclasses / registration)
     default_max_episode_steps: int | None = None
+    #: the model-plant mismatches a robustness study applies (:class:`vsa_envs.wrappers.ParameterMismatch`):
+    #: ``{family: parameter paths}``, each path a field of the params dataclass or a dotted path into a nested
+    #: one (``"arm.m1"``; ``"*"`` runs over a tuple of parameter sets, ``"arm_sets.*.m1"``); a family's paths
+    #: are scaled by one factor
+    mismatch_parameters: Mapping[str, tuple[str, ...]] = {}
+    #: the factors of a family other than the default +-10 / 20 % (e.g. a servo bandwidth of 20 -> 50 1/s)
+    mismatch_factors: Mapping[str, tuple[float, ...]] = {}
 
     def __init__(
         self,
@@ -510,6 +517,45 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     def initial_state(self) -> Array:
         """The default starting state ``x0`` (a copy)."""
         return self._x0.copy()
+
+    @property
+    def n_goal_events(self) -> int:
+        """Events the task must reach for success: its phase switches, plus the final event where one ends it
+        (a ladder of ``K`` bars: ``K`` grasps); 0 for a single-phase task ended by time (tracking)."""
+        if not self._multiphase:
+            return 0
+        return len(self._phases) - 1 + (self.task.final_transition is not None and self.switching == "event")
+
+    def events_reached(self, success: bool) -> int:
+        """Of :attr:`n_goal_events`, how many the episode has reached: all of them after a success, else the
+        phases completed so far (a grasp that failed, e.g. too fast, does not count)."""
+        return self.n_goal_events if success else min(self._phase, self.n_goal_events)
+
+    @property
+    def push_inertia(self) -> float:
+        """The inertia (kg m^2) felt by a generalised force on the first coordinate at the start: a pulse of
+        impulse ``P`` (N m s) on it changes that coordinate's rate by about ``P / push_inertia`` (what sizes a
+        robustness study's pushes). Default: the params' ``inertia`` (a pendulum), else 1."""
+        return float(getattr(self.nominal_model.params, "inertia", 1.0))
+
+    def observe_state(self, x: Any) -> np.ndarray:
+        """The observation the env would emit now if its plant state were ``x (n,)`` (same mode, step, phase and
+        clock): what a sensor that measures ``x`` reports. :class:`vsa_envs.wrappers.ObservationNoise` uses it, so
+        that the features derived from the state (``sin q``, the gripper relative to the bar) see the noise."""
+        x = np.asarray(x, dtype=np.float64).reshape(self._x.shape)
+        return self._observe(x, self._mode, self._step, self._phase, self._step * self.dt - self._phase_t0)
+
+    @property
+    def coordinate_indices(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """State indices ``(q, q')`` of the generalised coordinates and their rates: what a perturbed start
+        moves (training starts of :mod:`baselines.train`, the comparison's seeded starts). Default: the task's
+        ``tracked`` pair where it has one (a tracking task), else the first and the second half of the state
+        (a mechanical state ``[q, q']``); robots with other states (actuator states) override it."""
+        tracked = getattr(self.task, "tracked", None)
+        if tracked is not None:
+            return (int(tracked[0]),), (int(tracked[1]),)
+        n = self._x0.shape[0] // 2
+        return tuple(range(n)), tuple(range(n, 2 * n))
 
     @property
     def disturbance(self) -> Array:

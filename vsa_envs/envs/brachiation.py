@@ -72,6 +72,18 @@ class _BrachiationBase(HybridTaskEnv):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
     state_feature_names = ("sin_q1", "cos_q1", "sin_q2", "cos_q2", "gripper_dx", "gripper_dy")
+    mismatch_parameters = {
+        "mass": ("arm.m1", "arm.m2"),
+        "length": ("arm.l1", "arm.l2", "arm.lc1", "arm.lc2"),  # the geometry; the inertias about the COMs stay
+        "damping": ("arm.d1", "arm.d2"),
+    }
+    # +-20 % on the links moves the gripper's reach by 0.4 m against bars 1.2 m apart: no agent grasps
+    mismatch_factors = {"length": (0.9, 0.95, 1.05, 1.1)}
+
+    @property
+    def push_inertia(self) -> float:
+        """``M_11`` (kg m^2) at the start: the shoulder's inertia with the elbow held."""
+        return float(self.nominal_model.mass_matrix(self._phases[0].mode, self._x0)[0, 0])
 
     def _state_feature_bounds(self) -> tuple[Array, Array]:
         reach = 2.0 * self.nominal_model.arm(0).params.reach + max(self.nominal_model.params.bars)
@@ -394,6 +406,21 @@ class BrachiationVSAEnv(_BrachiationBase):
             state_obs_low=(-big, -big, -50.0, -50.0, -big, -big, -50.0, -50.0),
             state_obs_high=(big, big, 50.0, 50.0, big, big, 50.0, 50.0),
         )  # fmt: skip
+
+
+    mismatch_parameters = {
+        "mass": ("arm_sets.*.m1", "arm_sets.*.m2"),
+        "length": ("arm_sets.*.l1", "arm_sets.*.l2", "arm_sets.*.lc1", "arm_sets.*.lc2"),
+        "damping": ("arm_sets.*.d1", "arm_sets.*.d2"),
+        "servo_bandwidth": ("alpha",),
+    }
+    # the plant's servos at 50 1/s, the model's at 20 (models.md §3.2's alternative bandwidth)
+    mismatch_factors = {"length": (0.9, 0.95, 1.05, 1.1), "servo_bandwidth": (2.5,)}
+
+    @property
+    def coordinate_indices(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """``(q1, q2)`` and ``(q1', q2')``: the joints, not the servo states."""
+        return (0, 1), (2, 3)
 
 
 class BrachiationVectorEnv(HybridTaskVectorEnv):

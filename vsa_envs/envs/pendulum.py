@@ -67,6 +67,7 @@ class PeriodicPendulumEnv(HybridTaskEnv):
 
     #: one period of the default reference: the registered TimeLimit (set per subclass)
     default_max_episode_steps: int | None = None
+    mismatch_parameters = {"mass": ("mass",), "length": ("length",), "damping": ("damping",)}
 
     def __init__(
         self,
