@@ -7,6 +7,10 @@ paper 1 eq. 19) with a gradient-descent step on ``beta`` (eq. 28)::
 
     beta = 1 - eta * dJ*/dbeta,     dt_j <- dt_j / beta_j
 
+A step is accepted when it lowers the total cost; an inner solve that stops at its iteration limit
+(``options.ilqr.max_iter``) does not stop the descent (its trajectory's cost is a true cost at those
+times), but the result is only ``converged`` when the inner solve at the final times converged.
+
 The gradient ``dJ*/dbeta`` of the optimised cost is computed by **central finite differences**
 (relative step ``fd_step``), in one of two ways (``TemporalOptions.gradient``):
 
@@ -108,7 +112,10 @@ class TemporalResult:
         cost: ``J* + time cost`` at the end; ilqr_cost: ``J*`` alone.
         cost_history, scale_history: per accepted step (the first entry is the start).
         gradient: the last ``dJ/dbeta``; iterations: gradient steps taken; solves: iLQR solves run.
-        converged, status, message: how the loop ended; wall_time: seconds.
+        converged, status, message: how the loop ended (``status``: ``"converged"``, ``"max_iter"``,
+            ``"ilqr_not_converged"``: the outer test was met but the inner solve at the final times hit its
+            limit, ``"gradient_failed"``, ``"ilqr_failed"``: a non-finite cost); ``converged`` also needs
+            the final inner solve converged; wall_time: seconds.
     """
 
     problem: HybridProblem
@@ -196,9 +203,12 @@ def _descend(
     status, message, converged = "max_iter", f"iteration limit {opt.max_iter} reached", False
     g = np.zeros(P)
     it = 0
-    if not result.converged:
-        status, message = "ilqr_failed", f"inner iLQR did not converge: {result.message}"
-    while result.converged and it < opt.max_iter:
+    # an inner solve stopped by its iteration limit still yields a trajectory and its true cost at those times:
+    # the descent goes on from it (the gradient is then that of its feedback law's cost, an upper bound on J*);
+    # only a non-finite cost stops the loop, and the result says whether its inner solve converged (below)
+    if not np.isfinite(J):
+        status, message = "ilqr_failed", f"the inner iLQR's cost is not finite: {result.message}"
+    while np.isfinite(J) and it < opt.max_iter:
         g, n = beta_gradient(make_problem, scale, result, opt.time_weights, opt.gradient, opt.fd_step, mask, opt.ilqr)
         solves += n
         if not np.all(np.isfinite(g)):
@@ -220,7 +230,7 @@ def _descend(
             cand = solve(cand_problem, u_init=result, options=opt.ilqr)
             solves += 1
             J_new = cand.cost + time_cost(cand_problem, opt.time_weights)
-            if cand.converged and J_new < J:
+            if np.isfinite(J_new) and J_new < J:  # a lower cost is a descent, converged inner solve or not
                 accepted = True
                 break
             eta *= opt.shrink
@@ -240,6 +250,11 @@ def _descend(
             converged, status = True, "converged"
             message = f"step {float(np.abs(step).max()):.3g} / relative decrease {rel:.3g} below tolerance"
             break
+    if not result.converged:  # the times may be fine, but the controls at them are not an optimum
+        converged = False
+        if status == "converged":
+            status = "ilqr_not_converged"
+        message += f"; the inner iLQR at the final times did not converge ({result.status}: {result.message})"
     return TemporalResult(
         problem=problem,
         result=result,

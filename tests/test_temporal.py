@@ -113,3 +113,25 @@ def test_frequency_optimisation_reaches_the_paper_optimum() -> None:
     assert out.omega_history[0] == 1.0 and np.all(np.diff(out.cost_history) < 0)
     assert out.task.reference.omega == pytest.approx(out.omega)
     np.testing.assert_allclose(out.result.x[0], [0.0, 0.5 * out.omega])  # starts on the reference
+
+
+
+def test_inner_solves_at_their_iteration_limit_do_not_stop_the_descent() -> None:
+    """A step that lowers the cost is taken even when its inner iLQR stops at ``max_iter``: it used to be
+    rejected, the step shrunk 12 times and the loop reported ``converged`` after 0 steps with |dJ/dbeta| = 180.
+    The result now says that the inner solve did not converge. A first solve that does not converge no longer
+    stops the loop before its first step either."""
+    from planners import ILQROptions
+
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    capped = ILQROptions(max_iter=0)  # every inner solve away from the optimum stops at its limit
+    start = solve(problem)
+    out = optimize_times(problem, u_init=start, options=TemporalOptions(max_iter=4, ilqr=capped))
+    assert out.iterations >= 1 and np.all(np.diff(out.cost_history) < 0)
+    assert not out.converged and not out.result.converged and out.status == "ilqr_not_converged"
+    assert "did not converge" in out.message
+    cold = optimize_times(problem, u_init=0.5 * start.u, options=TemporalOptions(max_iter=2, ilqr=capped))
+    assert cold.iterations >= 1 and cold.cost < cold.cost_history[0] and not cold.converged
+    # with converging inner solves nothing changes: converged, and the status says so
+    done = optimize_times(problem, options=TemporalOptions(max_iter=100, tol_cost=1e-4))
+    assert done.converged and done.status == "converged" and done.result.converged
