@@ -403,3 +403,15 @@ def test_simulator_events_match_solve_ivp(gait) -> None:
     np.testing.assert_allclose(events[0].state_after, model.jump(TOUCHDOWN, x1m), atol=1e-10)
     np.testing.assert_allclose(events[1].state_before, x2m, atol=1e-9)
     np.testing.assert_allclose(events[1].state_after, model.jump(LIFTOFF, x2m), atol=1e-9)
+
+
+def test_touchdown_outputs_and_their_jacobian() -> None:
+    model = VSAHopper()
+    rng = np.random.default_rng(7)
+    for mode in (FLIGHT, STANCE):
+        x = _state(rng, mode)
+        y = model.touchdown_outputs(x)
+        assert y[0] == pytest.approx(model.foot_position(x)[1], abs=1e-15)
+        assert y[1] == pytest.approx(float(model.mu(x)), abs=1e-15)
+        fd = fd_jacobian(model.touchdown_outputs, x)
+        np.testing.assert_allclose(model.touchdown_outputs_jacobian(x), fd, rtol=0, atol=1e-8)

@@ -437,6 +437,29 @@ class VSAHopper(HybridModel):
         th = x[..., 2]
         return x[..., 5] * np.cos(th) + x[..., 6] * np.sin(th) + self._params.r0 * x[..., 7]  # paper 2 eq. 46
 
+    def touchdown_outputs(self, x: Array) -> Array:
+        """``[y_foot, mu]``: the foot height ``y - r cos(theta)`` (m) and ``mu`` (m/s, eq. 46), the two outputs
+        paper 2's touchdown cost (eq. 45) weighs, ``(..., 2)``."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape[:-1] + (2,))
+        out[..., 0] = x[..., 1] - x[..., 4] * np.cos(x[..., 2])
+        out[..., 1] = self.mu(x)
+        return out
+
+    def touchdown_outputs_jacobian(self, x: Array) -> Array:
+        """``d[y_foot, mu]/dx``, ``(..., 2, 10)``."""
+        x = np.asarray(x, dtype=np.float64)
+        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
+        out = np.zeros(x.shape[:-1] + (2, 10))
+        out[..., 0, 1] = 1.0
+        out[..., 0, 2] = x[..., 4] * s
+        out[..., 0, 4] = -c
+        out[..., 1, 2] = -x[..., 5] * s + x[..., 6] * c
+        out[..., 1, 5] = c
+        out[..., 1, 6] = s
+        out[..., 1, 7] = self._params.r0
+        return out
+
     def impact_sigma(self) -> float:
         """``sigma = a^T M1^-1 a`` (1/kg), constant; 5.6991 for the defaults (models.md §4.4)."""
         return self._sigma
