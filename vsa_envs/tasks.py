@@ -645,7 +645,11 @@ def maccepa_brachiation_task(
     Weights: ``times`` are paper 2's optimised ``T_1, T_2, T_3, T_f`` (S2); the distances are S2's (bars at one
     height: A); ``Q_Tj = Q_Tf = diag(1e4, 1e4, 1e2, 1e2)``, ``R1 = 1e-4 I``, ``R2 = 1e-3`` and ``w_T = 10`` are
     **not in the paper**: models.md §3.4's assumptions (``w_T = 10`` is paper 1's swing-up value); the start
-    ``x0 = 0`` (hanging at rest, servos at 0) is assumed too (A).
+    ``x0 = 0`` (hanging at rest, servos at 0) is assumed too (A). The gripper weights are Bryson's rule for a
+    1 cm miss and a 0.1 m/s arrival (each costs 1): kept (assumed), because a *converged* swing-up reaches the
+    bar with them (0.1 cm off, 0.006 m/s, effort 1.4 at ``T_1 = 2`` s, dt 0.05 s): a 1 cm miss costs about
+    as much as the whole swing-up's effort, far more than it saves. A plan that ends centimetres off the bar
+    is an iLQR stopped by its iteration limit (the swing-up needs ~250 iterations), not this optimum.
 
     Args:
         model: a MACCEPA brachiator with ``gripper``, ``gripper_jacobian``, ``spring_force(mode, x) (...)``,

@@ -352,7 +352,9 @@ class BrachiationVSAEnv(_BrachiationBase):
     Minus paper 2's eq. (39) as it accrues: ``-(u^T R1 u + R2 F^2) dt`` per step (``F`` the spring tension), at
     each grasp ``-(y - y_j*)^T Q (y - y_j*)`` on the gripper, at the first grasp also ``-w_T T_1``, and the
     final grasp's cost at the end. ``Q = diag(1e4, 1e4, 1e2, 1e2)``, ``R1 = 1e-4 I``, ``R2 = 1e-3``, ``w_T = 10``
-    are **not in the paper** (models.md §3.4's assumptions). ``info["cost_tracking"]`` holds the spring term.
+    are **not in the paper** (models.md §3.4's assumptions; kept: a converged plan with them reaches each bar
+    within a few mm, see :func:`~vsa_envs.tasks.maccepa_brachiation_task`). ``info["cost_tracking"]`` holds the
+    spring term.
 
     ## Starting State
 
@@ -361,8 +363,10 @@ class BrachiationVSAEnv(_BrachiationBase):
     ## Episode End
 
     Success at the fourth grasp; failure on a grasp faster than ``max_grasp_speed`` (0.5 m/s, **assumed**;
-    capture radius 2 cm, **assumed**), a swing lasting twice its scheduled duration without a grasp, or the
-    state out of range.
+    capture radius 2 cm, **assumed**, kept: a plan that reaches the bar at rest grasps well inside it), a swing
+    lasting twice its scheduled duration without a grasp, or the state out of range. The grasp is the event at
+    the gripper's closest approach inside the disc (``grasp_rule="closest"``); ``switching="time"`` switches at
+    the schedule instead.
 
     ## Arguments
 
