@@ -21,12 +21,20 @@ phase of the plan starts at the detected event, wherever the planned switching i
 that runs past its planned end holds its last feedforward and gain until its event. Paper 2 relies on
 the feedback law to absorb this timing mismatch between the time-based plan and the event-based plant.
 
+**Hop after hop** (a task that repeats a cycle, ``MultiPhaseTask.cycle``, e.g. the hopper's flight and
+stance): the agent plans one cycle, ``task.first_cycle()``, and runs it cycle after cycle: env phase ``j``
+runs plan phase ``j % cycle`` at the phase time the env reports, so the plan restarts at every detected
+event (a touchdown re-indexes stance, a lift-off flight), and a phase that lasts longer than planned
+holds its last control and gain, as above (paper 2 Sec. IV-C-3; restarting the phase clock at each event
+is models.md §4.5's implementation choice).
+
 The agent is a ``PolicyPredictor`` (``stable_baselines3.common.type_aliases``): ``predict(obs, state,
 episode_start, deterministic) -> (action, state)`` with SB3's shapes, so
 ``stable_baselines3.common.evaluation.evaluate_policy`` runs it on a single env or a VecEnv. The
 recurrent ``state`` is an int array ``(B,)``: each env's step index for a periodic task (with
-``state=None`` read off the observation's phase ``(sin, cos)``), the current phase index for a
-multi-phase task; it restarts at 0 where ``episode_start`` is true.
+``state=None`` read off the observation's phase ``(sin, cos)``), the current phase index of the task for a
+multi-phase task (the env's phase, not reduced modulo a cycle); it restarts at 0 where ``episode_start`` is
+true.
 
 The agent refuses what it cannot honour, with a clear error: wrappers that change the observations or
 actions it reads (``RescaleAction``, ``NormalizeObservation``, ...; make the agent for the unwrapped
@@ -220,7 +228,8 @@ class OCAgent:
     ``plan`` (the nominal :class:`Plan`), ``model`` (the agent's own copy), ``task``, ``mode``,
     ``replan_every``, ``omega`` (the reference frequency the plan tracks, periodic tasks),
     ``layout`` (where it reads the observation), ``limit_weight`` (the state-limit penalty the plan
-    needed; 0: none).
+    needed; 0: none), ``cycle`` (phases per cycle when the plan is one cycle of a repeating task, run
+    cycle after cycle; else ``None``).
     """
 
     def __init__(
@@ -259,6 +268,7 @@ class OCAgent:
             raise ValueError(f"layout.state names {len(self.layout.state)} components, the plan has {self.n}")
         if self.multiphase and (self.layout.phase_time is None or (model.n_modes > 1 and self.layout.mode is None)):
             raise ValueError("a multi-phase agent needs the mode and phase_time in the observation layout")
+        self.cycle = _plan_cycle(task, plan) if self.multiphase else None
         # action = offset + gain * u (the env's control_to_action, which is affine)
         self.action_offset = np.asarray(action_offset, dtype=np.float64).reshape(self.m)
         self.action_gain = np.asarray(action_gain, dtype=np.float64).reshape(self.m)
@@ -316,7 +326,9 @@ class OCAgent:
             solver_options: passed to ``planners.solve`` for the nominal plan.
             replan_options: passed to ``planners.solve`` when re-planning (default: solver_options).
             integrator: discretisation of the planner's problem.
-            u_init: initial control sequence (N, m) for the nominal plan (default: zeros).
+            u_init: initial control sequence (N, m) for the nominal plan (default: zeros); for a task that
+                repeats a cycle (``task.cycle``), the plan is of one cycle (``task.first_cycle()``), so N is
+                one cycle's steps.
 
         Raises:
             ValueError: a wrapper changes the observations or actions; the plan cannot keep the env's
@@ -342,7 +354,9 @@ class OCAgent:
         elif optimize_stiffness:
             plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator, u_lo, u_hi)
         else:
-            problem = task_problem(model, task, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
+            # a repeating task (a gait): plan one cycle, run it cycle after cycle (plan phase = env phase % cycle)
+            planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+            problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
             plan, weight = _plan(problem, base, u_init, solver_options)
         return cls(
             model,
@@ -411,7 +425,8 @@ class OCAgent:
         x = self.layout.state_of(obs)
         if self.multiphase:
             phase = self._phase_of(obs, None if given is None else np.where(start, 0, given))
-            k = self.plan.index(phase, obs[:, self.layout.phase_time], self.dt)
+            plan_phase = phase if self.cycle is None else np.mod(phase, self.cycle)
+            k = self.plan.index(plan_phase, obs[:, self.layout.phase_time], self.dt)
             u = self.plan.control(k, x, feedback=self.mode == "closed_loop")
             next_state = phase
         else:
@@ -443,15 +458,17 @@ class OCAgent:
 
     # ------------------------------------------------------------------ control law
     def _phase_of(self, obs: Array, tracked: Array | None) -> Array:
-        """The plan phase of each observation: the env's phase feature where the layout has one, else the
-        first phase at or after ``tracked`` (0 if ``None``) whose mode is the observed mode."""
+        """The phase of each observation (of the plan; of the task when the plan is one cycle of it, see
+        :attr:`cycle`): the env's phase feature where the layout has one, else the first phase at or after
+        ``tracked`` (0 if ``None``) whose mode is the observed mode."""
+        n_phases = self.plan.n_phases if self.cycle is None else self.task.n_phases
         if self.layout.phase is not None:  # the env says which phase it is in
             phase = np.rint(obs[:, self.layout.phase]).astype(np.int64)
-            return np.clip(phase, 0, self.plan.n_phases - 1)
+            return np.clip(phase, 0, n_phases - 1)
         modes = self.layout.mode_of(obs)
-        start = np.zeros(len(obs), dtype=np.int64) if tracked is None else np.clip(tracked, 0, self.plan.n_phases - 1)
+        start = np.zeros(len(obs), dtype=np.int64) if tracked is None else np.clip(tracked, 0, n_phases - 1)
         out = np.empty(len(obs), dtype=np.int64)
-        pm = self.plan.phase_modes
+        pm = self.plan.phase_modes if self.cycle is None else np.array([ph.mode for ph in self.task.phases])
         for b in range(len(obs)):
             hits = np.flatnonzero(pm[start[b]:] == modes[b])
             if hits.size == 0:
@@ -595,8 +612,9 @@ class OCAgent:
 
     def __repr__(self) -> str:
         omega = "" if self.omega is None else f", omega={self.omega:.6g}"
+        cycle = "" if self.cycle is None else f", cycle={self.cycle}"
         return (
-            f"OCAgent(mode={self.mode!r}, N={self.plan.n_steps}, phases={self.plan.n_phases}, "
+            f"OCAgent(mode={self.mode!r}, N={self.plan.n_steps}, phases={self.plan.n_phases}{cycle}, "
             f"J={self.plan.cost:.6g}{omega}, replan_every={self.replan_every})"
         )
 
@@ -641,6 +659,19 @@ def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[
 
 
 # ---------------------------------------------------------------------- helpers
+def _plan_cycle(task: MultiPhaseTask, plan: Plan) -> int | None:
+    """Phases per cycle when ``plan`` is one cycle of ``task``, a task repeating a cycle (``task.cycle``) of
+    more phases than the plan has; ``None`` when the plan covers the task's phases one for one."""
+    c = task.cycle
+    if c is None or plan.n_phases == task.n_phases:
+        return None
+    modes = [ph.mode for ph in task.phases[:c]]
+    if plan.n_phases != c or list(plan.phase_modes) != modes:
+        raise ValueError(f"the plan's {plan.n_phases} phases (modes {list(plan.phase_modes)}) are neither the task's "
+                         f"{task.n_phases} nor one cycle of it ({c} phases, modes {modes})")
+    return int(c)
+
+
 def _affine_action_map(base: Any, m: int) -> tuple[Array, Array]:
     """``(offset, gain)`` with ``action = offset + gain * u`` from the env's ``control_to_action``
     (or ``control_scale``: ``action = u / scale``)."""

@@ -248,3 +248,117 @@ def test_stiffness_profile_of_the_vsa_agent():
     assert k[0] == pytest.approx(20.0) and 27.0 < k[len(k) // 2] < 33.0
     with pytest.raises(ValueError):
         OCAgent.from_env(_make(ENV_IDS[0]), optimize_stiffness=True)
+
+
+# ---------------------------------------------------------------------------- a repeating cycle (hop after hop)
+def _hopper_cycle_agent(layout_phase: bool = True, n_hops: int = 3) -> OCAgent:
+    """A hand-made one-hop plan (flight 410 steps, stance 77; ``u1[k] = k``, ``L = 0`` but ``L[k, 1, 1] = 1``)
+    on the hopper task of ``n_hops`` hops (``cycle = 2``); observation ``[x (10), mode one-hot (2), phase,
+    phase_time, time]`` (without the phase feature if not ``layout_phase``)."""
+    from vsa_envs.envs.base import ObservationLayout
+    from vsa_envs.models.hopper import VSAHopper
+    from vsa_envs.tasks import hopper_task
+
+    model = VSAHopper()
+    task = hopper_task(model, n_hops=n_hops, x0=np.r_[0.0, 0.75, np.zeros(8)])
+    n1, n = task.phase_steps[0], sum(task.phase_steps[:2])
+    u = np.zeros((n, 4))
+    u[:, 0] = np.arange(n)
+    L = np.zeros((n, 4, 10))
+    L[:, 1, 1] = 1.0
+    plan = Plan(t=np.arange(n + 1) * task.dt, x=np.zeros((n + 1, 10)), u=u, L=L, cost=1.0,
+                phase_starts=np.array([0, n1, n]), phase_modes=np.array([0, 1]))  # fmt: skip
+    if layout_phase:
+        layout, d = ObservationLayout(tuple(range(10)), (10, 11), phase=12, phase_time=13), 15
+    else:
+        layout, d = ObservationLayout(tuple(range(10)), (10, 11), phase_time=12), 14
+    return OCAgent(model, task, plan, obs_dim=d, action_offset=np.zeros(4), action_gain=np.ones(4), layout=layout)
+
+
+def _hop_obs(agent: OCAgent, phase: int, phase_time: float, y: float = 0.0) -> np.ndarray:
+    mode = agent.task.phases[phase].mode
+    x = np.zeros(10)
+    x[1] = y
+    feats = [phase, phase_time, 0.0] if agent.layout.phase is not None else [phase_time, 0.0]
+    return np.array([*x, mode == 0, mode == 1, *feats], dtype=np.float32)
+
+
+def test_cyclic_task_runs_the_one_cycle_plan_hop_after_hop():
+    agent = _hopper_cycle_agent()
+    assert agent.cycle == 2 and agent.plan.n_phases == 2 and agent.task.n_phases == 6
+    n1, n = int(agent.plan.phase_starts[1]), agent.plan.n_steps
+    gain = np.full(4, 1e-3)
+    agent.action_gain = gain  # u1 = k would clip at 1: read the plan index back through a small gain
+    cases = [  # (env phase, phase time) -> plan index
+        (0, 0.0, 0), (0, 0.2, 200), (1, 0.0, n1), (1, 0.05, n1 + 50),
+        (2, 0.0, 0), (2, 0.3, 300), (3, 0.01, n1 + 10), (4, 0.1, 100), (5, 0.076, n - 1),
+        (2, 0.45, n1 - 1),  # a flight longer than planned holds the flight's last control and gain
+        (5, 0.2, n - 1),  # a stance longer than planned holds the plan's last
+    ]  # fmt: skip
+    obs = np.stack([_hop_obs(agent, j, t, y=0.5) for j, t, _ in cases])
+    a, state = agent.predict(obs)
+    np.testing.assert_allclose(a[:, 0] / gain[0], [k for *_, k in cases], atol=0.05)
+    np.testing.assert_allclose(a[:, 1] / gain[1], 0.5, rtol=1e-6)  # the gain acts in every hop
+    np.testing.assert_array_equal(state, [j for j, *_ in cases])  # the env's phase, not modulo the cycle
+
+
+def test_cyclic_task_tracks_the_phase_by_mode_across_cycles():
+    """Without the phase feature the agent finds the phase from its mode, the previous phase and the task."""
+    agent = _hopper_cycle_agent(layout_phase=False)
+    agent.action_gain = np.full(4, 1e-3)
+    n1 = int(agent.plan.phase_starts[1])
+    # stance of hop 1 (phase 1) seen, then a flight: phase 2 (plan phase 0), then its stance: phase 3
+    a, state = agent.predict(_hop_obs(agent, 2, 0.1), state=np.array([1]))
+    assert state[0] == 2 and a[0] == pytest.approx(1e-3 * 100, abs=1e-6)
+    a, state = agent.predict(_hop_obs(agent, 3, 0.02), state=state)
+    assert state[0] == 3 and a[0] == pytest.approx(1e-3 * (n1 + 20), abs=1e-6)
+    _, state = agent.predict(_hop_obs(agent, 3, 0.02), state=np.array([3]), episode_start=np.array([True]))
+    assert state[0] == 1  # a new episode tracks from phase 0
+
+
+def test_plan_neither_the_task_nor_one_cycle_is_refused():
+    agent = _hopper_cycle_agent()
+    p = agent.plan
+    flight_only = Plan(t=p.t[:411], x=p.x[:411], u=p.u[:410], L=p.L[:410], cost=1.0)
+    with pytest.raises(ValueError, match="one cycle"):
+        OCAgent(agent.model, agent.task, flight_only, obs_dim=15, action_offset=np.zeros(4),
+                action_gain=np.ones(4), layout=agent.layout)  # fmt: skip
+
+
+class _CyclicEnv:
+    """The bits of an env that ``from_env`` and ``load`` read: the hopper on a 4-hop task."""
+
+    def __init__(self):
+        from vsa_envs.envs.base import ObservationLayout
+        from vsa_envs.models.hopper import VSAHopper
+        from vsa_envs.tasks import hopper_task
+
+        self.unwrapped = self
+        self.model = VSAHopper()
+        self.task = hopper_task(self.model, n_hops=4)
+        self.observation_layout = ObservationLayout(tuple(range(10)), (10, 11), phase=12, phase_time=13)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (15,))
+        lo, hi = np.array(self.model.params.u_low), np.array(self.model.params.u_high)
+        self._mid, self._half = (hi + lo) / 2, (hi - lo) / 2
+
+    def control_to_action(self, u):
+        return (np.asarray(u) - self._mid) / self._half
+
+
+def test_from_env_plans_one_cycle_of_a_repeating_task(tmp_path):
+    env = _CyclicEnv()
+    n = sum(env.task.phase_steps[:2])
+    agent = OCAgent.from_env(env, u_init=np.tile(env.model.params.u_nominal, (n, 1)))
+    assert agent.cycle == 2 and agent.plan.n_phases == 2 and agent.plan.n_steps == n == 487
+    assert agent.plan.converged and agent.plan.cost == pytest.approx(0.014390, rel=1e-3)  # measured
+    assert "cycle=2" in repr(agent) and agent.with_mode("open_loop").cycle == 2
+    path = tmp_path / "hop.npz"
+    agent.save(path)
+    loaded = OCAgent.load(path, env)
+    assert loaded.cycle == 2
+    x = agent.plan.x[100] + 1e-3
+    obs = np.stack([np.r_[x, 1, 0, j, 0.1, 0.0] for j in (0, 2, 6)]).astype(np.float32)
+    a, _ = loaded.predict(obs)
+    np.testing.assert_array_equal(a, agent.predict(obs)[0])
+    np.testing.assert_array_equal(a[1], a[0])  # hop 2 and hop 4 fly the plan of hop 1
+    np.testing.assert_array_equal(a[2], a[0])
