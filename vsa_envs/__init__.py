@@ -1,8 +1,8 @@
 """vsa-envs: Gymnasium environments for robots with variable stiffness actuators and hybrid dynamics.
 
 Importing the package registers its environments (``vsa_envs/PendulumTrack-v0``,
-``vsa_envs/PendulumVSA-v0``, ``vsa_envs/LinearSwitching-v0``; see :data:`vsa_envs.registration.ENV_IDS`) with
-Gymnasium. The env classes are in :mod:`vsa_envs.envs` (``help(vsa_envs.envs.HybridTaskEnv)``: the generic
+``vsa_envs/PendulumVSA-v0``, ``vsa_envs/LinearSwitching-v0``, the brachiators, ``vsa_envs/HopperVSA-v0``; see
+:data:`vsa_envs.registration.ENV_IDS`) with Gymnasium. The env classes are in :mod:`vsa_envs.envs` (``help(vsa_envs.envs.HybridTaskEnv)``: the generic
 base every robot stands on; ``help(vsa_envs.envs.pendulum.PendulumVSAEnv)``: an env's documentation page).
 """
 

@@ -48,6 +48,10 @@ ENV_SPECS: dict[str, EnvEntry] = {
     "vsa_envs/BrachiationVSA-v0": EnvEntry(
         "vsa_envs.envs.brachiation:BrachiationVSAEnv", "vsa_envs.envs.brachiation:BrachiationVSAVectorEnv", 1000
     ),
+    # 100 hops of 0.490 s at dt = 1 ms: 49 040 steps
+    "vsa_envs/HopperVSA-v0": EnvEntry(
+        "vsa_envs.envs.hopper:HopperVSAEnv", "vsa_envs.envs.hopper:HopperVSAVectorEnv", 50_000
+    ),
 }
 
 #: every env id this package registers

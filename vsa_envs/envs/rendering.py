@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
-__all__ = ["BrachiationRenderer", "LinearSwitchingRenderer", "PendulumRenderer"]
+__all__ = ["BrachiationRenderer", "HopperRenderer", "LinearSwitchingRenderer", "PendulumRenderer"]
 
 WHITE = (255, 255, 255)
 ROD = (204, 77, 77)
@@ -238,3 +238,82 @@ class PendulumRenderer(_Canvas):
         control_bar(pg, surf, control)
         pg.draw.line(surf, PIVOT, (c[0], round(0.92 * s)), (c[0], round(0.97 * s)), 1)
         return surf
+
+
+class HopperRenderer(_Canvas):
+    """Draws the one-legged hopper side on, the camera following the hip forward: the ground (with a tick every
+    0.5 m, so the travel shows), the leg from the hip to the foot (its spring as a zigzag, compressed in stance,
+    more orange when stiffer), the body as a bar through the hip at its angle, the foot (filled on the ground), two
+    gauges on the right for the hip and leg stiffness commands as fractions of their ranges, and the hip torque
+    command as a bar at the bottom."""
+
+    caption = "vsa_envs hopper"
+
+    def render(
+        self,
+        hip: tuple[float, float],
+        theta: float,
+        phi: float,
+        r: float,
+        r0: float,
+        stance: bool,
+        hip_stiffness: float = 0.0,
+        leg_stiffness: float = 0.0,
+        control: float = 0.0,
+    ) -> np.ndarray | None:
+        """Draw one frame: the hip ``(x, y)`` (m), the leg and body angles from the downward vertical (rad, CCW
+        positive), the leg length ``r`` and rest length ``r0`` (m), whether the foot is on the ground, the
+        stiffness commands as fractions of their ranges, the hip torque command in [-1, 1]."""
+        pg, s = self._pg, self.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        span = 2.2 * r0  # metres across the frame
+        scale = s / span
+        cx = float(hip[0])  # the camera follows the hip
+        ground = round(0.8 * s)
+
+        def px(x: float, y: float) -> tuple[int, int]:
+            return round(0.5 * s + (x - cx) * scale), round(ground - y * scale)
+
+        pg.draw.line(surf, PIVOT, (0, ground), (s, ground), 2)
+        first = math.floor((cx - span) / 0.5)
+        for i in range(first, first + int(4 * span) + 3):  # ticks every 0.5 m
+            tx = px(0.5 * i, 0.0)[0]
+            if 0 <= tx < s:
+                pg.draw.line(surf, GHOST, (tx, ground), (tx, ground + s // 40), 1)
+        hx, hy = float(hip[0]), float(hip[1])
+        sn, cs = math.sin(theta), math.cos(theta)
+        foot = (hx + r * sn, hy - r * cs)
+        # the leg: a rigid upper part, then the spring (a zigzag) to the foot
+        upper = 0.35 * r0
+        knee = (hx + upper * sn, hy - upper * cs)
+        frac_l = min(max(float(leg_stiffness), 0.0), 1.0)
+        colour = tuple(round(a + (b - a) * frac_l) for a, b in zip(SOFT, STIFF, strict=True))
+        pg.draw.line(surf, ROD, px(hx, hy), px(*knee), max(3, s // 70))
+        n, amp = 10, 0.04 * r0
+        pts = []
+        for i in range(n + 1):
+            f = i / n
+            off = 0.0 if i in (0, n) else (amp if i % 2 else -amp)
+            pts.append(px(knee[0] + (foot[0] - knee[0]) * f + off * cs, knee[1] + (foot[1] - knee[1]) * f + off * sn))
+        pg.draw.lines(surf, colour, False, pts, 1 + round(3 * frac_l))
+        pg.draw.circle(surf, PIVOT, px(*foot), max(3, s // 80), 0 if stance else 1)
+        # the body: a bar through the hip, perpendicular to its down-axis
+        half = 0.3 * r0
+        a = (hx - half * math.cos(phi), hy - half * math.sin(phi))
+        b = (hx + half * math.cos(phi), hy + half * math.sin(phi))
+        pg.draw.line(surf, CONTROL, px(*a), px(*b), max(5, s // 40))
+        frac_h = min(max(float(hip_stiffness), 0.0), 1.0)
+        hip_colour = tuple(round(a_ + (b_ - a_) * frac_h) for a_, b_ in zip(SOFT, STIFF, strict=True))
+        pg.draw.circle(surf, hip_colour, px(hx, hy), max(4, s // 45), 1 + round(4 * frac_h))
+        pg.draw.circle(surf, PIVOT, px(hx, hy), max(3, s // 90))
+        # the stiffness gauges (hip, leg)
+        for k, (frac, col) in enumerate(((frac_h, hip_colour), (frac_l, colour))):
+            gauge = pg.Rect(round((0.88 + 0.05 * k) * s), round(0.08 * s), round(0.03 * s), round(0.4 * s))
+            filled = gauge.copy()
+            filled.height = round(gauge.height * frac)
+            filled.bottom = gauge.bottom
+            pg.draw.rect(surf, col, filled)
+            pg.draw.rect(surf, PIVOT, gauge, 1)
+        control_bar(pg, surf, control)
+        return self._show(surf)

@@ -1,0 +1,450 @@
+"""Paper 2's one-legged hopper with a variable-stiffness hip and leg (Sec. IV-C) as an event-based env.
+
+=====================================  ==========================================================================
+``vsa_envs/HopperVSA-v0``              :class:`HopperVSAEnv`: a planar one-legged hopper whose hip and leg are
+                                       variable stiffness actuators hops ``n_hops`` (100) times, flight and
+                                       stance in turn, touchdown and lift-off located inside the control step
+=====================================  ==========================================================================
+
+The model is :class:`vsa_envs.models.hopper.VSAHopper` (``models.md`` §4), the task
+:func:`vsa_envs.tasks.hopper_task` (paper 2 eqs. 44-45, repeated hop after hop), the start the lift-off state of
+the passive gait :func:`vsa_envs.tasks.hopper_gait`. :class:`HopperVSAVectorEnv` is the native vector env.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, _as_action, _info_array, make_params, positive
+from vsa_envs.models.hopper import FLIGHT, STANCE, HopperParams, PassiveGait, VSAHopper
+from vsa_envs.models.hybrid import Array
+from vsa_envs.sim.simulator import Event
+from vsa_envs.tasks import (
+    PAPER2_HOPPER_Q_T1,
+    PAPER2_HOPPER_Q_TF,
+    PAPER2_HOPPER_R,
+    PAPER2_HOPPER_TIMES,
+    hopper_gait,
+    hopper_task,
+)
+
+__all__ = ["PAPER2_PUSHES", "HopperVSAEnv", "HopperVSAVectorEnv"]
+
+#: paper 2 Sec. IV-C-3b's pushes as ``(start (s), F_push (N), duration (s))``: +150 N at 1 s, -250 N at 2 s, 0.05 s
+#: each (models.md §4.6; horizontal at the hip, assumed)
+PAPER2_PUSHES = ((1.0, 150.0, 0.05), (2.0, -250.0, 0.05))
+
+#: observation bounds of the raw state ``[x, y, theta, phi, r, x', y', theta', phi', r']``: wide (the OC agent
+#: reads the raw state; ``x`` advances ~1 m a hop, the angles are not wrapped)
+_STATE_OBS = np.array([1e4, 100.0, 100.0, 100.0, 100.0, 1e3, 1e3, 1e3, 1e3, 1e3])
+
+
+def _pushes(schedule: Any) -> tuple[tuple[float, float, float], ...]:
+    """``schedule`` as a tuple of ``(start, force, duration)`` floats (duration > 0, all finite)."""
+    out = []
+    for item in schedule or ():
+        try:
+            t0, f, d = (float(v) for v in item)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"push_schedule entries must be (start, force, duration), got {item!r}") from e
+        if not (math.isfinite(t0) and math.isfinite(f)):
+            raise ValueError(f"push_schedule entries must be finite, got {item!r}")
+        out.append((t0, f, positive(d, "push duration")))
+    return tuple(out)
+
+
+class HopperVSAEnv(HybridTaskEnv):
+    r"""Hop ``n_hops`` times with paper 2's VSA one-legged hopper (Sec. IV-C, eqs. 40-46).
+
+    ## Description
+
+    A planar hopper: a body (mass ``M``, inertia ``J`` about the hip, its COM at the hip) and a leg (mass ``m``,
+    inertia ``I``) joined at the hip; the leg is a prismatic spring of rest length ``r0``. Both joints are
+    variable stiffness actuators without motor dynamics (paper 2 eqs. 41-42): the hip torque is
+    ``u1 - u3 (phi - theta)``, the leg force ``u2 - u4 (r - r0)``. The robot alternates **flight** (mode 0, the leg
+    locked at ``r0``) and **stance** (mode 1, the foot pinned to the ground, no slip). **Touchdown** fires when the
+    foot height ``y - r0 cos(theta)`` falls through 0 (the rigid impact map, models.md §4.4: ``mu+ = 0``, energy
+    ``mu-^2 / (2 sigma)`` lost), **lift-off** when ``r - r0`` rises through 0 (models.md §4.5); both are located
+    inside the control step by the simulator (event-based switching, default). Each hop is a flight phase and a
+    stance phase of :func:`vsa_envs.tasks.hopper_task`; the episode succeeds at the ``n_hops``-th lift-off.
+    Parameters, limits and thresholds are :class:`vsa_envs.models.hopper.HopperParams` (models.md §4.7, all
+    **assumed**: the Ahmadi-Buehler table was not retrieved), chosen so that an exact passive gait exists at paper
+    2's lift-off condition (``x' = 2`` m/s, ``theta = -6 deg``, flight 0.410 s, stance 0.080 s; models.md §4.8).
+
+    With the passive command ``[0, 0, k_hip, k_leg]`` (:attr:`passive_action`) from the default start the env
+    runs the passive gait: event times agree with :func:`vsa_envs.models.hopper.passive_gait` to ~1e-10 s, ``mu``
+    at touchdown is ~1e-9 m/s, and all 100 default hops complete (the gait is unstable, multiplier 1.19, but it
+    starts polished to ~1e-11). ``hops = phase // 2`` lift-offs are done in phase ``phase`` (flight of hop
+    ``phase // 2 + 1`` for an even phase, its stance for an odd one).
+
+    ## Action Space
+
+    ``Box(-1, 1, (4,), float32)`` mapped linearly onto the command box ``[u_low, u_high]`` of the constructor's
+    params (``u = control_offset + a * control_scale``; ``-1 -> u_low``, ``+1 -> u_high``): the hip torque ``u1 in
+    [-10, 10]`` N m, the leg force ``u2 in [-200, 200]`` N, the hip stiffness ``u3 in [0, 50]`` N m/rad and the leg
+    stiffness ``u4 in [1e4, 4e4]`` N/m (models.md §4.7, **assumed**). A stiffness command can never be negative.
+    Clipped; wrong shape or NaN raise. :meth:`control_to_action` maps a physical command back.
+
+    ## Observation Space
+
+    ``Box(float32, (21,))``, clipped to its bounds:
+
+    | Num   | Observation                                                                   |
+    |-------|-------------------------------------------------------------------------------|
+    | 0-9   | the raw state ``[x, y, theta, phi, r, x', y', theta', phi', r']`` (m, rad, m/s, rad/s) |
+    | 10-13 | ``sin theta, cos theta, sin phi, cos phi`` (leg and body angles from the downward vertical) |
+    | 14    | foot height ``y - r cos theta`` (m; 0 in stance)                              |
+    | 15    | ``mu = x' cos theta + y' sin theta + r0 theta'`` (m/s, eq. 46: touchdown loses ``mu^2 / 2 sigma``) |
+    | 16-17 | mode one-hot ``[flight, stance]``                                             |
+    | 18    | phase number (``// 2``: the hops completed)                                   |
+    | 19    | time since the phase started (s)                                              |
+    | 20    | time (s)                                                                      |
+
+    ``observation_layout`` tells the OC agent where the state, the mode and the phase time are.
+
+    ## Rewards
+
+    Minus paper 2's eq. (44) as it accrues, hop after hop: ``-u^T R u dt`` per step, at each touchdown
+    ``-Psi(x(T_1^-)) = -(Q_T1,1 y_foot^2 + Q_T1,2 mu^2)`` (eq. 45), at each lift-off but the last the
+    periodicity cost ``-(x - x0)^T Q_Tf (x - x0)`` on the pre-lift-off state, and the same as the terminal cost at
+    the last lift-off. ``Q_T1 = (1e4, 10)``, ``Q_Tf = diag(0, 100, 100, 100, 0, 10, 10, 10, 10, 0)``, ``R =
+    diag(1e-2, 1e-5, 1e-4, 1e-10)`` are **not in the paper** (models.md §4.7). The passive gait costs about 0.033 a
+    hop (the stiffness commands' ``R`` terms only). A failure charges the task's ``failure_cost`` (the missed
+    touchdown and periodicity costs and the terminal cost, all at the state reached) plus ``miss_cost`` (10,
+    **assumed**) per hop not completed: near the end of a stance the state is close to ``x0`` and the task's
+    failure cost alone is ~0, so without it a fall (e.g. pulling the leg off the ground) would pay. 10 a hop is
+    300 times the passive gait's hop and ten times the largest running cost of a hop at the command limits (0.88).
+
+    ## Starting State
+
+    The lift-off state of the polished passive gait (:func:`vsa_envs.tasks.hopper_gait`, models.md §4.8):
+    ``x0 = [0, 0.745891, -0.104720, 0.020948, 0.75, 2, 2.010363, -2.371871, 0.474356, 0]`` for the defaults, in
+    flight, foot on the ground. :attr:`gait` holds that gait.
+
+    ## Episode End
+
+    Terminated with success at the ``n_hops``-th lift-off (``switching="time"``: when the last stance's scheduled
+    duration has run). Terminated with a failure (``info["failure"]``) on:
+
+    * ``"hip_too_low"``: the hip height ``y`` at or below ``min_hip_height`` (0.375 m, ``r0 / 2``, **assumed**);
+    * ``"leg_angle_out_of_range"``: ``|theta| >= max_leg_angle`` (60 deg, **assumed**);
+    * ``"body_angle_out_of_range"``: ``|phi| >= max_body_angle`` (90 deg, **assumed**, an env argument);
+    * ``"negative_normal_force"``: at the end of a control step spent wholly in stance the ground's normal force
+      (:meth:`VSAHopper.ground_reaction` with the step's command and push) is below ``-normal_force_tol`` (1 N,
+      **assumed**: at touchdown and lift-off the spring is unloaded and the normal force is ~0, it dips by mN);
+    * ``"degenerate_touchdown"``: a touchdown with ``r'+ >= 0`` after the impact (the hip does not move towards
+      the foot; models.md §4.8b);
+    * ``"short_phase"``: a flight or stance phase shorter than ``min_phase`` (1 ms, models.md §4.8b);
+    * the base's ``"missed_switch"`` (no touchdown within twice the scheduled flight, 0.82 s, or no lift-off
+      within twice the scheduled stance, 0.154 s), ``"state_out_of_range"``, ``"non_finite_state"``, ``"zeno"``.
+
+    ``gym.make`` adds a ``TimeLimit`` of 50 000 steps (50 s at the default ``dt``; 100 passive hops take 49.04 s).
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> import vsa_envs
+    >>> from vsa_envs.envs.hopper import PAPER2_PUSHES
+    >>> env = gym.make("vsa_envs/HopperVSA-v0", n_hops=10, push_schedule=PAPER2_PUSHES)
+
+    ```
+
+    * ``n_hops`` (100): hops to complete.
+    * ``times`` (``(0.410, 0.487)`` s, paper 2's optimised ``T_1, T_f``): the schedule of one hop (the planner's
+      grid, ``switching="time"``, and the base's ``missed_switch`` timeouts).
+    * ``dt`` (0.001 s): the control step, the planner's grid (paper 2's stance lasts only 0.077 s, 77 steps);
+      ``substeps`` (2): RK4 sub-steps per control step.
+    * ``switching`` (``"event"``; ``"time"``: touchdown and lift-off at the schedule, as the planner plans).
+    * ``Q_T1``, ``Q_Tf``, ``R``: the cost weights above; ``miss_cost`` (10): the cost of each hop not completed
+      when the episode fails.
+    * ``push_schedule`` (``()``): horizontal pushes at the hip, ``((start, F_push, duration), ...)`` (s, N, s);
+      :data:`PAPER2_PUSHES` is paper 2's. A pulse goes through the base's ``disturbance``; a control step that
+      overlaps a pulse in part holds the force times the overlap fraction (so the impulse ``F * duration`` is
+      exact; on the default grid paper 2's pulses start and end on step edges and are exact). Added to any
+      ``disturbance`` a wrapper sets.
+    * ``max_body_angle`` (pi/2 rad), ``normal_force_tol`` (1 N): failure thresholds above.
+    * ``params``: a :class:`vsa_envs.models.hopper.HopperParams` or a dict of its fields (the start is then the
+      passive gait of those params, ~3 s to compute once); ``param_ranges``, ``max_episode_steps``,
+      ``render_mode`` as in :class:`vsa_envs.envs.base.HybridTaskEnv`.
+
+    ## Info
+
+    The base's keys (``cost``, ``cost_tracking`` (0 here), ``cost_control``, ``cost_events``, ``time``,
+    ``events``, ``mode``, ``phase``, ``success`` / ``failure`` at the end), plus ``hops`` (lift-offs completed,
+    every step) and ``mu`` (``mu`` of the state just before the step's touchdown, m/s; only in steps with a
+    touchdown event).
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    state_feature_names = ("sin_theta", "cos_theta", "sin_phi", "cos_phi", "foot_height", "mu")
+    default_max_episode_steps = 50_000
+    mismatch_parameters = {
+        "mass": ("M", "m"),
+        "inertia": ("J", "I"),
+        "length": ("r0",),
+    }
+    # +-10 / 20 % on r0 (7.5 / 15 cm) starts the leg 7.5 cm off its rest length at the first touchdown (x0 keeps
+    # the nominal r): smaller factors
+    mismatch_factors = {"length": (0.95, 0.98, 1.02, 1.05)}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        *,
+        n_hops: int = 100,
+        times: Sequence[float] = PAPER2_HOPPER_TIMES,
+        dt: float = 0.001,
+        substeps: int = 2,
+        Q_T1: Sequence[float] = PAPER2_HOPPER_Q_T1,
+        Q_Tf: Sequence[float] = PAPER2_HOPPER_Q_TF,
+        R: Sequence[float] = PAPER2_HOPPER_R,
+        miss_cost: float = 10.0,
+        push_schedule: Sequence[Sequence[float]] = (),
+        max_body_angle: float = math.pi / 2,
+        normal_force_tol: float = 1.0,
+        switching: str = "event",
+        params: HopperParams | dict | None = None,
+        param_ranges: dict | None = None,
+        max_episode_steps: int | None = None,
+    ) -> None:
+        if int(n_hops) != n_hops or n_hops < 1:
+            raise ValueError(f"n_hops must be a positive integer, got {n_hops!r}")
+        self.n_hops = int(n_hops)
+        miss_cost = float(miss_cost)
+        if not (math.isfinite(miss_cost) and miss_cost >= 0):
+            raise ValueError(f"miss_cost must be a non-negative finite number, got {miss_cost!r}")
+        self.miss_cost = miss_cost
+        self.push_schedule = _pushes(push_schedule)
+        self.max_body_angle = positive(max_body_angle, "max_body_angle")
+        self.normal_force_tol = float(normal_force_tol)
+        if not (math.isfinite(self.normal_force_tol) and self.normal_force_tol >= 0):
+            raise ValueError(f"normal_force_tol must be a non-negative finite number, got {normal_force_tol!r}")
+        model = VSAHopper(make_params(HopperParams(), params))
+        self.gait: PassiveGait = hopper_gait(model.params)
+        task = hopper_task(model, n_hops=self.n_hops, times=times, dt=positive(dt, "dt"), Q_T1=Q_T1, Q_Tf=Q_Tf,
+                           R=R, x0=self.gait.x0)  # fmt: skip
+        lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)
+        self._u_now: Array | None = None  # the command and push of the step in progress (the normal-force rule)
+        self._w_now: Array | None = None
+        self._phase_before = 0
+        self._event_starts: dict[int, float] | None = None
+        super().__init__(
+            model, task, control_scale=(hi - lo) / 2, control_offset=(hi + lo) / 2, substeps=substeps,
+            switching=switching, render_mode=render_mode, max_episode_steps=max_episode_steps,
+            param_ranges=param_ranges, state_obs_low=-_STATE_OBS, state_obs_high=_STATE_OBS,
+        )  # fmt: skip
+
+    # --- public attributes ----------------------------------------------------------------------
+    @property
+    def passive_control(self) -> Array:
+        """The passive command ``[0, 0, k_hip, k_leg]`` of :attr:`gait` (N m, N, N m/rad, N/m)."""
+        return np.array([0.0, 0.0, self.gait.k_hip, self.gait.k_leg])
+
+    @property
+    def passive_action(self) -> np.ndarray:
+        """The action of :attr:`passive_control`, float64 (float32 would round ``k_hip`` by ~3e-7 N m/rad)."""
+        return self.control_to_action(self.passive_control)
+
+    @property
+    def hops(self) -> int:
+        """Lift-offs completed so far (``phase // 2``, ``n_hops`` after a success)."""
+        return self.n_hops if self._success else self._phase // 2
+
+    @property
+    def push_inertia(self) -> float:
+        """The total mass ``M + m`` (kg): a horizontal push of impulse ``P`` (N s) at the hip changes ``x'`` by
+        ``P / (M + m)`` in flight (exactly, for ``d = 0``)."""
+        return float(self.nominal_model.params.M_total)
+
+    @property
+    def coordinate_indices(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """``(x, y, theta, phi)`` and their rates: the flight coordinates ``q1`` (the start is a flight state; its
+        ``r = r0``, ``r' = 0`` are held by the flight dynamics, so a perturbed start leaves them alone)."""
+        return (0, 1, 2, 3), (5, 6, 7, 8)
+
+    # --- observation ----------------------------------------------------------------------------
+    def _state_feature_bounds(self) -> tuple[Array, Array]:
+        b, v = 200.0, 1e4  # |y| + |r|, |x'| + |y'| + r0 |theta'| within the state's bounds
+        return np.array([-1.0, -1.0, -1.0, -1.0, -b, -v]), np.array([1.0, 1.0, 1.0, 1.0, b, v])
+
+    def _state_features(self, x: Array, phase: Any) -> Array:
+        th, ph = x[..., 2], x[..., 3]
+        out = np.empty(x.shape[:-1] + (6,))
+        s, c = np.sin(th), np.cos(th)
+        out[..., 0], out[..., 1], out[..., 2], out[..., 3] = s, c, np.sin(ph), np.cos(ph)
+        out[..., 4] = x[..., 1] - x[..., 4] * c
+        out[..., 5] = x[..., 5] * c + x[..., 6] * s + self.nominal_model.params.r0 * x[..., 7]
+        return out
+
+    # --- failures -------------------------------------------------------------------------------
+    def _fall(self, x: Array) -> str | None:
+        """A fall of state ``x (10,)``: a reason, or ``None`` (the constructor's thresholds: a reset option
+        ``"params"`` changes the plant, not the rules)."""
+        p = self.nominal_model.params
+        if not x[1] > p.min_hip_height:
+            return "hip_too_low"
+        if not abs(x[2]) < p.max_leg_angle:
+            return "leg_angle_out_of_range"
+        if not abs(x[3]) < self.max_body_angle:
+            return "body_angle_out_of_range"
+        return None
+
+    def _pulls(self, model: VSAHopper, x: Array, u: Array, w: Array | None) -> Array:
+        """Whether the ground would have to pull on the foot in stance states ``x (..., 10)``: ``(...)``."""
+        return model.ground_reaction(x, u, w)[..., 1] < -self.normal_force_tol
+
+    def _failure(self, x: Array, mode: int, phase: int, t: float) -> str | None:
+        reason = self._fall(x)
+        if reason is None and mode == STANCE and self._u_now is not None and phase == self._phase_before:
+            if self._pulls(self.model, x, self._u_now, self._w_now):
+                return "negative_normal_force"
+        return reason
+
+    def _phase_events(self, phase: int, t0: float, events: Sequence[Event]) -> tuple[int, float, float, str | None, bool]:
+        # each event's phase started at the previous event of the step (or at t0): what _event_failure needs
+        self._event_starts = {id(ev): (t0 if i == 0 else float(events[i - 1].time)) for i, ev in enumerate(events)}
+        try:
+            return super()._phase_events(phase, t0, events)
+        finally:
+            self._event_starts = None
+
+    def _event_failure(self, event: Event) -> str | None:
+        start = None if self._event_starts is None else self._event_starts.get(id(event))
+        if start is not None and float(event.time) - start < self.nominal_model.params.min_phase:
+            return "short_phase"
+        if event.mode_before == FLIGHT and not event.state_after[9] < 0.0:
+            return "degenerate_touchdown"
+        return None
+
+    # --- pushes ---------------------------------------------------------------------------------
+    def push_at(self, t: Any) -> Array:
+        """The scheduled push ``F_push`` (N) held over the control step(s) from ``t`` (s, float or array):
+        each pulse's force times its overlap with ``[t, t + dt)`` over ``dt``."""
+        t = np.asarray(t, dtype=np.float64)
+        out = np.zeros(t.shape)
+        dt = self.dt
+        for t0, f, d in self.push_schedule:
+            overlap = np.minimum(t + dt, t0 + d) - np.maximum(t, t0)
+            out = out + f * np.maximum(overlap, 0.0) / dt
+        return out
+
+    # --- stepping -------------------------------------------------------------------------------
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            return super().step(action)  # raises ResetNeeded
+        u = self.action_to_control(_as_action(action, self.action_space.shape))
+        d0 = self._disturbance
+        push = float(self.push_at(self.t)) if self.push_schedule else 0.0
+        if push:
+            self._disturbance = d0 + push
+        self._u_now = u
+        self._w_now = self._disturbance if self._disturbance.any() else None
+        self._phase_before = self._phase
+        try:
+            obs, reward, terminated, truncated, info = super().step(action)
+        finally:
+            self._disturbance, self._u_now, self._w_now = d0, None, None
+        self._success = bool(info.get("success", False))
+        hops = self.n_hops if self._success else self._phase // 2
+        info["hops"] = hops
+        mu = [e for e in info["events"] if e.mode_before == FLIGHT]
+        if mu:
+            info["mu"] = float(self.model.mu(mu[-1].state_before))
+        if "failure" in info and self.miss_cost:
+            extra = self.miss_cost * (self.n_hops - hops)
+            reward -= extra
+            info["cost"] += extra
+            info["cost_events"] += extra
+        return obs, reward, terminated, truncated, info
+
+    def _start(self, x: Array) -> None:
+        super()._start(x)
+        self._success = False
+
+    # --- drawing --------------------------------------------------------------------------------
+    def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
+        if self._renderer is None:
+            from vsa_envs.envs.rendering import HopperRenderer
+
+            render_mode = "rgb_array" if self.render_mode is None else self.render_mode
+            self._renderer = HopperRenderer(render_mode, fps=self.metadata["render_fps"])
+        p = self.model.params
+        lo, hi = np.asarray(p.u_low), np.asarray(p.u_high)
+        frac = (np.asarray(control, dtype=np.float64) - lo) / (hi - lo)
+        r = float(x[4]) if mode == STANCE else p.r0
+        return self._renderer.render(
+            hip=(float(x[0]), float(x[1])), theta=float(x[2]), phi=float(x[3]), r=r, r0=p.r0,
+            stance=mode == STANCE, hip_stiffness=float(frac[2]), leg_stiffness=float(frac[3]),
+            control=float(np.clip(self.control_to_action(control)[0], -1, 1)),
+        )  # fmt: skip
+
+
+class HopperVSAVectorEnv(HybridTaskVectorEnv):
+    """Native vector env of :class:`HopperVSAEnv`; see :class:`~vsa_envs.envs.base.HybridTaskVectorEnv`. It adds the
+    single env's pushes, failure rules, miss cost and ``info`` keys (``hops``, ``mu``) batched as ``SyncVectorEnv``
+    batches them."""
+
+    env_class = HopperVSAEnv
+
+    def _simulate(self, u: Array, t: Any) -> tuple[Array, np.ndarray, np.ndarray, np.ndarray]:
+        x, modes, events, failure = super()._simulate(u, t)
+        tpl = self.template
+        # the normal-force rule of a step spent wholly in stance (no event), where no fall already fails it (the
+        # single env's order); the base's state-range rule comes first there too
+        cand = [b for b in range(self.num_envs)
+                if failure[b] is None and not events[b] and modes[b] == STANCE and np.isfinite(x[b]).all()
+                and float(x[b] @ x[b]) < tpl._state_bound_sq]  # fmt: skip
+        if cand:
+            w_all = self._disturbance if self._disturbance.any() else None
+            for b in cand:
+                model = self._models[int(self._model_id[b])][0]
+                w = None if w_all is None or not w_all[b].any() else w_all[b]
+                if tpl._fall(x[b]) is None and tpl._pulls(model, x[b], u[b], w):
+                    failure[b] = "negative_normal_force"
+        return x, modes, events, failure
+
+    def step(self, actions: Any) -> tuple[np.ndarray, Array, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._needs_reset:
+            return super().step(actions)  # raises ResetNeeded
+        tpl = self.template
+        d0, resetting = self._disturbance, self._prev_done.copy()
+        push = tpl.push_at(self._steps * self.dt) if tpl.push_schedule else None
+        if push is not None and push.any():
+            self._disturbance = d0 + push[:, None]
+        try:
+            obs, reward, terminated, truncated, info = super().step(actions)
+        finally:
+            if resetting.any():
+                d0[resetting] = 0.0
+            self._disturbance = d0
+        if not info:
+            return obs, reward, terminated, truncated, info
+        stepped = info["_cost"]
+        B = self.num_envs
+        success = info["success"] & info["_success"] if "success" in info else np.zeros(B, dtype=bool)
+        hops = np.where(success, tpl.n_hops, self._phase // 2)
+        info["hops"] = np.where(stepped, hops, 0).astype(int)
+        info["_hops"] = stepped.copy()
+        mus, mask = [None] * B, np.zeros(B, dtype=bool)
+        for b in np.flatnonzero(stepped):
+            td = [e for e in info["events"][b] if e.mode_before == FLIGHT]
+            if td:
+                mus[b], mask[b] = float(self._models[int(self._model_id[b])][0].mu(td[-1].state_before)), True
+        if mask.any():
+            info["mu"], info["_mu"] = _info_array(mus, mask), mask
+        if "failure" in info and tpl.miss_cost:
+            failed = info["_failure"]
+            extra = np.where(failed, tpl.miss_cost * (tpl.n_hops - hops), 0.0)
+            reward = reward - extra
+            info["cost"] = info["cost"] + extra
+            info["cost_events"] = info["cost_events"] + extra
+        return obs, reward, terminated, truncated, info
