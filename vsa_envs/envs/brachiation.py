@@ -352,8 +352,8 @@ class BrachiationVSAEnv(_BrachiationBase):
     Minus paper 2's eq. (39) as it accrues: ``-(u^T R1 u + R2 F^2) dt`` per step (``F`` the spring tension), at
     each grasp ``-(y - y_j*)^T Q (y - y_j*)`` on the gripper, at the first grasp also ``-w_T T_1``, and the
     final grasp's cost at the end. ``Q = diag(1e4, 1e4, 1e2, 1e2)``, ``R1 = 1e-4 I``, ``R2 = 1e-3``, ``w_T = 10``
-    are **not in the paper** (models.md §3.4's assumptions; kept: a converged plan with them reaches each bar
-    within a few mm, see :func:`~vsa_envs.tasks.maccepa_brachiation_task`). ``info["cost_tracking"]`` holds the
+    are **not in the paper** (models.md §3.4's assumptions; kept: a converged swing-up with them reaches the bar
+    within 1 mm, see :func:`~vsa_envs.tasks.maccepa_brachiation_task`). ``info["cost_tracking"]`` holds the
     spring term.
 
     ## Starting State
