@@ -39,6 +39,17 @@ What we change, and why:
 * budgets: sized to this repo's CPU (2 cores, ``torch.set_num_threads(1)``): SAC ~75 steps/s, PPO with
   4 envs ~3000 steps/s; SAC 25k-30k steps (~6-8 min), PPO 500k steps (~2.5 min) per env.
 * ``net_arch``: SAC keeps [256, 256]; PPO [64, 64] (SB3 default).
+
+The brachiators (``Brachiation-v0``, ``BrachiationSwingUp-v0``, ``BrachiationVSA-v0``): the env's reward is
+minus paper 1's / 2's cost, whose large terms come only at the grasp (the gripper's miss, ``1e3``-``1e4`` per
+m^2) or, when no grasp comes, at the episode's end (the failure cost: the same miss measured where the arm
+is). What was tried on ``Brachiation-v0`` (PPO, seed 0, 150k steps; eval J of 5 episodes; zero action scores
+8650, the OC agent 0.007): the pendulum settings (gamma 0.98) got worse with training (mean training return
+-6.7e3 at 37k steps, -1.3e4 at 94k); ``gamma = 0.995`` (a horizon of ~200 steps, the length of a swing): eval
+J 7110, no grasp; plus ``gripper_shaping = 1000`` (potential-based shaping ``Phi = -1000 |gripper - bar|``,
+:class:`baselines.train.GripperShaping`, which keeps the optimal policy): training return -5.0e3 at 100k
+steps. Those two are the brachiators' settings, with the budget of 300k PPO and 30k SAC steps (2 x the
+pendulums' wall time: a brachiation step costs ~4x a pendulum step).
 """
 
 from __future__ import annotations
@@ -52,7 +63,7 @@ ALGOS = ("sac", "ppo")
 
 
 #: config fields that are not SB3 constructor keywords
-_NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std")
+_NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
@@ -81,6 +92,7 @@ class SACConfig:
     reward_scale: float = 1.0  # training only (see the module docstring)
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
+    gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
     n_envs: int = 1
 
     def sb3_kwargs(self) -> dict[str, Any]:
@@ -107,6 +119,7 @@ class PPOConfig:
     reward_scale: float = 0.01  # training only (see the module docstring)
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
+    gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
 
     def sb3_kwargs(self) -> dict[str, Any]:
         return _sb3_kwargs(self)
@@ -114,12 +127,21 @@ class PPOConfig:
 
 _DEFAULTS = {"sac": SACConfig(), "ppo": PPOConfig()}
 
+#: the brachiators (see the module docstring): a long horizon (the reward comes at the grasp, 1.4-4.2 s =
+#: 140-420 steps away), shaping toward the bar, and the budget of 300k PPO / 30k SAC steps
+_BRACHIATION: dict[str, dict[str, Any]] = {
+    "sac": {"gamma": 0.995, "reward_scale": 0.01, "gripper_shaping": 1000.0, "total_timesteps": 30_000},
+    "ppo": {"gamma": 0.995, "gripper_shaping": 1000.0, "total_timesteps": 300_000},
+}
+
 #: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
     "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
     # reward_scale 0.01 for SAC: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0)
     "vsa_envs/PendulumVSA-v0": {"sac": {"reward_scale": 0.01}, "ppo": {}},
+    **{env_id: _BRACHIATION for env_id in (
+        "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
 }
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids
 
 __all__ = [
+    "GripperShaping",
     "PerturbInitialState",
     "ScaleReward",
     "evaluate_cost",
@@ -62,6 +63,37 @@ class ScaleReward(gym.RewardWrapper):
 
     def reward(self, reward):
         return self.scale * reward
+
+
+class GripperShaping(gym.Wrapper):
+    """Potential-based shaping (Ng, Harada & Russell 1999) toward the target bar, for training only:
+    ``r + gamma * Phi(s') - Phi(s)`` with ``Phi = -weight * |gripper - bar|`` (m) read from the observation's
+    ``gripper_dx, gripper_dy`` features (the brachiation envs), and ``Phi = 0`` after the episode ends. It leaves
+    the optimal policies of the discounted task unchanged and gives a swing-up a signal before the first grasp
+    (the env's own reward, minus paper 1's / 2's cost, pays the gripper's miss only at the end). Evaluation
+    always reports the env's cost."""
+
+    def __init__(self, env: gym.Env, weight: float, gamma: float) -> None:
+        super().__init__(env)
+        names = list(env.unwrapped.observation_names)
+        self._ix = (names.index("gripper_dx"), names.index("gripper_dy"))
+        self.weight, self.gamma = float(weight), float(gamma)
+        self._phi = 0.0
+
+    def _potential(self, obs) -> float:
+        return -self.weight * float(np.hypot(obs[self._ix[0]], obs[self._ix[1]]))
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self._potential(obs)
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        phi = 0.0 if term else self._potential(obs)
+        r = float(r) + self.gamma * phi - self._phi
+        self._phi = phi
+        return obs, r, term, trunc, info
 
 
 class PerturbInitialState(gym.Wrapper):
@@ -118,7 +150,10 @@ def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
 
     def wrap(env: gym.Env) -> gym.Env:
         env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
-        return ScaleReward(Monitor(env), cfg.reward_scale)
+        env = Monitor(env)  # logs the env's own returns
+        if cfg.gripper_shaping:
+            env = GripperShaping(env, cfg.gripper_shaping, cfg.gamma)
+        return ScaleReward(env, cfg.reward_scale)
 
     registered_env_ids()
     return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap)

@@ -9,7 +9,12 @@ Problems:
   iLQR at about 7.5 ms, both measured once on the project's 2-core development machine and recorded
   in issue 3 (the planner issue); issue 11 asks for Crocoddyl to be measured in the same run instead;
 * ``table1``: paper 2's complete linear switching problem (3 phases, jumps, via-points,
-  T = (1, 2, 3), 100 steps per phase).
+  T = (1, 2, 3), 100 steps per phase);
+* ``brachiation 4 swings``: paper 2's complete MACCEPA brachiation problem (``BrachiationVSA-v0``'s task: swing-up
+  and three swings, grasp jumps, via-points, at the paper's times, dt = 0.01 s, N = 423) from the pumping start
+  of :func:`planners.initial_guess.pumping_controls` (the reproduction's), with the servo command box;
+* ``hopper cycle``: paper 2's one hopping cycle (flight, touchdown impact, stance; ``hopper_task``, dt = 1 ms,
+  N = 487) from the passive gait's command, with the command box.
 
 Per solve: the median (and best) wall time of ``planners.solve`` over repeats; per iteration: that
 divided by the iterations, and the steady-state iteration alone (quadratize + backward pass +
@@ -89,7 +94,10 @@ def _times(fn, repeats: int) -> np.ndarray:
 def steady_iteration(problem, options: ILQROptions, repeats: int) -> np.ndarray:
     """Wall time of one iLQR iteration (quadratize, backward pass, rollout at alpha = 1, cost)."""
     fast = ilqr_core.with_cached_references(problem)
-    traj = ilqr_core.rollout(fast, np.zeros((problem.n_steps, problem.control_dim)), backend=options.backend)
+    u0 = np.zeros((problem.n_steps, problem.control_dim))
+    if problem.u_min is not None or problem.u_max is not None:  # zero inside the box (the hopper's stiffness)
+        u0 = np.clip(u0, problem.u_min, problem.u_max)
+    traj = ilqr_core.rollout(fast, u0, backend=options.backend)
 
     def one():
         d = ilqr_core.quadratize(fast, traj)
@@ -101,9 +109,34 @@ def steady_iteration(problem, options: ILQROptions, repeats: int) -> np.ndarray:
     return _times(one, repeats)
 
 
-def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchor: float | None):
-    res = solve(problem, options=options)  # warm-up (and numba compile)
-    ts = _times(lambda: solve(problem, options=options), repeats)
+def brachiation_problem():
+    """Paper 2's four-swing MACCEPA brachiation (the env's model and task) and its pumping start."""
+    from planners.initial_guess import pumping_controls
+    from vsa_envs.envs.brachiation import BrachiationVSAEnv
+
+    env = BrachiationVSAEnv()
+    model, task = env.nominal_model, env.task
+    lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)
+    problem = multiphase_problem(model, task, integrator="rk4", u_min=lo, u_max=hi)
+    u0 = pumping_controls(problem.times()[:-1], amplitude=1.0, pretension=np.pi / 2, u_min=lo, u_max=hi)
+    return problem, u0
+
+
+def hopper_problem():
+    """Paper 2's one hopping cycle at the paper's times and the passive gait's command."""
+    from vsa_envs.models import VSAHopper
+    from vsa_envs.tasks import hopper_task
+
+    model = VSAHopper()
+    p = model.params
+    problem = multiphase_problem(model, hopper_task(model), integrator="rk4", u_min=np.array(p.u_low),
+                                 u_max=np.array(p.u_high))  # fmt: skip
+    return problem, np.tile(p.u_nominal, (problem.n_steps, 1))
+
+
+def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchor: float | None, u_init=None):
+    res = solve(problem, u_init, options=options)  # warm-up (and numba compile)
+    ts = _times(lambda: solve(problem, u_init, options=options), repeats)
     it = max(res.iterations, 1)
     st = steady_iteration(problem, options, repeats)
     s = (
@@ -172,11 +205,20 @@ def run(fast: bool = False):
             ),
         ]
     cases = [c for c in cases if not (c[2].backend == "numba" and not HAVE_NUMBA)]
+    robots = [  # (name, (problem, u_init), options, repeats): solves of seconds, a few repeats
+        # 10 (--fast) / 100 iterations of the pumping start: per iteration is the figure (converging takes ~250)
+        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10 if fast else 100), 1 if fast else 3),
+        ("hopper cycle, RK4", hopper_problem(), ILQROptions(), 3 if fast else 20),
+    ]
     say_if_compiling()
-    bar = progress(total=len(cases) + (2 if HAVE_NUMBA else 0), desc="benchmarks")
+    bar = progress(total=len(cases) + len(robots) + (2 if HAVE_NUMBA else 0), desc="benchmarks")
     for name, problem, options, anchor in cases:
         bar.set_postfix_str(name, refresh=False)
         recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchor)
+        bar.update(1)
+    for name, (problem, u0), options, reps in robots:
+        bar.set_postfix_str(name, refresh=False)
+        recs += bench_solve(name, problem, options, reps, None, u_init=u0)
         bar.update(1)
     if HAVE_NUMBA:
         bar.set_postfix_str("first call, fresh interpreters", refresh=False)

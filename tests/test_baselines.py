@@ -79,3 +79,25 @@ def test_shipped_model_loads_and_acts(env_id, algo):
     action, _ = model.predict(np.stack([obs, obs]), deterministic=True)
     assert action.shape == (2, *env.action_space.shape)
     assert np.all(np.abs(action) <= 1.0 + 1e-6)
+
+
+def test_gripper_shaping_is_potential_based():
+    """With gamma = 1 the shaped return is the env's return minus Phi(s0) (Phi = 0 after the end), for any
+    actions: the shaping changes no policy's ranking."""
+    from baselines.train import GripperShaping
+
+    env = gym.make("vsa_envs/Brachiation-v0")
+    shaped = GripperShaping(gym.make("vsa_envs/Brachiation-v0"), weight=1000.0, gamma=1.0)
+    o1, _ = env.reset(seed=0)
+    o2, _ = shaped.reset(seed=0)
+    phi0 = shaped._potential(o2)
+    assert phi0 == pytest.approx(-1000.0 * np.hypot(*o1[[8, 9]]), rel=1e-6)  # gripper_dx, gripper_dy
+    rng = np.random.default_rng(0)
+    ret, ret_shaped, done = 0.0, 0.0, False
+    while not done:
+        a = rng.uniform(-1, 1, size=1).astype(np.float32)
+        _, r1, term, trunc, _ = env.step(a)
+        _, r2, *_ = shaped.step(a)
+        ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
+    assert term  # the episode ended (a miss or a grasp), Phi(s_T) = 0
+    assert ret_shaped == pytest.approx(ret - phi0, rel=1e-9)
