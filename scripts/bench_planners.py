@@ -207,7 +207,8 @@ def run(fast: bool = False):
     cases = [c for c in cases if not (c[2].backend == "numba" and not HAVE_NUMBA)]
     robots = [  # (name, (problem, u_init), options, repeats): solves of seconds, a few repeats
         # 10 (--fast) / 100 iterations of the pumping start: per iteration is the figure (converging takes ~250)
-        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10 if fast else 100), 1 if fast else 3),
+        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10 if fast else 100),
+         1 if fast else 3),  # fmt: skip
         ("hopper cycle, RK4", hopper_problem(), ILQROptions(), 3 if fast else 20),
     ]
     say_if_compiling()
