@@ -37,6 +37,7 @@ PER_ID = {
                                 "max_torque"),
     "vsa_envs/BrachiationSwingUp-v0": ({"arm": {"m1": 3.1}}, None, "max_torque"),
     "vsa_envs/BrachiationVSA-v0": ({"kappa": 760.0, "alpha": [30.0, 30.0]}, {"kappa": (700.0, 800.0)}, None),
+    "vsa_envs/HopperVSA-v0": ({"J": 0.55}, {"M": (11.5, 12.5)}, None),
 }
 
 
@@ -174,7 +175,9 @@ def test_native_vector_env_equals_sync_vector_env(env_id: str, ls_agent: OCAgent
     native.reset(seed=1)
     o_s, _ = sync.reset(seed=1)
     rng = np.random.default_rng(0)
-    steps = {LS: 700, "vsa_envs/PendulumTrack-v0": 1300}.get(env_id, 2 * gym.spec(env_id).max_episode_steps // 3)
+    steps = {LS: 700, "vsa_envs/PendulumTrack-v0": 1300, "vsa_envs/HopperVSA-v0": 600}.get(
+        env_id, 2 * gym.spec(env_id).max_episode_steps // 3
+    )
     for _ in range(steps):
         a = rng.uniform(-1.2, 1.2, size=native.action_space.shape).astype(np.float32)
         if env_id == LS:  # env 0 follows the plan (switches, success), the others act at random (misses)
