@@ -98,7 +98,7 @@ FAMILY_TITLES = {
     "obs_noise": "Gaussian observation noise",
 }
 FAMILY_AXES = {
-    "push": "velocity jump of the push, dq' (rad/s)",
+    "push": "velocity jump of the push, dq' (rad/s; the hopper: dx', m/s)",
     "action_noise": "action noise std (fraction of the action range's half-width)",
     "obs_noise": "observation noise std (rad, rad/s)",
 }
@@ -191,7 +191,7 @@ def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
             Condition(
                 "push",
                 dq,
-                f"push {dq:g} rad/s",
+                f"push {dq:g} {base.push_units}",
                 lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=duration),
             )
         )
@@ -279,7 +279,7 @@ def make_agents(
             if oc is None:
                 say_if_compiling()
                 t0 = time.perf_counter()
-                oc = OCAgent.from_env(env, mode="closed_loop")
+                oc = OCAgent.from_env(env, mode="closed_loop", u_init=_oc_initial_guess(env))
                 notes.append(
                     f"{env_id}: OC plan J={oc.plan.cost:.6g} in {time.perf_counter() - t0:.2f} s "
                     f"(converged={oc.plan.converged})"
@@ -305,6 +305,21 @@ def make_agents(
         else:
             raise ValueError(f"unknown agent {name!r}; choose from {ALL_AGENTS}")
     return agents, notes
+
+
+def _oc_initial_guess(env: gym.Env):
+    """The OC plan's first controls: zeros, except for the MACCEPA brachiator, whose hanging rest is a stationary
+    point of its swing-up cost (models.md §3.5; the servos would stay at 0): there the reproduction's pumping
+    start (:func:`planners.initial_guess.pumping_controls`, ``u1 = 1.0 sin(5.7 t)``, ``u2 = pi/2``)."""
+    base = env.unwrapped
+    if not hasattr(base.model, "spring_force"):
+        return None
+    from planners import task_problem
+    from planners.initial_guess import pumping_controls
+
+    lo, hi = (np.asarray(v, dtype=np.float64) for v in (base.model.params.u_low, base.model.params.u_high))
+    t = task_problem(base.model, base.task).times()[:-1]
+    return pumping_controls(t, amplitude=1.0, pretension=np.pi / 2, u_min=lo, u_max=hi)
 
 
 def _replan_options():

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Retrain every shipped RL baseline (baselines/models/*.zip + manifest) with the budgets of
-# baselines/hyperparams.py. About 20 minutes on 2 CPU cores (SAC ~75 steps/s, PPO ~3000 steps/s).
+# baselines/hyperparams.py. About 20 minutes on 2 CPU cores for the pendulums (SAC ~75 steps/s, PPO ~3000
+# steps/s), about 90 more for the three brachiators (PPO ~300-600 steps/s: a brachiation step is slower).
 # Usage: bash scripts/train_all.sh [extra args for baselines.train, e.g. --no-progress]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"
-for env in vsa_envs/PendulumTrack-v0 vsa_envs/PendulumVSA-v0; do
+for env in vsa_envs/PendulumTrack-v0 vsa_envs/PendulumVSA-v0 \
+  vsa_envs/Brachiation-v0 vsa_envs/BrachiationSwingUp-v0 vsa_envs/BrachiationVSA-v0; do
   for algo in ppo sac; do
     "$PY" -m baselines.train --env "$env" --algo "$algo" --seed 0 --out baselines/models "$@"
   done

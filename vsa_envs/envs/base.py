@@ -220,6 +220,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     mismatch_parameters: Mapping[str, tuple[str, ...]] = {}
     #: the factors of a family other than the default +-10 / 20 % (e.g. a servo bandwidth of 20 -> 50 1/s)
     mismatch_factors: Mapping[str, tuple[float, ...]] = {}
+    #: the unit of the first coordinate's rate, which a push changes (:attr:`push_inertia`): ``"rad/s"`` for a
+    #: joint, ``"m/s"`` for a position (the hopper's hip)
+    push_units: str = "rad/s"
 
     def __init__(
         self,
