@@ -103,8 +103,8 @@ def test_seeding_is_deterministic() -> None:
 
 def test_passive_gait_hops_at_the_gaits_times_with_zero_mu() -> None:
     """The passive command from the gait's lift-off state: every touchdown and lift-off at the times of
-    ``passive_gait``'s stride (measured: within 2e-10 s over 3 hops; all 100 hops of the default complete, within
-    ~1e-6 s), ``mu`` at touchdown ~1e-9 m/s, success at the last lift-off."""
+    ``passive_gait``'s stride (measured: within 2e-10 s over 3 hops; the gait is unstable, the error grows to 3 ms
+    at the 100th hop of the default, which completes), ``mu`` at touchdown ~1e-9 m/s, success at the last lift-off."""
     env = gym.make(ID, n_hops=3)
     base = env.unwrapped
     gait = base.gait

@@ -2,8 +2,9 @@
 
 Importing the package registers its environments (``vsa_envs/PendulumTrack-v0``,
 ``vsa_envs/PendulumVSA-v0``, ``vsa_envs/LinearSwitching-v0``, the brachiators, ``vsa_envs/HopperVSA-v0``; see
-:data:`vsa_envs.registration.ENV_IDS`) with Gymnasium. The env classes are in :mod:`vsa_envs.envs` (``help(vsa_envs.envs.HybridTaskEnv)``: the generic
-base every robot stands on; ``help(vsa_envs.envs.pendulum.PendulumVSAEnv)``: an env's documentation page).
+:data:`vsa_envs.registration.ENV_IDS`) with Gymnasium. The env classes are in :mod:`vsa_envs.envs`
+(``help(vsa_envs.envs.HybridTaskEnv)``: the generic base every robot stands on;
+``help(vsa_envs.envs.pendulum.PendulumVSAEnv)``: an env's documentation page).
 """
 
 from vsa_envs import envs

@@ -76,10 +76,11 @@ class HopperVSAEnv(HybridTaskEnv):
     2's lift-off condition (``x' = 2`` m/s, ``theta = -6 deg``, flight 0.410 s, stance 0.080 s; models.md §4.8).
 
     With the passive command ``[0, 0, k_hip, k_leg]`` (:attr:`passive_action`) from the default start the env
-    runs the passive gait: event times agree with :func:`vsa_envs.models.hopper.passive_gait` to ~1e-10 s, ``mu``
-    at touchdown is ~1e-9 m/s, and all 100 default hops complete (the gait is unstable, multiplier 1.19, but it
-    starts polished to ~1e-11). ``hops = phase // 2`` lift-offs are done in phase ``phase`` (flight of hop
-    ``phase // 2 + 1`` for an even phase, its stance for an odd one).
+    runs the passive gait (measured): over the first 10 hops the event times agree with
+    :func:`vsa_envs.models.hopper.passive_gait`'s stride to 5e-10 s and ``mu`` at touchdown is ~1e-9 m/s; the gait
+    is unstable (return-map multiplier 1.19), so the error grows, to 3 ms and ``mu = -0.023`` m/s at the 100th
+    touchdown, but all 100 default hops complete (return -3.327, 49 040 steps). ``hops = phase // 2`` lift-offs
+    are done in phase ``phase`` (flight of hop ``phase // 2 + 1`` for an even phase, its stance for an odd one).
 
     ## Action Space
 
@@ -309,7 +310,9 @@ class HopperVSAEnv(HybridTaskEnv):
                 return "negative_normal_force"
         return reason
 
-    def _phase_events(self, phase: int, t0: float, events: Sequence[Event]) -> tuple[int, float, float, str | None, bool]:
+    def _phase_events(
+        self, phase: int, t0: float, events: Sequence[Event]
+    ) -> tuple[int, float, float, str | None, bool]:
         # each event's phase started at the previous event of the step (or at t0): what _event_failure needs
         self._event_starts = {id(ev): (t0 if i == 0 else float(events[i - 1].time)) for i, ev in enumerate(events)}
         try:
