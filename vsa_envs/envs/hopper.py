@@ -196,6 +196,7 @@ class HopperVSAEnv(HybridTaskEnv):
     # +-10 / 20 % on r0 (7.5 / 15 cm) starts the leg 7.5 cm off its rest length at the first touchdown (x0 keeps
     # the nominal r): smaller factors
     mismatch_factors = {"length": (0.95, 0.98, 1.02, 1.05)}
+    push_units = "m/s"  # a push changes the hip's forward speed x'
 
     def __init__(
         self,
