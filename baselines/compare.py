@@ -32,7 +32,7 @@ import csv
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -70,7 +70,16 @@ ALL_AGENTS = ("oc_open", "oc_closed", "oc_rh", "sac", "ppo", "zero")
 RL_AGENTS = ("sac", "ppo")
 #: the envs of ``--quick`` (a minute): the pendulums; the full run adds the brachiators
 QUICK_ENVS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
-DEFAULT_ENVS = (*QUICK_ENVS, "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")
+DEFAULT_ENVS = (
+    *QUICK_ENVS,
+    "vsa_envs/Brachiation-v0",
+    "vsa_envs/BrachiationSwingUp-v0",
+    "vsa_envs/BrachiationVSA-v0",
+    "vsa_envs/HopperVSA-v0",
+)
+#: keyword arguments of an env in the comparison: the hopper's episodes are 10 hops (4,900 steps of 1 ms), not
+#: the registered 100, so that a condition takes seconds, not minutes
+ENV_KWARGS: dict[str, dict[str, Any]] = {"vsa_envs/HopperVSA-v0": {"n_hops": 10}}
 #: column headings of the printed table (and of the figures' legends)
 AGENT_LABELS = {
     "oc_open": "OC open loop",
@@ -94,6 +103,9 @@ FAMILY_TITLES = {
     "mass": "mass mismatch (model vs plant)",
     "length": "length mismatch (model vs plant)",
     "damping": "damping mismatch (model vs plant)",
+    "inertia": "inertia mismatch (model vs plant)",
+    "servo_bandwidth": "servo bandwidth mismatch (model vs plant)",
+    "paper_pushes": "the paper's push schedule",
     "action_noise": "Gaussian action noise",
     "obs_noise": "Gaussian observation noise",
 }
@@ -117,9 +129,7 @@ CONTROL_LABELS = {
     "tau": "torque tau (N m)",
     "u": "motor torque u (N m)",
     "kdot": "stiffness rate k' (N m/rad/s)",
-    "u1": "servo 1 command u1 (rad)",
-    "u2": "servo 2 command u2 (rad)",
-}
+}  # other names (the MACCEPA servo commands u1, u2; the hopper's u1..u4) as the model calls them
 #: rows of the table that the README shows (its excerpt of this command's output)
 README_CONDITIONS = ("nominal", "push 1 rad/s", "mass +20 %")
 
@@ -160,6 +170,8 @@ class Condition:
     size: float
     label: str
     wrap: Callable[[gym.Env], gym.Env]
+    #: keyword arguments of the condition's env (``gym.make(env_id, **kwargs)``), e.g. a push schedule
+    kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 def _push_time(base: Any) -> float:
@@ -195,6 +207,9 @@ def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
                 lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=duration),
             )
         )
+    schedule = getattr(base, "paper_push_schedule", None)
+    if schedule:  # the paper's own pushes (paper 2 Fig. 7: the hopper), an env argument
+        out.append(Condition("paper_pushes", 0.0, "paper's push schedule", lambda e: e, {"push_schedule": schedule}))
     default = (0.8, 1.2) if quick else (0.8, 0.9, 1.1, 1.2)
     for name, paths in base.mismatch_parameters.items():
         own = base.mismatch_factors.get(name)
@@ -346,8 +361,11 @@ def evaluate(
 ):
     """Rows ``{env, agent, family, size, condition, J_mean, J_std, ...}`` and the recorded nominal
     trajectories ``{agent: trace}``."""
-    env0 = gym.make(env_id)
+    kwargs = ENV_KWARGS.get(env_id, {})
+    env0 = gym.make(env_id, **kwargs)
     agents, notes = make_agents(env0, env_id, agent_names, models_dir)
+    if kwargs:
+        notes.append(f"{env_id}: made with {kwargs}")
     for n in notes:
         log(n)
     x0s = initial_states(env0, n_episodes, seed)
@@ -357,7 +375,7 @@ def evaluate(
         total=len(conds) * len(agents) * len(x0s), desc=f"{env_id.split('/')[-1]} episodes", disable=not show_progress
     )
     for cond in conds:
-        env = cond.wrap(gym.make(env_id))
+        env = cond.wrap(gym.make(env_id, **{**kwargs, **cond.kwargs}))
         for name, agent in agents.items():
             bar.set_postfix_str(f"{cond.label}, {name}", refresh=False)
             t0 = time.perf_counter()
@@ -479,7 +497,7 @@ def plot_costs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     plt = pyplot()
     paths = []
     envs = list(dict.fromkeys(r["env"] for r in rows))
-    for fam in dict.fromkeys(r["family"] for r in rows if r["family"] != "nominal"):
+    for fam in dict.fromkeys(r["family"] for r in rows if r["family"] not in ("nominal", "paper_pushes")):
         fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs) + 2.2, 3.9), squeeze=False)
         handles = {}
         for ax, env_id in zip(axes[0], envs, strict=True):
@@ -528,7 +546,7 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
     if not traces:
         return None
     plt = pyplot()
-    env = gym.make(env_id)
+    env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
     base = env.unwrapped
     task = base.task
     iqs, iqds = base.coordinate_indices

@@ -75,3 +75,15 @@ def test_brachiation_conditions_and_success_column():
          "goal_events": 4, "success": 0.875}
     ]  # fmt: skip
     assert "| BrachiationVSA-v0 | nominal | 40.00 ± 1.0 (88 %) |" in markdown(rows, ["oc_closed"])
+
+
+def test_hopper_conditions_include_the_papers_pushes():
+    from baselines.compare import ENV_KWARGS, conditions
+
+    env = gym.make("vsa_envs/HopperVSA-v0", **ENV_KWARGS["vsa_envs/HopperVSA-v0"])
+    conds = {c.label: c for c in conditions(env, quick=True)}
+    paper = conds["paper's push schedule"]
+    assert paper.kwargs == {"push_schedule": ((1.0, 150.0, 0.05), (2.0, -250.0, 0.05))}  # paper 2 Sec. IV-C-3b
+    assert "push 1 m/s" in conds and {"mass +20 %", "length -5 %", "length +5 %"} <= set(conds)
+    push = conds["push 1 m/s"].wrap(env)
+    assert push.torque[0] * push.duration == pytest.approx(13.5)  # 1 m/s on the whole robot's 13.5 kg

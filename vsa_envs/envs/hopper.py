@@ -197,6 +197,7 @@ class HopperVSAEnv(HybridTaskEnv):
     # the nominal r): smaller factors
     mismatch_factors = {"length": (0.95, 0.98, 1.02, 1.05)}
     push_units = "m/s"  # a push changes the hip's forward speed x'
+    paper_push_schedule = PAPER2_PUSHES  # the comparison's "paper's push schedule" condition (paper 2 Fig. 7)
 
     def __init__(
         self,
