@@ -50,6 +50,11 @@ J 7110, no grasp; plus ``gripper_shaping = 1000`` (potential-based shaping ``Phi
 :class:`baselines.train.GripperShaping`, which keeps the optimal policy): training return -5.0e3 at 100k
 steps. Those two are the brachiators' settings, with the budget of 300k PPO and 30k SAC steps (2 x the
 pendulums' wall time: a brachiation step costs ~4x a pendulum step).
+
+The hopper (``HopperVSA-v0``, 1 ms steps, a hop every ~490 steps, 100 hops per episode): ``gamma = 0.998`` (a
+horizon of ~500 steps, one hop), ``reward_scale = 0.01`` (a fall costs 10 per hop not completed, up to ~1e3),
+start perturbations of 0.01 (m, rad) and 0.05 (m/s, rad/s) on ``x, y, theta, phi`` and their rates (the
+passive gait is unstable: larger starts fall at once), and the brachiators' budget. Not tuned further.
 """
 
 from __future__ import annotations
@@ -134,6 +139,14 @@ _BRACHIATION: dict[str, dict[str, Any]] = {
     "ppo": {"gamma": 0.995, "gripper_shaping": 1000.0, "total_timesteps": 300_000},
 }
 
+#: the hopper (see the module docstring): a hop is ~490 steps of 1 ms, small start perturbations (the gait is
+#: unstable), the brachiators' budget
+_HOPPER: dict[str, dict[str, Any]] = {
+    algo: {"gamma": 0.998, "reward_scale": 0.01, "init_q_std": 0.01, "init_qdot_std": 0.05,
+           "total_timesteps": 30_000 if algo == "sac" else 300_000}
+    for algo in ("sac", "ppo")
+}  # fmt: skip
+
 #: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
@@ -142,6 +155,7 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     "vsa_envs/PendulumVSA-v0": {"sac": {"reward_scale": 0.01}, "ppo": {}},
     **{env_id: _BRACHIATION for env_id in (
         "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
+    "vsa_envs/HopperVSA-v0": _HOPPER,
 }
 
 
