@@ -9,7 +9,9 @@ which add a few microseconds per step to any env), with actions drawn beforehand
 when its episode ends, inside the timed loop; vector envs autoreset themselves. The clock is this
 process's CPU time (``--clock wall`` for wall-clock time), so that other processes sharing the cores
 count less; each figure is the best of ``--repeat`` runs. Baselines (the anchors of the ratios),
-measured in the same run on the same machine: Gymnasium's ``Pendulum-v1`` for single envs,
+measured in the same run on the same machine: Gymnasium's ``Pendulum-v1`` for single envs (with
+``Acrobot-v1``, the brachiators' peer, and MuJoCo's ``Hopper-v5``, the hopper's, where ``mujoco`` is
+installed: ``pip install -e ".[bench]"``),
 ``CartPole-v1``'s native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
 for vector envs. Goals (from the project's issues): a single ``PendulumVSA-v0`` step at most 1.5x a
 ``Pendulum-v1`` step and a vector env at 1024 envs at least 1M env-steps/s (issue 2, the package's
@@ -51,6 +53,19 @@ FIGURES = """figures written to --out (default outputs/bench):
 #: the clock of every timing: this process's CPU time (time other processes take on the cores is not
 #: counted) or wall-clock time; set by ``--clock``
 CLOCK = time.process_time
+
+
+#: each robot's peer among Gymnasium's envs, the step-time goal as a multiple of the peer's, and its issue
+PEERS = {
+    "vsa_envs/Brachiation-v0": ("Acrobot-v1", 1.0, "issue 9"),
+    "vsa_envs/HopperVSA-v0": ("Hopper-v5", 0.5, "issue 10; MuJoCo, the bench extra"),
+}
+
+
+def _have_mujoco() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("mujoco") is not None
 
 
 def _best_time(fn, repeat: int) -> float:
@@ -188,7 +203,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     single_steps, calls = (1000, {64: 100, 1024: 20}) if args.fast else (2000, {64: 200, 1024: 30})
     repeat = args.repeat or (3 if args.fast else 15)
 
-    jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (SINGLE_BASELINE, "Acrobot-v1", *OUR_IDS)]
+    anchors = [SINGLE_BASELINE, "Acrobot-v1"] + (["Hopper-v5"] if _have_mujoco() else [])
+    jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (*anchors, *OUR_IDS)]
     for n, c in calls.items():
         jobs += [(bench_vector, (env_id, n, c, repeat)) for env_id in (VECTOR_BASELINE, *OUR_IDS)]
     steps_per_episode = min(gym.make(env_id).unwrapped.max_episode_steps for env_id in OUR_IDS)
@@ -204,16 +220,19 @@ def main(argv: list[str] | None = None) -> list[dict]:
             r["baseline"], r["ratio"] = SINGLE_BASELINE, r["us_per_call"] / base_single
             r["ratio_meaning"] = "step time / Pendulum-v1 step time"
             if r["env"] == "vsa_envs/PendulumVSA-v0":
-                r["goal"], r["goal_met"] = f"ratio <= {SINGLE_GOAL_RATIO}", r["ratio"] <= SINGLE_GOAL_RATIO
-            if r["env"] == "vsa_envs/Brachiation-v0":  # issue 9: at most Acrobot-v1's step time
-                acro = next(q["us_per_call"] for q in records if q["env"] == "Acrobot-v1")
-                r["goal"] = f"<= Acrobot-v1 ({r['us_per_call'] / acro:.2f}x)"
-                r["goal_met"] = r["us_per_call"] <= acro
+                r["goal"], r["goal_met"] = f"ratio <= {SINGLE_GOAL_RATIO} (issue 2)", r["ratio"] <= SINGLE_GOAL_RATIO
+            peer = PEERS.get(r["env"])
+            if peer is not None and any(q["env"] == peer[0] for q in records):
+                t_peer = next(q["us_per_call"] for q in records if q["env"] == peer[0])
+                r["goal"] = f"<= {peer[1]:g}x {peer[0]} ({r['us_per_call'] / t_peer:.2f}x) ({peer[2]})"
+                r["goal_met"] = r["us_per_call"] <= peer[1] * t_peer
+            elif peer is not None:
+                r["goal"], r["goal_met"] = f"vs {peer[0]}: not measured (pip install -e \".[bench]\")", False
         else:
             r["baseline"], r["ratio"] = VECTOR_BASELINE, r["env_steps_per_s"] / base_vector[r["num_envs"]]
             r["ratio_meaning"] = "env-steps/s / CartPole-v1 vector env-steps/s"
             if r["env"] in OUR_IDS and r["num_envs"] == 1024:
-                r["goal"], r["goal_met"] = ">= 1e6 env-steps/s", r["env_steps_per_s"] >= VECTOR_GOAL
+                r["goal"], r["goal_met"] = ">= 1e6 env-steps/s (issues 2, 9, 10)", r["env_steps_per_s"] >= VECTOR_GOAL
         if r["env"] in parts and r["mode"] == "single":
             r["breakdown_us"] = {k: v for k, v in parts[r["env"]].items() if k != "env"}
 
@@ -228,7 +247,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for r in records:
         note = "anchor (baseline)" if r["env"] in (SINGLE_BASELINE, VECTOR_BASELINE) else r["ratio_meaning"]
         if "goal" in r:
-            note += f"; goal {r['goal']} (issue 2): {'met' if r['goal_met'] else 'NOT met'}"
+            note += f"; goal {r['goal']}: {'met' if r['goal_met'] else 'NOT met'}"
         print(f"{r['env']:28s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} {r['env_steps_per_s']:12,.0f} "
               f"{r['ratio']:7.2f}  {note}")
     print("\nsingle-env step, where the time goes (us per step, measured in turn, one episode per run):")
