@@ -36,8 +36,21 @@ u2 in [-200, 200] N, u3 in [0, 50] N m/rad, u4 in [1e4, 4e4] N/m, and the weight
 Q_Tf = diag(0, 100, 100, 100, 0, 10, 10, 10, 10, 0), R = diag(1e-2, 1e-5, 1e-4, 1e-10); dt 1 ms, RK4 (planner and
 env; 1 RK4 sub-step per control step on the env with ``--fast``, the env's default 2 otherwise).
 
-What holds and what moves: see the module's table (and the README). Run ``python
-scripts/reproduce_paper2_hopper.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
+What holds (full run, 2 cores, ~5.5 min; ``--fast`` ~2.3 min gives the same figures to 4 digits): the complete
+optimisation beats the individual one (J 0.011977 at T_1 = 0.41002, T_f = 0.48993 s vs 0.012049; at the same times
+0.011992 vs 0.012049), T_1 stays at 0.410 s, the two cycles' trajectories, commands and stiffness profiles are
+alike (paper: "similar"), and on the event-based env the complete-cycle controller runs all 200 hops while the
+individual one fails (after 1 hop: its stance feedback pulls on the ground, the env's normal-force rule; after 5
+by the leg angle without that rule) and the open loop after 8; the passive gait is unstable (31 strides for
+y0' + 1e-3, 57 for -1e-3). What moves with the assumed weights: the absolute J (0.012 vs 1.624), the ratio
+(1.006 vs 1.038), the stance (0.0799 s vs 0.077: our optimum sits at the passive stance, 0.0804 s), the
+individual's failure hop (1-5 vs 25), and the **pushes**: the complete-cycle controller does not survive paper 2's
+pushes, nor 10 % of them (a +-1e-5 start perturbation grows ~1.5x a hop in closed loop; the feedback gains, up to
+6e6 on u4, saturate the command box), so Fig. 7's robustness does not reproduce. Plain joint gradient descent
+(full run) crawls: 30 steps end at (0.40984, 0.48687), J 0.013424; the individual optimisation with each phase's
+duration free runs the flight to 0.48 s (the flight's cost alone prefers a late, steep touchdown) and the stance
+then fails (J 289). Run ``python scripts/reproduce_paper2_hopper.py [--fast] [--json PATH] [--out DIR]
+[--no-figures]``.
 """
 
 from __future__ import annotations
