@@ -17,6 +17,7 @@ CLIS = {
     "paper 2": ["scripts/reproduce_paper2_linear.py"],
     "paper 1 brachiation": ["scripts/reproduce_paper1_brachiation.py"],
     "paper 2 brachiation": ["scripts/reproduce_paper2_brachiation.py"],
+    "paper 2 hopper": ["scripts/reproduce_paper2_hopper.py"],
     "bench envs": ["scripts/bench_envs.py"],
     "bench planners": ["scripts/bench_planners.py"],
     "demo": ["scripts/demo.py"],
