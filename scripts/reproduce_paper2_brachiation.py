@@ -17,10 +17,14 @@ Cases (the paper's two, plus what separates them):
   ``w_T T_1``), started from the complete solution at the fixed times;
 * the complete optimisation at the paper's optimised times (full run), and the ratio of the two J.
 
-Then the planned motion runs closed loop with the OC agent (:class:`planners.agent.OCAgent`) on
-``vsa_envs/BrachiationVSA-v0`` at the optimised times (rounded to the env's step): with ``switching="time"``
-and ``substeps=1`` the env scores the agent's plan to ~1e-6; with grasp events (the truth, capture disc 2 cm,
-RK4 substeps) it reports the bars reached and J.
+Then the complete plan at the fixed times runs closed loop with the OC agent (:class:`planners.agent.OCAgent`,
+built from the env and warm-started from the script's plan: the same problem, the agent's re-plan lowers J by
+~1e-4) on ``vsa_envs/BrachiationVSA-v0`` (dt 0.01 s, the env's default): with ``switching="time"`` and
+``substeps=1`` the env scores the agent's plan; with grasp events (the truth: closest approach inside the 2 cm
+capture disc, 0.5 m/s grasp speed limit, the env's default 2 RK4 substeps) it reports the bars reached, the
+gripper's miss and speed at each grasp and ``|J_env - J_plan| / J_plan``. ``--fast`` (dt 0.05 s) checks the
+event grasps with the plan's integrator only (``substeps=1``): at dt 0.05 the env's 2 substeps resolve the 20
+rad/s elbow mode differently from the plan's one RK4 step (39 cm off at ``T_1``), so only dt 0.01 checks physics.
 
 Initial guess (models.md §3.2, the optimiser trap): at the hanging rest state with zero pretension ``u = 0`` is a
 stationary point of the swing-up, so the first swing starts from :func:`planners.initial_guess.pumping_controls`:
@@ -29,23 +33,27 @@ command box; the later swings of the individual optimisation start from ``u = (0
 optimisation starts from the individual solution (pumping start included).
 
 Settings not in the paper (assumed, models.md §3.4): ``Q = diag(1e4, 1e4, 1e2, 1e2)`` at every grasp,
-``R1 = 1e-4 I``, ``R2 = 1e-3``, ``w_T = 10``; the step (0.02 s, 0.05 s with ``--fast``) and the integrator (RK4;
+``R1 = 1e-4 I``, ``R2 = 1e-3``, ``w_T = 10``; the step (0.01 s, 0.05 s with ``--fast``) and the integrator (RK4;
 paper 2 uses explicit Euler, eq. 17, whose growth factor ``|1 + i omega dt|`` per step blows the 20 rad/s elbow
 mode up at these steps). What moves the times: ``w_T`` only prices ``T_1`` (a larger ``w_T`` shortens the
 swing-up); the later durations trade the via-point costs (arriving at rest needs the swing's natural half period)
 against the spring cost ``R2 F^2`` (a longer swing pays more ``F^2``); so ``T_2 - T_1 .. T_f - T_3`` move with
 ``R2 / Q`` and with the servo bandwidth.
 
-What reproduces (full run, 2 cores, ~4 min): the ordering, complete + time opt < complete at fixed times <
-sequential individual, and the direction of the time changes (all four instants move later, mostly the
-locomotion swings). What does not: the values. With models.md's assumed weights our individual J is 66.6 (paper
-94.65), the descent (8 steps of at most 5 %, still going when stopped) reaches J = 46.7 at T = (2.006, 2.627,
-3.147, 3.799) s (paper 33.10 at 2.073, 2.852, 3.463, 4.230), ratio 1.43 (paper 2.86). The assumed ``Q = 1e4`` makes
-a miss cheap: the optimal swing-up ends 4 cm off the bar (cost ~20), outside the env's 2 cm capture disc, so the
-plan run with grasp *events* misses the first bar (reported as such); with ``switching="time"`` it reaches every
-bar and the env scores the plan to 1e-10. All solutions turn the elbow through a full revolution during the
-swing-up (``q2`` near ``0.9 - 2 pi`` at ``T_1``), which the model allows (the MACCEPA geometry is periodic in
-``qm1 - q2``). Run ``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH]
+Convergence (full run, dt 0.01): every iLQR runs to its tolerance (``tol_cost = 1e-6``, caps of 3000 never
+reached). From the pumping start alone the dt-0.01 swing-up converges to a local minimum 4.3 cm off the bar
+(J_1 = 24.33, 547 iterations even at tol 1e-10); solved at dt 0.05 first (249 it: 0.9 mm, 0.006 m/s) and refined
+at dt 0.01 it ends 1.0 mm off at 0.007 m/s (J_1 = 1.537). The individual swings 2-4 converge to 4.0 mm / 0.14
+m/s, 22 mm / 0.27 m/s (outside the disc) and 0.1 mm: J_ind = 36.62. The complete problem at fixed times from it
+converges in 132 iterations to J = 33.94 with the grasps 2.8 mm / 0.006 m/s, 12.8 mm / 0.10 m/s, 14.0 mm / 0.26
+m/s and 0.1 mm (all inside the disc, below the speed limit). Closed loop with time switching the env scores it
+to 1e-3 (8e-4 with 2 substeps). With grasp events it reaches **2 of 4 bars**: the grasp fires inside a control
+step (2.00025 s) and the env holds that step's servo command across the jump, whose coordinates flip ``qm1 ->
+-qm1``: for the rest of the step servo 1 is driven to the mirror of its target (a pi rad jump, qm1' = 10 rad/s
+10 ms later), the swing goes off the plan and bar 3 is missed (``missed_switch``). With the held command mirrored
+too (``u1 -> -u1`` at a grasp; not in this package yet) the same plan reaches 4/4 bars, J_env = 45.3 against
+33.94 (+34 %: bar 3 at 0.40 m/s, bar 4 2.0 mm at 0.09 m/s). Paper 2's values do not reproduce with models.md's
+weights (individual 36.6 vs 94.65). Run ``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH]
 [--out DIR] [--no-figures]``.
 """
 
@@ -91,34 +99,61 @@ def make_model() -> MACCEPABrachiator:
 
 
 def settings(fast: bool) -> dict:
+    """``coarse_dt``: the swing-up is first solved at this step from the pumping start, then refined at ``dt``
+    (at dt 0.01 the pumping start alone converges to a local minimum 4.3 cm off the bar, J_1 = 24.33);
+    ``substeps``: the event-based env's RK4 substeps (1 = the plan's integrator, the only check --fast can make)."""
     if fast:
-        return {"dt": 0.05, "ilqr_iter": 40, "temporal_iter": 1, "inner_iter": 25, "inner_tol": 1e-3}
-    return {"dt": 0.02, "ilqr_iter": 100, "temporal_iter": 8, "inner_iter": 40, "inner_tol": 1e-4}
+        return {"dt": 0.05, "ilqr_iter": 40, "temporal_iter": 1, "inner_iter": 25, "inner_tol": 1e-3,
+                "coarse_dt": None, "substeps": 1}  # fmt: skip
+    return {"dt": 0.01, "ilqr_iter": 3000, "temporal_iter": 1, "inner_iter": 40, "inner_tol": 1e-4,
+            "coarse_dt": 0.05, "substeps": 2}  # fmt: skip
 
 
 def _bounds(model):
     return np.array(model.params.u_low), np.array(model.params.u_high)
 
 
-def sequential_individual(model, times, dt, opt):
-    """Paper 2 eqs. 13-14 with the pumping start on the first swing. Returns ``(J incl. w_T T_1, results, task)``."""
+def grasp_misses(model, task, xs) -> list[tuple[float, float]]:
+    """``(miss (m), speed (m/s))`` of the free gripper at each planned grasp, ``xs`` the states ``x(T_j^-)``."""
+    out = []
+    for j, x in enumerate(xs):
+        tr = task.phases[j].transition if j < task.n_phases - 1 else task.final_transition
+        y = model.gripper(task.phases[j].mode, x)
+        out.append((float(np.hypot(*(y[:2] - model.bar_position(tr)))), float(np.hypot(y[2], y[3]))))
+    return out
+
+
+def sequential_individual(model, times, dt, opt, coarse_dt=None):
+    """Paper 2 eqs. 13-14 with the pumping start on the first swing (solved at ``coarse_dt`` first, if given).
+    Returns ``(J incl. w_T T_1, results, task, iterations, wall times)``."""
     task = maccepa_brachiation_task(model, times=times, dt=dt)
     lo, hi = _bounds(model)
-    x0, t0, J, results = task.initial_state(), 0.0, 0.0, []
+    x0, t0, J, results, its, walls = task.initial_state(), 0.0, 0.0, [], [], []
     for j in range(task.n_phases):
+        tic = time.perf_counter()
         prob = phase_problem(model, task, j, x0, t0, None, "rk4", lo, hi)
+        n_it = 0
         if j == 0:
             u0 = pumping_controls(prob.times()[:-1], **PUMP, u_min=lo, u_max=hi)
+            if coarse_dt is not None:
+                task_c = maccepa_brachiation_task(model, times=times, dt=coarse_dt)
+                prob_c = phase_problem(model, task_c, 0, x0, t0, None, "rk4", lo, hi)
+                res_c = solve(prob_c, u_init=pumping_controls(prob_c.times()[:-1], **PUMP, u_min=lo, u_max=hi),
+                              options=opt)  # fmt: skip
+                n_it += res_c.iterations
+                u0 = resample(res_c.u, [0, prob_c.n_steps], [0, prob.n_steps])
         else:
             u0 = np.tile([0.0, PUMP["pretension"]], (prob.n_steps, 1))
         res = solve(prob, u_init=u0, options=opt)
         results.append(res)
+        its.append(n_it + res.iterations)
+        walls.append(time.perf_counter() - tic)
         J += float(res.cost)
         t0 = float(res.t_final)
         if j < task.n_phases - 1:
             x0 = np.asarray(model.jump(task.phases[j].transition, res.x[-1]), dtype=np.float64)
     J += task.time_cost(task.durations)
-    return J, results, task
+    return J, results, task, its, walls
 
 
 def complete_problem(model, times, dt, steps=None):
@@ -160,8 +195,14 @@ def run_env(times, u_plan, starts_plan, dt, switching, substeps, opt):
         grasps += [ev for ev in info.get("events", ()) if ev.transition is not None]
         done = terminated or truncated
     plan_J = agent.plan.cost + base.task.time_cost(base.task.durations)
+    model = base.model
+    misses = []
+    for ev in grasps:
+        y = model.gripper(ev.mode_before, ev.state_before)
+        misses.append((float(np.hypot(*(y[:2] - model.bar_position(ev.transition)))), float(np.hypot(y[2], y[3]))))
     env.close()
     return {
+        "misses": misses,
         "J": J,
         "plan_J": plan_J,
         "grasps": len(grasps),
@@ -174,6 +215,10 @@ def run_env(times, u_plan, starts_plan, dt, switching, substeps, opt):
     }
 
 
+def _miss_text(misses) -> str:
+    return "; ".join(f"bar {j + 1}: {1e3 * m:.2f} mm at {v:.3f} m/s" for j, (m, v) in enumerate(misses))
+
+
 def run(fast: bool = False):
     """Compute the table. Returns ``(records, data for the figures)``."""
     s = settings(fast)
@@ -183,54 +228,93 @@ def run(fast: bool = False):
     inner = ILQROptions(max_iter=s["inner_iter"], tol_cost=s["inner_tol"], alphas=ALPHAS)
     base = f"RK4, dt {dt:g} s, iLQR tol 1e-6 <= {s['ilqr_iter']} it"
     recs, data = [], {}
-    stages = 6 if fast else 7
-    bar = progress(total=stages, desc="paper 2 brachiation")
+    bar = progress(total=5, desc="paper 2 brachiation")
     t_start = time.perf_counter()
 
     def step(what):
         bar.update()
         bar.set_postfix_str(what)
 
+    def grasp_records(case, misses, how):
+        for j, (m, v) in enumerate(misses):
+            recs.append(record(case, f"bar {j + 1} miss (mm)", None, 1e3 * m, how))
+            recs.append(record(case, f"bar {j + 1} speed (m/s)", None, v, how))
+
     # 1. sequential individual optimisation at the fixed times
     T_ind = PAPER["individual"]["times"]
-    J_ind, res_ind, task_ind = sequential_individual(model, T_ind, dt, opt)
-    ind_set = f"{base}; pumping start (u1 = 1.0 sin 5.7t, u2 = pi/2); incl. w_T T1 = {10 * T_ind[0]:g}"
+    J_ind, res_ind, task_ind, its, walls = sequential_individual(model, T_ind, dt, opt, s["coarse_dt"])
+    start = "pumping start (u1 = 1.0 sin 5.7t, u2 = pi/2)" + (
+        f" solved at dt {s['coarse_dt']:g} first" if s["coarse_dt"] else "")
+    per = zip(res_ind, its, walls, strict=True)
+    ind_set = (f"{base}; {start}; incl. w_T T1 = {10 * T_ind[0]:g}; per swing "
+               + ", ".join(f"J {r.cost:.4g} {n} it {r.status} {w:.0f} s" for r, n, w in per))
     recs.append(record("individual, fixed times", "J", PAPER["individual"]["J"], J_ind, ind_set))
+    recs.append(record("individual, fixed times", "iterations", None, float(sum(its)), ind_set))
+    recs.append(record("individual, fixed times", "wall (s)", None, float(sum(walls)), ind_set))
+    m_ind = grasp_misses(model, task_ind, [r.x[-1] for r in res_ind])
+    grasp_records("individual, fixed times", m_ind, "gripper at each swing's end; " + _miss_text(m_ind))
     data["individual"] = res_ind
     step("individual")
 
     # 2. complete optimisation at the same fixed times, from the individual solution
     prob0, task0 = complete_problem(model, T_ind, dt)
     u0 = np.concatenate([r.u for r in res_ind])
+    tic = time.perf_counter()
     r_fix = solve(prob0, u_init=u0, options=opt)
+    w_fix = time.perf_counter() - tic
     J_fix = r_fix.cost + task0.time_cost(prob0.durations)
-    recs.append(
-        record(
-            "complete, fixed times",
-            "J",
-            None,
-            J_fix,
-            f"{base}; from the individual solution; {r_fix.iterations} it, {r_fix.status}",
-        )
-    )
+    fix_set = f"{base}; from the individual solution; {r_fix.iterations} it, {r_fix.status}, {w_fix:.0f} s"
+    recs.append(record("complete, fixed times", "J", None, J_fix, fix_set))
+    recs.append(record("complete, fixed times", "iterations", None, float(r_fix.iterations), fix_set))
+    recs.append(record("complete, fixed times", "wall (s)", None, w_fix, fix_set))
+    m_fix = grasp_misses(model, task0, [r_fix.x_minus[j] for j in range(3)] + [r_fix.x[-1]])
+    grasp_records("complete, fixed times", m_fix, "gripper at x(T_j^-); " + _miss_text(m_fix))
     step("complete, fixed times")
 
-    # 3. complete optimisation with temporal optimisation (paper 2 Algorithm 1)
+    # 3. the complete plan at the fixed times closed loop on the env: time-based switching with the plan's
+    # integrator (scores the plan), then grasp events (capture disc 2 cm, closest approach)
+    for switching, substeps in (("time", 1), ("event", s["substeps"])):
+        ep = run_env(T_ind, r_fix.u, r_fix.phase_starts, dt, switching, substeps, opt)
+        case = f"OC agent, env switching={switching}"
+        es = (
+            f"BrachiationVSA-v0 times = (2, 2.6, 3.1, 3.75), dt {dt:g}, substeps {substeps}"
+            + (" (the plan's integrator: --fast cannot check the env's physics)" if fast and switching == "event"
+               else "")
+            + f"; the complete plan at the fixed times, closed loop; {ep['grasps']} grasp events"
+            + (f" at {', '.join(f'{v:.4f}' for v in ep['grasp_times'])} s ({_miss_text(ep['misses'])})"
+               if ep["grasps"] else "")
+            + ("; success" if ep["success"] else f"; failure: {ep['failure']}")
+        )
+        reached = ep["grasps"] if switching == "event" else 4 * ep["success"]
+        recs.append(record(case, "bars reached (of 4)", 4, float(reached), es))
+        recs.append(record(case, "J (env)", None, ep["J"], es))
+        recs.append(record(case, "J (agent's plan)", None, ep["plan_J"],
+                           f"the agent's plan of the env's task from the script's plan; converged {ep['converged']}"))
+        recs.append(record(case, "|J env - J plan| / J plan", 0.0, abs(ep["J"] - ep["plan_J"]) / ep["plan_J"], es))
+        if switching == "event":
+            grasp_records(case, ep["misses"], "gripper at each grasp event (closest approach); " + es)
+        step(f"env {switching}")
+
+    # 4. complete optimisation with temporal optimisation (paper 2 Algorithm 1)
     topt = TemporalOptions(
         time_weights=task0.time_weights, max_iter=s["temporal_iter"], tol_cost=1e-5, max_step=0.05, ilqr=inner
     )
+    tic = time.perf_counter()
     # the inner solves must converge for the descent to go on: polish the start with the inner tolerance
-    r_fix = solve(prob0, u_init=r_fix, options=inner)
-    tr = optimize_times(prob0, u_init=r_fix, options=topt)
+    r_pol = solve(prob0, u_init=r_fix, options=inner)
+    tr = optimize_times(prob0, u_init=r_pol, options=topt)
+    w_t = time.perf_counter() - tic
     T_opt = np.r_[tr.switch_times, tr.t_final]
     t_set = (
         f"{base}; GD on beta from T = (2, 2.6, 3.1, 3.75), {tr.iterations} steps of <= 5 %, {tr.status}, "
-        f"inner iLQR tol {s['inner_tol']:g} <= {s['inner_iter']} it; "
+        f"inner iLQR tol {s['inner_tol']:g} <= {s['inner_iter']} it, {w_t:.0f} s; "
         f"time cost w_T T1 = {10 * T_opt[0]:.3f}"
     )
     for name, p, o in zip(TIME_NAMES, PAPER["complete_time"]["times"], T_opt, strict=True):
         recs.append(record("complete, time opt", name, p, o, t_set))
     recs.append(record("complete, time opt", "J", PAPER["complete_time"]["J"], tr.cost, t_set))
+    m_t = grasp_misses(model, task0, [tr.result.x_minus[j] for j in range(3)] + [tr.result.x[-1]])
+    grasp_records("complete, time opt", m_t, "gripper at x(T_j^-); " + _miss_text(m_t))
     ratio = J_ind / tr.cost
     recs.append(
         record(
@@ -243,62 +327,6 @@ def run(fast: bool = False):
     )
     data["complete"] = tr.result
     step("temporal optimisation")
-
-    # 4. (full) the complete optimisation at the paper's optimised times
-    if not fast:
-        prob_p, task_p = complete_problem(
-            model, PAPER["complete_time"]["times"], dt, steps=list(prob0.phases[j].n_steps for j in range(4))
-        )
-        r_p = solve(prob_p, u_init=tr.result.u, options=opt)
-        J_p = r_p.cost + task_p.time_cost(prob_p.durations)
-        recs.append(
-            record(
-                "complete, at the paper's times",
-                "J",
-                PAPER["complete_time"]["J"],
-                J_p,
-                f"{base}; from our time-opt solution; {r_p.iterations} it, {r_p.status}",
-            )
-        )
-        step("complete at the paper's times")
-
-    # 5. closed loop on the env at the optimised times rounded to the env's step (the plan's dt)
-    T_env = np.round(T_opt / dt) * dt
-    u_env, starts_env = tr.result.u, tr.result.phase_starts
-    for switching, substeps in (("time", 1), ("event", 2)):
-        ep = run_env(T_env, u_env, starts_env, dt, switching, substeps, opt)
-        u_env, starts_env = ep["u"], ep["starts"]  # the event env's agent plans the same problem: warm start
-        case = f"OC agent, env switching={switching}"
-        es = (
-            f"BrachiationVSA-v0 times = ({', '.join(f'{v:.2f}' for v in T_env)}), dt {dt:g}, substeps {substeps}; "
-            f"closed loop; {ep['grasps']} grasp events"
-            + (f" at {', '.join(f'{v:.3f}' for v in ep['grasp_times'])} s" if ep["grasps"] else "")
-            + ("; success" if ep["success"] else f"; failure: {ep['failure']}")
-        )
-        recs.append(
-            record(case, "bars reached (of 4)", 4, ep["grasps"] if switching == "event" else 4 * ep["success"], es)
-        )
-        recs.append(record(case, "J (env)", None, ep["J"], es))
-        recs.append(
-            record(
-                case,
-                "J (agent's plan, env grid)",
-                None,
-                ep["plan_J"],
-                f"the agent's re-plan on the env's grid; converged {ep['converged']}",
-            )
-        )
-        if switching == "time":
-            recs.append(
-                record(
-                    case,
-                    "|J env - J plan| / J plan",
-                    0.0,
-                    abs(ep["J"] - ep["plan_J"]) / ep["plan_J"],
-                    "should be ~1e-6 (float32 observations)",
-                )
-            )
-        step(f"env {switching}")
     bar.close()
     data["settings"] = s
     data["wall"] = time.perf_counter() - t_start
@@ -427,7 +455,8 @@ def main(argv=None) -> int:
     p = parser(
         __doc__.splitlines()[0],
         epilog=FIGURES,
-        fast_help="dt 0.05 s instead of 0.02, fewer iLQR iterations and 1 temporal step, no run at the paper's times",
+        fast_help="dt 0.05 s instead of 0.01, <= 40 iLQR iterations (not converged), event grasps checked with "
+        "the plan's integrator (substeps 1)",
     )
     args = p.parse_args(argv)
     say_if_compiling()
