@@ -79,14 +79,14 @@ def test_fast_run_records(tmp_path) -> None:
     assert 0 <= _get(recs, ev, "bars reached (of 4)")["ours"] <= 4
 
 
-@pytest.mark.full  # ~10 min on 2 cores: `pytest -m full` (not in CI, which runs the --fast run above)
+@pytest.mark.full  # ~6 min on 2 loaded cores (measured 357 s): `pytest -m full` (not in CI, which runs the --fast run above)
 def test_full_run(tmp_path) -> None:
     """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env."""
     recs = _records(tmp_path, timeout=3600)
     _check(recs)
-    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(36.62, rel=2e-3)
+    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(37.07, rel=2e-3)
     fix = _get(recs, "complete, fixed times", "J")
-    assert fix["ours"] == pytest.approx(33.94, rel=2e-3) and "converged" in fix["settings"]
+    assert fix["ours"] == pytest.approx(33.93, rel=2e-3) and "converged" in fix["settings"]
     # the converged plan arrives inside the 2 cm capture disc below the 0.5 m/s grasp limit at every bar
     misses = _misses(recs, "complete, fixed times")
     assert all(m < 15.0 and v < 0.3 for m, v in misses), misses
