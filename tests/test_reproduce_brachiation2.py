@@ -79,7 +79,7 @@ def test_fast_run_records(tmp_path) -> None:
     assert 0 <= _get(recs, ev, "bars reached (of 4)")["ours"] <= 4
 
 
-@pytest.mark.full  # ~6 min on 2 loaded cores (measured 357 s): `pytest -m full` (not in CI, which runs the --fast run above)
+@pytest.mark.full  # 357 s on 2 loaded cores: `pytest -m full` (not in CI, which runs the --fast run above)
 def test_full_run(tmp_path) -> None:
     """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env."""
     recs = _records(tmp_path, timeout=3600)
