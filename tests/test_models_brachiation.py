@@ -493,10 +493,19 @@ def test_two_link_vector_field_equals_gymnasium_acrobot() -> None:
 # ------------------------------------------------------------------------------------------------
 # event-based grasps vs solve_ivp
 # ------------------------------------------------------------------------------------------------
-def _reference_events(model: HybridModel, x0, u, t_end: float, mode: int = 0):
-    """Event times and pre/post-jump states by solve_ivp (DOP853, tol 1e-12), guards as terminal events."""
+def _reference_events(model: HybridModel, x0, u, t_end: float, mode: int = 0, dt: float = 0.01):
+    """Event times and pre/post-jump states by solve_ivp (DOP853, tol 1e-12), guards as terminal events. The
+    command is ``u`` at every control step of ``dt``; after an event, the rest of its step holds
+    ``model.control_jump(k, u)`` (the same command in the new mode's coordinates, as the simulator does)."""
     x, t, out = np.asarray(x0, float), 0.0, []
+    u_step = np.asarray(u, float)
     while True:
+        t_step = min(np.ceil(t / dt - 1e-9) * dt, t_end)  # the end of the step the last event fell in
+        if t_step > t + 1e-15 and not np.array_equal(u_step, u):
+            sol = solve_ivp(lambda tt, y, mode=mode: model.f(mode, y, u_step), (t, t_step), x, method="DOP853",
+                            rtol=1e-12, atol=1e-12)  # fmt: skip
+            x, t = sol.y[:, -1], t_step
+        u_step = np.asarray(u, float)
         leaving = model.transitions_from(mode)
         evs = []
         for k in leaving:
@@ -512,6 +521,7 @@ def _reference_events(model: HybridModel, x0, u, t_end: float, mode: int = 0):
         xp = model.jump(k, xe)
         out.append((te, k, xe, xp))
         x, t, mode = xp, te, model.transitions[k].target
+        u_step = np.asarray(model.control_jump(k, u), float)
 
 
 def _run(sim: HybridSimulator, x0, u, t_end: float):

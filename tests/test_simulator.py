@@ -336,3 +336,72 @@ def test_zeno_raises_with_the_events_attached() -> None:
     with pytest.raises(ZenoError) as info:
         sim2.step(np.zeros(2), 0, np.zeros(1), 0.0, schedule=[(0.02, 0), (0.05, 1)])
     assert [e.time for e in info.value.events] == [0.02]
+
+
+def test_a_command_held_across_a_mid_step_jump_is_rebased():
+    """The MACCEPA grasp mirrors servo 1 (qm1+ = -qm1): the servo command held on after a grasp inside a step is
+    mirrored too (``model.control_jump``), so one step across the grasp equals the step split at the grasp with
+    the mirrored command, in the single and the batched simulator."""
+    from vsa_envs.models import MACCEPABrachiator
+    from vsa_envs.sim import HybridSimulator
+    from vsa_envs.sim.integrators import rk4
+
+    model = MACCEPABrachiator()
+    np.testing.assert_array_equal(model.control_jump(0, np.array([0.3, 0.7])), [-0.3, 0.7])
+    dt, T = 0.01, 0.0037
+    x0 = np.array([0.2, 1.1, 0.4, -0.3, 0.25, 0.6, 0.1, 0.0])
+    u = np.array([0.5, 0.8])
+    sim = HybridSimulator(model, dt, substeps=1)
+    x, mode, events = sim.step(x0, 0, u, 0.0, schedule=[(T, 0)])
+    assert [e.name for e in events] == ["grasp_1"] and mode == 1
+    x_minus = rk4(model, 0, x0, u, T)
+    expected = rk4(model, 1, model.jump(0, x_minus), np.array([-0.5, 0.8]), dt - T)
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-14)
+
+
+class _Reverser:
+    """x' = u in two modes; crossing x = 0.5 upwards jumps to mode 1, where the held command means -u."""
+
+    @staticmethod
+    def model():
+        from vsa_envs.models import HybridModel, Transition
+
+        class Reverser(HybridModel):
+            state_names, control_names = ("x",), ("u",)
+            mode_names = ("a", "b")
+            transitions = (Transition("cross", 0, 1, +1),)
+
+            def f(self, mode, x, u):
+                return np.asarray(u, dtype=np.float64) * np.ones_like(x)
+
+            def jacobians(self, mode, x, u):
+                return np.zeros(x.shape + (1,)), np.ones(x.shape + (1,))
+
+            def guard(self, k, x):
+                return np.asarray(x)[..., 0] - 0.5
+
+            def guard_gradient(self, k, x):
+                return np.ones_like(x)
+
+            def jump(self, k, x):
+                return np.array(x, dtype=np.float64)
+
+            def jump_jacobian(self, k, x):
+                return np.ones(np.shape(x) + (1,))
+
+            def control_jump(self, k, u):
+                return -np.asarray(u, dtype=np.float64)
+
+        return Reverser()
+
+
+def test_event_inside_a_step_rebases_the_command_for_the_rest_of_it():
+    model = _Reverser.model()
+    sim = HybridSimulator(model, 0.01, substeps=2)
+    x, mode, events = sim.step(np.array([0.47]), 0, np.array([10.0]), 0.0)
+    assert mode == 1 and events[0].time == pytest.approx(0.003, abs=1e-9)
+    # 3 ms up at +10 to the guard, then the remaining 7 ms (1 ms of sub-step 0, all of sub-step 1) at -10
+    np.testing.assert_allclose(x, [0.5 - 10 * 0.007], atol=1e-9)
+    xb, modes, evb = sim.step_batch(np.array([[0.47], [0.1]]), np.array([0, 0]), np.array([[10.0], [10.0]]), 0.0)
+    np.testing.assert_allclose(xb, [[0.5 - 10 * 0.007], [0.2]], atol=1e-9)
+    assert list(modes) == [1, 0] and len(evb[0]) == 1 and not evb[1]

@@ -932,6 +932,15 @@ class MACCEPABrachiator(_BrachiatorBase):
         out[..., 7] = x[..., 7]
         return out
 
+    def control_jump(self, transition: int, u: Array) -> Array:
+        """``[-u1, u2]``: the grasp mirrors servo 1 (``qm1+ = -qm1``, eq. 38), so the equilibrium command held
+        on after a grasp inside a control step is mirrored with it (the pretension ``u2`` is unchanged; the
+        command box ``[-pi/2, pi/2]`` of ``u1`` is symmetric). Without this the servo would be driven to the
+        mirror of its target for the rest of the step."""
+        out = np.array(u, dtype=np.float64)
+        out[..., 0] = -out[..., 0]
+        return out
+
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         """``Gamma`` of eqs. (37)-(38), ``(..., 8, 8)``."""
         return np.broadcast_to(self._Gamma, np.shape(x)[:-1] + (8, 8)).copy()

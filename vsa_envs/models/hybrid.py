@@ -162,6 +162,13 @@ class HybridModel(abc.ABC):
         """``Gamma = dDelta/dx`` at ``x`` (paper 2 eq. 18), shape ``(..., n, n)``."""
         raise NotImplementedError(f"{type(self).__name__} has no transitions")
 
+    def control_jump(self, transition: int, u: Array) -> Array:
+        """The held input ``u (..., m)`` in the target mode's coordinates, after ``transition``'s jump: what a
+        command held across a switch inside a control step means afterwards. Identity unless the jump re-bases
+        coordinates the inputs refer to (the MACCEPA brachiator's flipped servo 1). The simulators apply it
+        when an event falls inside a step; a plan switches at step boundaries and never needs it."""
+        return u
+
     # --- energy --------------------------------------------------------------------------------
     def energy(self, mode: int, x: Array) -> Array:
         """Total mechanical energy in ``mode`` (J), ``(..., n) -> (...)``, where defined."""

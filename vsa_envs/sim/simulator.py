@@ -268,7 +268,10 @@ class HybridSimulator:
             return x, mode, events
         queue = None if armed is None else [int(k) for k in armed]
         for s in range(self.substeps):
+            n_events = len(events)
             x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events, w, armed=queue)
+            for ev in events[n_events:]:  # the command held on, in the new mode's coordinates
+                u = np.asarray(self.model.control_jump(ev.transition, u), dtype=np.float64)
         return x, mode, events
 
     def _zeno(self, events: list[Event], t: float, x: Array, mode: int, index: int | None = None) -> ZenoError:
@@ -313,6 +316,7 @@ class HybridSimulator:
             if armed is not None:
                 armed.pop(0)
             x, mode = x_plus, tr.target
+            u = np.asarray(self.model.control_jump(k, u), dtype=np.float64)  # the rest of the sub-step
             remaining = remaining - tau
             if remaining <= self.event_tol:
                 return x, mode
@@ -397,6 +401,7 @@ class HybridSimulator:
                 x_plus = np.asarray(model.jump(k, x), dtype=np.float64)
                 events.append(Event(T, k, tr.name, x, x_plus, int(mode), int(tr.target)))
                 x, t, mode, i = x_plus, T, tr.target, i + 1
+                u = np.asarray(model.control_jump(k, u), dtype=np.float64)
                 continue
             x = rk4(model, mode, x, u, t_next - t, w)
             t = t_next
@@ -428,7 +433,7 @@ class HybridSimulator:
         """
         x = np.array(x, dtype=np.float64)
         modes = np.array(modes, dtype=np.int64)
-        u = np.asarray(u, dtype=np.float64)
+        u = np.array(u, dtype=np.float64)  # a copy: a row's command is re-based at its events
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), modes.shape)
         w = self._check_w(w, (x.shape[0], self.model.disturbance_dim))
         events: list[list[Event]] = [[] for _ in range(x.shape[0])]
@@ -460,11 +465,14 @@ class HybridSimulator:
                 for j in np.flatnonzero(check):
                     b = int(idx[j])
                     wb = None if wi is None or not np.any(wi[j]) else wi[j]
+                    n_events = len(events[b])
                     xb, mb = self._substep(
                         x0[j], mode, ui[j], float(t[b]) + s * self.h, self.h, events[b], wb, index=b
                     )
                     x_new[b] = xb
                     modes[b] = mb
+                    for ev in events[b][n_events:]:  # the command held on, in the new mode's coordinates
+                        u[b] = model.control_jump(ev.transition, u[b])
             x = x_new
         return x, modes, events
 
@@ -539,6 +547,7 @@ def simulate_schedule(
                     x = rk4(model, modes[j], x, u, tau)
                 x_plus = np.asarray(model.jump(transitions[j], x), dtype=np.float64)
                 switches.append((x, x_plus))
+                u = np.asarray(model.control_jump(transitions[j], u), dtype=np.float64)
                 x, t, j = x_plus, switch_times[j], j + 1
                 continue
             x = rk4(model, modes[j], x, u, t_next - t)
