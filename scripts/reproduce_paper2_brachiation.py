@@ -43,18 +43,18 @@ against the spring cost ``R2 F^2`` (a longer swing pays more ``F^2``); so ``T_2 
 Convergence (full run, dt 0.01): every iLQR runs to its tolerance (``tol_cost = 1e-6``, caps of 3000 never
 reached). From the pumping start alone the dt-0.01 swing-up converges to a local minimum 4.3 cm off the bar
 (J_1 = 24.33, 547 iterations even at tol 1e-10); solved at dt 0.05 first (249 it: 0.9 mm, 0.006 m/s) and refined
-at dt 0.01 it ends 1.0 mm off at 0.007 m/s (J_1 = 1.537). The individual swings 2-4 converge to 4.0 mm / 0.14
-m/s, 22 mm / 0.27 m/s (outside the disc) and 0.1 mm: J_ind = 36.62. The complete problem at fixed times from it
-converges in 132 iterations to J = 33.94 with the grasps 2.8 mm / 0.006 m/s, 12.8 mm / 0.10 m/s, 14.0 mm / 0.26
-m/s and 0.1 mm (all inside the disc, below the speed limit). Closed loop with time switching the env scores it
-to 1e-3 (8e-4 with 2 substeps). With grasp events it reaches **2 of 4 bars**: the grasp fires inside a control
-step (2.00025 s) and the env holds that step's servo command across the jump, whose coordinates flip ``qm1 ->
--qm1``: for the rest of the step servo 1 is driven to the mirror of its target (a pi rad jump, qm1' = 10 rad/s
-10 ms later), the swing goes off the plan and bar 3 is missed (``missed_switch``). With the held command mirrored
-too (``u1 -> -u1`` at a grasp; not in this package yet) the same plan reaches 4/4 bars, J_env = 45.3 against
-33.94 (+34 %: bar 3 at 0.40 m/s, bar 4 2.0 mm at 0.09 m/s). Paper 2's values do not reproduce with models.md's
-weights (individual 36.6 vs 94.65). Run ``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH]
-[--out DIR] [--no-figures]``.
+at dt 0.01 it ends 1.0 mm off at 0.007 m/s (J_1 = 1.537). The individual swings 2-4 converge to 4.1 mm / 0.14
+m/s, 22.5 mm / 0.27 m/s (outside the disc) and 0.1 mm: J_ind = 37.07 (1208 iterations). The complete problem at
+fixed times from it converges in 295 iterations to J = 33.93 with the grasps 2.7 mm / 0.005 m/s, 12.5 mm / 0.10
+m/s, 14.0 mm / 0.26 m/s and 0.1 mm (all inside the disc, below the speed limit). Closed loop with time switching
+the env scores it to 1e-9 (substeps 1). With grasp events (default 2 substeps) it reaches **4 of 4 bars**, J_env =
+41.98 against 33.92 (+24 %: the grasps fire at the closest approach inside the disc, where the via-point cost
+differs from the planned arrival's). That needs the held servo command mirrored with the grasp's coordinate flip
+(``qm1 -> -qm1``; ``MACCEPABrachiator.control_jump``): without it the env drove servo 1 to the mirror of its
+target for the rest of the grasp's step and reached 2 of 4. One step of the time optimisation: J = 25.48 at T =
+(2.001, 2.604, 3.115, 3.765) s (not yet explained: a drop of 8 for sub-1 % time changes).
+Paper 2's values do not reproduce with models.md's weights (individual 37.07 vs 94.65). Run
+``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
 """
 
 from __future__ import annotations

@@ -92,8 +92,7 @@ def test_full_run(tmp_path) -> None:
     assert all(m < 15.0 and v < 0.3 for m, v in misses), misses
     ev = "OC agent, env switching=event"
     assert "substeps 2" in _get(recs, ev, "J (env)")["settings"]
-    if _get(recs, ev, "bars reached (of 4)")["ours"] < 4:
-        # the env holds a step's servo command across a grasp inside the step, while the jump flips qm1 -> -qm1
-        pytest.xfail("BrachiationVSA-v0 holds u1 across the grasp's coordinate flip: 2 of 4 bars (README)")
+    # every bar on the event-based env (the held servo command mirrored with the grasp's flip, control_jump);
+    # measured: J_env = 41.98 vs J_plan = 33.92, the grasps at the closest approach inside the disc
     assert _get(recs, ev, "bars reached (of 4)")["ours"] == 4
-    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] < 0.4  # measured 0.336 with u1 mirrored at a grasp
+    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.2375, abs=0.002)
