@@ -257,7 +257,9 @@ def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
         "Written by `python -m baselines.train` (see `manifest.json` for the hyperparameters). "
         "Cost J = minus the true env return, mean ± std over the evaluation episodes "
         "(the nominal start, then seeded perturbed starts). The shipped models were trained two at a "
-        "time on 2 CPU cores, so their wall times include that contention.",
+        "time on 2 CPU cores (the brachiators' and the hopper's beside other jobs, up to 5 processes), so their "
+        "wall times include that contention. Commands with --timesteps ran a budget cut below "
+        "baselines/hyperparams.py's to fit the session that trained them.",
         "",
         "| file | env | algo | steps | wall time (s) | eval J | command |",
         "|---|---|---|---|---|---|---|",
