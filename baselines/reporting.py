@@ -200,6 +200,36 @@ def figure_dir(out: Path) -> Path:
     return out
 
 
+def save_figure(fig: Any, out: Path, name: str, dpi: int = 120) -> Path:
+    """Save ``fig`` as ``<out>/<name>`` (the folder made if needed), close it, return the path."""
+    path = figure_dir(out) / name
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
+
+
+def reproduction_main(
+    doc: str,
+    figures_help: str,
+    fast_help: str,
+    run: Callable[[bool], tuple[list[dict[str, Any]], Any]],
+    figures: Callable[[Any, Path], list[Path]],
+    title: str | Callable[[Any], str],
+    argv: list[str] | None = None,
+) -> int:
+    """The command line every reproduction shares: the common options (:func:`parser`), ``run(fast)`` ->
+    ``(records, data)``, the table (``title``, or ``title(data)``), ``--json`` and the figures
+    ``figures(data, out)``."""
+    args = parser(doc.splitlines()[0], epilog=figures_help, fast_help=fast_help).parse_args(argv)
+    say_if_compiling()
+    recs, data = run(args.fast)
+    print_table(recs, title(data) if callable(title) else title)
+    write_json(recs, args.json)
+    if not args.no_figures:
+        figures_or_note(lambda: figures(data, args.out))
+    return 0
+
+
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend (raises ``ModuleNotFoundError`` without matplotlib)."""
     import matplotlib

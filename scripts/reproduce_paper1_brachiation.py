@@ -39,14 +39,10 @@ import numpy as np
 
 from baselines.reporting import (
     figure_dir,
-    figures_or_note,
-    parser,
-    print_table,
     progress,
     pyplot,
     record,
-    say_if_compiling,
-    write_json,
+    reproduction_main,
 )
 from planners import ILQRResult, task_problem
 from planners.sweeps import cost_slope, duration_sweep
@@ -419,20 +415,12 @@ def figures(data, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    p = parser(
-        __doc__.splitlines()[0],
-        epilog=FIGURES,
-        fast_help="the paper's T values only (no fine T grids), one start per temporal optimisation, weight "
-        "variations of the locomotion only, no agent at the paper's swing-up T",
+    fast_help = (
+        "the paper's T values only (no fine T grids), one start per temporal optimisation, weight "
+        "variations of the locomotion only, no agent at the paper's swing-up T"
     )
-    args = p.parse_args(argv)
-    say_if_compiling()
-    recs, data = run(fast=args.fast)
-    print_table(recs, "Paper 1, Sec. III-B: torque-driven brachiator (Fig. 4 locomotion, Fig. 5 swing-up)")
-    write_json(recs, args.json)
-    if not args.no_figures:
-        figures_or_note(lambda: figures(data, args.out))
-    return 0
+    title = "Paper 1, Sec. III-B: torque-driven brachiator (Fig. 4 locomotion, Fig. 5 swing-up)"
+    return reproduction_main(__doc__, FIGURES, fast_help, run, figures, title, argv)
 
 
 if __name__ == "__main__":

@@ -66,15 +66,11 @@ from pathlib import Path
 import numpy as np
 
 from baselines.reporting import (
-    figure_dir,
-    figures_or_note,
-    parser,
-    print_table,
     progress,
     pyplot,
     record,
-    say_if_compiling,
-    write_json,
+    reproduction_main,
+    save_figure,
 )
 from planners import ILQROptions, multiphase_problem, solve
 from planners.individual import phase_problem
@@ -398,10 +394,7 @@ def figures(data, out: Path) -> list[Path]:
     ax.set_title("Complete optimisation with temporal optimisation (colour: swing 1-4)", fontsize=10)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig4a_brachiation_robot.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig4a_brachiation_robot.png"))
 
     # Fig. 4 (b): joints, servos, stiffness
     labels = (("q1 (rad)", 0), ("q2 (rad)", 1), ("qm1 (rad)", 4), ("qm2 (rad)", 5))
@@ -423,10 +416,7 @@ def figures(data, out: Path) -> list[Path]:
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig4b_brachiation_joints.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig4b_brachiation_joints.png"))
 
     # Fig. 5: cumulative running cost
     fig, ax = plt.subplots(figsize=(7, 3.6))
@@ -444,28 +434,17 @@ def figures(data, out: Path) -> list[Path]:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig5_brachiation_cost.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig5_brachiation_cost.png"))
     return paths
 
 
 def main(argv=None) -> int:
-    p = parser(
-        __doc__.splitlines()[0],
-        epilog=FIGURES,
-        fast_help="dt 0.05 s instead of 0.01, <= 40 iLQR iterations (not converged), event grasps checked with "
-        "the plan's integrator (substeps 1)",
+    fast_help = (
+        "dt 0.05 s instead of 0.01, <= 40 iLQR iterations (not converged), event grasps checked with "
+        "the plan's integrator (substeps 1)"
     )
-    args = p.parse_args(argv)
-    say_if_compiling()
-    recs, data = run(fast=args.fast)
-    print_table(recs, f"Paper 2, Sec. IV-B: four swings of the MACCEPA brachiator ({data['wall']:.0f} s)")
-    write_json(recs, args.json)
-    if not args.no_figures:
-        figures_or_note(lambda: figures(data, args.out))
-    return 0
+    title = lambda data: f"Paper 2, Sec. IV-B: four swings of the MACCEPA brachiator ({data['wall']:.0f} s)"
+    return reproduction_main(__doc__, FIGURES, fast_help, run, figures, title, argv)
 
 
 if __name__ == "__main__":

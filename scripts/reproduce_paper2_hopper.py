@@ -62,15 +62,11 @@ from pathlib import Path
 import numpy as np
 
 from baselines.reporting import (
-    figure_dir,
-    figures_or_note,
-    parser,
-    print_table,
     progress,
     pyplot,
     record,
-    say_if_compiling,
-    write_json,
+    reproduction_main,
+    save_figure,
 )
 from planners import ILQROptions, solve, task_problem
 from planners.agent import OCAgent, Plan
@@ -423,10 +419,7 @@ def figures(data, out: Path) -> list[Path]:
     ax.set_title(f"Complete-cycle controller, t = 0.7-3.9 s: leg (r0 = {r0} m) and body axis; blue flight, black "
                  "stance, red pushed", fontsize=10)  # fmt: skip
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig7a_hopper_robot.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig7a_hopper_robot.png"))
 
     # Fig. 7 (b): states
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
@@ -444,10 +437,7 @@ def figures(data, out: Path) -> list[Path]:
         shade(ax)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig7b_hopper_states.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig7b_hopper_states.png"))
 
     # Fig. 7 (c): commands
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
@@ -464,10 +454,7 @@ def figures(data, out: Path) -> list[Path]:
         shade(ax)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_fig7c_hopper_controls.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_fig7c_hopper_controls.png"))
 
     # the optimised cycle: complete + time opt vs individual
     fig, axes = plt.subplots(4, 2, figsize=(10, 9), sharex=True)
@@ -498,28 +485,17 @@ def figures(data, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     fig.suptitle("One hopping cycle (flight, touchdown, stance): complete + time opt vs individual", fontsize=10)
     fig.tight_layout()
-    path = figure_dir(out) / "paper2_hopper_cycle.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(save_figure(fig, out, "paper2_hopper_cycle.png"))
     return paths
 
 
 def main(argv=None) -> int:
-    p = parser(
-        __doc__.splitlines()[0],
-        epilog=FIGURES,
-        fast_help="100 hops instead of 200, 1 RK4 substep on the env, fewer and looser temporal steps, no plain "
-        "joint descent and no per-phase time optimisation of the individual case",
+    fast_help = (
+        "100 hops instead of 200, 1 RK4 substep on the env, fewer and looser temporal steps, no plain "
+        "joint descent and no per-phase time optimisation of the individual case"
     )
-    args = p.parse_args(argv)
-    say_if_compiling()
-    recs, data = run(fast=args.fast)
-    print_table(recs, f"Paper 2, Sec. IV-C: the VSA hopper ({data['wall']:.0f} s)")
-    write_json(recs, args.json)
-    if not args.no_figures:
-        figures_or_note(lambda: figures(data, args.out))
-    return 0
+    title = lambda data: f"Paper 2, Sec. IV-C: the VSA hopper ({data['wall']:.0f} s)"
+    return reproduction_main(__doc__, FIGURES, fast_help, run, figures, title, argv)
 
 
 if __name__ == "__main__":

@@ -23,13 +23,9 @@ import numpy as np
 
 from baselines.reporting import (
     figure_dir,
-    figures_or_note,
-    parser,
-    print_table,
     pyplot,
     record,
-    say_if_compiling,
-    write_json,
+    reproduction_main,
 )
 from planners import HybridProblem, multiphase_problem, solve
 from planners.individual import solve_individually
@@ -185,19 +181,11 @@ def figures(data, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    p = parser(
-        __doc__.splitlines()[0],
-        epilog=FIGURES,
-        fast_help="50 steps per phase instead of 100, no long gradient descent and no Euler rows",
+    fast_help = (
+        "50 steps per phase instead of 100, no long gradient descent and no Euler rows"
     )
-    args = p.parse_args(argv)
-    say_if_compiling()
-    recs, data = run(fast=args.fast)
-    print_table(recs, "Paper 2, Table I: linear switching system (J and switching times)")
-    write_json(recs, args.json)
-    if not args.no_figures:
-        figures_or_note(lambda: figures(data, args.out))
-    return 0
+    title = "Paper 2, Table I: linear switching system (J and switching times)"
+    return reproduction_main(__doc__, FIGURES, fast_help, run, figures, title, argv)
 
 
 if __name__ == "__main__":
