@@ -18,19 +18,39 @@ All functions are batched: ``x`` has shape ``(..., n)``, ``u`` has shape ``(...,
 dimensions broadcast. Jacobians have shapes ``(..., n, n)`` and ``(..., n, m)``. The same code
 therefore serves one env (shape ``(n,)``), a vector env (``(B, n)``) and a planner linearising a
 whole trajectory at once (``(N, n)``).
+
+Kernels: one definition for numpy and numba. A model may write the equations a simulator steps (the
+vector field, the disturbance field, the guards and their gradients, the jumps, the held-command jump) once,
+as plain functions in the subset of Python that numba compiles, and list them in :class:`ModelKernels`. The
+functions read and write arrays *component first*: ``x[i]`` is the i-th state component, a float inside a
+compiled step and an array over the batch in numpy (:func:`component_first` gives that view of an
+``(..., n)`` array), and the model's parameters come as one float vector ``c`` (:meth:`HybridModel.kernel_constants`).
+:class:`KernelModel` implements :meth:`~HybridModel.f`, :meth:`~HybridModel.disturbance_field`,
+:meth:`~HybridModel.guard`, :meth:`~HybridModel.guard_gradient`, :meth:`~HybridModel.jump` and
+:meth:`~HybridModel.control_jump` by calling them on numpy arrays (what the planners and the numpy simulator
+use), and :mod:`vsa_envs.sim.compiled` compiles the same functions into one call per env step.
 """
 
 from __future__ import annotations
 
 import abc
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+try:  # kernel helpers must be callable from compiled kernels; without numba they are plain functions
+    if os.environ.get("VSA_ENVS_NO_NUMBA"):
+        raise ImportError("disabled by VSA_ENVS_NO_NUMBA")
+    from numba.extending import register_jitable as _register_jitable
+except ImportError:  # pragma: no cover - numba is optional
+    _register_jitable = None
+
 Array = NDArray[np.float64]
 
-__all__ = ["Array", "HybridModel", "Transition"]
+__all__ = ["Array", "HybridModel", "KernelModel", "ModelKernels", "Transition", "component_first", "kernel_helper"]
 
 
 @dataclass(frozen=True)
@@ -183,3 +203,145 @@ class HybridModel(abc.ABC):
     def __repr__(self) -> str:
         params = getattr(self, "params", None)
         return f"{type(self).__name__}({params!r})" if params is not None else f"{type(self).__name__}()"
+
+    # --- kernels (one definition for numpy and the compiled step) ------------------------------
+    #: the model's kernels (:class:`ModelKernels`), or ``None``: a model without them runs on the numpy simulator
+    kernels: ModelKernels | None = None
+
+    def kernel_constants(self) -> Array:
+        """The float vector ``c`` the kernels read the parameters from, shape ``(n_c,)`` (models with kernels)."""
+        raise NotImplementedError(f"{type(self).__name__} has no kernels")
+
+
+# ================================================================================================
+# kernels: the equations written once, run by numpy (batched) and by numba (compiled, scalar)
+# ================================================================================================
+def kernel_helper(fn: Callable) -> Callable:
+    """Mark ``fn``, a function the kernels call, as callable from compiled code too (numba's
+    ``register_jitable``); without numba it is returned unchanged."""
+    return fn if _register_jitable is None else _register_jitable(fn)
+
+
+def component_first(a: Array) -> Array:
+    """``a (..., n)`` as the view ``(n, ...)`` the kernels index: ``component_first(a)[i]`` is ``a[..., i]``."""
+    return np.moveaxis(a, -1, 0) if a.ndim > 1 else a
+
+
+def no_guard(k, x, c):  # pragma: no cover - trivial
+    """The guard of a model without transitions (never crosses)."""
+    return 1.0
+
+
+def no_guard_gradient(k, x, c, out):  # pragma: no cover - trivial
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+
+
+def identity_jump(k, x, c, out):  # pragma: no cover - trivial
+    for i in range(out.shape[0]):
+        out[i] = x[i]
+
+
+def identity_control_jump(k, u, out):
+    """The held command is unchanged by every transition (the default :meth:`HybridModel.control_jump`)."""
+    for i in range(out.shape[0]):
+        out[i] = u[i]
+
+
+def no_disturbance(mode, x, w, c, out):  # pragma: no cover - trivial
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+
+
+@dataclass(frozen=True)
+class ModelKernels:
+    """A model's simulation equations as plain functions that numpy and numba both run (module docstring).
+
+    Every array argument is component first (``x[i]`` a float in a compiled step, an array over the batch in
+    numpy); ``c`` is :meth:`HybridModel.kernel_constants`; outputs are written into ``out`` (all of it).
+
+    Attributes:
+        name: a short identifier of the kernels (part of the compiled functions' cache names).
+        f: ``f(mode, x, u, c, out)``: the vector field ``x' = f_i(x, u)`` into ``out (n,)`` (paper 2 eq. 1).
+        disturbance: ``disturbance(mode, x, w, c, out)``: the field of the external generalised force ``w``
+            into ``out (n,)``.
+        guard: ``guard(k, x, c) -> float``: transition ``k``'s guard.
+        guard_gradient: ``guard_gradient(k, x, c, out)``: its gradient ``dg/dx`` into ``out (n,)``.
+        jump: ``jump(k, x, c, out)``: the jump map ``Delta_k(x-)`` into ``out (n,)`` (paper 2 eq. 2).
+        control_jump: ``control_jump(k, u, out)``: the held input after the jump into ``out (m,)``
+            (:meth:`HybridModel.control_jump`).
+        source: the files whose text the kernels come from (a change there recompiles the step).
+    """
+
+    name: str
+    f: Callable
+    disturbance: Callable = no_disturbance
+    guard: Callable = no_guard
+    guard_gradient: Callable = no_guard_gradient
+    jump: Callable = identity_jump
+    control_jump: Callable = identity_control_jump
+    source: tuple[str, ...] = ()
+
+
+class KernelModel(HybridModel):
+    """A :class:`HybridModel` whose simulation equations are its :attr:`kernels`: :meth:`f`,
+    :meth:`disturbance_field`, :meth:`guard`, :meth:`guard_gradient`, :meth:`jump` and :meth:`control_jump`
+    call them on numpy arrays (batched over leading dimensions), so the numpy and the compiled paths run one
+    definition. Subclasses set ``kernels`` and implement :meth:`kernel_constants` (cached in ``_c``: call
+    :meth:`_set_constants` when the parameters change) and :meth:`jacobians`."""
+
+    kernels: ModelKernels
+
+    def _set_constants(self) -> None:
+        c = np.ascontiguousarray(self.kernel_constants(), dtype=np.float64)
+        c.flags.writeable = False
+        self._c = c
+
+    @property
+    def constants(self) -> Array:
+        """The cached :meth:`kernel_constants`, read-only, shape ``(n_c,)``."""
+        return self._c
+
+    def f(self, mode: int, x: Array, u: Array) -> Array:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        out = np.empty(_out_shape(x, u, self.state_dim))
+        self.kernels.f(mode, component_first(x), component_first(u), self._c, component_first(out))
+        return out
+
+    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
+        if not self.disturbance_names:
+            return super().disturbance_field(mode, x, w)
+        x = np.asarray(x, dtype=np.float64)
+        w = np.asarray(w, dtype=np.float64)
+        out = np.empty(_out_shape(x, w, self.state_dim))
+        self.kernels.disturbance(mode, component_first(x), component_first(w), self._c, component_first(out))
+        return out
+
+    def guard(self, transition: int, x: Array) -> Array:
+        if not self.transitions:
+            return super().guard(transition, x)
+        x = np.asarray(x, dtype=np.float64)
+        return np.asarray(self.kernels.guard(transition, component_first(x), self._c), dtype=np.float64)
+
+    def guard_gradient(self, transition: int, x: Array) -> Array:
+        if not self.transitions:
+            return super().guard_gradient(transition, x)
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape)
+        self.kernels.guard_gradient(transition, component_first(x), self._c, component_first(out))
+        return out
+
+    def jump(self, transition: int, x: Array) -> Array:
+        if not self.transitions:
+            return super().jump(transition, x)
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape)
+        self.kernels.jump(transition, component_first(x), self._c, component_first(out))
+        return out
+
+    def control_jump(self, transition: int, u: Array) -> Array:
+        u = np.asarray(u, dtype=np.float64)
+        out = np.empty(u.shape)
+        self.kernels.control_jump(transition, component_first(u), component_first(out))
+        return out

@@ -11,6 +11,10 @@ Equation of motion (paper 1 eqs. 29, 31, 33 in one)::
 
 Both have one mode and no transitions. Both take one external generalised force, a torque
 ``tau_ext`` on ``q`` (:meth:`~vsa_envs.models.HybridModel.disturbance_field`: ``q'' += tau_ext / (m l^2)``).
+
+The vector fields are written once, as kernels (:class:`~vsa_envs.models.hybrid.ModelKernels`:
+:func:`pendulum_f`, :func:`vsa_pendulum_f`, :func:`pendulum_disturbance`), which numpy runs batched and numba
+compiles into the env step; the constants vector ``c`` is ``[m g l, m l^2, d, k, kbar]``.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, HybridModel, _out_shape
+from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, _out_shape, kernel_helper
 
 __all__ = ["GRAVITY", "Pendulum", "PendulumParams", "VSAPendulum"]
 
@@ -72,7 +76,42 @@ class PendulumParams:
         return float(np.sqrt((self.mass * self.gravity * self.length + self.stiffness) / self.inertia))
 
 
-class _PendulumBase(HybridModel):
+# --- kernels: component first, c = [m g l, m l^2, d, k, kbar] (module docstring) ------------------------
+_MGL, _INERTIA, _DAMPING, _STIFFNESS, _CUBIC = range(5)
+
+
+@kernel_helper
+def _restoring_torque(q, qd, k, c):
+    """``d q' + m g l sin q + k q + kbar q^3``, eqs. (29), (31), (33)."""
+    return c[_DAMPING] * qd + c[_MGL] * np.sin(q) + k * q + c[_CUBIC] * (q * q * q)
+
+
+def pendulum_f(mode, x, u, c, out):
+    """Eq. (30) (with the springs of eqs. 29, 33): ``[q', (tau - torque) / (m l^2)]``."""
+    out[0] = x[1]
+    out[1] = (u[0] - _restoring_torque(x[0], x[1], c[_STIFFNESS], c)) / c[_INERTIA]
+
+
+def vsa_pendulum_f(mode, x, u, c, out):
+    """Eq. (32): ``[q', (u - torque(k)) / (m l^2), k' = u2]``."""
+    out[0] = x[1]
+    out[1] = (u[0] - _restoring_torque(x[0], x[1], x[2], c)) / c[_INERTIA]
+    out[2] = u[1]
+
+
+def pendulum_disturbance(mode, x, w, c, out):
+    """``[0, tau_ext / (m l^2)]`` (and ``0`` for ``k``)."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    out[1] = w[0] / c[_INERTIA]
+
+
+_SOURCE = (__file__,)
+PENDULUM_KERNELS = ModelKernels("pendulum", pendulum_f, pendulum_disturbance, source=_SOURCE)
+VSA_PENDULUM_KERNELS = ModelKernels("vsa_pendulum", vsa_pendulum_f, pendulum_disturbance, source=_SOURCE)
+
+
+class _PendulumBase(KernelModel):
     disturbance_names = ("tau_ext",)
 
     def __init__(self, params: PendulumParams | None = None) -> None:
@@ -88,27 +127,16 @@ class _PendulumBase(HybridModel):
         self._params = value
         self._mgl = value.mass * value.gravity * value.length  # m g l (N m)
         self._inertia = value.inertia  # m l^2 (kg m^2)
+        self._set_constants()
 
-    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
-        """``[0, tau_ext / (m l^2)]`` (plus ``0`` for ``k``): ``(..., n), (..., 1) -> (..., n)``."""
-        x = np.asarray(x, dtype=np.float64)
-        w = np.asarray(w, dtype=np.float64)
-        out = np.zeros(_out_shape(x, w, self.state_dim))
-        out[..., 1] = w[..., 0] / self._inertia
-        return out
-
-    def _torque(self, q: Array, qd: Array, k: Array | float) -> Array:
-        """Restoring + friction torque ``d q' + m g l sin q + k q + kbar q^3``, eqs. (29), (31), (33)."""
+    def kernel_constants(self) -> Array:
+        """``[m g l, m l^2, d, k, kbar]``; ``k`` is 0 for the VSA pendulum (its stiffness is a state)."""
         p = self._params
-        torque = p.damping * qd + self._mgl * np.sin(q) + k * q
-        if p.cubic_stiffness:  # skipped when kbar = 0 (the term is then exactly 0)
-            torque = torque + p.cubic_stiffness * (q * q * q)
-        return torque
+        return np.array([self._mgl, self._inertia, p.damping, p.stiffness, p.cubic_stiffness])
 
-    def _accel_terms(self, q: Array, qd: Array, k: Array | float) -> tuple[Array, Array]:
-        """Return (restoring + friction torque, its derivative w.r.t. q), eqs. (29), (31), (33)."""
-        dtorque_dq = self._mgl * np.cos(q) + k + 3.0 * self._params.cubic_stiffness * q**2
-        return self._torque(q, qd, k), dtorque_dq
+    def _dtorque_dq(self, q: Array, k: Array | float) -> Array:
+        """Derivative of the restoring torque w.r.t. ``q`` (eqs. 29, 31, 33)."""
+        return self._mgl * np.cos(q) + k + 3.0 * self._params.cubic_stiffness * q**2
 
     def _potential(self, q: Array, k: Array | float) -> Array:
         p = self.params
@@ -127,23 +155,13 @@ class Pendulum(_PendulumBase):
 
     state_names = ("q", "qdot")
     control_names = ("tau",)
-
-    def f(self, mode: int, x: Array, u: Array) -> Array:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        q, qd = x[..., 0], x[..., 1]
-        torque = self._torque(q, qd, self._params.stiffness)
-        out = np.empty(_out_shape(x, u, 2))
-        out[..., 0] = qd
-        out[..., 1] = (u[..., 0] - torque) / self._inertia  # eq. (30)
-        return out
+    kernels = PENDULUM_KERNELS
 
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         batch = _out_shape(x, u, 0)
-        q, qd = x[..., 0], x[..., 1]
-        _, dtorque_dq = self._accel_terms(q, qd, self.params.stiffness)
+        dtorque_dq = self._dtorque_dq(x[..., 0], self.params.stiffness)
         inv_i = 1.0 / self.params.inertia
         fx = np.zeros(batch + (2, 2))
         fx[..., 0, 1] = 1.0
@@ -170,29 +188,19 @@ class VSAPendulum(_PendulumBase):
 
     state_names = ("q", "qdot", "k")
     control_names = ("u", "kdot")
+    kernels = VSA_PENDULUM_KERNELS
 
     def __init__(self, params: PendulumParams | None = None) -> None:
         super().__init__(params)
         if self.params.stiffness != 0.0:
             raise ValueError("VSAPendulum carries the stiffness in its state: leave params.stiffness at 0")
 
-    def f(self, mode: int, x: Array, u: Array) -> Array:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        q, qd, k = x[..., 0], x[..., 1], x[..., 2]
-        torque = self._torque(q, qd, k)
-        out = np.empty(_out_shape(x, u, 3))
-        out[..., 0] = qd
-        out[..., 1] = (u[..., 0] - torque) / self._inertia  # eq. (32), row 2
-        out[..., 2] = u[..., 1]  # eq. (32), row 3: k' = u2
-        return out
-
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         batch = _out_shape(x, u, 0)
-        q, qd, k = x[..., 0], x[..., 1], x[..., 2]
-        _, dtorque_dq = self._accel_terms(q, qd, k)
+        q, k = x[..., 0], x[..., 2]
+        dtorque_dq = self._dtorque_dq(q, k)
         inv_i = 1.0 / self.params.inertia
         fx = np.zeros(batch + (3, 3))
         fx[..., 0, 1] = 1.0

@@ -1,0 +1,100 @@
+"""The compiled env step (:mod:`vsa_envs.sim.compiled`) against its numpy twin (:class:`HybridSimulator`).
+
+Every model with kernels is checked here: the same states, modes and events from the same inputs, over steps
+that cross the model's guards. Robots register their cases in ``CASES``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsa_envs.models import Pendulum, VSAPendulum
+from vsa_envs.models.hybrid import component_first
+from vsa_envs.sim import HybridSimulator, ZenoError
+from vsa_envs.sim.compiled import HAVE_NUMBA, CompiledStepper
+
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+
+
+def _pendulum_starts(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    return rng.uniform(-2.0, 2.0, (n, 2)), rng.uniform(-3.0, 3.0, (n, 1))
+
+
+def _vsa_starts(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    x = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n), rng.uniform(0, 20, n)])
+    return x, rng.uniform(-3.0, 3.0, (n, 2))
+
+
+#: name -> (model factory, dt, substeps, (rng, count) -> (states (count, n), inputs (count, m)), armed sequence)
+CASES = {
+    "pendulum": (Pendulum, 0.01, 2, _pendulum_starts, None),
+    "vsa_pendulum": (VSAPendulum, 0.01, 2, _vsa_starts, None),
+}
+
+
+def _compare_step(model, dt, substeps, x, u, w=None, armed=None, t=0.3):
+    sim = HybridSimulator(model, dt, substeps)
+    cs = CompiledStepper(model, dt, substeps)
+    try:
+        x_np, mode_np, ev_np = sim.step(x, 0, u, t, w=w, armed=armed)
+        zeno_np = False
+    except ZenoError as e:
+        x_np, mode_np, ev_np, zeno_np = None, None, e.events, True
+    x_c, mode_c, (ev_t, ev_k, ev_xb, ev_xa), zeno_c = cs.step(x, 0, u, t, w=w, armed=armed)
+    assert zeno_c == zeno_np
+    assert len(ev_t) == len(ev_np)
+    for j, ev in enumerate(ev_np):
+        assert ev_k[j] == ev.transition
+        assert ev_t[j] == pytest.approx(ev.time, abs=1e-9)
+        np.testing.assert_allclose(ev_xb[j], ev.state_before, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(ev_xa[j], ev.state_after, rtol=0, atol=1e-8)
+    if not zeno_np:
+        assert mode_c == mode_np
+        np.testing.assert_allclose(x_c, x_np, rtol=1e-12, atol=1e-12)
+    return len(ev_np)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_compiled_step_equals_numpy(name):
+    make, dt, substeps, starts, armed = CASES[name]
+    model = make()
+    rng = np.random.default_rng(0)
+    xs, us = starts(rng, 40)
+    for x, u in zip(xs, us, strict=True):
+        _compare_step(model, dt, substeps, x, u, armed=armed)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_compiled_step_with_disturbance(name):
+    make, dt, substeps, starts, armed = CASES[name]
+    model = make()
+    rng = np.random.default_rng(1)
+    xs, us = starts(rng, 10)
+    for x, u in zip(xs, us, strict=True):
+        w = rng.normal(size=model.disturbance_dim)
+        _compare_step(model, dt, substeps, x, u, w=w, armed=armed)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_kernels_numpy_batched_equals_rows(name):
+    """The numpy path of the kernels (component first, batched) equals the rows one by one."""
+    make, _, _, starts, _ = CASES[name]
+    model = make()
+    xs, us = starts(np.random.default_rng(2), 7)
+    batched = model.f(0, xs, us)
+    for b in range(len(xs)):
+        np.testing.assert_array_equal(model.f(0, xs[b], us[b]), batched[b])
+    assert component_first(xs).shape == (xs.shape[1], xs.shape[0])
+
+
+def test_compiled_pendulum_long_run_bitwise():
+    """Without events the compiled and the numpy RK4 agree to round-off over a long run."""
+    model = VSAPendulum()
+    sim, cs = HybridSimulator(model, 0.01, 2), CompiledStepper(model, 0.01, 2)
+    x_np = x_c = np.array([0.4, -0.2, 3.0])
+    u = np.array([0.7, -0.5])
+    for k in range(500):
+        x_np, _, _ = sim.step(x_np, 0, u, k * 0.01)
+        x_c, _, _, _ = cs.step(x_c, 0, u, k * 0.01)
+    np.testing.assert_allclose(x_c, x_np, rtol=1e-12, atol=1e-12)

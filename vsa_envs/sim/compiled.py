@@ -1,0 +1,554 @@
+"""The env step compiled: :class:`~vsa_envs.sim.HybridSimulator`'s event-located RK4 step as one numba call.
+
+:class:`CompiledStepper` runs the same algorithm as :meth:`HybridSimulator.step` (RK4 sub-steps with the
+command held, the guards watched along the RK4 interpolant of every sub-step, grazing found through the cubic
+Hermite model of the guard, Brent's method on the event time to ``event_tol``, the jump, the held command
+re-based by ``control_jump``, the rest of the sub-step in the new mode; see :mod:`vsa_envs.sim.simulator`),
+in compiled code, on a model's :class:`~vsa_envs.models.hybrid.ModelKernels`: the same functions that
+numpy runs in :class:`~vsa_envs.models.hybrid.KernelModel`, so the compiled step and the numpy twin step one
+definition of each robot. It also evaluates the quadratic running cost of the step (paper 1 eq. 8, paper 2
+eq. 19; left-point rule) in the same call, and steps a batch of systems (each row with its own constants and
+armed transitions) in one call for the vector envs.
+
+How the functions are made. The functions below, from :data:`TEMPLATE`, call the robot's kernels by the
+global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_gradient``, ``model_jump`` and
+``model_control_jump``. :func:`compile_kernels` makes a copy of each of them whose globals bind those names
+to one robot's kernels (compiled with ``numba.njit``), named after the robot and a hash of its kernels'
+source, and compiles it with numba's disk cache (``cache=True``): the first process that steps a robot pays
+the compilation (a few seconds, logged once at INFO level by the ``vsa_envs`` logger and printed to stderr),
+later processes load it from the cache in well under a second. A change of the kernels' source files changes
+the hash and so compiles afresh.
+
+Numba is optional: without it (or with ``VSA_ENVS_NO_NUMBA=1`` in the environment) the envs step with the
+numpy simulator, the twin the tests compare this one with.
+
+Brent's method is the algorithm of SciPy's ``brentq`` (``scipy/optimize/Zeros/brentq.c``, the one the numpy
+simulator calls), with its ``xtol = event_tol``, ``rtol = 4 eps`` and ``maxiter = 100``, so the two paths find
+the same event times.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import sys
+import time
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsa_envs.models.hybrid import Array, HybridModel, ModelKernels
+
+__all__ = ["HAVE_NUMBA", "CompiledStepper", "compile_kernels", "compiled_available"]
+
+log = logging.getLogger("vsa_envs")
+
+try:
+    if os.environ.get("VSA_ENVS_NO_NUMBA"):
+        raise ImportError("disabled by VSA_ENVS_NO_NUMBA")
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised by the tests through VSA_ENVS_NO_NUMBA
+    numba = None
+    HAVE_NUMBA = False
+
+#: status codes of a compiled step: fine, too many events, the state left the bound, a non-finite state
+OK, ZENO, OUT_OF_RANGE, NON_FINITE = 0, 1, 2, 3
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def compiled_available() -> bool:
+    """Whether the compiled steps can be used (numba imports and ``VSA_ENVS_NO_NUMBA`` is not set)."""
+    return HAVE_NUMBA
+
+
+# ================================================================================================
+# the template: compiled once per robot with the model_* names bound to its kernels
+# ================================================================================================
+def _field(mode, x, u, w, has_w, c, out, tmp):
+    """``f(x, u)`` (+ ``disturbance(x, w)``) into ``out``; ``tmp`` is scratch of the same size."""
+    model_f(mode, x, u, c, out)  # noqa: F821 - bound by compile_kernels
+    if has_w:
+        model_disturbance(mode, x, w, c, tmp)  # noqa: F821
+        for i in range(out.shape[0]):
+            out[i] = out[i] + tmp[i]
+
+
+def _rk4(mode, x, u, w, has_w, c, h, out, ws):
+    """One RK4 step of length ``h`` from ``x`` into ``out`` (``ws``: scratch ``(6, n)``); the arithmetic of
+    :func:`vsa_envs.sim.integrators.rk4`."""
+    n = x.shape[0]
+    k1, k2, k3, k4, y, tmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
+    a = 0.5 * h
+    _field(mode, x, u, w, has_w, c, k1, tmp)
+    for i in range(n):
+        y[i] = x[i] + a * k1[i]
+    _field(mode, y, u, w, has_w, c, k2, tmp)
+    for i in range(n):
+        y[i] = x[i] + a * k2[i]
+    _field(mode, y, u, w, has_w, c, k3, tmp)
+    for i in range(n):
+        y[i] = x[i] + h * k3[i]
+    _field(mode, y, u, w, has_w, c, k4, tmp)
+    b = h / 6.0
+    for i in range(n):
+        out[i] = x[i] + b * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+def _guard_at(k, mode, x0, u, w, has_w, c, s, xs, ws):
+    """``g_k(rk4(x0, u, s))`` (the state into ``xs``)."""
+    _rk4(mode, x0, u, w, has_w, c, s, xs, ws)
+    return model_guard(k, xs, c)  # noqa: F821
+
+
+def _crossed(direction, g0, g1):
+    if direction < 0:
+        return g0 > 0.0 and g1 <= 0.0
+    if direction > 0:
+        return g0 < 0.0 and g1 >= 0.0
+    return (g0 > 0.0 and g1 <= 0.0) or (g0 < 0.0 and g1 >= 0.0)
+
+
+def _hermite_extrema(g0, g1, d0, d1, h, out):
+    """Interior critical points of the cubic Hermite model of ``g`` on ``[0, h]`` into ``out (2,)``, sorted;
+    returns how many (:func:`vsa_envs.sim.simulator._hermite_extrema`)."""
+    c = h * d0
+    a = 2.0 * (g0 - g1) + h * (d0 + d1)
+    b = 3.0 * (g1 - g0) - h * (2.0 * d0 + d1)
+    qa, qb = 3.0 * a, 2.0 * b
+    r0 = r1 = -1.0
+    nr = 0
+    if qa == 0.0:
+        if qb != 0.0:
+            r0 = -c / qb
+            nr = 1
+    else:
+        disc = qb * qb - 4.0 * qa * c
+        if not disc >= 0.0:
+            return 0
+        q = -0.5 * (qb + math.copysign(math.sqrt(disc), qb))
+        if q != 0.0:
+            r0, r1 = q / qa, c / q
+            nr = 2
+    m = 0
+    if nr >= 1 and 0.0 < r0 < 1.0:
+        out[m] = h * r0
+        m += 1
+    if nr == 2 and 0.0 < r1 < 1.0:
+        out[m] = h * r1
+        m += 1
+    if m == 2 and out[1] < out[0]:
+        out[0], out[1] = out[1], out[0]
+    return m
+
+
+def _brentq(k, mode, x0, u, w, has_w, c, xa, xb, fa, fb, xtol, xs, ws):
+    """Root of ``g_k(rk4(x0, u, s))`` on ``[xa, xb]`` (values ``fa``, ``fb`` there): SciPy's brentq."""
+    rtol = 4.0 * 2.220446049250313e-16
+    xpre, xcur = xa, xb
+    fpre, fcur = fa, fb
+    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
+    if fpre == 0.0:
+        return xpre
+    if fcur == 0.0:
+        return xcur
+    for _ in range(100):
+        if fpre != 0.0 and fcur != 0.0 and (math.copysign(1.0, fpre) != math.copysign(1.0, fcur)):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2.0
+        sbis = (xblk - xcur) / 2.0
+        if fcur == 0.0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)  # interpolate
+            else:
+                dpre = (fpre - fcur) / (xpre - xcur)  # extrapolate
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2.0 * abs(stry) < min(abs(spre), 3.0 * abs(sbis) - delta):
+                spre, scur = scur, stry  # good short step
+            else:
+                spre, scur = sbis, sbis  # bisect
+        else:
+            spre, scur = sbis, sbis  # bisect
+        xpre, fpre = xcur, fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0 else -delta
+        fcur = _guard_at(k, mode, x0, u, w, has_w, c, xcur, xs, ws)
+    return xcur
+
+
+def _first_event(x0, x1, mode, u, w, has_w, c, h, watch, tr_direction, event_tol, ws, wsg, ext):
+    """The earliest watched transition whose guard crosses on ``(0, h]`` (``watch``: transition indices, -1
+    ends the list): ``(tau, k)``, ``k = -1`` if none (:meth:`HybridSimulator._first_event`)."""
+    n = x0.shape[0]
+    f0, f1, grad, xs = wsg[0], wsg[1], wsg[2], wsg[3]
+    best_tau, best_k = 0.0, -1
+    if watch[0] < 0:
+        return best_tau, best_k
+    _field(mode, x0, u, w, has_w, c, f0, grad)
+    _field(mode, x1, u, w, has_w, c, f1, grad)
+    for j in range(watch.shape[0]):
+        k = watch[j]
+        if k < 0:
+            break
+        direction = tr_direction[k]
+        g0 = model_guard(k, x0, c)  # noqa: F821
+        g1 = model_guard(k, x1, c)  # noqa: F821
+        model_guard_gradient(k, x0, c, grad)  # noqa: F821
+        d0 = 0.0
+        for i in range(n):
+            d0 += grad[i] * f0[i]
+        model_guard_gradient(k, x1, c, grad)  # noqa: F821
+        d1 = 0.0
+        for i in range(n):
+            d1 += grad[i] * f1[i]
+        n_ext = _hermite_extrema(g0, g1, d0, d1, h, ext)
+        sa, ga = 0.0, g0
+        tau = -1.0
+        for jj in range(n_ext + 1):
+            s = ext[jj] if jj < n_ext else h
+            if best_k >= 0 and sa >= best_tau:
+                break  # an earlier transition already fires
+            gs = g1 if s == h else _guard_at(k, mode, x0, u, w, has_w, c, s, xs, ws)
+            if _crossed(direction, ga, gs):
+                if gs == 0.0:
+                    tau = s
+                else:
+                    tau = _brentq(k, mode, x0, u, w, has_w, c, sa, s, ga, gs, event_tol, xs, ws)
+                break
+            sa, ga = s, gs
+        if tau >= 0.0 and (best_k < 0 or tau < best_tau):
+            best_tau, best_k = tau, k
+    return best_tau, best_k
+
+
+def _watch_list(mode, use_armed, armed, ai, tr_source, watch_mask, out):
+    """The transitions watched in ``mode`` into ``out`` (-1 terminated): ``armed[ai]`` if it leaves ``mode``
+    (``use_armed``), else every watched transition leaving ``mode``."""
+    m = 0
+    if use_armed:
+        if ai < armed.shape[0] and armed[ai] >= 0 and tr_source[armed[ai]] == mode:
+            out[m] = armed[ai]
+            m += 1
+    else:
+        for k in range(tr_source.shape[0]):
+            if tr_source[k] == mode and watch_mask[k]:
+                out[m] = k
+                m += 1
+    if m < out.shape[0]:
+        out[m] = -1
+
+
+def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
+    """One control step of one system (:meth:`HybridSimulator.step`, event-based).
+
+    ``fcfg = [t, dt, event_tol]``; ``icfg = [mode, substeps, max_events, has_w, use_armed, K, source (K),
+    target (K), direction (K), watch (K)]``; ``armed``: transitions (-1 padded); ``ws``: scratch ``(16, n)``.
+    The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
+    ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
+    ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
+    """
+    n = x.shape[0]
+    m = u_in.shape[0]
+    t, dt, event_tol = fcfg[0], fcfg[1], fcfg[2]
+    mode, substeps, max_events, has_w, use_armed, K = icfg[0], icfg[1], icfg[2], icfg[3] != 0, icfg[4] != 0, icfg[5]
+    tr_source = icfg[6 : 6 + K]
+    tr_target = icfg[6 + K : 6 + 2 * K]
+    tr_direction = icfg[6 + 2 * K : 6 + 3 * K]
+    watch_mask = icfg[6 + 3 * K : 6 + 4 * K]
+    xa, x1, xm = ws[10], ws[11], ws[12]
+    u, u2, ext = ws[13, :m], ws[14, :m], ws[15, :2]
+    watch = np.empty(K + 1, dtype=np.int64)
+    for i in range(m):
+        u[i] = u_in[i]
+    for i in range(n):
+        xa[i] = x[i]
+    h = dt / substeps
+    n_ev = 0
+    ai = 0
+    status = OK
+    for s in range(substeps):
+        ts = t + s * h
+        remaining = h
+        while True:
+            _rk4(mode, xa, u, w, has_w, c, remaining, x1, ws)
+            k = -1
+            if K > 0:
+                _watch_list(mode, use_armed, armed, ai, tr_source, watch_mask, watch)
+                if watch[0] >= 0:
+                    tau, k = _first_event(xa, x1, mode, u, w, has_w, c, remaining, watch, tr_direction, event_tol,
+                                          ws[:6], ws[6:10], ext)
+            if k < 0:
+                for i in range(n):
+                    xa[i] = x1[i]
+                break
+            if tau == remaining:
+                for i in range(n):
+                    xm[i] = x1[i]
+            else:
+                _rk4(mode, xa, u, w, has_w, c, tau, xm, ws)
+            if n_ev >= max_events:
+                status = ZENO
+                break
+            ts = ts + tau
+            ev[n_ev, 0] = ts
+            ev[n_ev, 1] = k
+            for i in range(n):
+                ev[n_ev, 2 + i] = xm[i]
+            model_jump(k, xm, c, xa)  # noqa: F821
+            for i in range(n):
+                ev[n_ev, 2 + n + i] = xa[i]
+            n_ev += 1
+            if use_armed:
+                ai += 1
+            mode = tr_target[k]
+            model_control_jump(k, u, u2)  # noqa: F821 - the rest of the step holds the re-based command
+            for i in range(m):
+                u[i] = u2[i]
+            remaining = remaining - tau
+            if remaining <= event_tol:
+                break
+        if status != OK:
+            break
+    for i in range(n):
+        x_out[i] = xa[i]
+    return mode, n_ev, status
+
+
+def quadratic_terms(x, x_ref, has_ref, u, Q, R):
+    """``(e^T Q e, u^T R u)`` with ``e = x - x_ref`` (``x`` itself without a reference)."""
+    n, m = x.shape[0], u.shape[0]
+    tracking = 0.0
+    for i in range(n):
+        ei = x[i] - x_ref[i] if has_ref else x[i]
+        row = 0.0
+        for j in range(n):
+            ej = x[j] - x_ref[j] if has_ref else x[j]
+            row += Q[i, j] * ej
+        tracking += row * ei
+    control = 0.0
+    for i in range(m):
+        row = 0.0
+        for j in range(m):
+            row += R[i, j] * u[j]
+        control += row * u[i]
+    return tracking, control
+
+
+def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_out, ev):
+    """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
+    (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
+    ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
+    limits ``lim = [low; high]`` (``(2, n)``) and the state bound ``fcfg[3]`` (squared norm). Returns
+    ``(mode, n_events, status, tracking, control)``; status 2 / 3: the state left the bound / is not finite
+    (``x_out`` is then ``x``)."""
+    n, m = x.shape[0], a.shape[0]
+    for i in range(m):
+        ai = a[i]
+        ai = -1.0 if ai < -1.0 else (1.0 if ai > 1.0 else ai)
+        u_out[i] = ai * act[0, i] + act[1, i]
+    K = icfg[5]
+    tracking, control = quadratic_terms(x, x_ref, icfg[6 + 4 * K] != 0, u_out, Q, R)
+    mode, n_ev, status = step_one(x, u_out, w, c, fcfg, icfg, armed, ws, x_out, ev)
+    if status == OK:
+        sq = 0.0
+        finite = True
+        for i in range(n):
+            v = x_out[i]
+            if v < lim[0, i]:
+                v = lim[0, i]
+            elif v > lim[1, i]:
+                v = lim[1, i]
+            x_out[i] = v
+            sq += v * v
+            finite = finite and math.isfinite(v)
+        if not sq < fcfg[3]:
+            status = OUT_OF_RANGE if finite else NON_FINITE
+            for i in range(n):
+                x_out[i] = x[i]
+            mode = icfg[0]
+    return mode, n_ev, status, tracking, control
+
+
+def step_batch(X, A, W, C, model_id, Q, R, X_ref, act, lim, fcfg, T, icfg, modes, armed, armed_row, ws, X_out,
+               U_out, ev, out_i, out_f):
+    """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``,
+    reference ``X_ref[b]``, time ``T[b]``, mode ``modes[b]``, armed transitions ``armed[armed_row[b]]``; events
+    into ``ev[b]`` (``(B, E, 2 + 2 n)``), ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking,
+    control)`` into ``out_f[b]``."""
+    fc = fcfg.copy()
+    ic = icfg.copy()
+    for b in range(X.shape[0]):
+        fc[0] = T[b]
+        ic[0] = modes[b]
+        mode, ne, st, tr, co = env_step(X[b], A[b], W[b], C[model_id[b]], Q, R, X_ref[b], act, lim, fc, ic,
+                                        armed[armed_row[b]], ws, X_out[b], U_out[b], ev[b])
+        out_i[b, 0] = mode
+        out_i[b, 1] = ne
+        out_i[b, 2] = st
+        out_f[b, 0] = tr
+        out_f[b, 1] = co
+
+
+#: the template's functions, in dependency order (and those inlined into their callers)
+TEMPLATE = (_field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _first_event, _watch_list, step_one,
+            quadratic_terms, env_step, step_batch)
+_INLINED = (_field, _rk4, _crossed, _hermite_extrema, _watch_list, quadratic_terms)
+
+
+# ================================================================================================
+# compiling a robot's copy
+# ================================================================================================
+_COMPILED: dict[tuple[Any, ...], types.SimpleNamespace] = {}
+
+
+def _source_hash(kernels: ModelKernels) -> str:
+    h = hashlib.sha1(kernels.name.encode())
+    for path in (*kernels.source, __file__):
+        try:
+            h.update(Path(path).read_bytes())
+        except OSError:  # pragma: no cover - a source that cannot be read: hash its name only
+            h.update(str(path).encode())
+    return h.hexdigest()[:10]
+
+
+def _cached_on_disk(fn: Any) -> bool:
+    """Whether numba's disk cache holds an index for ``fn`` (a ``numba`` dispatcher with ``cache=True``)."""
+    try:
+        return Path(fn._cache._cache_file._index_path).exists()
+    except AttributeError:  # pragma: no cover - numba internals changed: assume not cached
+        return False
+
+
+def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
+    """The compiled template for ``kernels`` (one per robot and process): a namespace with ``step_one``,
+    ``step_batch``, ``quadratic_terms`` and ``running_terms_batch``, numba dispatchers cached on disk."""
+    if not HAVE_NUMBA:
+        raise ImportError("numba is not importable (pip install vsa-envs[fast]) or VSA_ENVS_NO_NUMBA is set")
+    key = (kernels.name, kernels.f, kernels.disturbance, kernels.guard, kernels.guard_gradient, kernels.jump,
+           kernels.control_jump)
+    done = _COMPILED.get(key)
+    if done is not None:
+        return done
+    tag = f"{kernels.name}_{_source_hash(kernels)}"
+    njit = numba.njit(cache=True)
+    # inlined into their callers at numba's IR level: a call boundary costs array reference counting
+    inline = numba.njit(cache=True, inline="always")
+    ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
+    ns.update(
+        model_f=inline(kernels.f),
+        model_disturbance=inline(kernels.disturbance),
+        model_guard=inline(kernels.guard),
+        model_guard_gradient=inline(kernels.guard_gradient),
+        model_jump=inline(kernels.jump),
+        model_control_jump=inline(kernels.control_jump),
+    )
+    out = types.SimpleNamespace(tag=tag)
+    for fn in TEMPLATE:
+        name = f"{fn.__name__}__{tag}"
+        code = fn.__code__.replace(co_name=name, co_qualname=name)
+        copy = types.FunctionType(code, ns, name, fn.__defaults__)
+        copy.__qualname__ = name
+        copy.__module__ = __name__
+        copy.__doc__ = fn.__doc__
+        ns[fn.__name__] = compiled = (inline if fn in _INLINED else njit)(copy)
+        setattr(out, fn.__name__, compiled)
+    _COMPILED[key] = out
+    return out
+
+
+# ================================================================================================
+# the stepper an env holds
+# ================================================================================================
+class CompiledStepper:
+    """The compiled twin of a :class:`~vsa_envs.sim.HybridSimulator` (event-based switching) for a model with
+    :class:`~vsa_envs.models.hybrid.ModelKernels`, with the arrays its calls need.
+
+    Args:
+        model: the model (a :class:`~vsa_envs.models.hybrid.KernelModel`); the calls take the constants ``c``
+            (``model.constants`` for the nominal model, those of another parameter set of the same robot
+            otherwise).
+        dt, substeps, event_tol, max_events_per_step: as :class:`~vsa_envs.sim.HybridSimulator`.
+        watch: the transitions watched when no armed sequence is given (default: all).
+
+    The first stepper of a robot in a process compiles the robot's template (or loads it from numba's disk
+    cache); a compile is announced once on stderr. Attributes for direct calls of ``fns.env_step`` /
+    ``fns.step_batch``: ``fcfg``, ``icfg`` (with the mode at ``icfg[0]``), ``ws``, ``ev`` (see
+    :func:`step_one`).
+    """
+
+    _announced: set[str] = set()
+
+    def __init__(self, model: HybridModel, dt: float, substeps: int = 1, event_tol: float = 1e-10,
+                 max_events_per_step: int = 16, watch: tuple[int, ...] | None = None) -> None:
+        if model.kernels is None:
+            raise TypeError(f"{type(model).__name__} has no kernels")
+        self.model = model
+        self.dt, self.substeps, self.event_tol = float(dt), int(substeps), float(event_tol)
+        self.max_events = int(max_events_per_step)
+        trs = model.transitions
+        K = len(trs)
+        mask = [1] * K if watch is None else [int(k in watch) for k in range(K)]
+        self.K = K
+        self.icfg = np.array(
+            [0, self.substeps, self.max_events, 0, 0, K, *(tr.source for tr in trs), *(tr.target for tr in trs),
+             *(tr.direction for tr in trs), *mask, 0], dtype=np.int64,
+        )  # fmt: skip
+        self.fcfg = np.array([0.0, self.dt, self.event_tol, np.inf])
+        self.fns = self._compile(model.kernels)
+        n, m = model.state_dim, model.control_dim
+        self.n, self.m = n, m
+        self.n_w = max(model.disturbance_dim, 1)
+        self.ws = np.empty((16, max(n, m, 2)))
+        self.ev = np.empty((self.max_events + 1, 2 + 2 * n))
+        self.no_w = np.zeros(self.n_w)
+        self.no_armed = np.full(1, -1, dtype=np.int64)
+
+    @classmethod
+    def _compile(cls, kernels: ModelKernels) -> types.SimpleNamespace:
+        fns = compile_kernels(kernels)
+        if fns.tag not in cls._announced:
+            cls._announced.add(fns.tag)
+            if not _cached_on_disk(fns.step_one):
+                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, a few seconds; "
+                       "cached on disk afterwards)")
+                log.info(msg)
+                print(msg, file=sys.stderr, flush=True)
+        return fns
+
+    def events(self, n_events: int, ev: Array | None = None) -> tuple[Array, np.ndarray, Array, Array]:
+        """The events of the last call as ``(time (E,), transition (E,), x- (E, n), x+ (E, n))`` copies."""
+        ev = self.ev if ev is None else ev
+        n = self.n
+        e = ev[:n_events]
+        return e[:, 0].copy(), e[:, 1].astype(np.int64), e[:, 2 : 2 + n].copy(), e[:, 2 + n :].copy()
+
+    def step(self, x: Array, mode: int, u: Array, t: float = 0.0, w: Array | None = None,
+             armed: Any = None, c: Array | None = None) -> tuple[Array, int, tuple, bool]:
+        """One step of one system (:meth:`HybridSimulator.step` with ``armed`` a sequence of transitions or
+        ``None``): ``(x_next (n,), mode_next, events (see :meth:`events`), zeno)``; ``c``: constants (default the
+        model's)."""
+        icfg, fcfg = self.icfg.copy(), self.fcfg.copy()
+        icfg[0], icfg[3], icfg[4] = int(mode), w is not None, armed is not None
+        fcfg[0] = t
+        arm = self.no_armed if armed is None else np.array([*armed, -1], dtype=np.int64)
+        x_out = np.empty(self.n)
+        mode, ne, st = self.fns.step_one(
+            np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
+            self.no_w if w is None else np.ascontiguousarray(w, dtype=np.float64),
+            self.model.constants if c is None else c, fcfg, icfg, arm, self.ws, x_out, self.ev,
+        )  # fmt: skip
+        return x_out, int(mode), self.events(ne), st == ZENO
