@@ -3,7 +3,8 @@
 Usage::
 
     python -m baselines.train --env vsa_envs/PendulumVSA-v0 --algo sac --timesteps 25000 --seed 0 \
-        [--out outputs/models] [--tensorboard DIR] [--no-progress] [--eval-episodes 10] [--json PATH]
+        [--out outputs/models] [--tensorboard DIR] [--no-progress] [--eval-episodes 10] [--json PATH] \
+        [--vec-env {dummy,subproc,native}]
 
 writes ``<out>/<EnvName>_<algo>.zip`` (e.g. ``PendulumVSA-v0_sac.zip``) and updates
 ``<out>/manifest.json`` with the exact command, budget, wall time and final evaluation (mean and
@@ -142,11 +143,24 @@ def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT) -> 
     return Path(out) / f"{env_id.split('/')[-1]}_{algo.lower()}.zip"
 
 
-def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
-    """The training VecEnv: ``n_envs`` copies, each ``Monitor`` (true returns logged) then
-    :class:`ScaleReward`."""
+#: the SB3 VecEnv kinds of ``--vec-env``: SB3's ``DummyVecEnv`` (one process, the default), ``SubprocVecEnv`` (a
+#: process per env) or :class:`baselines.vec_env.NativeVecEnv` (the package's native vector env, one batch)
+VEC_ENVS = ("dummy", "subproc", "native")
+
+
+def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int, vec_env: str = "dummy"):
+    """The training VecEnv: ``n_envs`` copies, each :class:`PerturbInitialState`, ``Monitor`` (true returns
+    logged), :class:`GripperShaping` (if on) then :class:`ScaleReward`, in a ``DummyVecEnv`` or a
+    ``SubprocVecEnv`` (``vec_env``); ``vec_env="native"``: the native vector env with the same starts, steps
+    and rewards (:mod:`baselines.vec_env`: ``NativeVecEnv`` with ``PerturbedStart``, ``VecMonitor``,
+    ``VecGripperShaping``, ``VecScaleReward``)."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.monitor import Monitor
+
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    if vec_env == "native":
+        return _make_native_train_env(env_id, cfg, seed)
 
     def wrap(env: gym.Env) -> gym.Env:
         env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
@@ -156,7 +170,30 @@ def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
         return ScaleReward(env, cfg.reward_scale)
 
     registered_env_ids()
+    if vec_env == "subproc":
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, vec_env_cls=SubprocVecEnv)
     return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap)
+
+
+def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
+    """:func:`make_train_env`'s env on the native vector env (the wrappers' vector twins, same order)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecGripperShaping, VecScaleReward
+
+    registered_env_ids()
+    venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point")
+    start = None
+    if cfg.init_q_std or cfg.init_qdot_std:
+        start = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, venv.template.coordinate_indices)
+    native = NativeVecEnv(venv, initial_state=start)
+    native.seed(seed)  # as make_vec_env: sub-env i gets seed + i at the first reset
+    env = VecMonitor(native)  # logs the env's own returns
+    if cfg.gripper_shaping:
+        env = VecGripperShaping(env, cfg.gripper_shaping, cfg.gamma)
+    return VecScaleReward(env, cfg.reward_scale)
 
 
 def evaluate_cost(model: Any, env_id: str, n_episodes: int = 10, seed: int = 1000) -> tuple[float, float]:
@@ -188,10 +225,12 @@ def train(
     progress: bool = False,
     verbose: int = 0,
     eval_episodes: int = 10,
+    vec_env: str = "dummy",
     **overrides: Any,
 ) -> tuple[Any, dict[str, Any]]:
     """Train ``algo`` on ``env_id`` with :func:`baselines.hyperparams.config_for`; save to ``out``
-    (skipped for ``out=None``). Returns ``(model, record)`` where ``record`` is the manifest entry."""
+    (skipped for ``out=None``); ``vec_env``: the training VecEnv (:data:`VEC_ENVS`, see :func:`make_train_env`).
+    Returns ``(model, record)`` where ``record`` is the manifest entry."""
     import torch
     from stable_baselines3 import PPO, SAC
 
@@ -200,7 +239,7 @@ def train(
     if timesteps is not None:
         overrides["total_timesteps"] = int(timesteps)
     cfg = config_for(env_id, algo, **overrides)
-    env = make_train_env(env_id, cfg, seed)
+    env = make_train_env(env_id, cfg, seed, vec_env)
     cls = SAC if algo == "sac" else PPO
     model = cls(
         "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
@@ -218,6 +257,7 @@ def train(
         "total_timesteps": cfg.total_timesteps,
         "train_wall_time_s": round(wall, 1),
         "steps_per_s": round(cfg.total_timesteps / wall, 1),
+        **({"vec_env": vec_env} if vec_env != "dummy" else {}),
         "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()},
     }
     if eval_episodes > 0:
@@ -320,6 +360,13 @@ def main(argv: list[str] | None = None) -> int:
         help="episodes of the final evaluation on the true cost (default 10, 2 with --fast; 0: none)",
     )
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity: 0 quiet, 1 training logs, 2 debug")
+    parser.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="dummy",
+        help="training VecEnv: SB3's DummyVecEnv (default), SubprocVecEnv, or the package's native vector env "
+        "(baselines.vec_env.NativeVecEnv, same episodes, one batched step)",
+    )
     args = parser.parse_args(argv)
     require("torch", "training")
     require("stable_baselines3", "training")
@@ -349,12 +396,15 @@ def main(argv: list[str] | None = None) -> int:
                 progress,
                 args.verbose,
                 args.eval_episodes,
+                args.vec_env,
             )
             one = [a for a in argv_used]
             if args.env == "all" or args.algo == "all":
                 one = ["--env", env_id, "--algo", algo, "--seed", str(args.seed)]
                 if args.timesteps is not None:
                     one += ["--timesteps", str(args.timesteps)]
+                if args.vec_env != "dummy":
+                    one += ["--vec-env", args.vec_env]
             record["command"] = "python -m baselines.train " + shlex.join(one)
             record["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"
             update_manifest(args.out, record)

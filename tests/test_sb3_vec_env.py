@@ -1,0 +1,259 @@
+"""The SB3 adapter of the native vector envs (:mod:`baselines.vec_env`) against SB3's ``DummyVecEnv``.
+
+The reference: ``DummyVecEnv`` over ``gym.make(id)`` on the same seeds and actions (SB3's own autoreset, seeding
+and ``info`` conventions); the native vector env is itself tested equal to ``SyncVectorEnv`` in
+``tests/test_hybrid_env.py``. Short episodes (small time limits, a short brachiation swing that misses, a hopper
+that falls) so that every comparison crosses several episode ends.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.monitor import Monitor  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E402
+
+import vsa_envs  # noqa: E402, F401  (registers the envs)
+from baselines.hyperparams import config_for  # noqa: E402
+from baselines.train import GripperShaping, make_train_env, train  # noqa: E402
+from baselines.vec_env import NativeVecEnv, VecGripperShaping  # noqa: E402
+
+PENDULUM = "vsa_envs/PendulumVSA-v0"
+BRACHIATION = "vsa_envs/Brachiation-v0"
+HOPPER = "vsa_envs/HopperVSA-v0"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _pair(env_id: str, n: int, seed: int, **kwargs) -> tuple[NativeVecEnv, DummyVecEnv]:
+    native = NativeVecEnv.make(env_id, n, seed, info_keys=None, **kwargs)
+    dummy = DummyVecEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
+    dummy.seed(seed)
+    return native, dummy
+
+
+def _flatten_info(info: dict) -> tuple[list, list[float]]:
+    """An info dict as (its keys and non-numeric values, its numeric values): compared at the end of a run, in one
+    ``assert_allclose`` (one per step and key costs more than the envs' steps)."""
+    exact: list = sorted(info)
+    numbers: list[float] = []
+    for key in exact[:]:
+        v = info[key]
+        if key == "events":
+            exact.append([(e.name, e.mode_before, e.mode_after) for e in v])
+            numbers += [e.time for e in v]
+        elif key == "terminal_observation":
+            assert v.dtype == np.float32
+            numbers += v.tolist()
+        elif isinstance(v, (str, bool, type(None))):
+            exact.append((key, v))
+        else:
+            numbers.append(float(v))
+    return exact, numbers
+
+
+def _compare(
+    env_id: str, n: int, steps: int, policy, seed: int = 3, steps2: int | None = None, **kwargs
+) -> dict[str, int]:
+    """Step the adapter and ``DummyVecEnv`` side by side for ``steps``, then reseed, reset and step ``steps2``
+    more (default ``steps // 3``): the same observations, rewards, dones and info dicts (every key, the terminal
+    observations, ``TimeLimit.truncated``). Returns counts of the episode ends seen: ``{"terminated": ...,
+    "truncated": ...}`` (``TimeLimit.truncated`` False / True)."""
+    native, dummy = _pair(env_id, n, seed, **kwargs)
+    counts = {"terminated": 0, "truncated": 0}
+    rng = np.random.default_rng(0)
+    trace: dict[str, list] = {k: [] for k in ("obs_n", "obs_d", "rew_n", "rew_d", "num_n", "num_d")}
+    for rep in range(2):
+        if rep:
+            native.seed(seed + 10)
+            dummy.seed(seed + 10)
+        o_n, o_d = native.reset(), dummy.reset()
+        assert o_n.dtype == o_d.dtype == np.float32
+        np.testing.assert_array_equal(o_n, o_d)
+        for k in range(steps if rep == 0 else steps // 3 if steps2 is None else steps2):
+            a = policy(k, rng, (n, *native.action_space.shape))
+            o_n, r_n, d_n, i_n = native.step(a)
+            o_d, r_d, d_d, i_d = dummy.step(a)
+            assert r_n.dtype == r_d.dtype == np.float32 and o_n.dtype == np.float32
+            assert d_n.tolist() == d_d.tolist(), k
+            assert len(i_n) == len(i_d) == n
+            for name, value in (("obs_n", o_n), ("obs_d", o_d), ("rew_n", r_n), ("rew_d", r_d)):
+                trace[name].append(value)
+            for info_n, info_d in zip(i_n, i_d, strict=True):
+                (exact_n, num_n), (exact_d, num_d) = _flatten_info(info_n), _flatten_info(info_d)
+                assert exact_n == exact_d, k
+                trace["num_n"] += num_n
+                trace["num_d"] += num_d
+                if "terminal_observation" in info_d:
+                    counts["truncated" if info_d["TimeLimit.truncated"] else "terminated"] += 1
+    np.testing.assert_allclose(np.stack(trace["obs_n"]), np.stack(trace["obs_d"]), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.stack(trace["rew_n"]), np.stack(trace["rew_d"]), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(trace["num_n"], trace["num_d"], rtol=1e-9, atol=1e-9)
+    native.close()
+    dummy.close()
+    return counts
+
+
+def _random(k, rng, shape):
+    return rng.uniform(-1.2, 1.2, size=shape).astype(np.float32)
+
+
+def test_pendulum_equals_dummy_vec_env_with_randomised_parameters() -> None:
+    """Time-limit ends every 7 steps; the damping drawn at each autoreset from the sub-env's generator."""
+    counts = _compare(PENDULUM, 3, 30, _random, max_episode_steps=7, param_ranges={"damping": (0.0, 0.05)})
+    assert counts["truncated"] >= 9
+
+
+def test_brachiation_equals_dummy_vec_env_across_misses() -> None:
+    """A 0.2 s swing that misses (``missed_switch`` at 2T, a failure): terminations; a time limit at that very
+    step: terminated and truncated at once, ``TimeLimit.truncated = False``."""
+    assert _compare(BRACHIATION, 2, 85, _random, T=0.2)["terminated"] >= 4
+    env = gym.make(BRACHIATION, T=0.2, max_episode_steps=41)
+    env.reset(seed=0)
+    assert [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(41)][-1] == (True, True)
+    assert _compare(BRACHIATION, 2, 45, _random, T=0.2, max_episode_steps=41) == {"terminated": 2, "truncated": 0}
+
+
+def test_hopper_equals_dummy_vec_env_across_falls_events_and_the_limit() -> None:
+    """Sub-env 0 falls (``leg_angle_out_of_range``) twice, sub-env 1 touches down (a mode switch) before the
+    time limit cuts it: the restarted episodes go back to flight, phase 0."""
+
+    def policy(k, rng, shape):
+        a = np.zeros(shape, dtype=np.float32)
+        a[0] = -1.0
+        return a
+
+    counts = _compare(HOPPER, 2, 430, policy, steps2=10, max_episode_steps=425)
+    assert counts == {"terminated": 2, "truncated": 1}
+
+
+def test_reset_options_apply_per_sub_env_at_reset_only() -> None:
+    native, dummy = _pair(PENDULUM, 2, 0, max_episode_steps=5)
+    x0 = np.array(native.venv.initial_state)
+    options = [{"state": x0 + 0.1, "params": {"damping": 0.02}}, {"state": x0 - 0.1, "params": {"damping": 0.02}}]
+    for env in (native, dummy):
+        env.set_options(options)
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    a = np.full((2, *native.action_space.shape), 0.3, dtype=np.float32)
+    for _ in range(8):  # past the reset at step 5: the default start, nominal parameters
+        o_n, r_n, d_n, _ = native.step(a)
+        o_d, r_d, d_d, _ = dummy.step(a)
+        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(r_n, r_d, rtol=1e-6, atol=1e-9)
+    native.set_options([{"params": {"damping": 0.02}}, {"params": {"damping": 0.03}}])
+    with pytest.raises(ValueError, match="one value for every sub-env"):
+        native.reset()
+
+
+def test_vec_monitor_logs_the_episode_returns_of_monitor() -> None:
+    native = VecMonitor(NativeVecEnv.make(PENDULUM, 2, 1, max_episode_steps=6))
+    dummy = DummyVecEnv([lambda: Monitor(gym.make(PENDULUM, max_episode_steps=6)) for _ in range(2)])
+    dummy.seed(1)
+    native.reset(), dummy.reset()
+    rng = np.random.default_rng(1)
+    episodes = 0
+    for _ in range(13):
+        a = _random(0, rng, (2, 2))
+        *_, i_n = native.step(a)
+        *_, i_d = dummy.step(a)
+        for info_n, info_d in zip(i_n, i_d, strict=True):
+            assert ("episode" in info_n) == ("episode" in info_d)
+            if "episode" in info_d:
+                assert info_n["episode"]["l"] == info_d["episode"]["l"] == 6
+                assert info_n["episode"]["r"] == pytest.approx(info_d["episode"]["r"], rel=1e-5)
+                episodes += 1
+    assert episodes == 4
+
+
+@pytest.mark.parametrize("limit", [None, 25])
+def test_vec_gripper_shaping_equals_the_single_env_wrapper(limit) -> None:
+    """Terminations (``Phi(s') = 0``) without a limit, truncations (``Phi`` of the terminal observation) at 25."""
+    kwargs = {"T": 0.2} if limit is None else {"T": 0.2, "max_episode_steps": limit}
+    native = VecGripperShaping(NativeVecEnv.make(BRACHIATION, 2, 0, **kwargs), 1000.0, 0.99)
+    dummy = DummyVecEnv([lambda: GripperShaping(gym.make(BRACHIATION, **kwargs), 1000.0, 0.99) for _ in range(2)])
+    dummy.seed(0)
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(55):
+        a = _random(0, rng, (2, 1))
+        o_n, r_n, d_n, _ = native.step(a)
+        o_d, r_d, d_d, _ = dummy.step(a)
+        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(r_n, r_d, rtol=1e-5, atol=1e-4)
+        np.testing.assert_array_equal(d_n, d_d)
+        ends += int(d_n.sum())
+    assert ends >= 2
+
+
+def test_train_env_native_equals_dummy_with_perturbed_starts() -> None:
+    """``baselines.train``'s training env: start noise, ``Monitor`` / ``VecMonitor`` and reward scale alike."""
+    cfg = config_for(PENDULUM, "ppo", n_envs=2)
+    native, dummy = make_train_env(PENDULUM, cfg, 4, "native"), make_train_env(PENDULUM, cfg, 4)
+    o_n, o_d = native.reset(), dummy.reset()
+    np.testing.assert_array_equal(o_n, o_d)
+    assert not np.array_equal(o_n[0], o_n[1])  # the starts are perturbed, per sub-env
+    rng = np.random.default_rng(2)
+    episodes = 0
+    for _ in range(210):
+        a = _random(0, rng, (2, 2))
+        o_n, r_n, d_n, i_n = native.step(a)
+        o_d, r_d, d_d, i_d = dummy.step(a)
+        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(r_n, r_d, rtol=1e-6, atol=1e-9)
+        for info_n, info_d in zip(i_n, i_d, strict=True):
+            if "episode" in info_d:
+                assert info_n["episode"]["r"] == pytest.approx(info_d["episode"]["r"], rel=1e-5)
+                episodes += 1
+    assert episodes == 4
+
+
+def test_ppo_learns_on_the_adapter_and_logs_episodes() -> None:
+    env = VecMonitor(NativeVecEnv.make(PENDULUM, 4, 0, max_episode_steps=16))
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    assert model.num_timesteps == 256
+    assert len(model.ep_info_buffer) >= 8 and all(ep["l"] == 16 and ep["r"] < 0 for ep in model.ep_info_buffer)
+
+
+def test_training_with_native_equals_training_with_dummy() -> None:
+    """Same seed, same hyperparameters: PPO on ``--vec-env native`` ends where it ends on ``DummyVecEnv``."""
+    kw = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
+    runs = {v: train(PENDULUM, "ppo", 256, out=None, eval_episodes=0, vec_env=v, **kw) for v in ("dummy", "native")}
+    (m_d, rec_d), (m_n, rec_n) = runs["dummy"], runs["native"]
+    for p_d, p_n in zip(m_d.policy.parameters(), m_n.policy.parameters(), strict=True):
+        np.testing.assert_allclose(p_n.detach().numpy(), p_d.detach().numpy(), rtol=1e-4, atol=1e-5)
+    assert rec_n["total_timesteps"] == rec_d["total_timesteps"] == 256
+
+
+def test_attributes_methods_and_errors() -> None:
+    env = NativeVecEnv.make(PENDULUM, 3, 0)
+    env.reset()
+    assert env.get_attr("observation_names", [1]) == [env.venv.template.observation_names]
+    assert env.get_attr("dt") == [env.venv.dt] * 3
+    np.testing.assert_array_equal(env.get_attr("state", [2])[0], env.venv.state[2])
+    assert env.get_attr("np_random", [1])[0] is env.venv.np_randoms[1]
+    assert env.has_attr("coordinate_indices") and not env.has_attr("no_such_attribute")
+    env.set_attr("disturbance", 0.5, [1])
+    np.testing.assert_array_equal(env.venv.disturbance[:, 0], [0.0, 0.5, 0.0])
+    with pytest.raises(ValueError, match="indices=None"):
+        env.set_attr("switching", "time", [0])
+    a = np.zeros((2, *env.action_space.shape))
+    np.testing.assert_array_equal(env.env_method("action_to_control", a)[0], env.venv.action_to_control(a))
+    with pytest.raises(AttributeError, match="NativeVecEnv.reset"):
+        env.env_method("reset")
+    assert env.env_is_wrapped(Monitor) == [False] * 3
+    assert env.spec is not None and env.spec.id == PENDULUM
+    with pytest.raises(TypeError, match="HybridTaskVectorEnv"):
+        NativeVecEnv(gym.make_vec(PENDULUM, num_envs=2, vectorization_mode="sync"))
+    env.close()
