@@ -1,17 +1,17 @@
 """The compiled env step (:mod:`vsa_envs.sim.compiled`) against its numpy twin (:class:`HybridSimulator`).
 
-Every model with kernels is checked here: the same states, modes and events from the same inputs, over steps
-that cross the model's guards. Robots register their cases in ``CASES``.
+The pendulums here; the robots with events in their own files, with :func:`_twins.compare_step`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from _twins import compare_step
 
 from vsa_envs.models import Pendulum, VSAPendulum
 from vsa_envs.models.hybrid import component_first
-from vsa_envs.sim import HybridSimulator, ZenoError
+from vsa_envs.sim import HybridSimulator
 from vsa_envs.sim.compiled import HAVE_NUMBA, CompiledStepper
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
@@ -33,28 +33,6 @@ CASES = {
 }
 
 
-def _compare_step(model, dt, substeps, x, u, w=None, armed=None, t=0.3):
-    sim = HybridSimulator(model, dt, substeps)
-    cs = CompiledStepper(model, dt, substeps)
-    try:
-        x_np, mode_np, ev_np = sim.step(x, 0, u, t, w=w, armed=armed)
-        zeno_np = False
-    except ZenoError as e:
-        x_np, mode_np, ev_np, zeno_np = None, None, e.events, True
-    x_c, mode_c, (ev_t, ev_k, ev_xb, ev_xa), zeno_c = cs.step(x, 0, u, t, w=w, armed=armed)
-    assert zeno_c == zeno_np
-    assert len(ev_t) == len(ev_np)
-    for j, ev in enumerate(ev_np):
-        assert ev_k[j] == ev.transition
-        assert ev_t[j] == pytest.approx(ev.time, abs=1e-9)
-        np.testing.assert_allclose(ev_xb[j], ev.state_before, rtol=0, atol=1e-8)
-        np.testing.assert_allclose(ev_xa[j], ev.state_after, rtol=0, atol=1e-8)
-    if not zeno_np:
-        assert mode_c == mode_np
-        np.testing.assert_allclose(x_c, x_np, rtol=1e-12, atol=1e-12)
-    return len(ev_np)
-
-
 @pytest.mark.parametrize("name", list(CASES))
 def test_compiled_step_equals_numpy(name):
     make, dt, substeps, starts, armed = CASES[name]
@@ -62,7 +40,7 @@ def test_compiled_step_equals_numpy(name):
     rng = np.random.default_rng(0)
     xs, us = starts(rng, 40)
     for x, u in zip(xs, us, strict=True):
-        _compare_step(model, dt, substeps, x, u, armed=armed)
+        compare_step(model, dt, substeps, x, u, armed=armed)
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -73,7 +51,7 @@ def test_compiled_step_with_disturbance(name):
     xs, us = starts(rng, 10)
     for x, u in zip(xs, us, strict=True):
         w = rng.normal(size=model.disturbance_dim)
-        _compare_step(model, dt, substeps, x, u, w=w, armed=armed)
+        compare_step(model, dt, substeps, x, u, w=w, armed=armed)
 
 
 @pytest.mark.parametrize("name", list(CASES))

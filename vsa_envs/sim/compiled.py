@@ -34,7 +34,6 @@ import logging
 import math
 import os
 import sys
-import time
 import types
 from pathlib import Path
 from typing import Any
