@@ -17,10 +17,18 @@ Shapes (``N`` steps, ``K`` jumps, state size ``n``, input size ``m``):
   derivatives times ``dt_j`` (eq. 19); ``px (K, n)``, ``pxx (K, n, n)``: via-point cost derivatives at
   the pre-jump states; ``fx (n,)``, ``fxx (n, n)``: terminal cost derivatives;
 * ``du_lo, du_hi (N, m)``: control box relative to the nominal controls (``+-inf`` if unbounded).
+
+First run: numba compiles the kernels on their first call in a process unless its on-disk cache
+(``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``) holds them, which takes tens of seconds
+on a small machine. The first :func:`get_backend` that picks numba then logs one line on the
+``planners`` logger at WARNING level, which Python prints on stderr when logging is not configured:
+``planners: compiling the numba kernels (first run, ...)``. Silence it with
+``logging.getLogger("planners").setLevel(logging.ERROR)``; :func:`compile_pending` is the check.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
@@ -41,7 +49,7 @@ except ImportError:  # pragma: no cover - exercised by the numpy-backend tests v
         return wrap
 
 
-__all__ = ["BACKENDS", "HAVE_NUMBA", "get_backend"]
+__all__ = ["BACKENDS", "HAVE_NUMBA", "compile_pending", "get_backend"]
 
 #: regularisation types: LM on Quu (0) or on V_xx (1)
 REG_QUU, REG_VXX = 0, 1
@@ -670,14 +678,44 @@ _NUMBA = (
 )
 
 
+_log = logging.getLogger(__name__)
+#: the message logged once per process before numba compiles the kernels (see the module docstring)
+COMPILE_MESSAGE = "planners: compiling the numba kernels (first run, ~10-30 s; cached on disk for later runs)"
+_compile_checked = False
+
+
+def compile_pending() -> bool:
+    """True when the numba kernels are neither compiled in this process nor in numba's on-disk cache (or
+    the cache is stale), so that their first call compiles them; False without numba."""
+    if _NUMBA is None:
+        return False
+    dispatchers = [v for v in globals().values() if hasattr(v, "py_func") and hasattr(v, "_cache")]
+    try:  # numba's own check of its cache index (a private API: if it moved, say nothing)
+        return any(not d.signatures and not d._cache._cache_file._load_index() for d in dispatchers)
+    except Exception:  # noqa: BLE001
+        return False
+
+
+def _announce_compile() -> None:
+    """Log :data:`COMPILE_MESSAGE` once per process, when :func:`compile_pending`."""
+    global _compile_checked
+    if not _compile_checked:
+        _compile_checked = True
+        if compile_pending():
+            _log.warning(COMPILE_MESSAGE)
+
+
 def get_backend(name: str = "auto") -> _Backend:
-    """The kernel backend: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable)."""
-    if name == "auto":
-        return _NUMBA if _NUMBA is not None else _NUMPY
-    if name == "numpy":
+    """The kernel backend: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable). The first call
+    that picks numba logs :data:`COMPILE_MESSAGE` when the kernels are about to be compiled."""
+    if name == "auto" and _NUMBA is None:
         return _NUMPY
-    if name == "numba":
+    if name in ("auto", "numba"):
         if _NUMBA is None:
             raise ImportError("numba is not importable: install vsa-envs[fast] or use backend='numpy'")
+        if not _compile_checked:
+            _announce_compile()
         return _NUMBA
+    if name == "numpy":
+        return _NUMPY
     raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {name!r}")
