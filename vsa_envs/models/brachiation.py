@@ -35,6 +35,26 @@ wrong bar).
 
 Disturbances (both): generalised forces ``w = [tau_1, tau_2]`` on ``q1, q2``, field ``[0; M^-1 w]``
 (zero on the servo states).
+
+Kernels (:class:`~vsa_envs.models.hybrid.ModelKernels`). The equations the simulators step are written once,
+component first, and run by numpy (batched, :class:`~vsa_envs.models.hybrid.KernelModel`) and by numba (the
+compiled env step, :mod:`vsa_envs.sim.compiled`): the vector fields :func:`torque_brachiator_f` and
+:func:`maccepa_brachiator_f`, the disturbance field :func:`brachiation_disturbance`, the grasp guard
+:func:`brachiation_guard` and its gradient :func:`brachiation_guard_gradient`, the jumps
+:func:`torque_brachiator_jump` and :func:`maccepa_brachiator_jump`, and the MACCEPA's held-command jump
+:func:`maccepa_brachiator_control_jump`. The rigid-arm terms (``M``, ``M^-1``, the bias forces, the
+accelerations, the gripper state) and the MACCEPA spring are kernel helpers that the numpy methods
+(:class:`TwoLinkArm`, the Jacobians, the energies, the spring outputs) call too. The constants vector ``c``
+(:meth:`~vsa_envs.models.hybrid.HybridModel.kernel_constants`), with ``S`` arm sets (1 for the torque robot, 2
+for the MACCEPA robot) and ``K`` grasps::
+
+    c[0:5]                    [rule (0 "disc", 1 "closest"), capture_radius, approach_gain, S, K]
+    c[5 + 9 s : 14 + 9 s]     arm set s (the arm of mode s): [a1, a2, a3, b1, b2, d1, d2, l1, l2]
+                              (M11 = a1 + 2 a2 cos q2, M12 = a3 + a2 cos q2, M22 = a3;
+                              g = [b1 sin q1 + b2 sin(q1 + q2), b2 sin(q1 + q2)]; D = diag(d1, d2))
+    c[5 + 9 S + 3 k : +3]     grasp_{k+1}: [source mode, d_k, h_k] (its arm set and bar position)
+    c[5 + 9 S + 3 K : +9]     MACCEPA only: [kappa, B C, B^2 + C^2, C - B, r_d,
+                              alpha1^2, alpha2^2, 2 alpha1, 2 alpha2]
 """
 
 from __future__ import annotations
@@ -45,7 +65,7 @@ from typing import Any
 
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, HybridModel, Transition, _out_shape
+from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, Transition, _out_shape, kernel_helper
 from vsa_envs.models.pendulum import GRAVITY
 
 __all__ = [
@@ -164,6 +184,234 @@ def maccepa_arm_set_a_flipped() -> TwoLinkParams:
                          gravity=GRAVITY)  # fmt: skip
 
 
+# ================================================================================================
+# kernels: component first, parameters in c (module docstring)
+# ================================================================================================
+#: the header of ``c``: grasp rule (0 "disc", 1 "closest"), capture radius, approach gain, arm sets, grasps
+_RULE, _RADIUS, _GAIN, _N_SETS, _N_GRASPS = range(5)
+_HEAD = 5
+#: an arm set's block: ``M``'s ``a1, a2, a3``, gravity's ``b1, b2``, damping ``d1, d2``, lengths ``l1, l2``
+_A1, _A2, _A3, _B1, _B2, _D1, _D2, _L1, _L2 = range(9)
+_ARM = 9
+#: a grasp's block: the source mode (its arm set), the bar ``(d_j, h_j)``
+_SOURCE, _BAR_X, _BAR_Y = range(3)
+_GRASP = 3
+#: the MACCEPA block: spring ``kappa, B C, B^2 + C^2, C - B, r_d``, servos ``alpha^2, 2 alpha`` (eq. 7)
+_KAPPA, _BC, _B2C2, _L0, _RD, _ALPHA1_SQ, _ALPHA2_SQ, _TWO_ALPHA1, _TWO_ALPHA2 = range(9)
+_SERVO = 9
+#: below this distance from the bar the disc guard's gradient is taken as 0 (it is 0 / 0 at the bar)
+_TINY = 1e-300
+
+
+@kernel_helper
+def _arm_at(mode):
+    """Offset in ``c`` of the arm set of ``mode``."""
+    return _HEAD + _ARM * mode
+
+
+@kernel_helper
+def _grasp_at(k, c):
+    """Offset in ``c`` of ``grasp_{k+1}``'s block."""
+    return _HEAD + _ARM * int(c[_N_SETS]) + _GRASP * k
+
+
+@kernel_helper
+def _servo_at(c):
+    """Offset in ``c`` of the MACCEPA block."""
+    return _HEAD + _ARM * int(c[_N_SETS]) + _GRASP * int(c[_N_GRASPS])
+
+
+@kernel_helper
+def _arm_mass(c, a, c2):
+    """``(M11, M12, M22)`` of the arm set at ``c[a:]`` from ``cos q2`` (models.md §2.2)."""
+    m12 = c[a + _A3] + c[a + _A2] * c2
+    return c[a + _A1] + 2.0 * c[a + _A2] * c2, m12, c[a + _A3]
+
+
+@kernel_helper
+def _arm_minv(c, a, c2):
+    """``(i11, i12, i22)``, the entries of ``M(q)^-1``, from ``cos q2`` (the 2x2 inverse written out)."""
+    m11, m12, m22 = _arm_mass(c, a, c2)
+    inv_det = 1.0 / (m11 * m22 - m12 * m12)
+    return m22 * inv_det, -m12 * inv_det, m11 * inv_det
+
+
+@kernel_helper
+def _arm_bias(c, a, s1, s2, s12, qd1, qd2, t1, t2):
+    """``b = tau - C q' - g - D q'`` (paper 1 eq. 11, paper 2 eq. 6) from ``sin q1, sin q2, sin(q1 + q2)``;
+    ``C q' = [-h (2 q1' q2' + q2'^2), h q1'^2]``, ``h = a2 sin q2`` (models.md §2.2)."""
+    g12 = c[a + _B2] * s12
+    h = c[a + _A2] * s2
+    r1 = t1 + h * (2.0 * qd1 * qd2 + qd2 * qd2) - c[a + _B1] * s1 - g12 - c[a + _D1] * qd1
+    r2 = t2 - h * qd1 * qd1 - g12 - c[a + _D2] * qd2
+    return r1, r2
+
+
+@kernel_helper
+def _arm_accel(c, a, q1, q2, qd1, qd2, t1, t2):
+    """``(q1'', q2'') = M^-1 (tau - C q' - g - D q')`` for joint torques ``(t1, t2)`` (paper 1 eq. 11, paper 2
+    eq. 6)."""
+    s1, c1, s2, c2 = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)
+    r1, r2 = _arm_bias(c, a, s1, s2, s1 * c2 + c1 * s2, qd1, qd2, t1, t2)
+    i11, i12, i22 = _arm_minv(c, a, c2)
+    return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
+
+
+@kernel_helper
+def _arm_gripper_state(c, a, q1, q2, qd1, qd2):
+    """``(r_x, r_y, r_x', r_y')`` of the free gripper: ``r = [l1 sin q1 + l2 sin(q1+q2), -l1 cos q1 - l2 cos(q1+q2)]``,
+    ``r' = J(q) q'`` (models.md §2.2)."""
+    q12 = q1 + q2
+    s1, c1 = c[a + _L1] * np.sin(q1), c[a + _L1] * np.cos(q1)
+    s12, c12 = c[a + _L2] * np.sin(q12), c[a + _L2] * np.cos(q12)
+    w12 = qd1 + qd2
+    return s1 + s12, -c1 - c12, c1 * qd1 + c12 * w12, s1 * qd1 + s12 * w12
+
+
+@kernel_helper
+def _maccepa_spring(c, s, q2, qm1, qm2):
+    """``(sin a, cos a, gamma, F, tau)`` of the MACCEPA (models.md §3.1) from the block at ``c[s:]``."""
+    a = qm1 - q2
+    sa, ca = np.sin(a), np.cos(a)
+    gam = np.sqrt(c[s + _B2C2] - 2.0 * c[s + _BC] * ca)
+    F = c[s + _KAPPA] * (gam - c[s + _L0] + c[s + _RD] * qm2)  # eq. (36), l = gamma + r_d qm2
+    tau = c[s + _BC] * sa / gam * F  # eq. (35)
+    return sa, ca, gam, F, tau
+
+
+@kernel_helper
+def _rebase(x, out):
+    """The rigid arm's part of the grasp: ``[q1 + q2 - pi, -q2, 0, 0]`` into ``out[0:4]`` (models.md §3.3, paper 2
+    eqs. 37-38)."""
+    out[0] = x[0] + x[1] - np.pi
+    out[1] = -x[1]
+    out[2] = 0.0
+    out[3] = 0.0
+
+
+def torque_brachiator_f(mode, x, u, c, out):
+    """Paper 1 eq. (11): ``[q'; M^-1 ([0, tau] - C q' - g - D q')]``."""
+    qdd1, qdd2 = _arm_accel(c, _arm_at(mode), x[0], x[1], x[2], x[3], 0.0, u[0])
+    out[0] = x[2]
+    out[1] = x[3]
+    out[2] = qdd1
+    out[3] = qdd2
+
+
+def maccepa_brachiator_f(mode, x, u, c, out):
+    """Paper 2 eq. (11): ``[q'; M_i^-1 ([0, tau] - C q' - g - D q'); qm'; alpha^2 (u - qm) - 2 alpha qm']``."""
+    s = _servo_at(c)
+    _, _, _, _, tau = _maccepa_spring(c, s, x[1], x[4], x[5])
+    qdd1, qdd2 = _arm_accel(c, _arm_at(mode), x[0], x[1], x[2], x[3], 0.0, tau)  # eq. (34)
+    out[0] = x[2]
+    out[1] = x[3]
+    out[2] = qdd1
+    out[3] = qdd2
+    out[4] = x[6]
+    out[5] = x[7]
+    out[6] = c[s + _ALPHA1_SQ] * (u[0] - x[4]) - c[s + _TWO_ALPHA1] * x[6]  # eq. (7)
+    out[7] = c[s + _ALPHA2_SQ] * (u[1] - x[5]) - c[s + _TWO_ALPHA2] * x[7]
+
+
+def brachiation_disturbance(mode, x, w, c, out):
+    """``[0, 0, M_i^-1 w, 0...]`` for the generalised forces ``w = [tau_1, tau_2]`` (N m) on ``q1, q2``."""
+    i11, i12, i22 = _arm_minv(c, _arm_at(mode), np.cos(x[1]))
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    out[2] = i11 * w[0] + i12 * w[1]
+    out[3] = i12 * w[0] + i22 * w[1]
+
+
+def brachiation_guard(k, x, c):
+    """The grasp guard of ``grasp_{k+1}`` with the arm of its source mode and ``p = (d_k, h_k)``, by the rule
+    ``c[0]`` (the params' ``grasp_rule``):
+
+    * ``"disc"``: ``|r(q) - p| - capture_radius`` (m), falling through 0: the gripper enters the capture disc
+      around the bar;
+    * ``"closest"``: ``(r - p) . r' + k max(0, |r - p| - capture_radius)`` (m^2/s) rising through 0: inside the
+      disc the gripper stops approaching the bar (its closest approach, where a planned arrival at rest
+      grasps), outside it the term ``k (|r - p| - rho)`` (``k`` = ``approach_gain``, 1/s) keeps the guard
+      positive, so a turning point far from the bar is no grasp. A swing whose closest approach stays outside
+      the disc never grasps.
+    """
+    o = _grasp_at(k, c)
+    rx, ry, vx, vy = _arm_gripper_state(c, _arm_at(int(c[o + _SOURCE])), x[0], x[1], x[2], x[3])
+    ex, ey = rx - c[o + _BAR_X], ry - c[o + _BAR_Y]
+    dist = np.hypot(ex, ey)
+    if c[_RULE] == 0.0:
+        return dist - c[_RADIUS]
+    return ex * vx + ey * vy + c[_GAIN] * np.maximum(dist - c[_RADIUS], 0.0)
+
+
+def brachiation_guard_gradient(k, x, c, out):
+    """Analytic gradient of :func:`brachiation_guard` into ``out (n,)``: ``"disc"``: ``((r - p) / |r - p|)^T J(q)``
+    on ``q`` (0 at ``r = p``); ``"closest"``: ``(r - p)^T dr'/dx + r'^T dr/dx + k [|r - p| > rho] d|r - p|/dx`` (the
+    kink at the disc's edge takes the outside branch's one-sided derivative); 0 on the servo states."""
+    o = _grasp_at(k, c)
+    a = _arm_at(int(c[o + _SOURCE]))
+    qd1 = x[2]
+    q12 = x[0] + x[1]
+    s1, c1 = c[a + _L1] * np.sin(x[0]), c[a + _L1] * np.cos(x[0])
+    s12, c12 = c[a + _L2] * np.sin(q12), c[a + _L2] * np.cos(q12)
+    w12 = qd1 + x[3]
+    ex, ey = s1 + s12 - c[o + _BAR_X], -c1 - c12 - c[o + _BAR_Y]
+    dist = np.hypot(ex, ey)
+    inv = 1.0 / np.maximum(dist, _TINY)
+    jx1, jy1 = c1 + c12, s1 + s12  # J(q) = dr/dq = [[jx1, c12], [jy1, s12]]
+    dd1 = (ex * jx1 + ey * jy1) * inv  # d|r - p| / dq
+    dd2 = (ex * c12 + ey * s12) * inv
+    if c[_RULE] == 0.0:
+        out[0] = dd1
+        out[1] = dd2
+        for i in range(2, out.shape[0]):
+            out[i] = 0.0
+        return
+    vx, vy = c1 * qd1 + c12 * w12, s1 * qd1 + s12 * w12
+    kout = c[_GAIN] * (dist > c[_RADIUS])
+    # dr'/dq = [[-vy, -s12 w12], [vx, c12 w12]], dr'/dq' = J
+    out[0] = ex * -vy + ey * vx + (vx * jx1 + vy * jy1) + kout * dd1
+    out[1] = ex * (-s12 * w12) + ey * (c12 * w12) + (vx * c12 + vy * s12) + kout * dd2
+    out[2] = ex * jx1 + ey * jy1
+    out[3] = ex * c12 + ey * s12
+    for i in range(4, out.shape[0]):
+        out[i] = 0.0
+
+
+def torque_brachiator_jump(k, x, c, out):
+    """Re-base on the new bar: ``[q1 + q2 - pi, -q2, 0, 0]`` (models.md §3.3, paper 2 eqs. 37-38)."""
+    _rebase(x, out)
+
+
+def maccepa_brachiator_jump(k, x, c, out):
+    """``x+ = Gamma x- + gamma`` (eqs. 37-38; models.md §3.3), the same map in both directions: the arm re-based,
+    ``qm1+ = -qm1``, ``qm1'+ = -qm1'``, ``qm2`` and ``qm2'`` kept."""
+    _rebase(x, out)
+    out[4] = -x[4]
+    out[5] = x[5]
+    out[6] = -x[6]
+    out[7] = x[7]
+
+
+def maccepa_brachiator_control_jump(k, u, out):
+    """``[-u1, u2]``: the grasp mirrors servo 1 (``qm1+ = -qm1``, eq. 38), so the equilibrium command held on after
+    a grasp inside a control step is mirrored with it (the pretension ``u2`` is unchanged; the command box
+    ``[-pi/2, pi/2]`` of ``u1`` is symmetric). Without this the servo would be driven to the mirror of its target
+    for the rest of the step."""
+    out[0] = -u[0]
+    out[1] = u[1]
+
+
+_KERNEL_SOURCE = (__file__,)
+TORQUE_BRACHIATOR_KERNELS = ModelKernels(
+    "torque_brachiator", torque_brachiator_f, brachiation_disturbance, brachiation_guard, brachiation_guard_gradient,
+    torque_brachiator_jump, source=_KERNEL_SOURCE,
+)  # fmt: skip
+MACCEPA_BRACHIATOR_KERNELS = ModelKernels(
+    "maccepa_brachiator", maccepa_brachiator_f, brachiation_disturbance, brachiation_guard, brachiation_guard_gradient,
+    maccepa_brachiator_jump, maccepa_brachiator_control_jump, source=_KERNEL_SOURCE,
+)  # fmt: skip
+
+
 class TwoLinkArm:
     """The rigid-body terms of models.md §2.2 for one :class:`TwoLinkParams`, batched.
 
@@ -183,6 +431,16 @@ class TwoLinkArm:
         self._b2 = p.m2 * p.lc2 * p.gravity
         self._d1, self._d2 = float(p.d1), float(p.d2)
         self._l1, self._l2 = float(p.l1), float(p.l2)
+        # the arm's block of the kernels' constants (module docstring); the methods below call the kernel helpers on it
+        k = np.array([self._a1, self._a2, self._a3, self._b1, self._b2, self._d1, self._d2, self._l1, self._l2])
+        k.flags.writeable = False
+        self._k = k
+
+    @property
+    def constants(self) -> Array:
+        """The arm's block of the kernels' constants ``[a1, a2, a3, b1, b2, d1, d2, l1, l2]`` (module docstring),
+        read-only."""
+        return self._k
 
     def __repr__(self) -> str:
         return f"TwoLinkArm({self.params!r})"
@@ -191,11 +449,11 @@ class TwoLinkArm:
     def mass_matrix(self, q: Array) -> Array:
         """``M(q)`` (kg m^2), ``(..., 2) -> (..., 2, 2)`` (§2.2)."""
         q = np.asarray(q, dtype=np.float64)
-        c2 = np.cos(q[..., 1])
+        m11, m12, m22 = _arm_mass(self._k, 0, np.cos(q[..., 1]))
         out = np.empty(q.shape[:-1] + (2, 2))
-        out[..., 0, 0] = self._a1 + 2.0 * self._a2 * c2
-        out[..., 0, 1] = out[..., 1, 0] = self._a3 + self._a2 * c2
-        out[..., 1, 1] = self._a3
+        out[..., 0, 0] = m11
+        out[..., 0, 1] = out[..., 1, 0] = m12
+        out[..., 1, 1] = m22
         return out
 
     def inverse_mass_matrix(self, q: Array) -> Array:
@@ -258,7 +516,7 @@ class TwoLinkArm:
     def forward_dynamics(self, q: Array, qd: Array, tau: Array) -> Array:
         """``q'' = M^-1 (tau - C q' - g - D q')`` for generalised forces ``tau (..., 2)`` (§2.2)."""
         q, qd, tau = (np.asarray(a, dtype=np.float64) for a in (q, qd, tau))
-        qdd1, qdd2 = self._accel(q, qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1])
+        qdd1, qdd2 = _arm_accel(self._k, 0, q[..., 0], q[..., 1], qd[..., 0], qd[..., 1], tau[..., 0], tau[..., 1])
         out = np.empty(np.broadcast_shapes(q.shape[:-1], qd.shape[:-1], tau.shape[:-1]) + (2,))
         out[..., 0], out[..., 1] = qdd1, qdd2
         return out
@@ -340,17 +598,13 @@ class TwoLinkArm:
         out[..., 0], out[..., 1] = q1, q2
         return out
 
-    # --- kernels on components (used by the models; arrays broadcast) ---------------------------
+    # --- on components (used by the models; arrays broadcast); the kernel helpers on the arm's constants ----------
     def _minv(self, c2: Array) -> tuple[Array, Array, Array]:
-        m11 = self._a1 + 2.0 * self._a2 * c2
-        m12 = self._a3 + self._a2 * c2
-        inv_det = 1.0 / (m11 * self._a3 - m12 * m12)
-        return self._a3 * inv_det, -m12 * inv_det, m11 * inv_det
+        return _arm_minv(self._k, 0, c2)
 
     def _kinetic(self, c2: Array, qd1: Array, qd2: Array) -> Array:
-        m11 = self._a1 + 2.0 * self._a2 * c2
-        m12 = self._a3 + self._a2 * c2
-        return 0.5 * (m11 * qd1 * qd1 + 2.0 * m12 * qd1 * qd2 + self._a3 * qd2 * qd2)
+        m11, m12, m22 = _arm_mass(self._k, 0, c2)
+        return 0.5 * (m11 * qd1 * qd1 + 2.0 * m12 * qd1 * qd2 + m22 * qd2 * qd2)
 
     @staticmethod
     def _trig(q):
@@ -359,20 +613,6 @@ class TwoLinkArm:
         s1, s2, c1, c2 = s[..., 0], s[..., 1], c[..., 0], c[..., 1]
         return s1, c1, s2, c2, s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
 
-    def _accel(self, q, qd1, qd2, t1, t2):
-        """``(q1'', q2'')`` from ``q (..., 2)`` and the other components (paper 1 eq. 11, paper 2 eq. 6)."""
-        s1, _, s2, c2, s12, _ = self._trig(q)
-        g12 = self._b2 * s12
-        h = self._a2 * s2
-        m11 = self._a1 + 2.0 * self._a2 * c2
-        m12 = self._a3 + self._a2 * c2
-        # b = tau - C q' - g - D q'
-        r1 = t1 + h * (2.0 * qd1 * qd2 + qd2 * qd2) - self._b1 * s1 - g12 - self._d1 * qd1
-        r2 = t2 - h * qd1 * qd1 - g12 - self._d2 * qd2
-        inv_det = 1.0 / (m11 * self._a3 - m12 * m12)
-        i11, i12, i22 = self._a3 * inv_det, -m12 * inv_det, m11 * inv_det  # M^-1 (the same arithmetic as _accel_jac)
-        return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
-
     def _accel_jac(self, q, qd1, qd2, t1, t2, dt2=None):
         """Accelerations, ``d q'' / d[q1, q2, q1', q2']`` as nested lists, and ``M^-1`` entries.
 
@@ -380,15 +620,11 @@ class TwoLinkArm:
         ``q2``, e.g. the MACCEPA's ``-K``).
         """
         s1, c1, s2, c2, s12, c12 = self._trig(q)
-        g12, gc12 = self._b2 * s12, self._b2 * c12
+        gc12 = self._b2 * c12
         h, hc = self._a2 * s2, self._a2 * c2
-        m11 = self._a1 + 2.0 * hc
-        m12 = self._a3 + hc
         w = 2.0 * qd1 * qd2 + qd2 * qd2
-        r1 = t1 + h * w - self._b1 * s1 - g12 - self._d1 * qd1
-        r2 = t2 - h * qd1 * qd1 - g12 - self._d2 * qd2
-        inv_det = 1.0 / (m11 * self._a3 - m12 * m12)
-        i11, i12, i22 = self._a3 * inv_det, -m12 * inv_det, m11 * inv_det
+        r1, r2 = _arm_bias(self._k, 0, s1, s2, s12, qd1, qd2, t1, t2)  # the accelerations of f, the same helpers
+        i11, i12, i22 = _arm_minv(self._k, 0, c2)
         qdd1 = i11 * r1 + i12 * r2
         qdd2 = i12 * r1 + i22 * r2
         # d q''/dz = M^-1 (db/dz - dM/dz q''); dM/dq2 q'' = [-h (2 q1'' + q2''), -h q1'']
@@ -409,11 +645,7 @@ class TwoLinkArm:
         return qdd1, qdd2, jac, (i11, i12, i22)
 
     def _gripper_state(self, q1, q2, qd1, qd2):
-        q12 = q1 + q2
-        s1, c1 = self._l1 * np.sin(q1), self._l1 * np.cos(q1)
-        s12, c12 = self._l2 * np.sin(q12), self._l2 * np.cos(q12)
-        w12 = qd1 + qd2
-        return s1 + s12, -c1 - c12, c1 * qd1 + c12 * w12, s1 * qd1 + s12 * w12
+        return _arm_gripper_state(self._k, 0, q1, q2, qd1, qd2)
 
     def _gripper_jac_into(self, out, q1, q2, qd1, qd2, col=0, vcol=2):
         """Write ``d[r, r'] / d[q1, q2, q1', q2']`` into ``out[..., 0:4, cols]`` (q at ``col``, q' at ``vcol``)."""
@@ -455,8 +687,14 @@ def _check_bars(owner: str, bars, heights, capture_radius, max_grasp_speed) -> t
     return bars, heights
 
 
-class _BrachiatorBase(HybridModel):
-    """Grasp guards, gripper outputs and disturbances shared by the two robots."""
+class _BrachiatorBase(KernelModel):
+    """Grasp guards, gripper outputs and disturbances shared by the two robots.
+
+    The simulation equations are the kernels (module docstring): :meth:`guard` is :func:`brachiation_guard` (the
+    grasp rules ``"disc"`` and ``"closest"``), :meth:`guard_gradient` :func:`brachiation_guard_gradient`,
+    :meth:`disturbance_field` :func:`brachiation_disturbance` (``[0, 0, M_i^-1 w, 0...]``), and each robot's
+    :meth:`f`, :meth:`jump` (and :meth:`control_jump`) its own kernels.
+    """
 
     disturbance_names = ("tau_1", "tau_2")
     _arms: tuple[TwoLinkArm, ...]
@@ -473,6 +711,17 @@ class _BrachiatorBase(HybridModel):
         direction = -1 if value.grasp_rule == "disc" else 1
         self.transitions = tuple(Transition(f"grasp_{j + 1}", *modes(j), direction) for j in range(len(value.bars)))
 
+    def _servo_constants(self) -> list[float]:
+        """The robot's block after the grasps in ``c`` (none for the torque robot)."""
+        return []
+
+    def kernel_constants(self) -> Array:
+        """``c`` of the module docstring: header, the arm sets of the modes, the grasps, the robot's own block."""
+        head = [float(self._grasp_rule == "closest"), self._radius, self._approach_gain, len(self._arms),
+                len(self.transitions)]
+        grasps = [[tr.source, px, py] for tr, (px, py) in zip(self.transitions, self._bar_xy, strict=True)]
+        return np.concatenate([head, *(arm.constants for arm in self._arms), *grasps, self._servo_constants()])
+
     def arm(self, mode: int) -> TwoLinkArm:
         """The rigid arm of ``mode``."""
         return self._arms[self.check_mode(mode)]
@@ -480,62 +729,6 @@ class _BrachiatorBase(HybridModel):
     def bar_position(self, transition: int) -> Array:
         """Bar of ``grasp_{transition+1}`` relative to the handhold it is swung from, ``(d_j, h_j)`` (m)."""
         return np.array(self._bar_xy[transition])
-
-    def _guard_arm(self, transition: int) -> TwoLinkArm:
-        return self._arms[self.transitions[transition].source]
-
-    def guard(self, transition: int, x: Array) -> Array:
-        """The grasp guard of ``grasp_{transition+1}``, ``(..., n) -> (...)``, by ``params.grasp_rule``:
-
-        * ``"disc"`` (default): ``|r(q) - p_j| - capture_radius`` (m), falling through 0: the gripper enters the
-          capture disc around the bar;
-        * ``"closest"``: ``(r - p_j) . r' + k max(0, |r - p_j| - capture_radius)`` (m^2/s) rising
-          through 0: inside the disc the gripper stops approaching the bar (its closest approach, where a
-          planned arrival at rest grasps), outside it the term ``k (|r - p| - rho)`` (``k`` =
-          ``params.approach_gain``, 1/s) keeps the guard positive, so a turning point far from the bar is no
-          grasp. A swing whose closest approach stays outside the disc never grasps.
-        """
-        x = np.asarray(x, dtype=np.float64)
-        arm = self._guard_arm(transition)
-        rx, ry, vx, vy = arm._gripper_state(x[..., 0], x[..., 1], x[..., 2], x[..., 3])
-        px, py = self._bar_xy[transition]
-        dist = np.hypot(rx - px, ry - py)
-        if self._grasp_rule == "disc":
-            return dist - self._radius
-        return (rx - px) * vx + (ry - py) * vy + self._approach_gain * np.maximum(dist - self._radius, 0.0)
-
-    def _disc_gradient(self, transition: int, x: Array) -> Array:
-        """``((r - p) / |r - p|)^T J(q)`` on ``q``, 0 elsewhere (0 where ``r = p``): ``(..., n)``."""
-        x = np.asarray(x, dtype=np.float64)
-        arm = self._guard_arm(transition)
-        rx, ry, _, _ = arm._gripper_state(x[..., 0], x[..., 1], 0.0, 0.0)
-        px, py = self._bar_xy[transition]
-        ex, ey = rx - px, ry - py
-        dist = np.hypot(ex, ey)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            inv = np.where(dist > 0, 1.0 / dist, 0.0)
-        J = arm.gripper_jacobian(x[..., :2])
-        out = np.zeros(x.shape)
-        out[..., 0] = (ex * J[..., 0, 0] + ey * J[..., 1, 0]) * inv
-        out[..., 1] = (ex * J[..., 0, 1] + ey * J[..., 1, 1]) * inv
-        return out
-
-    def guard_gradient(self, transition: int, x: Array) -> Array:
-        """Analytic gradient of :meth:`guard`, ``(..., n)`` (the ``"closest"`` rule's kink at the disc's edge takes
-        the outside branch's one-sided derivative)."""
-        x = np.asarray(x, dtype=np.float64)
-        grad_d = self._disc_gradient(transition, x)  # d|r - p| / dx
-        if self._grasp_rule == "disc":
-            return grad_d
-        mode = self.transitions[transition].source
-        y = self.gripper(mode, x)
-        J = self.gripper_jacobian(mode, x)  # (..., 4, n): rows r, r'
-        px, py = self._bar_xy[transition]
-        ex, ey = y[..., 0] - px, y[..., 1] - py
-        out = ex[..., None] * J[..., 2, :] + ey[..., None] * J[..., 3, :]  # e . dr'/dx
-        out += y[..., 2, None] * J[..., 0, :] + y[..., 3, None] * J[..., 1, :]  # r' . dr/dx
-        outside = (np.hypot(ex, ey) > self._radius)[..., None]
-        return out + self._approach_gain * outside * grad_d
 
     def gripper(self, mode: int, x: Array) -> Array:
         """``y = [r, r']`` of the free gripper, origin at the current handhold (m, m/s): ``(..., 4)``."""
@@ -562,17 +755,6 @@ class _BrachiatorBase(HybridModel):
         """``M_i(q)`` of ``mode`` (kg m^2), ``(..., 2, 2)``."""
         return self.arm(mode).mass_matrix(np.asarray(x, dtype=np.float64)[..., :2])
 
-    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
-        """``[0, 0, M^-1 w, 0...]`` for generalised forces ``w = [tau_1, tau_2]`` (N m) on ``q1, q2``."""
-        x = np.asarray(x, dtype=np.float64)
-        w = np.asarray(w, dtype=np.float64)
-        i11, i12, i22 = self.arm(mode)._minv(np.cos(x[..., 1]))
-        out = np.zeros(_out_shape(x, w, self.state_dim))
-        out[..., 2] = i11 * w[..., 0] + i12 * w[..., 1]
-        out[..., 3] = i12 * w[..., 0] + i22 * w[..., 1]
-        return out
-
-
 # ================================================================================================
 # paper 1: torque-driven elbow
 # ================================================================================================
@@ -593,7 +775,7 @@ class TorqueBrachiatorParams:
             decides. *Assumed* (not in paper 1): 1.0 m/s.
         grasp_rule: ``"disc"`` (default: the grasp on entering the capture disc) or ``"closest"`` (at the
             gripper's closest approach inside the disc, where a planned arrival at rest grasps; the envs' default);
-            see ``guard``. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
+            see :func:`brachiation_guard`. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
         approach_gain: ``k`` of the ``"closest"`` guard (1/s), large enough that a turning point outside the
             disc is no grasp.
     """
@@ -630,6 +812,7 @@ class TorqueBrachiator(_BrachiatorBase):
     state_names = ("q1", "q2", "q1dot", "q2dot")
     control_names = ("tau",)
     mode_names = ("hanging",)
+    kernels = TORQUE_BRACHIATOR_KERNELS  # f: paper 1 eq. (11); jump: [q1 + q2 - pi, -q2, 0, 0]
 
     def __init__(self, params: TorqueBrachiatorParams | None = None) -> None:
         self.params = params if params is not None else TorqueBrachiatorParams()
@@ -644,15 +827,7 @@ class TorqueBrachiator(_BrachiatorBase):
         self._arm = TwoLinkArm(value.arm)
         self._arms = (self._arm,)
         self._set_grasps(value, lambda j: (0, 0))  # one mode: every grasp 0 -> 0
-
-    def f(self, mode: int, x: Array, u: Array) -> Array:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        qd1, qd2 = x[..., 2], x[..., 3]
-        qdd1, qdd2 = self._arm._accel(x[..., :2], qd1, qd2, 0.0, u[..., 0])  # M q'' + ... = [0, tau]
-        out = np.empty(_out_shape(x, u, 4))
-        out[..., 0], out[..., 1], out[..., 2], out[..., 3] = qd1, qd2, qdd1, qdd2
-        return out
+        self._set_constants()
 
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         x = np.asarray(x, dtype=np.float64)
@@ -669,14 +844,6 @@ class TorqueBrachiator(_BrachiatorBase):
         fu[..., 2, 0] = i12
         fu[..., 3, 0] = i22
         return fx, fu
-
-    def jump(self, transition: int, x: Array) -> Array:
-        """Re-base on the new bar: ``[q1 + q2 - pi, -q2, 0, 0]`` (models.md §3.3, paper 2 eq. 37-38)."""
-        x = np.asarray(x, dtype=np.float64)
-        out = np.zeros(x.shape)
-        out[..., 0] = x[..., 0] + x[..., 1] - np.pi
-        out[..., 1] = -x[..., 1]
-        return out
 
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         out = np.zeros(np.shape(x) + (4,))
@@ -716,7 +883,7 @@ class MACCEPABrachiatorParams:
             0.5 m/s (not in paper 2).
         grasp_rule: ``"disc"`` (default: the grasp on entering the capture disc) or ``"closest"`` (at the
             gripper's closest approach inside the disc, where a planned arrival at rest grasps; the envs' default);
-            see ``guard``. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
+            see :func:`brachiation_guard`. *Assumed*: the papers plan fixed-time arrivals and state no grasp rule.
         approach_gain: ``k`` of the ``"closest"`` guard (1/s), large enough that a turning point outside the
             disc is no grasp.
     """
@@ -783,6 +950,8 @@ class MACCEPABrachiator(_BrachiatorBase):
     state_names = ("q1", "q2", "q1dot", "q2dot", "qm1", "qm2", "qm1dot", "qm2dot")
     control_names = ("u1", "u2")
     mode_names = ("set_1", "set_2")
+    #: f: eq. (11); jump: eqs. (37)-(38); control_jump: ``[-u1, u2]`` (:func:`maccepa_brachiator_control_jump`)
+    kernels = MACCEPA_BRACHIATOR_KERNELS
 
     def __init__(self, params: MACCEPABrachiatorParams | None = None) -> None:
         self.params = params if params is not None else MACCEPABrachiatorParams()
@@ -817,16 +986,17 @@ class MACCEPABrachiator(_BrachiatorBase):
         self._Gamma = G
         self._gamma_offset = np.zeros(8)
         self._gamma_offset[0] = -np.pi
+        self._set_constants()
+        self._servo = _servo_at(self._c)  # the offset of the MACCEPA block in c
+
+    def _servo_constants(self) -> list[float]:
+        """``[kappa, B C, B^2 + C^2, C - B, r_d, alpha1^2, alpha2^2, 2 alpha1, 2 alpha2]`` (module docstring)."""
+        return [self._kappa, self._bc, self._b2c2, self._l0, self._rd, *self._alpha_sq, *self._two_alpha]
 
     # --- MACCEPA ---------------------------------------------------------------------------------
     def _spring(self, q2, qm1, qm2):
-        """``(sin a, cos a, gamma, F, tau)`` of §3.1."""
-        a = qm1 - q2
-        sa, ca = np.sin(a), np.cos(a)
-        gam = np.sqrt(self._b2c2 - 2.0 * self._bc * ca)
-        F = self._kappa * (gam - self._l0 + self._rd * qm2)  # eq. (36), l = gamma + r_d qm2
-        tau = self._bc * sa / gam * F  # eq. (35)
-        return sa, ca, gam, F, tau
+        """``(sin a, cos a, gamma, F, tau)`` of §3.1 (eqs. 35-36; the kernel helper :func:`_maccepa_spring`)."""
+        return _maccepa_spring(self._c, self._servo, q2, qm1, qm2)
 
     def _spring_stiffness(self, sa, ca, gam, qm2):
         """``K = kappa B C cos a (1 + beta/gamma) - kappa (B C sin a)^2 beta / gamma^3`` (§3.1, eq. 9)."""
@@ -876,23 +1046,6 @@ class MACCEPABrachiator(_BrachiatorBase):
         return np.clip(np.asarray(u, dtype=np.float64), self._u_low, self._u_high)
 
     # --- dynamics --------------------------------------------------------------------------------
-    def f(self, mode: int, x: Array, u: Array) -> Array:
-        """Eq. (11): ``[q'; M^-1(-C q' - g - D q' + [0, tau]); qm'; -alpha^2 qm - 2 alpha qm' + alpha^2 u]``."""
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        arm = self._arms[mode]
-        qd1, qd2, qm1, qm2, vm1, vm2 = x[..., 2], x[..., 3], x[..., 4], x[..., 5], x[..., 6], x[..., 7]
-        tau = self._spring(x[..., 1], qm1, qm2)[4]
-        qdd1, qdd2 = arm._accel(x[..., :2], qd1, qd2, 0.0, tau)  # eq. (34)
-        a1, a2 = self._alpha_sq
-        t1, t2 = self._two_alpha
-        out = np.empty(_out_shape(x, u, 8))
-        out[..., 0], out[..., 1], out[..., 2], out[..., 3] = qd1, qd2, qdd1, qdd2
-        out[..., 4], out[..., 5] = vm1, vm2
-        out[..., 6] = a1 * (u[..., 0] - qm1) - t1 * vm1  # eq. (7)
-        out[..., 7] = a2 * (u[..., 1] - qm2) - t2 * vm2
-        return out
-
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
@@ -919,27 +1072,6 @@ class MACCEPABrachiator(_BrachiatorBase):
         fu = np.zeros(batch + (8, 2))
         fu[..., 6, 0], fu[..., 7, 1] = a1, a2
         return fx, fu
-
-    def jump(self, transition: int, x: Array) -> Array:
-        """``x+ = Gamma x- + gamma`` (eqs. 37-38; models.md §3.3), the same map in both directions."""
-        x = np.asarray(x, dtype=np.float64)
-        out = np.zeros(x.shape)
-        out[..., 0] = x[..., 0] + x[..., 1] - np.pi
-        out[..., 1] = -x[..., 1]
-        out[..., 4] = -x[..., 4]
-        out[..., 5] = x[..., 5]
-        out[..., 6] = -x[..., 6]
-        out[..., 7] = x[..., 7]
-        return out
-
-    def control_jump(self, transition: int, u: Array) -> Array:
-        """``[-u1, u2]``: the grasp mirrors servo 1 (``qm1+ = -qm1``, eq. 38), so the equilibrium command held
-        on after a grasp inside a control step is mirrored with it (the pretension ``u2`` is unchanged; the
-        command box ``[-pi/2, pi/2]`` of ``u1`` is symmetric). Without this the servo would be driven to the
-        mirror of its target for the rest of the step."""
-        out = np.array(u, dtype=np.float64)
-        out[..., 0] = -out[..., 0]
-        return out
 
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         """``Gamma`` of eqs. (37)-(38), ``(..., 8, 8)``."""
