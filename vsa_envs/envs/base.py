@@ -9,6 +9,13 @@ and task:
 * the **simulator** (:class:`~vsa_envs.sim.HybridSimulator`): RK4 sub-steps with event location, so a
   switch happens at the instant its guard fires, inside the control step.
 
+Compiled steps. For a model with kernels (:class:`~vsa_envs.models.hybrid.ModelKernels`) the env steps with
+:class:`~vsa_envs.sim.compiled.CompiledStepper` where numba is installed: the action map, the quadratic running
+cost, the event-located RK4 step, the state limits and the state bound in one compiled call per control step,
+the same algorithm on the same equations as the numpy simulator (its twin, which the tests compare it with).
+:attr:`HybridTaskEnv.compiled` says which path runs and switches between them; ``VSA_ENVS_NO_NUMBA=1`` turns the
+compiled path off for the process. Time-based switching (``switching="time"``) always runs the numpy simulator.
+
 What the env adds is the Gymnasium contract: the action map (``u = clip(a, -1, 1) * control_scale``), the
 observation (the state, the mode one-hot when the model has several modes, and the task's features), the
 reward (minus the cost increment, so an episode's return is minus the planner's J), termination (the
@@ -54,7 +61,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from vsa_envs.costs import QuadraticRunningCost
 from vsa_envs.models.hybrid import Array, HybridModel
+from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
 from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
 
@@ -274,6 +283,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._hybrid = len(self._phases) > 1 or bool(model.transitions)
         self._nominal = (model, HybridSimulator(model, self.dt, self._substeps))
         self._model, self._simulator = self._nominal
+        self._stepper: _compiled.CompiledStepper | None = None  # set by the `compiled` property below
 
         self.control_scale = np.array([positive(s, "control limit") for s in control_scale])
         if self.control_scale.shape != (m,):
@@ -313,6 +323,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if horizon < 1:
             raise ValueError(f"the task's horizon is {task.horizon} s, shorter than one step of {self.dt} s")
         self.max_episode_steps = max_episode_steps if max_episode_steps is not None else horizon
+        self._n_steps = horizon
+        self._final_cost_on = not self._multiphase and bool(np.any(task.P_T))
         self._own_limit: int | None = None  # resolved at the first reset (needs self.spec)
 
         # the switching schedule of switching="time": absolute instants T_1..T_K and their transitions
@@ -342,9 +354,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._n_modes_obs = model.n_modes if model.n_modes > 1 else 0
         self._n_extra = len(self.state_feature_names)
         if not self._multiphase:  # the reference tabulated over the episode: observation and cost share it
-            t_grid = np.arange(self.max_episode_steps + 1) * self.dt
-            self._ref_table = self._periodic_features_at(t_grid)
-            self._x_ref_table = task.x_ref_full(t_grid)
+            self._tabulate_reference(self.max_episode_steps + 1)
         f_low, f_high = self._task_feature_bounds()
         e_low, e_high = self._state_feature_bounds()
         low = np.concatenate([state_obs_low, e_low, np.zeros(self._n_modes_obs), f_low]).astype(np.float32)
@@ -352,6 +362,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
         self._obs_low, self._obs_high = low.astype(np.float64), high.astype(np.float64)
+        # the observation is [state, periodic reference features]: no state features, no mode one-hot
+        self._plain_obs = not self._multiphase and not self._n_extra and not self._n_modes_obs
         mode_names = tuple(f"mode_{name}" for name in model.mode_names) if self._n_modes_obs else ()
         self.observation_names = (*model.state_names, *self.state_feature_names, *mode_names, *self.task_feature_names)
         self.observation_layout = self._make_layout(n)
@@ -360,6 +372,97 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer: Any = None
         self._needs_reset = True
         self._start(self._x0.copy())
+        self.compiled = self.compiled_available
+
+    # --- compiled step --------------------------------------------------------------------------
+    @property
+    def compiled_available(self) -> bool:
+        """Whether this env can step with the compiled step: numba is importable (and ``VSA_ENVS_NO_NUMBA`` is
+        not set) and the model has kernels."""
+        return _compiled.compiled_available() and self._nominal[0].kernels is not None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the env steps with the compiled step (default: where available); assign ``False`` for the
+        numpy simulator (the twin), ``True`` to switch back (``ValueError`` where unavailable)."""
+        return self._stepper is not None
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        if not value:
+            self._stepper = None
+            return
+        if not self.compiled_available:
+            raise ValueError(f"no compiled step for {type(self).__name__}: numba is not importable, VSA_ENVS_NO_NUMBA "
+                             f"is set, or {type(self._nominal[0]).__name__} has no kernels")
+        model = self._model
+        st = _compiled.CompiledStepper(model, self.dt, self._substeps)
+        n, m = model.state_dim, model.control_dim
+        self._ck_act = np.stack([self.control_scale, self.control_offset])
+        self._ck_lim = np.stack([self.state_low, self.state_high])
+        st.fcfg[3] = self._state_bound_sq
+        self._ck_armed = tuple(np.array([*arm, -1], dtype=np.int64) for arm in self._armed)
+        zeros_q, zeros_r = np.zeros((n, n)), np.zeros((m, m))
+        # per phase: (Q, R, quadratic?) of its running cost; other costs are evaluated by numpy
+        self._ck_costs = tuple(
+            (ph.running_cost.Q, ph.running_cost.R, True) if isinstance(ph.running_cost, QuadraticRunningCost)
+            else (zeros_q, zeros_r, False)
+            for ph in self._phases
+        )  # fmt: skip
+        self._ck_no_ref = np.zeros(n)
+        self._stepper = st
+
+    def _compiled_physics(
+        self, action: Any, k: int, t: float, phase: Any
+    ) -> tuple[Array, float, float, Array, int, list[Event], str | None]:
+        """The compiled step's part of :meth:`step`: ``(u, tracking, control, x, mode, events, failure)``."""
+        st = self._stepper
+        a = action if type(action) is np.ndarray and action.dtype == np.float64 else np.asarray(action, np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        icfg, fcfg = st.icfg, st.fcfg
+        icfg[0] = self._mode
+        fcfg[0] = t
+        j = self._phase
+        Q, R, quadratic = self._ck_costs[j]
+        if quadratic and phase.running_cost.reference is not None:
+            icfg[-1] = 1
+            if self._multiphase:
+                x_ref = np.asarray(phase.running_cost.reference(t), dtype=np.float64)
+            else:
+                if k >= len(self._x_ref_table):
+                    self._tabulate_reference(2 * k + 2)
+                x_ref = self._x_ref_table[k]
+        else:
+            icfg[-1] = 0
+            x_ref = self._ck_no_ref
+        if self._multiphase:
+            icfg[4], armed = 1, self._ck_armed[j]
+        else:
+            icfg[4], armed = 0, st.no_armed
+        x_out = np.empty(st.n)
+        u = np.empty(st.m)
+        mode, n_ev, status, tracking, control = st.fns.env_step(
+            self._x, a, self._disturbance if self._disturbance.size else st.no_w, self._model.constants, Q, R, x_ref,
+            self._ck_act, self._ck_lim, fcfg, icfg, armed, st.ws, x_out, u, st.ev,
+        )  # fmt: skip
+        if status == _compiled.BAD_ACTION:
+            raise ValueError(f"action must be finite, got {action!r}")
+        if not quadratic:
+            terms = phase.running_cost.terms(self._x, u, t)
+            tracking, control = float(terms["tracking"]), float(terms["control"])
+        events: list[Event] = []
+        if n_ev:
+            n, trs = st.n, self._model.transitions
+            for ev in st.ev[:n_ev]:
+                tr = trs[int(ev[1])]
+                events.append(Event(float(ev[0]), int(ev[1]), tr.name, ev[2 : 2 + n].copy(), ev[2 + n :].copy(),
+                                    int(tr.source), int(tr.target)))
+        if status == _compiled.OK:
+            return u, tracking, control, x_out, int(mode), events, None
+        failure = {_compiled.ZENO: "zeno", _compiled.OUT_OF_RANGE: "state_out_of_range",
+                   _compiled.NON_FINITE: "non_finite_state"}[status]
+        return u, tracking, control, self._x, self._mode, events, failure
 
     # --- episode state --------------------------------------------------------------------------
     def _start(self, x: Array) -> None:
@@ -420,8 +523,22 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                                                 np.asarray(step) * self.dt), axis=-1)
         try:
             return self._ref_table[step]
-        except IndexError:  # past the end of the table: evaluate the reference
-            return self._periodic_features_at(np.asarray(step) * self.dt)
+        except IndexError:  # past the end of the table (an episode longer than the env's limit): extend it
+            self._tabulate_reference(2 * int(np.max(step)) + 2)
+            return self._ref_table[step]
+
+    def _tabulate_reference(self, rows: int) -> None:
+        """Tabulate the periodic reference at steps ``0 .. rows - 1``: the features ``[sin phi, cos phi, y, y']``
+        (``_ref_table``) and the full reference state (``_x_ref_table``), both read by step index."""
+        t_grid = np.arange(rows) * self.dt
+        self._ref_table = self._periodic_features_at(t_grid)
+        self._x_ref_table = self.task.x_ref_full(t_grid)
+
+    def _x_ref_row(self, k: Any) -> Array:
+        """The reference state at step(s) ``k`` (int or ``(B,)``) from the table (extended as needed)."""
+        if np.max(k) >= len(self._x_ref_table):
+            self._tabulate_reference(2 * int(np.max(k)) + 2)
+        return self._x_ref_table[k]
 
     def _make_layout(self, n: int) -> ObservationLayout:
         k0 = n + self._n_extra
@@ -615,34 +732,15 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         if self._done:
             gym.logger.warn("step() called after the episode terminated; call reset() first")
-        a = _as_action(action, self.action_space.shape)
-        u = _clip_unit(a) * self.control_scale
-        if self._offset is not None:
-            u += self._offset
         k, dt = self._step, self.dt
         t = k * dt
         phase = self._phases[self._phase]
-        # the cost of the step, left-point rule: h(x_k, u_k, t_k) dt (paper 1 eq. 8, paper 2 eq. 19)
-        x_ref = None if self._multiphase or k >= len(self._x_ref_table) else self._x_ref_table[k]
-        terms = phase.running_cost.terms(self._x, u, t, x_ref)
-        tracking, control = float(terms["tracking"]), float(terms["control"])
-        w = self._disturbance if self._disturbance.any() else None
-        failure = None
-        try:
-            if self.switching == "time" and self._hybrid:
-                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w,
-                                                       schedule=self._schedule_from(self._phase, t))
-            elif self._multiphase:
-                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w, armed=self._armed[self._phase])
-            else:
-                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w)
-        except ZenoError as e:
-            x, mode, events, failure = self._x, self._mode, list(e.events), "zeno"
-        if self._limited.size:
-            self._apply_limits(x)
-        if failure is None and not float(x @ x) < self._state_bound_sq:
-            failure = "state_out_of_range" if np.isfinite(x).all() else "non_finite_state"
-            x, mode = self._x, self._mode  # keep the last valid state
+        if self._stepper is not None and not (self.switching == "time" and self._hybrid):
+            u, tracking, control, x, mode, events, failure = self._compiled_physics(action, k, t, phase)
+        else:
+            a = _as_action(action, self.action_space.shape)
+            w = self._disturbance if self._disturbance.any() else None
+            u, tracking, control, x, mode, events, failure = self._numpy_physics(a, k, t, phase, w)
         k1 = k + 1
         t1 = k1 * dt
         extra = 0.0  # via-point, final and failure costs charged in this step
@@ -664,7 +762,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 extra += self.task.final_cost(x, t1) + self.task.phase_time_cost(self._phase, elapsed)
             elif elapsed > self.task.timeout_factor * ph.duration:
                 failure = "missed_switch"
-        elif failure is None and not self._multiphase and k1 == self.task.n_steps and self.task.P_T.any():
+        elif failure is None and not self._multiphase and k1 == self._n_steps and self._final_cost_on:
             extra += self.task.final_cost(x, t1, self._x_start)
         if success:
             terminated = True
@@ -692,6 +790,35 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             self.render()
         truncated = self._own_limit is not None and 0 < self._own_limit <= k1
         return self._observe(x, mode, k1, self._phase, t1 - self._phase_t0), -cost, terminated, truncated, info
+
+    def _numpy_physics(
+        self, a: Array, k: int, t: float, phase: Any, w: Array | None
+    ) -> tuple[Array, float, float, Array, int, list[Event], str | None]:
+        """The numpy simulator's part of :meth:`step`: ``(u, tracking, control, x, mode, events, failure)``."""
+        u = _clip_unit(a) * self.control_scale
+        if self._offset is not None:
+            u += self._offset
+        # the cost of the step, left-point rule: h(x_k, u_k, t_k) dt (paper 1 eq. 8, paper 2 eq. 19)
+        x_ref = None if self._multiphase else self._x_ref_row(k)
+        terms = phase.running_cost.terms(self._x, u, t, x_ref)
+        tracking, control = float(terms["tracking"]), float(terms["control"])
+        failure = None
+        try:
+            if self.switching == "time" and self._hybrid:
+                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w,
+                                                       schedule=self._schedule_from(self._phase, t))
+            elif self._multiphase:
+                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w, armed=self._armed[self._phase])
+            else:
+                x, mode, events = self._simulator.step(self._x, self._mode, u, t, w=w)
+        except ZenoError as e:
+            x, mode, events, failure = self._x, self._mode, list(e.events), "zeno"
+        if self._limited.size:
+            self._apply_limits(x)
+        if failure is None and not float(x @ x) < self._state_bound_sq:
+            failure = "state_out_of_range" if np.isfinite(x).all() else "non_finite_state"
+            x, mode = self._x, self._mode  # keep the last valid state
+        return u, tracking, control, x, mode, events, failure
 
     def _advance_phases(self, events: Sequence[Event]) -> tuple[float, str | None, bool]:
         """Phase bookkeeping of the step's events: ``(cost, failure reason or None, success)``."""
@@ -779,6 +906,11 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Observations of states ``x (..., n)`` in modes ``mode`` at step indices ``step``, in task phases
         ``phase`` with times since the phase started ``phase_time``: float32 ``(..., d)``, clipped to the
         observation bounds."""
+        if self._plain_obs and x.ndim == 1 and step < len(self._ref_table):  # one state, the periodic reference
+            obs = np.concatenate((x, self._ref_table[step]))
+            np.maximum(obs, self._obs_low, out=obs)
+            np.minimum(obs, self._obs_high, out=obs)
+            return obs.astype(np.float32)
         n = x.shape[-1]
         obs = np.empty(x.shape[:-1] + self._obs_low.shape)
         obs[..., :n] = x
@@ -847,10 +979,12 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Use the constructor's model, or the model of ``params``, for this episode."""
         if params is None or params == self._nominal[0].params:
             self._model, self._simulator = self._nominal
-            return
-        model = self._make_model(params)
-        self._check_model(model)
-        self._model, self._simulator = model, HybridSimulator(model, self.dt, self._substeps)
+        else:
+            model = self._make_model(params)
+            self._check_model(model)
+            self._model, self._simulator = model, HybridSimulator(model, self.dt, self._substeps)
+        if self._stepper is not None and self._stepper.model.transitions != self._model.transitions:
+            self.compiled = True  # the compiled step of the new model's transitions
 
 
 def _reference_bounds(ref: Any) -> tuple[float, float]:
@@ -1159,7 +1293,7 @@ class HybridTaskVectorEnv(VectorEnv):
         tpl = self.template
         phases = tpl._phases
         if not tpl._multiphase:
-            x_ref = tpl._x_ref_table[k] if np.max(k) < len(tpl._x_ref_table) else None
+            x_ref = tpl._x_ref_row(k)
             terms = phases[0].running_cost.terms(self._x, u, t, x_ref)
             return terms["tracking"], terms["control"]
         tracking, control = np.empty(self.num_envs), np.empty(self.num_envs)

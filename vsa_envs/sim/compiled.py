@@ -56,8 +56,9 @@ except ImportError:  # pragma: no cover - exercised by the tests through VSA_ENV
     numba = None
     HAVE_NUMBA = False
 
-#: status codes of a compiled step: fine, too many events, the state left the bound, a non-finite state
-OK, ZENO, OUT_OF_RANGE, NON_FINITE = 0, 1, 2, 3
+#: status codes of a compiled step: fine, too many events, the state left the bound, a non-finite state, a
+#: non-finite action (nothing was stepped)
+OK, ZENO, OUT_OF_RANGE, NON_FINITE, BAD_ACTION = 0, 1, 2, 3, 4
 _EPS = float(np.finfo(np.float64).eps)
 
 
@@ -351,10 +352,19 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_
     """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
     (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
     ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
-    limits ``lim = [low; high]`` (``(2, n)``) and the state bound ``fcfg[3]`` (squared norm). Returns
-    ``(mode, n_events, status, tracking, control)``; status 2 / 3: the state left the bound / is not finite
-    (``x_out`` is then ``x``)."""
+    limits ``lim = [low; high]`` (``(2, n)``) and the state bound ``fcfg[3]`` (squared norm). The disturbance
+    ``w`` is applied where it is not all zeros (``icfg[3]`` is set here). Returns ``(mode, n_events, status,
+    tracking, control)``; status ``OUT_OF_RANGE`` / ``NON_FINITE``: the state left the bound / is not finite
+    (``x_out`` is then ``x``); ``BAD_ACTION``: ``a`` is not finite (nothing was computed)."""
     n, m = x.shape[0], a.shape[0]
+    for i in range(m):
+        if not math.isfinite(a[i]):
+            return icfg[0], 0, BAD_ACTION, 0.0, 0.0
+    has_w = 0
+    for i in range(w.shape[0]):
+        if w[i] != 0.0:
+            has_w = 1
+    icfg[3] = has_w
     for i in range(m):
         ai = a[i]
         ai = -1.0 if ai < -1.0 else (1.0 if ai > 1.0 else ai)
