@@ -1,71 +1,97 @@
-"""Benchmark the hybrid iLQR: time per iteration and per solve, and the numba first-call cost.
+"""Benchmark the hybrid iLQR: time per iteration and per solve against Crocoddyl, the receding-horizon agent's
+real-time factor, and the first call; issue 11's goals printed with met / not met.
 
 Problems:
 
 * ``pendulum``: paper 1's tracking task at ``omega = 2 pi / 2.04`` (one period of 2.04 s in N = 204
   steps of 0.01 s, ``y = 0.5 sin(omega t)``, ``Q = diag(1000, 1000)``, ``R = 0.1``, ``x0 = x_ref(0)``,
-  ``u_init = 0``): the anchor problem. Anchors (the "anchor" column; constants, not measured by this
-  script): Crocoddyl's C++ FDDP at about 0.55 ms per iteration with Euler, and a straightforward numpy
-  iLQR at about 7.5 ms, both measured once on the project's 2-core development machine and recorded
-  in issue 3 (the planner issue); issue 11 asks for Crocoddyl to be measured in the same run instead;
+  ``u_init = 0``): the anchor problem;
 * ``table1``: paper 2's complete linear switching problem (3 phases, jumps, via-points,
   T = (1, 2, 3), 100 steps per phase);
-* ``brachiation 4 swings``: paper 2's complete MACCEPA brachiation problem (``BrachiationVSA-v0``'s task: swing-up
-  and three swings, grasp jumps, via-points, at the paper's times, dt = 0.01 s, N = 423) from the pumping start
-  of :func:`planners.initial_guess.pumping_controls` (the reproduction's), with the servo command box;
+* ``brachiation 4 swings``: paper 2's complete MACCEPA brachiation problem (``BrachiationVSA-v0``'s task:
+  swing-up and three swings, grasp jumps, via-points, at the paper's times, dt = 0.01 s, N = 423) from the
+  pumping start of :func:`planners.initial_guess.pumping_controls` (the reproduction's and vsa-compare's),
+  with the servo command box; the solve is ``ILQROptions()``'s (200 iterations at most), as vsa-compare
+  plans it (``--fast``: 10 iterations, per iteration only);
 * ``hopper cycle``: paper 2's one hopping cycle (flight, touchdown impact, stance; ``hopper_task``, dt = 1 ms,
   N = 487) from the passive gait's command, with the command box.
 
-Per solve: the median (and best) wall time of ``planners.solve`` over repeats; per iteration: that
-divided by the iterations, and the steady-state iteration alone (quadratize + backward pass +
-line-search rollout + cost, without the initial rollout). First call: a fresh interpreter with an
-empty numba cache (compile) and with the cache filled (load). Timings are wall-clock on a shared
-machine: the best-of-repeats figures are the least disturbed.
+Per solve: the median (and best) time of ``planners.solve`` over repeats; per iteration: that divided by
+the iterations, and the steady-state iteration alone (quadratize + backward pass + line-search rollout at
+alpha = 1 + cost, from the solve's initial guess, without the initial rollout).
 
-Run ``python scripts/bench_planners.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
+Crocoddyl (the anchor, measured in this run when ``crocoddyl`` is installed, ``pip install -e ".[bench]"``):
+the same pendulum problem built from Crocoddyl's own C++ pieces, so that nothing of it runs in Python: a
+pinocchio model of the pendulum (one revolute joint, a point mass ``m`` at ``l``, gravity ``g``: the
+package's ``PendulumParams``), ``DifferentialActionModelFreeFwdDynamics`` (pinocchio's ABA) with
+``ActuationModelFull``, per node a ``CostModelSum`` of ``ResidualModelState`` (reference ``x_ref(k dt)``,
+weights ``2 Q``) and ``ResidualModelControl`` (weights ``2 R``; Crocoddyl's quadratic activation is ``0.5 r' W
+r``), ``IntegratedActionModelEuler`` (``dt = 0.01``; the running cost times dt, as ours) and a cost-free
+terminal node (``P_T = 0``), solved by ``SolverFDDP`` on one thread (``ShootingProblem.nthreads = 1``,
+``OMP_NUM_THREADS=1`` unless set) from the rollout of ``u = 0`` (a feasible start, like ours), up to 200
+iterations. Two differences, both stated in the output: pinocchio's ABA has no joint friction, so Crocoddyl's
+pendulum has ``d = 0`` (ours ``d = 0.01``: one multiply-add per step, the same work), and Crocoddyl's Euler is
+semi-implicit (``v' = v + a dt, q' = q + v' dt``; ours explicit), so the optimal J differ slightly (both are
+printed). Before timing, Crocoddyl's accelerations are checked against the package's model at a few states
+(a Crocoddyl wheel built against another pinocchio computes garbage; then no Crocoddyl figure is given, with
+the reason). The same problem with ``IntegratedActionModelRK`` (RK4) is timed too, for reference (its cost is
+integrated over the RK stages with the node's reference, so its J is not ours).
+
+Receding horizon: the OC agent as ``vsa-compare`` runs it (``baselines.compare.make_agents``, ``oc_rh``: a
+re-plan every 20 steps from the measured state, 10 warm-started iterations) over one nominal episode of
+each env (``reset(seed=0)``); the re-plan time per control step is the agent's ``predict`` time (re-plans
+included) over the steps, and the real-time factor is the control dt over it. The agent re-plans periodic
+tasks only: on the multi-phase envs the row says "not applicable".
+
+First call: ``scripts/bench_first_call.py``'s planner target: a fresh interpreter with an empty numba cache
+(compile), then one with that cache filled (load).
+
+Clock: this process's CPU time (``--clock wall`` for wall-clock time), so that other work sharing the cores
+counts less; the first call is timed on the child interpreters' CPU clocks. Best-of-repeats figures are the
+least disturbed; the goals compare best with best.
+
+Goals (issue 11, parts 2 and 3): ``planners.solve`` with RK4 at most Crocoddyl's FDDP with Euler per
+iteration on the pendulum; the brachiation and the hopper per iteration and per solve reported; the
+receding-horizon agent at least 10x real time on the pendulums and 1x on the others; the first solve in
+a fresh interpreter (import + solve) under 10 s with an empty numba cache and under 1 s with it filled.
+
+Run ``python scripts/bench_planners.py [--fast] [--clock process|wall] [--json PATH] [--out DIR] [--no-figures]``.
 """
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from baselines.reporting import (
-    figure_dir,
-    figures_or_note,
-    parser,
-    print_table,
-    progress,
-    pyplot,
-    record,
-    say_if_compiling,
-    write_json,
-)
-from planners import ILQROptions, multiphase_problem, solve, tracking_problem
+from baselines.reporting import figure_dir, figures_or_note, parser, print_table, progress, pyplot, record, write_json
+from planners import ILQROptions, _kernels, multiphase_problem, solve, tracking_problem
 from planners import core as ilqr_core
 from planners._kernels import HAVE_NUMBA
-from vsa_envs.models import LinearSwitchingSystem, Pendulum
+from vsa_envs.models import LinearSwitchingSystem, Pendulum, PendulumParams
 from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask, linear_switching_task
 
-CROCODDYL_MS_PER_IT = 0.55  # anchor: Crocoddyl FDDP, pendulum N = 204, Euler; issue 3, 2-core dev machine
-NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, same problem, same machine (issue 3)
+NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
+RH_GOAL_PENDULUM, RH_GOAL_OTHER = 10.0, 1.0  # issue 11: receding-horizon real-time factors
+FIRST_CALL_COLD_S, FIRST_CALL_WARM_S = 10.0, 1.0  # issue 11: first solve, empty / filled numba cache
+PENDULUM_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
+CROCODDYL_MAX_ITER = 200
 ANCHORS = (
-    "anchor column: constants from issue 3, measured once on the project's 2-core development machine, not in "
-    "this run: Crocoddyl C++ FDDP 0.55 ms per iteration (pendulum, N = 204, Euler; the goal: at most 1x), a "
-    "straightforward numpy iLQR 7.5 ms (for the numpy-backend rows)"
+    "anchor column: Crocoddyl FDDP with Euler on the same pendulum problem, measured in this run (same quantity, "
+    "best with best, median with median) for the numba rows; for the numpy-backend rows issue 3's figure of a "
+    f"straightforward numpy iLQR, {NUMPY_MS_PER_IT} ms per iteration (a constant from the project's development "
+    "machine, not measured here)"
 )
 FIGURES = """figures written to --out (default outputs/bench):
   bench_planners.png    milliseconds per iLQR iteration (solve / iterations and the steady-state
-                        iteration, best of the repeats) per case, with the Crocoddyl anchor
+                        iteration, best of the repeats) per case, Crocoddyl's FDDP (measured) among them
 """
 
+#: the clock of every in-process timing: this process's CPU time or wall-clock time; set by ``--clock``
+CLOCK = time.process_time
 
 
 def _table1(integrator: str):
@@ -74,28 +100,33 @@ def _table1(integrator: str):
     return multiphase_problem(LinearSwitchingSystem(), task, integrator=integrator, steps_per_phase=100)
 
 
-def pendulum_problem(integrator: str = "euler"):
-    task = PeriodicTrackingTask(
+def pendulum_task() -> PeriodicTrackingTask:
+    """Paper 1's tracking task at omega = 2 pi / 2.04: N = 204 steps of 0.01 s."""
+    return PeriodicTrackingTask(
         PeriodicPrimitive.sine(0.5, 2 * np.pi / 2.04), Q=np.diag([1000.0, 1000.0]), R=np.array([[0.1]]), state_dim=2,
         dt=0.01,
     )  # fmt: skip
-    return tracking_problem(Pendulum(), task, integrator=integrator)
+
+
+def pendulum_problem(integrator: str = "euler", params: PendulumParams | None = None):
+    return tracking_problem(Pendulum(params), pendulum_task(), integrator=integrator)
 
 
 def _times(fn, repeats: int) -> np.ndarray:
     out = np.empty(repeats)
     for i in range(repeats):
-        t = time.perf_counter()
+        t = CLOCK()
         fn()
-        out[i] = time.perf_counter() - t
+        out[i] = CLOCK() - t
     return out
 
 
-def steady_iteration(problem, options: ILQROptions, repeats: int) -> np.ndarray:
-    """Wall time of one iLQR iteration (quadratize, backward pass, rollout at alpha = 1, cost)."""
+def steady_iteration(problem, options: ILQROptions, repeats: int, u_init=None) -> np.ndarray:
+    """Time of one iLQR iteration (quadratize, backward pass, rollout at alpha = 1, cost) at ``u_init``
+    (default zeros, clipped into the control box)."""
     fast = ilqr_core.with_cached_references(problem)
-    u0 = np.zeros((problem.n_steps, problem.control_dim))
-    if problem.u_min is not None or problem.u_max is not None:  # zero inside the box (the hopper's stiffness)
+    u0 = np.zeros((problem.n_steps, problem.control_dim)) if u_init is None else np.asarray(u_init, dtype=np.float64)
+    if problem.u_min is not None or problem.u_max is not None:  # inside the box (the hopper's stiffness)
         u0 = np.clip(u0, problem.u_min, problem.u_max)
     traj = ilqr_core.rollout(fast, u0, backend=options.backend)
 
@@ -134,129 +165,371 @@ def hopper_problem():
     return problem, np.tile(p.u_nominal, (problem.n_steps, 1))
 
 
-def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchor: float | None, u_init=None):
-    res = solve(problem, u_init, options=options)  # warm-up (and numba compile)
+def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchors=None, u_init=None, warmup=None):
+    """Records of one case; ``anchors``: ``{quantity: anchor}``; ``warmup``: options of the untimed first
+    solve (default ``options``; it compiles what the case needs)."""
+    res = solve(problem, u_init, options=warmup or options)
     ts = _times(lambda: solve(problem, u_init, options=options), repeats)
+    if warmup is not None:
+        res = solve(problem, u_init, options=options)  # the timed solve's result (iterations, J)
     it = max(res.iterations, 1)
-    st = steady_iteration(problem, options, repeats)
+    st = steady_iteration(problem, options, repeats, u_init)
     s = (
         f"{problem.integrator}, N = {problem.n_steps}, backend {res.backend}, {options.rollout} rollout, "
-        f"{res.iterations} iterations, J = {res.cost:.6g}, {repeats} repeats"
+        f"{res.iterations} iterations ({res.status}), J = {res.cost:.6g}, {repeats} repeats"
     )
-    return [
-        record(name, "solve, median (ms)", None, 1e3 * np.median(ts), s),
-        record(name, "solve, best (ms)", None, 1e3 * ts.min(), s),
-        record(name, "solve / iterations, median (ms)", anchor, 1e3 * np.median(ts) / it, s),
-        record(name, "solve / iterations, best (ms)", anchor, 1e3 * ts.min() / it, s),
-        record(name, "steady iteration, median (ms)", anchor, 1e3 * np.median(st), s),
-        record(name, "steady iteration, best (ms)", anchor, 1e3 * st.min(), s),
-    ]
+    a = anchors or {}
+    values = {
+        "solve, median (ms)": 1e3 * np.median(ts),
+        "solve, best (ms)": 1e3 * ts.min(),
+        "solve / iterations, median (ms)": 1e3 * np.median(ts) / it,
+        "solve / iterations, best (ms)": 1e3 * ts.min() / it,
+        "steady iteration, median (ms)": 1e3 * np.median(st),
+        "steady iteration, best (ms)": 1e3 * st.min(),
+    }
+    recs = [record(name, q, a.get(q), v, s) for q, v in values.items()]
+    for r in recs:
+        r.update(iterations=res.iterations, converged=bool(res.converged))
+    return recs
 
 
-_FIRST_CALL = """
-import time
-t0 = time.perf_counter()
-import numpy as np
-from planners import solve, tracking_problem
-from vsa_envs.models import Pendulum
-from vsa_envs.primitives import PeriodicPrimitive
-from vsa_envs.tasks import PeriodicTrackingTask
-t1 = time.perf_counter()
-def problem():
-    task = PeriodicTrackingTask(PeriodicPrimitive.sine(0.5, 2 * np.pi / 2.04), Q=np.diag([1000.0, 1000.0]),
-                                R=np.array([[0.1]]), state_dim=2, dt=0.01)
-    return tracking_problem(Pendulum(), task, integrator="euler")
-solve(problem())
-t2 = time.perf_counter()
-solve(problem())
-t3 = time.perf_counter()
-print(t1 - t0, t2 - t1, t3 - t2)
-"""
+# ---------------------------------------------------------------------------------------------- Crocoddyl
+def crocoddyl_pendulum(integrator: str, repeats: int):
+    """Crocoddyl's FDDP on the pendulum problem (see the module docstring): ``(records, None)``, or
+    ``(None, reason)`` when it cannot be measured."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # read when Crocoddyl's OpenMP runtime loads, if it has one
+    try:
+        import crocoddyl
+        import pinocchio
+    except ImportError as exc:
+        return None, f"{exc.name or 'crocoddyl'} is not installed (pip install -e \".[bench]\")"
+    params = PendulumParams(damping=0.0)  # pinocchio's ABA has no joint friction
+    task = pendulum_task()
+    Q, R = task.running_cost.Q, np.asarray(task.R, dtype=np.float64)
+    if np.count_nonzero(Q - np.diag(np.diag(Q))) or np.count_nonzero(R - np.diag(np.diag(R))):
+        return None, "the task's Q or R is not diagonal (Crocoddyl's weighted quadratic activation is)"
+    model = pinocchio.Model()
+    joint = model.addJoint(0, pinocchio.JointModelRY(), pinocchio.SE3.Identity(), "q")
+    bob = pinocchio.Inertia(params.mass, np.array([0.0, 0.0, -params.length]), np.zeros((3, 3)))  # a point mass at l
+    model.appendBodyToJoint(joint, bob, pinocchio.SE3.Identity())
+    gravity = model.gravity
+    gravity.linear = np.array([0.0, 0.0, -params.gravity])
+    model.gravity = gravity
+    state = crocoddyl.StateMultibody(model)
+    actuation = crocoddyl.ActuationModelFull(state)
+    nu, dt, N = actuation.nu, task.dt, task.n_steps
+
+    def dynamics(costs):
+        return crocoddyl.DifferentialActionModelFreeFwdDynamics(state, actuation, costs)
+
+    def integrated(dam, step):
+        if integrator == "euler":
+            return crocoddyl.IntegratedActionModelEuler(dam, step)
+        return crocoddyl.IntegratedActionModelRK(dam, crocoddyl.RKType.four, step)
+
+    running = []
+    for k in range(N):
+        costs = crocoddyl.CostModelSum(state, nu)
+        track = crocoddyl.ResidualModelState(state, task.x_ref_full(k * dt), nu)
+        costs.addCost("tracking", crocoddyl.CostModelResidual(
+            state, crocoddyl.ActivationModelWeightedQuad(2.0 * np.diag(Q)), track), 1.0)  # fmt: skip
+        costs.addCost("control", crocoddyl.CostModelResidual(
+            state, crocoddyl.ActivationModelWeightedQuad(2.0 * np.diag(R)), crocoddyl.ResidualModelControl(state, nu)),
+            1.0)  # fmt: skip
+        running.append(integrated(dynamics(costs), dt))
+    terminal = integrated(dynamics(crocoddyl.CostModelSum(state, nu)), 0.0)
+    problem = crocoddyl.ShootingProblem(task.initial_state(), running, terminal)
+    problem.nthreads = 1
+
+    # the dynamics against the package's model (with d = 0), at a few states and inputs
+    ours, dam = Pendulum(params), running[0].differential
+    data = dam.createData()
+    rng = np.random.default_rng(0)
+    err = 0.0
+    for _ in range(5):
+        x, u = rng.uniform(-2.0, 2.0, 2), rng.uniform(-2.0, 2.0, 1)
+        dam.calc(data, x, u)
+        want = ours.f(0, x, u)[1]
+        err = max(err, abs(float(data.xout[0]) - want) / (1.0 + abs(want)))
+    if not err < 1e-9:
+        return None, (f"Crocoddyl's pendulum accelerations differ from the package's (relative error {err:.2g}): "
+                      "its wheel and the installed pinocchio do not match (the bench extra pins libpinocchio 4.0.0 "
+                      "for crocoddyl 3.2.1)")  # fmt: skip
+
+    class _Count(crocoddyl.CallbackAbstract):
+        def __init__(self):
+            crocoddyl.CallbackAbstract.__init__(self)
+            self.n = 0
+
+        def __call__(self, solver):
+            self.n += 1
+
+    us0 = [np.zeros(nu) for _ in range(N)]
+    xs0 = problem.rollout(us0)
+    solver = crocoddyl.SolverFDDP(problem)
+    count = _Count()
+    solver.setCallbacks([count])
+    converged = solver.solve(xs0, us0, CROCODDYL_MAX_ITER, True)  # untimed: counts the iterations
+    iterations, cost = count.n, float(solver.cost)
+    solver.setCallbacks([])
+    ts = _times(lambda: solver.solve(xs0, us0, CROCODDYL_MAX_ITER, True), repeats)
+
+    def one():  # a steady iteration, as ours: derivatives + backward pass, then the rollout at alpha = 1 and cost
+        solver.computeDirection(True)
+        solver.tryStep(1.0)
+
+    solver.setCandidate(xs0, us0, True)
+    problem.calc(xs0, us0)
+    one()
+    st = _times(one, repeats)
+    ours_j = solve(pendulum_problem(integrator, params)).cost
+    kind = "Euler (semi-implicit)" if integrator == "euler" else "RK4 (cost over the RK stages)"
+    s = (f"C++ {crocoddyl.__version__}, pinocchio {pinocchio.__version__}, 1 thread, {kind}, N = {N}, d = 0, "
+         f"{iterations} iterations ({'converged' if converged else 'not converged'}), J = {cost:.6g} (ours on this "
+         f"d = 0 problem: J = {ours_j:.6g}), {repeats} repeats")  # fmt: skip
+    it = max(iterations, 1)
+    values = {
+        "solve, median (ms)": 1e3 * np.median(ts),
+        "solve, best (ms)": 1e3 * ts.min(),
+        "solve / iterations, median (ms)": 1e3 * np.median(ts) / it,
+        "solve / iterations, best (ms)": 1e3 * ts.min() / it,
+        "steady iteration, median (ms)": 1e3 * np.median(st),
+        "steady iteration, best (ms)": 1e3 * st.min(),
+    }
+    name = f"Crocoddyl FDDP pendulum, {'Euler' if integrator == 'euler' else 'RK4'}"
+    recs = [record(name, q, None, v, s) for q, v in values.items()]
+    for r in recs:
+        r.update(iterations=iterations, converged=bool(converged))
+    return recs, None
 
 
-def first_call(cache_dir: str | None) -> tuple[float, float, float]:
-    """(import, first solve, second solve) in seconds in a fresh interpreter."""
-    env = dict(os.environ)
-    if cache_dir is not None:
-        env["NUMBA_CACHE_DIR"] = cache_dir
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
-    a, b, c = (float(v) for v in out.stdout.split())
-    return a, b, c
+# ---------------------------------------------------------------------------------------------- receding horizon
+def receding_horizon(env_id: str) -> dict:
+    """The receding-horizon agent of vsa-compare over one nominal episode of ``env_id``: its ``predict`` time per
+    control step and the real-time factor; ``{"applicable": False, "reason"}`` where it does not apply."""
+    import gymnasium as gym
+
+    from baselines.compare import ENV_KWARGS, make_agents
+
+    env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
+    base = env.unwrapped
+    if not hasattr(base.task, "reference"):  # vsa-compare's own test
+        env.close()
+        return {"env": env_id, "applicable": False,
+                "reason": "a multi-phase task: the OC agent re-plans periodic tasks only (vsa-compare skips oc_rh)"}
+    agents, notes = make_agents(env, env_id, ["oc_rh"])
+    if "oc_rh" not in agents:
+        env.close()
+        return {"env": env_id, "applicable": False, "reason": "; ".join(notes) or "no receding-horizon agent"}
+    agent = agents["oc_rh"]
+    replan, spent = agent.replan, [0.0]
+
+    def timed_replan(*args, **kwargs):
+        t = CLOCK()
+        try:
+            return replan(*args, **kwargs)
+        finally:
+            spent[0] += CLOCK() - t
+
+    agent.replan = timed_replan
+    obs, _ = env.reset(seed=0)
+    state, start = None, np.ones(1, dtype=bool)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        t = CLOCK()
+        action, state = agent.predict(obs[None], state=state, episode_start=start, deterministic=True)
+        total += CLOCK() - t
+        start = np.zeros(1, dtype=bool)
+        obs, _, terminated, truncated, _ = env.step(action[0])
+        steps += 1
+        done = terminated or truncated
+    env.close()
+    per_step = total / steps
+    return {"env": env_id, "applicable": True, "dt": float(base.dt), "steps": steps, "replans": agent.n_replans,
+            "replan_every": agent.replan_every, "max_iter": getattr(agent.replan_options, "max_iter", None),
+            "ms_per_step": 1e3 * per_step, "ms_per_replan": 1e3 * spent[0] / max(agent.n_replans, 1),
+            "rtf": float(base.dt) / per_step}  # fmt: skip
 
 
+# ---------------------------------------------------------------------------------------------- run
 def run(fast: bool = False):
+    """``(records, crocoddyl_note, receding-horizon rows, first-call row)``."""
+    import vsa_envs
+
     repeats = 20 if fast else 200
     recs = []
+    croc, croc_note = {}, None
+    bar_total = 2 + 4 + 2 + len(vsa_envs.ENV_IDS) + (0 if fast else 3) + (1 if HAVE_NUMBA else 0)
+    if HAVE_NUMBA:
+        _kernels.get_backend()  # says so now, before the progress bar, if the kernels are about to be compiled
+    bar = progress(total=bar_total, desc="benchmarks")
+    for integrator in ("euler", "rk4"):
+        bar.set_postfix_str(f"Crocoddyl, {integrator}", refresh=False)
+        out, note = crocoddyl_pendulum(integrator, repeats)
+        if out is None:
+            croc_note = note
+        else:
+            recs += out
+            croc[integrator] = {r["quantity"]: r["ours"] for r in out}
+        bar.update(1)
+    anchor = croc.get("euler")
     cases = [
-        ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(), CROCODDYL_MS_PER_IT),
-        ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), CROCODDYL_MS_PER_IT),
+        ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(), anchor),
+        ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), anchor),
         ("table1 complete, RK4", _table1("rk4"), ILQROptions(), None),
         ("table1 complete, Euler", _table1("euler"), ILQROptions(), None),
     ]
     if not fast:
+        numpy_anchor = {q: NUMPY_MS_PER_IT for q in ("solve / iterations, median (ms)", "solve / iterations, best (ms)",
+                                                     "steady iteration, median (ms)", "steady iteration, best (ms)")}
         cases += [
-            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), CROCODDYL_MS_PER_IT),
-            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy"), NUMPY_MS_PER_IT),
-            (
-                "pendulum, Euler",
-                pendulum_problem("euler"),
-                ILQROptions(backend="numpy", rollout="sequential"),
-                NUMPY_MS_PER_IT,
-            ),
-        ]
-    cases = [c for c in cases if not (c[2].backend == "numba" and not HAVE_NUMBA)]
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), anchor),
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy"), numpy_anchor),
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy", rollout="sequential"),
+             numpy_anchor),
+        ]  # fmt: skip
+    for name, problem, options, anchors in cases:
+        bar.set_postfix_str(name, refresh=False)
+        if options.backend == "numba" and not HAVE_NUMBA:
+            bar.update(1)
+            continue
+        if options.backend == "numpy":
+            anchors = anchors if anchors is not anchor else None
+        recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchors)
+        bar.update(1)
     robots = [  # (name, (problem, u_init), options, repeats): solves of seconds, a few repeats
-        # 10 (--fast) / 100 iterations of the pumping start: per iteration is the figure (converging takes ~250)
-        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10 if fast else 100),
-         1 if fast else 3),  # fmt: skip
+        # the default solve from the pumping start, as vsa-compare plans it (--fast: 10 iterations)
+        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10) if fast else ILQROptions(), 1),
         ("hopper cycle, RK4", hopper_problem(), ILQROptions(), 3 if fast else 20),
     ]
-    say_if_compiling()
-    bar = progress(total=len(cases) + len(robots) + (2 if HAVE_NUMBA else 0), desc="benchmarks")
-    for name, problem, options, anchor in cases:
-        bar.set_postfix_str(name, refresh=False)
-        recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchor)
-        bar.update(1)
     for name, (problem, u0), options, reps in robots:
         bar.set_postfix_str(name, refresh=False)
-        recs += bench_solve(name, problem, options, reps, None, u_init=u0)
+        recs += bench_solve(name, problem, options, reps, None, u_init=u0, warmup=ILQROptions(max_iter=2))
         bar.update(1)
+    rh = []
+    for env_id in vsa_envs.ENV_IDS:
+        bar.set_postfix_str(f"receding horizon, {env_id}", refresh=False)
+        rh.append(receding_horizon(env_id))
+        bar.update(1)
+    first = None
     if HAVE_NUMBA:
+        from bench_first_call import PLANNER, measure  # the sibling script (scripts/ is on sys.path)
+
         bar.set_postfix_str("first call, fresh interpreters", refresh=False)
-        with tempfile.TemporaryDirectory() as tmp:
-            imp, cold, warm = first_call(tmp)  # empty cache: compiles every kernel
-            bar.update(1)
-            imp2, cached, warm2 = first_call(tmp)  # the cache just written
-            bar.update(1)
+        first = measure(PLANNER)
+        bar.update(1)
+        for name in ("cold", "warm"):
+            run_ = first[name]
+            if "error" in run_:
+                continue
+            what = "empty numba cache" if name == "cold" else "numba cache filled"
+            wall = run_["call"]["wall_s"]
+            s = f"fresh interpreter, pendulum RK4 solve, {what}; the child's CPU time (solve wall time {wall:.3g} s)"
+            recs += [
+                record("first call", f"import planners, {what} (s)", None, run_["import"]["cpu_s"], s),
+                record("first call", f"first solve, {what} (s)", None, run_["call"]["cpu_s"], s),
+                record("first call", f"second solve, {what} (s)", None, run_["again"]["cpu_s"], s),
+            ]
     bar.close()
-    if HAVE_NUMBA:
-        s = "fresh interpreter, pendulum Euler solve; first solve minus a second solve"
-        recs += [
-            record("numba first call", "compile (empty cache) (s)", None, cold - warm, s),
-            record("numba first call", "load (cache filled) (s)", None, cached - warm2, s),
-            record("numba first call", "import planners (s)", None, imp2, s),
-        ]
-    return recs
+    return recs, croc_note, rh, first
+
+
+def _find(recs, case: str, quantity: str, settings_has: str = "parallel rollout, ", backend: str = "numba"):
+    for r in recs:
+        if r["case"] == case and r["quantity"] == quantity and settings_has in r["settings"] \
+                and (case.startswith("Crocoddyl") or f"backend {backend}" in r["settings"]):  # fmt: skip
+            return r
+    return None
+
+
+def goals(recs, croc_note, rh, first) -> list[dict]:
+    """Issue 11's goals (parts 2 and 3) from this run's records: ``{"goal", "value", "met"}`` with ``met`` one of
+    True, False, ``"reported"``, ``"not applicable"``."""
+    out = []
+    ours = _find(recs, "pendulum, RK4", "solve / iterations, best (ms)")
+    ours_st = _find(recs, "pendulum, RK4", "steady iteration, best (ms)")
+    croc = _find(recs, "Crocoddyl FDDP pendulum, Euler", "solve / iterations, best (ms)", "")
+    croc_st = _find(recs, "Crocoddyl FDDP pendulum, Euler", "steady iteration, best (ms)", "")
+    what = "planner per iteration, pendulum N = 204: planners.solve RK4 <= Crocoddyl FDDP Euler (best of the repeats)"
+    if ours is None:
+        out.append({"goal": what, "value": "not measured (no numba)", "met": False})
+    elif croc is None:
+        out.append({"goal": what, "value": f"ours {ours['ours']:.3g} ms; Crocoddyl not measured: {croc_note}",
+                    "met": False})  # fmt: skip
+    else:
+        ratio = ours["ours"] / croc["ours"]
+        value = (f"{ours['ours']:.3g} ms vs {croc['ours']:.3g} ms: {ratio:.2f}x (steady iteration alone: "
+                 f"{ours_st['ours']:.3g} vs {croc_st['ours']:.3g} ms, {ours_st['ours'] / croc_st['ours']:.2f}x)")
+        out.append({"goal": what, "value": value, "met": ratio <= 1.0, "ratio": ratio})
+    for case in ("brachiation 4 swings, RK4", "hopper cycle, RK4"):
+        it = _find(recs, case, "solve / iterations, best (ms)")
+        sv = _find(recs, case, "solve, best (ms)")
+        st = _find(recs, case, "steady iteration, best (ms)")
+        if it is None:
+            continue
+        status = "converged" if it["converged"] else "not converged"
+        value = (f"{it['ours']:.4g} ms per iteration (steady {st['ours']:.4g} ms), {sv['ours'] / 1e3:.3g} s per solve "
+                 f"({it['iterations']} iterations, {status})")
+        out.append({"goal": f"{case.split(',')[0]}: per iteration and per solve reported", "value": value,
+                    "met": "reported"})  # fmt: skip
+    for r in rh:
+        goal = RH_GOAL_PENDULUM if r["env"] in PENDULUM_IDS else RH_GOAL_OTHER
+        what = f"receding horizon, {r['env']}: >= {goal:g}x real time"
+        if not r["applicable"]:
+            out.append({"goal": what, "value": r["reason"], "met": "not applicable"})
+            continue
+        value = (f"{r['rtf']:.3g}x ({r['ms_per_step']:.3g} ms per {1e3 * r['dt']:.3g} ms step over {r['steps']} steps; "
+                 f"{r['replans']} re-plans of {r['ms_per_replan']:.3g} ms, every {r['replan_every']} steps, "
+                 f"{r['max_iter']} iterations at most)")
+        out.append({"goal": what, "value": value, "met": r["rtf"] >= goal, "rtf": r["rtf"]})
+    if first is not None:
+        for name, limit in (("cold", FIRST_CALL_COLD_S), ("warm", FIRST_CALL_WARM_S)):
+            run_ = first[name]
+            what = f"first planners.solve, fresh interpreter, {'empty' if name == 'cold' else 'filled'} numba cache: " \
+                   f"import + solve < {limit:g} s"  # fmt: skip
+            if "error" in run_:
+                out.append({"goal": what, "value": f"failed: {run_['error']}", "met": False})
+                continue
+            total = run_["import"]["cpu_s"] + run_["call"]["cpu_s"]
+            told = "; said it was compiling" if name == "cold" and first["told"] else ""
+            imp, call = run_["import"]["cpu_s"], run_["call"]["cpu_s"]
+            value = (f"{total:.3g} s CPU (import {imp:.3g} s + solve {call:.3g} s; the solve alone "
+                     f"{'meets' if call < limit else 'misses'} it){told}")  # fmt: skip
+            out.append({"goal": what, "value": value, "met": total < limit})
+    return out
+
+
+def print_goals(gs: list[dict]) -> None:
+    print("goals (issue 11, parts 2 and 3), from this run:")
+    for g in gs:
+        m = g["met"]
+        verdict = m if isinstance(m, str) else ("met" if m else "NOT met")
+        print(f"  {g['goal']}: {g['value']}: {verdict}")
+    print()
 
 
 def figures(recs, out: Path) -> list[Path]:
-    """``bench_planners.png``: ms per iteration per case (best of the repeats), with the anchors."""
+    """``bench_planners.png``: ms per iteration per case (best of the repeats), Crocoddyl among them."""
     plt = pyplot()
     rows = [r for r in recs if r["quantity"] in ("solve / iterations, best (ms)", "steady iteration, best (ms)")]
-    labels = list(dict.fromkeys(f"{r['case']} [{r['settings'].split(', ')[2]}, {r['settings'].split(', ')[3]}]"
-                                for r in rows))
+
+    def label(r):
+        parts = r["settings"].split(", ")
+        return r["case"] if r["case"].startswith("Crocoddyl") else f"{r['case']} [{parts[2]}, {parts[3]}]"
+
+    labels = list(dict.fromkeys(label(r) for r in rows))
     fig, ax = plt.subplots(figsize=(10, 0.5 * len(labels) + 1.8))
     y = np.arange(len(labels))
     for j, (quantity, color, name) in enumerate((
         ("solve / iterations, best (ms)", "tab:blue", "whole solve / iterations"),
         ("steady iteration, best (ms)", "tab:green", "one steady-state iteration"),
     )):
-        vals = [next(r["ours"] for r in rows if r["quantity"] == quantity
-                     and f"{r['case']} [{r['settings'].split(', ')[2]}, {r['settings'].split(', ')[3]}]" == lab)
-                for lab in labels]
+        vals = [next(r["ours"] for r in rows if r["quantity"] == quantity and label(r) == lab) for lab in labels]
         ax.barh(y + (j - 0.5) * 0.38, vals, height=0.38, color=color, label=name)
-    ax.axvline(CROCODDYL_MS_PER_IT, color="tab:red", ls="--", lw=1.2,
-               label=f"anchor: Crocoddyl FDDP {CROCODDYL_MS_PER_IT} ms (issue 3, pendulum Euler)")
+    croc = next((r["ours"] for r in rows if r["case"] == "Crocoddyl FDDP pendulum, Euler"
+                 and r["quantity"] == "solve / iterations, best (ms)"), None)  # fmt: skip
+    if croc is not None:
+        ax.axvline(croc, color="tab:red", ls="--", lw=1.2, label=f"Crocoddyl FDDP, Euler: {croc:.3g} ms (this run)")
     ax.set_yticks(y, labels, fontsize=8)
     ax.invert_yaxis()
     ax.set_xscale("log")
@@ -273,13 +546,23 @@ def figures(recs, out: Path) -> list[Path]:
 
 def main(argv=None) -> int:
     p = parser(__doc__.splitlines()[0], epilog=FIGURES, out_default="outputs/bench",
-               fast_help="20 repeats instead of 200 and no sequential-rollout / numpy-backend cases")
+               fast_help="20 repeats instead of 200, the brachiation capped at 10 iterations, no sequential-rollout / "
+                         "numpy-backend cases")  # fmt: skip
+    p.add_argument("--clock", choices=("process", "wall"), default="process",
+                   help="time this process's CPU time (robust to other load) or wall-clock time")  # fmt: skip
     args = p.parse_args(argv)
-    recs = run(fast=args.fast)
-    print_table(recs, "Hybrid iLQR timings", paper_column="anchor")
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "process" else time.perf_counter
+    recs, croc_note, rh, first = run(fast=args.fast)
+    print_table(recs, f"Hybrid iLQR timings ({args.clock} time; {os.cpu_count()} CPUs, load average "
+                      f"{os.getloadavg()[0]:.1f})", paper_column="anchor")  # fmt: skip
     print(ANCHORS)
+    if croc_note:
+        print(f"Crocoddyl not measured: {croc_note}")
     print()
-    write_json(recs, args.json)
+    gs = goals(recs, croc_note, rh, first)
+    print_goals(gs)
+    write_json({"records": recs, "goals": gs, "receding_horizon": rh, "first_call": first}, args.json)
     if not args.no_figures:
         figures_or_note(lambda: figures(recs, args.out))
     return 0
