@@ -76,3 +76,20 @@ def test_compiled_pendulum_long_run_bitwise():
         x_np, _, _ = sim.step(x_np, 0, u, k * 0.01)
         x_c, _, _, _ = cs.step(x_c, 0, u, k * 0.01)
     np.testing.assert_allclose(x_c, x_np, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_linear_switching_events():
+    """The linear switching system's guards fire inside steps: the same event times, jumps and modes."""
+    from vsa_envs.models import LinearSwitchingSystem
+
+    model = LinearSwitchingSystem()
+    rng = np.random.default_rng(3)
+    fired = 0
+    for mode, level in ((0, 2.0), (1, 5.0)):
+        for _ in range(15):
+            x = np.array([level - rng.uniform(0.0, 0.02), rng.uniform(0.5, 3.0)])
+            u = rng.uniform(-1.0, 1.0, 1)
+            fired += compare_step(model, 0.01, 2, x, u, mode=mode)
+            fired += compare_step(model, 0.01, 2, x, u, mode=mode, armed=(mode,),
+                                  w=rng.normal(size=1))
+    assert fired >= 40  # most of the starts cross their guard inside the step

@@ -9,6 +9,10 @@ event-based run the model also carries guards: transition ``j`` fires when state
 ``guard_states[j]`` crosses ``guard_levels[j]`` in direction ``guard_directions[j]``, i.e.
 ``g_j(x) = x[guard_states[j]] - guard_levels[j]`` (defaults: ``x1`` upwards through the via-points
 ``x1 = 2`` and ``x1 = 5`` of eq. 33). One external force ``w`` acts on ``x2``: ``x2' += w``.
+
+The vector field, the guards and the jump are kernels (:class:`~vsa_envs.models.hybrid.ModelKernels`, numpy and
+the compiled env step run them), with the constants ``c = [k_1, k_2, k_3, Gamma_11, Gamma_22, level_1, level_2,
+state_1, state_2]``.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, HybridModel, Transition, _out_shape
+from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, Transition
 
 __all__ = ["LinearSwitchingParams", "LinearSwitchingSystem"]
 
@@ -53,19 +57,61 @@ class LinearSwitchingParams:
             raise ValueError(f"guard_directions must be -1, 0 or +1, got {self.guard_directions!r}")
 
 
-class LinearSwitchingSystem(HybridModel):
+# --- kernels: c = [k_1, k_2, k_3, Gamma_11, Gamma_22, level_1, level_2, state_1, state_2] -------------------
+def linear_f(mode, x, u, c, out):
+    """Eq. (31): ``x' = A_i x + B_i u`` with ``A_i = [[0, 1], [-k_i, 0]]``, ``B_i = [0, 1]^T``."""
+    out[0] = x[1]
+    out[1] = -c[mode] * x[0] + u[0]
+
+
+def linear_disturbance(mode, x, w, c, out):
+    """``[0, w]``."""
+    out[0] = 0.0
+    out[1] = w[0]
+
+
+def linear_guard(k, x, c):
+    """``x[state_k] - level_k``."""
+    return x[int(c[7 + k])] - c[5 + k]
+
+
+def linear_guard_gradient(k, x, c, out):
+    """The unit vector ``e_{state_k}``."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    out[int(c[7 + k])] = 1.0
+
+
+def linear_jump(k, x, c, out):
+    """Eq. (32): ``x+ = Gamma x-`` with ``Gamma = diag(Gamma_11, Gamma_22)``."""
+    out[0] = c[3] * x[0]
+    out[1] = c[4] * x[1]
+
+
+LINEAR_KERNELS = ModelKernels("linear_switching", linear_f, linear_disturbance, linear_guard, linear_guard_gradient,
+                              linear_jump, source=(__file__,))
+
+
+class LinearSwitchingSystem(KernelModel):
     """Paper 2 eqs. (31)-(32): state ``[x1, x2]``, input ``[u]``, modes ``k = 1, 2, 5``."""
 
     state_names = ("x1", "x2")
     control_names = ("u",)
     mode_names = ("k1", "k2", "k3")
     disturbance_names = ("force",)
+    kernels = LINEAR_KERNELS
 
     def __init__(self, params: LinearSwitchingParams | None = None) -> None:
         self.params = params if params is not None else LinearSwitchingParams()
         d = self.params.guard_directions
         self.transitions = (Transition("switch_1_2", 0, 1, d[0]), Transition("switch_2_3", 1, 2, d[1]))
         self._gamma = np.diag(np.asarray(self.params.jump_gains, dtype=np.float64))
+        self._set_constants()
+
+    def kernel_constants(self) -> Array:
+        """``[k_1, k_2, k_3, Gamma_11, Gamma_22, level_1, level_2, state_1, state_2]``."""
+        p = self.params
+        return np.array([*p.stiffnesses, *p.jump_gains, *p.guard_levels, *p.guard_states], dtype=np.float64)
 
     def A(self, mode: int) -> Array:
         """``A_i`` of eq. (31), shape (2, 2)."""
@@ -76,43 +122,12 @@ class LinearSwitchingSystem(HybridModel):
         """``B_i`` of eq. (31), shape (2, 1)."""
         return np.array([[0.0], [1.0]])
 
-    def f(self, mode: int, x: Array, u: Array) -> Array:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        k = self.params.stiffnesses[self.check_mode(mode)]
-        out = np.empty(_out_shape(x, u, 2))
-        out[..., 0] = x[..., 1]
-        out[..., 1] = -k * x[..., 0] + u[..., 0]  # eq. (31)
-        return out
-
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         batch = np.broadcast_shapes(np.shape(x)[:-1], np.shape(u)[:-1])
         return (
             np.broadcast_to(self.A(mode), batch + (2, 2)).copy(),
             np.broadcast_to(self.B(mode), batch + (2, 1)).copy(),
         )
-
-    def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
-        """``[0, w]``: ``(..., 2), (..., 1) -> (..., 2)``."""
-        x = np.asarray(x, dtype=np.float64)
-        w = np.asarray(w, dtype=np.float64)
-        out = np.zeros(_out_shape(x, w, 2))
-        out[..., 1] = w[..., 0]
-        return out
-
-    def guard(self, transition: int, x: Array) -> Array:
-        """``x[guard_states[j]] - guard_levels[j]``: ``(..., 2) -> (...)``."""
-        i = self.params.guard_states[transition]
-        return np.asarray(x, dtype=np.float64)[..., i] - self.params.guard_levels[transition]
-
-    def guard_gradient(self, transition: int, x: Array) -> Array:
-        """The unit vector ``e_{guard_states[j]}``: ``(..., 2) -> (..., 2)``."""
-        out = np.zeros(np.shape(x))
-        out[..., self.params.guard_states[transition]] = 1.0
-        return out
-
-    def jump(self, transition: int, x: Array) -> Array:
-        return np.asarray(x, dtype=np.float64) @ self._gamma.T  # eq. (32)
 
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         batch = np.shape(x)[:-1]
