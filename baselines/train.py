@@ -148,12 +148,15 @@ def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT) -> 
 VEC_ENVS = ("dummy", "subproc", "native")
 
 
-def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int, vec_env: str = "dummy"):
+def make_train_env(
+    env_id: str, cfg: SACConfig | PPOConfig, seed: int, vec_env: str = "dummy", start_method: str | None = None
+):
     """The training VecEnv: ``n_envs`` copies, each :class:`PerturbInitialState`, ``Monitor`` (true returns
     logged), :class:`GripperShaping` (if on) then :class:`ScaleReward`, in a ``DummyVecEnv`` or a
     ``SubprocVecEnv`` (``vec_env``); ``vec_env="native"``: the native vector env with the same starts, steps
     and rewards (:mod:`baselines.vec_env`: ``NativeVecEnv`` with ``PerturbedStart``, ``VecMonitor``,
-    ``VecGripperShaping``, ``VecScaleReward``)."""
+    ``VecGripperShaping``, ``VecScaleReward``). ``start_method``: ``SubprocVecEnv``'s (``None``: SB3's default,
+    ``forkserver`` on Linux, whose workers import the package and SB3 again; ``"fork"`` starts in a fraction)."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.monitor import Monitor
 
@@ -173,7 +176,8 @@ def make_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int, vec_env: 
     if vec_env == "subproc":
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
-        return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, vec_env_cls=SubprocVecEnv)
+        kw = {"vec_env_cls": SubprocVecEnv, "vec_env_kwargs": {"start_method": start_method}}
+        return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, **kw)
     return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap)
 
 
