@@ -34,6 +34,22 @@ velocity is kept and ``r = r0``, ``r' = 0``.
 
 Disturbance (models.md §4.6, A): one horizontal force ``F_push`` (N) at the hip.
 
+Kernels (:class:`~vsa_envs.models.hybrid.ModelKernels`, :data:`HOPPER_KERNELS`): the vector field of both modes
+(:func:`hopper_f`), the push's field (:func:`hopper_disturbance`), the guards (:func:`hopper_guard`), their
+gradients (:func:`hopper_guard_gradient`) and the jumps (:func:`hopper_jump`) are written once, component first,
+and numpy runs them batched (:class:`VSAHopper`'s ``f``, ``disturbance_field``, ``guard``, ``guard_gradient``,
+``jump``) while numba compiles them into the env step (:mod:`vsa_envs.sim.compiled`). The equations they share
+with the numpy-only methods (``jacobians``, ``energy``, the outputs) are the kernel helpers :func:`_hip_torque`,
+:func:`_leg_force`, :func:`_stance_inertia`, :func:`_mu`, :func:`_flight_acc` and :func:`_stance_acc`. The
+constants vector ``c`` (:meth:`VSAHopper.kernel_constants`) is::
+
+    c = [M, J, m, I, d, r0, g, M_t, k, I_eff, sigma, w_theta, w_xy]
+    #    0  1  2  3  4  5   6  7    8  9      10     11       12
+
+with ``M_t = M + m``, ``k = m d / M_t`` (hip to the robot's COM along the leg), ``I_eff = I + m M d^2 / M_t``,
+``sigma = 1/M_t + (r0 - k)^2 / I_eff`` and the impact direction ``w = M1^-1 a = [w_xy c, w_xy s, w_theta, 0]``,
+``w_theta = (r0 - k) / I_eff``, ``w_xy = (1 - m d w_theta) / M_t`` (models.md §4.4).
+
 Also here: :func:`passive_gait`, the passive periodic gait of models.md §4.8 (a reconstruction of the
 Hyon-Emura synchronisation condition, D), with an optional Newton polish on the return map, and
 :func:`run_strides`, a scipy event integration that counts passive strides until a failure.
@@ -46,10 +62,18 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, HybridModel, Transition, _out_shape
+from vsa_envs.models.hybrid import (
+    Array,
+    KernelModel,
+    ModelKernels,
+    Transition,
+    _out_shape,
+    component_first,
+    kernel_helper,
+)
 from vsa_envs.models.pendulum import GRAVITY
 
-__all__ = ["FLIGHT", "LIFTOFF", "STANCE", "TOUCHDOWN", "HopperParams", "PassiveGait", "VSAHopper",
+__all__ = ["FLIGHT", "HOPPER_KERNELS", "LIFTOFF", "STANCE", "TOUCHDOWN", "HopperParams", "PassiveGait", "VSAHopper",
            "passive_gait", "run_strides"]  # fmt: skip
 
 #: mode indices
@@ -145,7 +169,156 @@ class HopperParams:
         return np.array([0.0, 0.0, self.k_hip, self.k_leg])
 
 
-class VSAHopper(HybridModel):
+# ================================================================================================
+# kernels: component first (x[i] a float compiled, an array over the batch in numpy), c in the module docstring
+# ================================================================================================
+_M, _J, _LEG_M, _LEG_I, _D, _R0, _G, _MT, _KC, _IEFF, _SIGMA, _W_THETA, _W_XY = range(13)
+
+
+@kernel_helper
+def _hip_torque(x, u):
+    """``tau_hip = u1 - u3 (phi - theta)`` (N m): +tau on the body, -tau on the leg."""
+    return u[0] - u[2] * (x[3] - x[2])  # paper 2 eq. 41
+
+
+@kernel_helper
+def _leg_force(x, u, c):
+    """``tau_leg = u2 - u4 (r - r0)`` (N), along the leg, positive extends it."""
+    return u[1] - u[3] * (x[4] - c[_R0])  # paper 2 eq. 42
+
+
+@kernel_helper
+def _stance_inertia(r, c):
+    """``(A, M_theta) = (M r + m (r - d), M r^2 + m (r - d)^2 + I)`` at the leg length ``r`` (models.md §4.3)."""
+    rl = r - c[_D]
+    return c[_M] * r + c[_LEG_M] * rl, c[_M] * r * r + c[_LEG_M] * (rl * rl) + c[_LEG_I]
+
+
+@kernel_helper
+def _mu(x, c):
+    """``mu = x' cos(theta) + y' sin(theta) + r0 theta'`` (m/s): the touchdown's energy-dissipation coefficient."""
+    return x[5] * np.cos(x[2]) + x[6] * np.sin(x[2]) + c[_R0] * x[7]  # paper 2 eq. 46
+
+
+@kernel_helper
+def _flight_acc(x, u, c):
+    """``(x'', y'', theta'', phi'')`` of models.md §4.2 solved in closed form (gravity drops out of theta'')."""
+    s, co, thd = np.sin(x[2]), np.cos(x[2]), x[7]
+    tau = _hip_torque(x, u)
+    thdd = -tau / c[_IEFF]
+    xdd = c[_KC] * (s * thd * thd - co * thdd)
+    ydd = -c[_G] - c[_KC] * (co * thd * thd + s * thdd)
+    return xdd, ydd, thdd, tau / c[_J]
+
+
+@kernel_helper
+def _stance_acc(x, u, c):
+    """``(x'', y'', theta'', phi'', r'', A, M_theta)``: ``theta'', phi'', r''`` of models.md §4.3 and the kinematic
+    ``x'', y''`` (the time derivatives of the hip velocity about the fixed foot)."""
+    s, co = np.sin(x[2]), np.cos(x[2])
+    r, thd, rd = x[4], x[7], x[9]
+    A, Mth = _stance_inertia(r, c)
+    tau = _hip_torque(x, u)
+    thdd = (-tau - 2.0 * A * rd * thd + A * c[_G] * s) / Mth
+    rdd = (_leg_force(x, u, c) + A * thd * thd - c[_MT] * c[_G] * co) / c[_MT]
+    xdd = -rdd * s - 2.0 * rd * co * thd + r * s * thd * thd - r * co * thdd
+    ydd = rdd * co - 2.0 * rd * s * thd - r * co * thd * thd - r * s * thdd
+    return xdd, ydd, thdd, tau / c[_J], rdd, A, Mth
+
+
+def hopper_f(mode, x, u, c, out):
+    """``x' = f_i(x, u)`` (paper 2 eq. 40; models.md §4.2-4.3): ``[q', q'']``; flight holds the leg (``r' = r'' =
+    0``)."""
+    if mode == FLIGHT:
+        for i in range(4):
+            out[i] = x[5 + i]
+        xdd, ydd, thdd, phdd = _flight_acc(x, u, c)
+        out[4] = 0.0
+        out[9] = 0.0
+    else:
+        for i in range(5):
+            out[i] = x[5 + i]
+        xdd, ydd, thdd, phdd, rdd, _, _ = _stance_acc(x, u, c)
+        out[9] = rdd
+    out[5] = xdd
+    out[6] = ydd
+    out[7] = thdd
+    out[8] = phdd
+
+
+def hopper_disturbance(mode, x, w, c, out):
+    """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6).
+
+    Flight: generalised force ``[F, 0, 0, 0]`` on ``q1``, i.e. ``M1^-1 [F, 0, 0, 0]``. Stance:
+    ``[-r cos(theta) F, 0, -sin(theta) F]`` on ``q2``, mapped to ``x'', y''`` by the kinematic rows.
+    """
+    F = w[0]
+    s, co = np.sin(x[2]), np.cos(x[2])
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    if mode == FLIGHT:
+        thdd = -c[_KC] * co * F / c[_IEFF]
+        out[5] = F / c[_MT] - c[_KC] * co * thdd
+        out[6] = -c[_KC] * s * thdd
+    else:
+        r = x[4]
+        _, Mth = _stance_inertia(r, c)
+        thdd = -r * co * F / Mth
+        rdd = -s * F / c[_MT]
+        out[5] = -s * rdd - r * co * thdd
+        out[6] = co * rdd - r * s * thdd
+        out[9] = rdd
+    out[7] = thdd
+
+
+def hopper_guard(k, x, c):
+    """``touchdown``: the foot height ``y - r0 cos(theta)`` (m); ``liftoff``: ``r - r0`` (m)."""
+    if k == TOUCHDOWN:
+        return x[1] - c[_R0] * np.cos(x[2])
+    return x[4] - c[_R0]
+
+
+def hopper_guard_gradient(k, x, c, out):
+    """Analytic ``dg/dx`` of :func:`hopper_guard`."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    if k == TOUCHDOWN:
+        out[1] = 1.0
+        out[2] = c[_R0] * np.sin(x[2])
+    else:
+        out[4] = 1.0
+
+
+def hopper_jump(k, x, c, out):
+    """``touchdown``: the impact map (models.md §4.4); ``liftoff``: the reset (§4.5).
+
+    Touchdown: ``q1'+ = q1'- - w mu- / sigma`` with ``w = M1^-1 a``, ``a = [c, s, r0, 0]``, so
+    ``mu+ = 0`` and ``phi'`` is unchanged; ``r'+ = -s x' + c y'`` (the hip's velocity along the leg,
+    the same before and after); positions unchanged. Lift-off: ``x' = -r' s - r0 c theta'``,
+    ``y' = r' c - r0 s theta'`` (the hip velocity at ``r = r0``), then ``r = r0``, ``r' = 0``.
+    """
+    s, co = np.sin(x[2]), np.cos(x[2])
+    for i in range(out.shape[0]):
+        out[i] = x[i]
+    if k == TOUCHDOWN:
+        mu = _mu(x, c) / c[_SIGMA]
+        out[5] = x[5] - c[_W_XY] * co * mu
+        out[6] = x[6] - c[_W_XY] * s * mu
+        out[7] = x[7] - c[_W_THETA] * mu
+        out[9] = -s * x[5] + co * x[6]
+    else:
+        r0, thd, rd = c[_R0], x[7], x[9]
+        out[5] = -rd * s - r0 * co * thd
+        out[6] = rd * co - r0 * s * thd
+        out[4] = r0
+        out[9] = 0.0
+
+
+HOPPER_KERNELS = ModelKernels("vsa_hopper", hopper_f, hopper_disturbance, hopper_guard, hopper_guard_gradient,
+                              hopper_jump, source=(__file__,))  # fmt: skip
+
+
+class VSAHopper(KernelModel):
     """Paper 2's VSA hopper (Sec. IV-C; models.md §4) as a two-mode hybrid system, batched.
 
     State ``[x, y, theta, phi, r, x', y', theta', phi', r']`` (m, rad, m/s, rad/s), input
@@ -153,6 +326,9 @@ class VSAHopper(HybridModel):
     ``touchdown`` (0 -> 1, guard ``y - r0 cos(theta)``, direction -1) and ``liftoff`` (1 -> 0, guard
     ``r - r0``, direction +1). Both vector fields have the form ``x' = [q', q'']``, except that flight
     holds the leg: ``r' = r'' = 0`` (row 4 and 9 of ``f`` are 0 in flight).
+
+    ``f``, ``disturbance_field``, ``guard``, ``guard_gradient`` and ``jump`` are :data:`HOPPER_KERNELS` run by numpy
+    (:class:`~vsa_envs.models.hybrid.KernelModel`), the equations the compiled env step runs.
     """
 
     state_names = ("x", "y", "theta", "phi", "r", "xdot", "ydot", "thetadot", "phidot", "rdot")
@@ -160,6 +336,7 @@ class VSAHopper(HybridModel):
     mode_names = ("flight", "stance")
     transitions = (Transition("touchdown", FLIGHT, STANCE, -1), Transition("liftoff", STANCE, FLIGHT, 1))
     disturbance_names = ("F_push",)
+    kernels = HOPPER_KERNELS
 
     def __init__(self, params: HopperParams | None = None) -> None:
         self.params = params if params is not None else HopperParams()
@@ -178,17 +355,24 @@ class VSAHopper(HybridModel):
         self._w_theta = (p.r0 - self._k) / p.I_eff  # w = M1^-1 a (models.md §4.4)
         self._w_xy = (1.0 - p.m * p.d * self._w_theta) / p.M_total
         self._u_low, self._u_high = np.array(p.u_low), np.array(p.u_high)
+        self._set_constants()
+
+    def kernel_constants(self) -> Array:
+        """``c = [M, J, m, I, d, r0, g, M_t, k, I_eff, sigma, w_theta, w_xy]`` (module docstring), shape (13,)."""
+        p = self._params
+        return np.array([p.M, p.J, p.m, p.I, p.d, p.r0, p.g, self._Mt, self._k, self._Ieff, self._sigma,
+                         self._w_theta, self._w_xy])  # fmt: skip
 
     # --- VSA (paper 2 eqs. 41-42) ----------------------------------------------------------------
     def hip_torque(self, x: Array, u: Array) -> Array:
         """``tau_hip = u1 - u3 (phi - theta)`` (N m), ``(...)``."""
         x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
-        return u[..., 0] - u[..., 2] * (x[..., 3] - x[..., 2])  # paper 2 eq. 41
+        return np.asarray(_hip_torque(component_first(x), component_first(u)))  # paper 2 eq. 41
 
     def leg_force(self, x: Array, u: Array) -> Array:
         """``tau_leg = u2 - u4 (r - r0)`` (N), ``(...)``."""
         x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
-        return u[..., 1] - u[..., 3] * (x[..., 4] - self._params.r0)  # paper 2 eq. 42
+        return np.asarray(_leg_force(component_first(x), component_first(u), self._c))  # paper 2 eq. 42
 
     def stiffness_ok(self, u: Array) -> Array:
         """Whether both stiffness commands are physical (``u3 >= 0`` and ``u4 >= 0``): ``(..., 4) -> (...)``."""
@@ -200,41 +384,10 @@ class VSAHopper(HybridModel):
         return np.clip(np.asarray(u, dtype=np.float64), self._u_low, self._u_high)
 
     # --- dynamics ----------------------------------------------------------------------------------
-    def _flight_acc(self, x, u):
-        """``(x'', y'', theta'', phi'')`` of models.md §4.2 solved in closed form (gravity drops out of theta'')."""
-        s, c, thd = np.sin(x[..., 2]), np.cos(x[..., 2]), x[..., 7]
-        tau = self.hip_torque(x, u)
-        thdd = -tau / self._Ieff
-        xdd = self._k * (s * thd * thd - c * thdd)
-        ydd = -self._params.g - self._k * (c * thd * thd + s * thdd)
-        return xdd, ydd, thdd, tau / self._params.J
-
-    def _stance_acc(self, x, u):
-        """``(theta'', phi'', r'')`` of models.md §4.3 and the kinematic ``(x'', y'')``; also ``A, M_theta``."""
-        p = self._params
-        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
-        r, thd, rd = x[..., 4], x[..., 7], x[..., 9]
-        A = p.M * r + p.m * (r - p.d)
-        Mth = p.M * r * r + p.m * (r - p.d) ** 2 + p.I
-        tau = self.hip_torque(x, u)
-        thdd = (-tau - 2.0 * A * rd * thd + A * p.g * s) / Mth
-        rdd = (self.leg_force(x, u) + A * thd * thd - self._Mt * p.g * c) / self._Mt
-        xdd = -rdd * s - 2.0 * rd * c * thd + r * s * thd * thd - r * c * thdd
-        ydd = rdd * c - 2.0 * rd * s * thd - r * c * thd * thd - r * s * thdd
-        return xdd, ydd, thdd, tau / p.J, rdd, A, Mth
-
     def f(self, mode: int, x: Array, u: Array) -> Array:
-        """``x' = f_i(x, u)``: ``(..., 10), (..., 4) -> (..., 10)`` (paper 2 eq. 40; models.md §4.2-4.3)."""
-        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
-        out = np.zeros(_out_shape(x, u, 10))
-        if self.check_mode(mode) == FLIGHT:
-            out[..., 0:4] = x[..., 5:9]
-            out[..., 5], out[..., 6], out[..., 7], out[..., 8] = self._flight_acc(x, u)
-        else:
-            out[..., 0:5] = x[..., 5:10]
-            xdd, ydd, thdd, phdd, rdd, _, _ = self._stance_acc(x, u)
-            out[..., 5], out[..., 6], out[..., 7], out[..., 8], out[..., 9] = xdd, ydd, thdd, phdd, rdd
-        return out
+        """``x' = f_i(x, u)``: ``(..., 10), (..., 4) -> (..., 10)`` (paper 2 eq. 40; models.md §4.2-4.3; the kernel
+        :func:`hopper_f`)."""
+        return super().f(self.check_mode(mode), x, u)
 
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
         """Analytic ``(f_x (..., 10, 10), f_u (..., 10, 4))``."""
@@ -249,7 +402,7 @@ class VSAHopper(HybridModel):
         if self.check_mode(mode) == FLIGHT:
             for i in range(4):
                 fx[..., i, 5 + i] = 1.0
-            xdd, ydd, thdd, _ = self._flight_acc(x, u)
+            xdd, ydd, thdd, _ = _flight_acc(component_first(x), component_first(u), self._c)
             thd, k = x[..., 7], self._k
             dth[..., 2], dth[..., 3] = -u3 / self._Ieff, u3 / self._Ieff
             dthu[..., 0], dthu[..., 2] = -1.0 / self._Ieff, dphi / self._Ieff
@@ -264,7 +417,7 @@ class VSAHopper(HybridModel):
         else:
             for i in range(5):
                 fx[..., i, 5 + i] = 1.0
-            _, _, thdd, _, rdd, A, Mth = self._stance_acc(x, u)
+            _, _, thdd, _, rdd, A, Mth = _stance_acc(component_first(x), component_first(u), self._c)
             r, thd, rd, Mt = x[..., 4], x[..., 7], x[..., 9], self._Mt
             dth[..., 2] = (-u3 + A * p.g * c) / Mth
             dth[..., 3] = u3 / Mth
@@ -300,73 +453,12 @@ class VSAHopper(HybridModel):
         return fx, fu
 
     def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
-        """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6), ``(..., 10)``.
+        """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6), ``(..., 10)``
+        (the kernel :func:`hopper_disturbance`)."""
+        return super().disturbance_field(self.check_mode(mode), x, w)
 
-        Flight: generalised force ``[F, 0, 0, 0]`` on ``q1``, i.e. ``M1^-1 [F, 0, 0, 0]``. Stance:
-        ``[-r cos(theta) F, 0, -sin(theta) F]`` on ``q2``, mapped to ``x'', y''`` by the kinematic rows.
-        """
-        x, w = np.asarray(x, dtype=np.float64), np.asarray(w, dtype=np.float64)
-        F = w[..., 0]
-        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
-        out = np.zeros(_out_shape(x, w, 10))
-        if self.check_mode(mode) == FLIGHT:
-            thdd = -self._k * c * F / self._Ieff
-            out[..., 5] = F / self._Mt - self._k * c * thdd
-            out[..., 6] = -self._k * s * thdd
-        else:
-            p, r = self._params, x[..., 4]
-            thdd = -r * c * F / (p.M * r * r + p.m * (r - p.d) ** 2 + p.I)
-            rdd = -s * F / self._Mt
-            out[..., 5] = -s * rdd - r * c * thdd
-            out[..., 6] = c * rdd - r * s * thdd
-            out[..., 9] = rdd
-        out[..., 7] = thdd
-        return out
-
-    # --- transitions -------------------------------------------------------------------------------
-    def guard(self, transition: int, x: Array) -> Array:
-        """``touchdown``: the foot height ``y - r0 cos(theta)`` (m); ``liftoff``: ``r - r0`` (m). ``(...)``."""
-        x = np.asarray(x, dtype=np.float64)
-        if transition == TOUCHDOWN:
-            return x[..., 1] - self._params.r0 * np.cos(x[..., 2])
-        return x[..., 4] - self._params.r0
-
-    def guard_gradient(self, transition: int, x: Array) -> Array:
-        """Analytic ``dg/dx``, ``(..., 10)``."""
-        x = np.asarray(x, dtype=np.float64)
-        out = np.zeros(x.shape)
-        if transition == TOUCHDOWN:
-            out[..., 1] = 1.0
-            out[..., 2] = self._params.r0 * np.sin(x[..., 2])
-        else:
-            out[..., 4] = 1.0
-        return out
-
-    def jump(self, transition: int, x: Array) -> Array:
-        """``touchdown``: the impact map (models.md §4.4); ``liftoff``: the reset (§4.5). ``(..., 10)``.
-
-        Touchdown: ``q1'+ = q1'- - w mu- / sigma`` with ``w = M1^-1 a``, ``a = [c, s, r0, 0]``, so
-        ``mu+ = 0`` and ``phi'`` is unchanged; ``r'+ = -s x' + c y'`` (the hip's velocity along the leg,
-        the same before and after); positions unchanged. Lift-off: ``x' = -r' s - r0 c theta'``,
-        ``y' = r' c - r0 s theta'`` (the hip velocity at ``r = r0``), then ``r = r0``, ``r' = 0``.
-        """
-        x = np.asarray(x, dtype=np.float64)
-        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
-        out = x.copy()
-        if transition == TOUCHDOWN:
-            mu = self.mu(x) / self._sigma
-            out[..., 5] = x[..., 5] - self._w_xy * c * mu
-            out[..., 6] = x[..., 6] - self._w_xy * s * mu
-            out[..., 7] = x[..., 7] - self._w_theta * mu
-            out[..., 9] = -s * x[..., 5] + c * x[..., 6]
-        else:
-            r0, thd, rd = self._params.r0, x[..., 7], x[..., 9]
-            out[..., 5] = -rd * s - r0 * c * thd
-            out[..., 6] = rd * c - r0 * s * thd
-            out[..., 4] = r0
-            out[..., 9] = 0.0
-        return out
-
+    # --- transitions: guard, guard_gradient and jump are the kernels hopper_guard, hopper_guard_gradient and
+    # hopper_jump (KernelModel) --------------------------------------------------------------------------------
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         """``Gamma = dDelta/dx`` of :meth:`jump`, ``(..., 10, 10)``.
 
@@ -419,8 +511,7 @@ class VSAHopper(HybridModel):
             return (0.5 * self._Mt * (xd * xd + yd * yd) + p.m * p.d * thd * (xd * c + yd * s)
                     + 0.5 * (p.I + p.m * p.d**2) * thd * thd + self._Mt * p.g * x[..., 1]
                     - p.m * p.g * p.d * c + hip)  # fmt: skip
-        A = p.M * r + p.m * (r - p.d)
-        Mth = p.M * r * r + p.m * (r - p.d) ** 2 + p.I
+        A, Mth = _stance_inertia(r, self._c)
         return 0.5 * self._Mt * rd * rd + 0.5 * Mth * thd * thd + A * p.g * c + 0.5 * k4 * (r - p.r0) ** 2 + hip
 
     def foot_position(self, x: Array) -> Array:
@@ -434,8 +525,7 @@ class VSAHopper(HybridModel):
     def mu(self, x: Array) -> Array:
         """Energy-dissipation coefficient ``mu = x' cos(theta) + y' sin(theta) + r0 theta'`` (m/s), ``(...)``."""
         x = np.asarray(x, dtype=np.float64)
-        th = x[..., 2]
-        return x[..., 5] * np.cos(th) + x[..., 6] * np.sin(th) + self._params.r0 * x[..., 7]  # paper 2 eq. 46
+        return np.asarray(_mu(component_first(x), self._c))  # paper 2 eq. 46
 
     def touchdown_outputs(self, x: Array) -> Array:
         """``[y_foot, mu]``: the foot height ``y - r cos(theta)`` (m) and ``mu`` (m/s, eq. 46), the two outputs
