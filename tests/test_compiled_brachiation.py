@@ -201,3 +201,37 @@ def test_kernels_numpy_batched_equals_rows(robot, rule):
     # (N, B, n) batches too (a planner's trajectory of a vector env)
     f3 = model.f(0, xs.reshape(3, 3, -1), us.reshape(3, 3, -1))
     np.testing.assert_array_equal(f3.reshape(9, -1), model.f(0, xs, us))
+
+
+@pytest.mark.parametrize("robot", list(MODELS))
+def test_compiled_kernels_equal_numpy(robot):
+    """Each kernel compiled on its own (numba, scalar) equals its numpy path to round-off: f, the disturbance
+    field, both grasp rules' guards and gradients (near the bars and at random states), the jumps, the held-command
+    jump."""
+    import numba
+
+    k = MODELS[robot]("disc").kernels
+    f, dist = numba.njit(k.f), numba.njit(k.disturbance)
+    guard, grad, jump, cjump = (numba.njit(fn) for fn in (k.guard, k.guard_gradient, k.jump, k.control_jump))
+    for rule in RULES:
+        model = MODELS[robot](rule)
+        c = model.constants
+        rng = np.random.default_rng(7)
+        n, m = model.state_dim, model.control_dim
+        for j in range(12):
+            tr = j % len(model.transitions)
+            x = _near_bar(model, tr, rng) if j % 2 else _free_state(model, rng)
+            u, w = _controls(model, rng), rng.normal(size=2)
+            out, out_u = np.empty(n), np.empty(m)
+            for mode in range(model.n_modes):
+                f(mode, x, u, c, out)
+                np.testing.assert_allclose(out, model.f(mode, x, u), rtol=1e-13, atol=1e-12)
+                dist(mode, x, w, c, out)
+                np.testing.assert_allclose(out, model.disturbance_field(mode, x, w), rtol=1e-13, atol=1e-12)
+            assert guard(tr, x, c) == pytest.approx(float(model.guard(tr, x)), rel=1e-13, abs=1e-13)
+            grad(tr, x, c, out)
+            np.testing.assert_allclose(out, model.guard_gradient(tr, x), rtol=1e-13, atol=1e-12)
+            jump(tr, x, c, out)
+            np.testing.assert_allclose(out, model.jump(tr, x), rtol=1e-13, atol=1e-13)
+            cjump(tr, u, out_u)
+            np.testing.assert_array_equal(out_u, model.control_jump(tr, u))
