@@ -198,8 +198,7 @@ _SOURCE, _BAR_X, _BAR_Y = range(3)
 _GRASP = 3
 #: the MACCEPA block: spring ``kappa, B C, B^2 + C^2, C - B, r_d``, servos ``alpha^2, 2 alpha`` (eq. 7)
 _KAPPA, _BC, _B2C2, _L0, _RD, _ALPHA1_SQ, _ALPHA2_SQ, _TWO_ALPHA1, _TWO_ALPHA2 = range(9)
-_SERVO = 9
-#: below this distance from the bar the disc guard's gradient is taken as 0 (it is 0 / 0 at the bar)
+#: ``d|r - p|/dq = (r - p)^T J / max(|r - p|, _TINY)``: 0 at the bar (0 / 0 there), without a branch on the state
 _TINY = 1e-300
 
 
@@ -718,7 +717,7 @@ class _BrachiatorBase(KernelModel):
     def kernel_constants(self) -> Array:
         """``c`` of the module docstring: header, the arm sets of the modes, the grasps, the robot's own block."""
         head = [float(self._grasp_rule == "closest"), self._radius, self._approach_gain, len(self._arms),
-                len(self.transitions)]
+                len(self.transitions)]  # fmt: skip
         grasps = [[tr.source, px, py] for tr, (px, py) in zip(self.transitions, self._bar_xy, strict=True)]
         return np.concatenate([head, *(arm.constants for arm in self._arms), *grasps, self._servo_constants()])
 
@@ -754,6 +753,7 @@ class _BrachiatorBase(KernelModel):
     def mass_matrix(self, mode: int, x: Array) -> Array:
         """``M_i(q)`` of ``mode`` (kg m^2), ``(..., 2, 2)``."""
         return self.arm(mode).mass_matrix(np.asarray(x, dtype=np.float64)[..., :2])
+
 
 # ================================================================================================
 # paper 1: torque-driven elbow
