@@ -1,7 +1,7 @@
 """First-call times in fresh interpreters: every env's first ``gym.make(id).reset(); step()`` and the first
 ``planners.solve``, with an empty numba cache (a fresh clone) and with the cache filled (a later process).
 
-    python scripts/bench_first_call.py            # every registered env id and the planner (~1-3 min on 2 cores)
+    python scripts/bench_first_call.py            # every registered env id and the planner (~5 CPU minutes, compiling)
     python scripts/bench_first_call.py --fast     # PendulumVSA-v0 and the planner only
     python scripts/bench_first_call.py --json outputs/bench_first_call.json
 
@@ -18,11 +18,12 @@ shares these cores; numba compiles on one thread, so on an idle machine wall tim
 
 Goals (issue 11, part 3): the first call under 10 s with an empty cache and under 1 s with the cache filled;
 checked on the call alone and on import + call (what a user waits for from ``python my_script.py`` to the
-call's return, less the interpreter's own start). The "told" column says whether the cold run said on stderr
+call's return, less the interpreter's own start). The "told" column says whether the run said on stderr
 that it was compiling (issue 11: "say in the output when compiling is what the user is waiting for"; the
 planners log ``planners: compiling the numba kernels ...``, see :mod:`planners._kernels`): ``yes`` when a
-line of its stderr mentions compiling. Python's bytecode cache (``__pycache__/*.pyc``) is left as it is: a
-fresh clone also compiles those, a few tenths of a second.
+line of its stderr mentions compiling; it should be ``yes`` in a cold run that compiles and ``no`` in a warm
+one. The import is most of a warm run: the goals on import + call show it. Python's bytecode cache
+(``__pycache__/*.pyc``) is left as it is: a fresh clone also compiles those, a few tenths of a second.
 """
 
 from __future__ import annotations
@@ -107,8 +108,10 @@ def measure(target: str) -> dict:
     with tempfile.TemporaryDirectory(prefix="numba-cache-") as tmp:
         cold = child(target, tmp)
         warm = child(target, tmp)
-    told = any("compiling" in line.lower() for line in cold.get("stderr", "").splitlines())
-    row = {"target": target, "told": told}
+    def told(run: dict) -> bool:
+        return any("compiling" in line.lower() for line in run.get("stderr", "").splitlines())
+
+    row = {"target": target, "told": told(cold), "told_warm": told(warm)}
     for name, run in (("cold", cold), ("warm", warm)):
         if "error" in run:
             row[name] = {"error": run["error"]}
@@ -128,19 +131,20 @@ def _verdict(ok: bool) -> str:
 def print_table(rows: list[dict]) -> None:
     print("\nFirst call in a fresh interpreter: CPU seconds (wall-clock in parentheses); cold = empty numba cache "
           "(a fresh clone), warm = the cache the cold run filled (a later process)\n")
-    head = (f"{'target':28s} {'cache':5s} {'import':>15s} {'first call':>15s} {'2nd call':>8s} {'told':>5s}  "
+    w = max(len("target"), *(len(r["target"]) for r in rows))
+    head = (f"{'target':{w}s} {'cache':5s} {'import':>15s} {'first call':>15s} {'2nd call':>8s} {'told':>5s}  "
             "goal: call / import + call")  # fmt: skip
     print(head)
     print("-" * len(head))
     for r in rows:
         for name in ("cold", "warm"):
             run = r[name]
-            told = ("yes" if r["told"] else "no") if name == "cold" else ""
+            told = "yes" if r["told" if name == "cold" else "told_warm"] else "no"
             if "error" in run:
-                print(f"{r['target']:28s} {name:5s} failed: {run['error']}")
+                print(f"{r['target']:{w}s} {name:5s} failed: {run['error']}")
                 continue
             imp, call, again = run["import"], run["call"], run["again"]
-            print(f"{r['target']:28s} {name:5s} {imp['cpu_s']:6.2f} ({imp['wall_s']:6.2f}) "
+            print(f"{r['target']:{w}s} {name:5s} {imp['cpu_s']:6.2f} ({imp['wall_s']:6.2f}) "
                   f"{call['cpu_s']:6.2f} ({call['wall_s']:6.2f}) {again['cpu_s']:8.3f} {told:>5s}  "
                   f"< {run['goal_s']:g} s: {_verdict(run['call_met'])} / {_verdict(run['total_met'])}")  # fmt: skip
     print()
@@ -154,6 +158,9 @@ def print_table(rows: list[dict]) -> None:
               and r["cold"]["call"]["cpu_s"] >= WARM_GOAL_S]  # fmt: skip
     if silent:
         print(f"cold first calls of {WARM_GOAL_S:g} s or more with nothing said about compiling: {', '.join(silent)}\n")
+    false = [r["target"] for r in rows if r["told_warm"]]
+    if false:
+        print(f"warm runs that still said they were compiling (a stale or unwritable cache?): {', '.join(false)}\n")
 
 
 def goals(rows: list[dict]) -> list[dict]:
