@@ -13,14 +13,16 @@ measured in the same run on the same machine: Gymnasium's ``Pendulum-v1`` for si
 ``Acrobot-v1``, the brachiators' peer, and MuJoCo's ``Hopper-v5``, the hopper's, where ``mujoco`` is
 installed: ``pip install -e ".[bench]"``),
 ``CartPole-v1``'s native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
-for vector envs. Goals (from the project's issues): a single ``PendulumVSA-v0`` step at most 1.5x a
-``Pendulum-v1`` step and a vector env at 1024 envs at least 1M env-steps/s (issue 2, the package's
-foundation); issue 11 tightens these to 1.0x and 3M env-steps/s for the pendulums.
+for vector envs. Goals (issue 11, speed), each printed with met / not met: single steps at most 1.0x
+``Pendulum-v1`` (``PendulumTrack-v0``, ``PendulumVSA-v0``), 0.5x ``Acrobot-v1`` (``Brachiation-v0``,
+``BrachiationVSA-v0``) and 0.25x ``Hopper-v5`` (``HopperVSA-v0``); native vector envs at 1024 envs at least 3M
+env-steps/s for the pendulums and 1M for the others.
 
-A second table splits the single env's step into its parts: the task's running cost
-(``task.running_cost.terms``), the physics (``simulator.step``, RK4 with ``substeps`` sub-steps), and the
-rest (the env's own code: action checks, observation, info). When the parts, timed alone, add up to
-more than the whole step (timing noise), the rest is shown as 0 with a note, never as a negative time.
+Our envs step with the compiled step (:mod:`vsa_envs.sim.compiled`) where numba is installed; each single env is
+also timed on its numpy twin (``env.compiled = False``), the column ``numpy us``. A second table splits the
+compiled single step: the compiled call alone (action map, running cost, physics, limits: ``fns.env_step``) and
+the rest (the env's Python: action checks, the observation, the task's bookkeeping, ``info``), next to the numpy
+twin's step.
 """
 
 from __future__ import annotations
@@ -38,15 +40,14 @@ from baselines.reporting import figure_dir, figures_or_note, parser, progress, p
 OUR_IDS = vsa_envs.ENV_IDS
 SINGLE_BASELINE = "Pendulum-v1"
 VECTOR_BASELINE = "CartPole-v1"
-SINGLE_GOAL_RATIO = 1.5  # issue 2: at most this many Pendulum-v1 steps per PendulumVSA-v0 step
-VECTOR_GOAL = 1e6  # issue 2: env-steps/s at 1024 envs
 GOAL_SOURCE = (
-    "goals: issue 2 (the package's foundation): a PendulumVSA-v0 step <= 1.5x a Pendulum-v1 step, >= 1M "
-    "env-steps/s at 1024 envs; issue 11 (speed) tightens them to <= 1.0x and >= 3M for the pendulums"
+    "goals (issue 11): single step <= 1.0x Pendulum-v1 (pendulums), <= 0.5x Acrobot-v1 (Brachiation-v0, "
+    "BrachiationVSA-v0), <= 0.25x Hopper-v5 (HopperVSA-v0); vector envs at 1024 envs >= 3M env-steps/s (pendulums), "
+    ">= 1M (the others)"
 )
 FIGURES = """figures written to --out (default outputs/bench):
-  bench_envs.png    left: microseconds per single-env step, with the 1.5x Pendulum-v1 goal;
-                    right: env-steps/s of the vector envs at 64 and 1024 envs, with the 1M goal
+  bench_envs.png    left: microseconds per single-env step (compiled), with each env's goal;
+                    right: env-steps/s of the vector envs at 64 and 1024 envs, with the goals
 """
 
 
@@ -55,11 +56,16 @@ FIGURES = """figures written to --out (default outputs/bench):
 CLOCK = time.process_time
 
 
-#: each robot's peer among Gymnasium's envs, the step-time goal as a multiple of the peer's, and its issue
+#: each env's peer among Gymnasium's envs and its step-time goal as a multiple of the peer's (issue 11)
 PEERS = {
-    "vsa_envs/Brachiation-v0": ("Acrobot-v1", 1.0, "issue 9"),
-    "vsa_envs/HopperVSA-v0": ("Hopper-v5", 0.5, "issue 10; MuJoCo, the bench extra"),
+    "vsa_envs/PendulumTrack-v0": ("Pendulum-v1", 1.0),
+    "vsa_envs/PendulumVSA-v0": ("Pendulum-v1", 1.0),
+    "vsa_envs/Brachiation-v0": ("Acrobot-v1", 0.5),
+    "vsa_envs/BrachiationVSA-v0": ("Acrobot-v1", 0.5),
+    "vsa_envs/HopperVSA-v0": ("Hopper-v5", 0.25),
 }
+#: env-steps/s goals of the native vector envs at 1024 envs (issue 11): 3M for the pendulums, 1M for the others
+VECTOR_GOALS = {env_id: (3e6 if "Pendulum" in env_id else 1e6) for env_id in OUR_IDS}
 
 
 def _have_mujoco() -> bool:
@@ -78,8 +84,10 @@ def _best_time(fn, repeat: int) -> float:
     return best
 
 
-def bench_single(env_id: str, steps: int, repeat: int) -> dict:
+def bench_single(env_id: str, steps: int, repeat: int, compiled: bool | None = None) -> dict:
     env = gym.make(env_id).unwrapped
+    if compiled is not None:
+        env.compiled = compiled
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     if isinstance(env.action_space, gym.spaces.Discrete):  # Acrobot-v1
@@ -100,8 +108,9 @@ def bench_single(env_id: str, steps: int, repeat: int) -> dict:
 
     seconds = _best_time(run, repeat)
     env.close()
-    return {"env": env_id, "mode": "single", "num_envs": 1, "calls": steps,
-            "us_per_call": seconds / steps * 1e6, "env_steps_per_s": steps / seconds}
+    return {"env": env_id, "mode": "single" if compiled is not False else "numpy", "num_envs": 1, "calls": steps,
+            "us_per_call": seconds / steps * 1e6, "env_steps_per_s": steps / seconds,
+            "compiled": bool(getattr(env, "compiled", False))}
 
 
 def bench_vector(env_id: str, num_envs: int, calls: int, repeat: int) -> dict:
@@ -125,13 +134,21 @@ def bench_vector(env_id: str, num_envs: int, calls: int, repeat: int) -> dict:
 
 
 def breakdown(env_id: str, steps: int, repeat: int) -> dict:
-    """Microseconds per single-env step: the whole step, its running cost and its physics, timed in
-    turn in each repeat (so that other load on the machine hits all three alike), best of ``repeat``."""
+    """Microseconds per single-env step: the compiled step, the compiled call inside it alone (the same arguments
+    as a step from the start state passes), and the numpy twin's step, timed in turn in each repeat (so that other
+    load on the machine hits all three alike), best of ``repeat``."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
-    x, u = env.state, env.action_to_control(np.full(env.action_space.shape, 0.3))
     a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
-    cost, sim, dt, mode = env.task.phases[0].running_cost, env.simulator, env.dt, env.mode
+    st = env._stepper
+    if st is None:
+        return {"env": env_id, "compiled": False}
+    a64 = a.astype(np.float64)
+    Q, R, _ = env._ck_costs[0]
+    x_ref = env._x_ref_table[0] if not env._multiphase else env._ck_no_ref
+    armed = env._ck_armed[0] if env._multiphase else st.no_armed
+    x0, w = env.state, st.no_w if not env.disturbance.size else env.disturbance
+    x_out, u_out, c = np.empty(st.n), np.empty(st.m), env.model.constants
 
     def run_step() -> None:
         env.reset()
@@ -139,21 +156,23 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
             if any(env.step(a)[2:4]):
                 env.reset()
 
-    def run_cost() -> None:
-        for k in range(steps):
-            cost.terms(x, u, k * dt)
+    def run_call() -> None:
+        for _ in range(steps):
+            st.fns.env_step(x0, a64, w, c, Q, R, x_ref, env._ck_act, env._ck_lim, st.fcfg, st.icfg, armed, st.ws,
+                            x_out, u_out, st.ev)
 
-    def run_sim() -> None:
-        for k in range(steps):
-            sim.step(x, mode, u, k * dt)
+    def run_numpy() -> None:
+        env.compiled = False
+        try:
+            run_step()
+        finally:
+            env.compiled = True
 
-    best = {"step_us": np.inf, "cost_us": np.inf, "physics_us": np.inf}
+    best = {"step_us": np.inf, "call_us": np.inf, "numpy_step_us": np.inf}
     for _ in range(repeat):
-        for key, fn in (("step_us", run_step), ("cost_us", run_cost), ("physics_us", run_sim)):
+        for key, fn in (("step_us", run_step), ("call_us", run_call), ("numpy_step_us", run_numpy)):
             best[key] = min(best[key], _best_time(fn, 1) / steps * 1e6)
-    rest = best["step_us"] - best["cost_us"] - best["physics_us"]
-    # the parts are timed alone: their sum can exceed the whole step by timing noise; no negative time
-    return {"env": env_id, **best, "env_code_us": max(rest, 0.0), "env_code_clamped": rest < 0}
+    return {"env": env_id, "compiled": True, **best, "python_us": max(best["step_us"] - best["call_us"], 0.0)}
 
 
 def figures(records: list[dict], out: Path) -> list[Path]:
@@ -163,17 +182,22 @@ def figures(records: list[dict], out: Path) -> list[Path]:
     vector = [r for r in records if r["mode"] == "vector"]
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 3.6))
     names = [r["env"].removeprefix("vsa_envs/") for r in single]
-    a0.barh(names, [r["us_per_call"] for r in single], color=["0.6"] + ["tab:blue"] * (len(single) - 1))
-    a0.axvline(SINGLE_GOAL_RATIO * single[0]["us_per_call"], color="tab:red", ls="--", lw=1.2,
-               label=f"goal: {SINGLE_GOAL_RATIO}x {SINGLE_BASELINE} (issue 2)")
-    a0.set_xlabel("time per step() (microseconds, unwrapped env)")
+    a0.barh(names, [r["us_per_call"] for r in single],
+            color=["tab:blue" if r["env"] in OUR_IDS else "0.6" for r in single])
+    for i, r in enumerate(single):  # each env's goal, a red tick on its bar
+        if r.get("goal_us") is not None:
+            a0.plot([r["goal_us"]] * 2, [i - 0.4, i + 0.4], color="tab:red", lw=2,
+                    label="goal (issue 11)" if i == next(j for j, q in enumerate(single) if "goal_us" in q) else None)
+    a0.set_xscale("log")
+    a0.set_xlabel("time per step() (microseconds, unwrapped env, log scale)")
     a0.set_title("Single env: time per step (lower is better)")
     a0.invert_yaxis()
     a0.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0, -0.22), frameon=False)
     labels = [f"{r['env'].removeprefix('vsa_envs/')}, {r['num_envs']} envs" for r in vector]
     colors = ["0.6" if r["env"] == VECTOR_BASELINE else "tab:green" for r in vector]
     a1.barh(labels, [r["env_steps_per_s"] for r in vector], color=colors)
-    a1.axvline(VECTOR_GOAL, color="tab:red", ls="--", lw=1.2, label="goal at 1024 envs: 1M env-steps/s (issue 2)")
+    a1.axvline(1e6, color="tab:red", ls="--", lw=1.2, label="goals at 1024 envs: 1M env-steps/s, 3M (pendulums)")
+    a1.axvline(3e6, color="tab:red", ls=":", lw=1.2)
     a1.set_xscale("log")
     a1.set_xlabel("env-steps per second (log scale)")
     a1.set_title("Native vector envs: throughput (higher is better)")
@@ -205,26 +229,30 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
     anchors = [SINGLE_BASELINE, "Acrobot-v1"] + (["Hopper-v5"] if _have_mujoco() else [])
     jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (*anchors, *OUR_IDS)]
+    jobs += [(bench_single, (env_id, max(single_steps // 4, 200), max(repeat // 3, 1), False)) for env_id in OUR_IDS]
     for n, c in calls.items():
         jobs += [(bench_vector, (env_id, n, c, repeat)) for env_id in (VECTOR_BASELINE, *OUR_IDS)]
     steps_per_episode = min(gym.make(env_id).unwrapped.max_episode_steps for env_id in OUR_IDS)
-    jobs += [(breakdown, (env_id, steps_per_episode, 2 * repeat)) for env_id in OUR_IDS]
+    jobs += [(breakdown, (env_id, steps_per_episode, repeat)) for env_id in OUR_IDS]
     results = [fn(*a) for fn, a in progress(jobs, desc="benchmarks")]
-    records = [r for r in results if "mode" in r]
-    parts = {r["env"]: r for r in results if "mode" not in r}
+    records = [r for r in results if "mode" in r and r["mode"] != "numpy"]
+    numpy_us = {r["env"]: r["us_per_call"] for r in results if r.get("mode") == "numpy"}
+    parts = {r["env"]: r for r in results if "mode" not in r and r["compiled"]}
 
     base_single = records[0]["us_per_call"]
     base_vector = {r["num_envs"]: r["env_steps_per_s"] for r in records if r["env"] == VECTOR_BASELINE}
+    single_us = {r["env"]: r["us_per_call"] for r in records if r["mode"] == "single"}
     for r in records:
         if r["mode"] == "single":
             r["baseline"], r["ratio"] = SINGLE_BASELINE, r["us_per_call"] / base_single
             r["ratio_meaning"] = "step time / Pendulum-v1 step time"
-            if r["env"] == "vsa_envs/PendulumVSA-v0":
-                r["goal"], r["goal_met"] = f"ratio <= {SINGLE_GOAL_RATIO} (issue 2)", r["ratio"] <= SINGLE_GOAL_RATIO
+            if r["env"] in numpy_us:
+                r["numpy_us_per_call"] = numpy_us[r["env"]]
             peer = PEERS.get(r["env"])
-            if peer is not None and any(q["env"] == peer[0] for q in records):
-                t_peer = next(q["us_per_call"] for q in records if q["env"] == peer[0])
-                r["goal"] = f"<= {peer[1]:g}x {peer[0]} ({r['us_per_call'] / t_peer:.2f}x) ({peer[2]})"
+            if peer is not None and peer[0] in single_us:
+                t_peer = single_us[peer[0]]
+                r["goal_us"] = peer[1] * t_peer
+                r["goal"] = f"<= {peer[1]:g}x {peer[0]} (is {r['us_per_call'] / t_peer:.2f}x)"
                 r["goal_met"] = r["us_per_call"] <= peer[1] * t_peer
             elif peer is not None:
                 r["goal"], r["goal_met"] = f"vs {peer[0]}: not measured (pip install -e \".[bench]\")", False
@@ -232,34 +260,40 @@ def main(argv: list[str] | None = None) -> list[dict]:
             r["baseline"], r["ratio"] = VECTOR_BASELINE, r["env_steps_per_s"] / base_vector[r["num_envs"]]
             r["ratio_meaning"] = "env-steps/s / CartPole-v1 vector env-steps/s"
             if r["env"] in OUR_IDS and r["num_envs"] == 1024:
-                r["goal"], r["goal_met"] = ">= 1e6 env-steps/s (issues 2, 9, 10)", r["env_steps_per_s"] >= VECTOR_GOAL
+                g = VECTOR_GOALS[r["env"]]
+                r["goal"], r["goal_met"] = f">= {g:.0e} env-steps/s", r["env_steps_per_s"] >= g
         if r["env"] in parts and r["mode"] == "single":
-            r["breakdown_us"] = {k: v for k, v in parts[r["env"]].items() if k != "env"}
+            r["breakdown_us"] = {k: v for k, v in parts[r["env"]].items() if k not in ("env", "compiled")}
 
     print(f"step() of unwrapped envs, best of {repeat}, {args.clock} time; numpy {np.__version__}, "
           f"gymnasium {gym.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"anchors: {SINGLE_BASELINE} (single) and {VECTOR_BASELINE}'s native vector env, measured in this run "
           "on this machine")
     print(GOAL_SOURCE)
-    head = f"{'env':28s} {'mode':6s} {'envs':>5s} {'us/call':>9s} {'env-steps/s':>12s} {'ratio':>7s}  vs / goal"
+    head = (f"{'env':30s} {'mode':6s} {'envs':>5s} {'us/call':>9s} {'numpy us':>9s} {'env-steps/s':>12s} {'ratio':>7s}"
+            "  goal")
     print(head)
     print("-" * len(head))
     for r in records:
-        note = "anchor (baseline)" if r["env"] in (SINGLE_BASELINE, VECTOR_BASELINE) else r["ratio_meaning"]
+        note = "anchor" if r["env"] in (SINGLE_BASELINE, VECTOR_BASELINE) else ""
+        if r["env"] in ("Acrobot-v1", "Hopper-v5"):
+            note = "peer"
         if "goal" in r:
-            note += f"; goal {r['goal']}: {'met' if r['goal_met'] else 'NOT met'}"
-        print(f"{r['env']:28s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} {r['env_steps_per_s']:12,.0f} "
-              f"{r['ratio']:7.2f}  {note}")
-    print("\nsingle-env step, where the time goes (us per step, measured in turn, one episode per run):")
-    print(f"{'env':28s} {'step':>8s} {'cost':>8s} {'physics':>8s} {'env code':>9s}")
-    clamped = False
-    for q in parts.values():
-        star = "*" if q["env_code_clamped"] else " "
-        clamped |= q["env_code_clamped"]
-        print(f"{q['env']:28s} {q['step_us']:8.2f} {q['cost_us']:8.2f} {q['physics_us']:8.2f} "
-              f"{q['env_code_us']:8.2f}{star}")
-    if clamped:
-        print("* cost + physics, timed alone, came out above the whole step (timing noise): env code shown as 0")
+            note = f"{r['goal']}: {'met' if r['goal_met'] else 'NOT met'}"
+        npy = f"{r['numpy_us_per_call']:9.1f}" if "numpy_us_per_call" in r else f"{'':9s}"
+        print(f"{r['env']:30s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} {npy} "
+              f"{r['env_steps_per_s']:12,.0f} {r['ratio']:7.2f}  {note}")
+    print("(ratio: step time / Pendulum-v1's for single envs, env-steps/s / CartPole-v1's for vector envs; "
+          "numpy us: the same env on its numpy twin, env.compiled = False)")
+    if parts:
+        print("\nsingle-env compiled step, where the time goes (us per step, measured in turn, one episode per run):")
+        print(f"{'env':30s} {'step':>8s} {'compiled call':>14s} {'python':>8s} {'numpy twin':>11s}")
+        for q in parts.values():
+            print(f"{q['env']:30s} {q['step_us']:8.2f} {q['call_us']:14.2f} {q['python_us']:8.2f} "
+                  f"{q['numpy_step_us']:11.2f}")
+    missing = [e for e in OUR_IDS if e not in parts]
+    if missing:
+        print(f"no compiled step (numba missing, VSA_ENVS_NO_NUMBA set, or no kernels): {', '.join(missing)}")
     write_json(records, args.json)
     if not args.no_figures:
         figures_or_note(lambda: figures(records, args.out))

@@ -93,3 +93,65 @@ def test_compiled_linear_switching_events():
             fired += compare_step(model, 0.01, 2, x, u, mode=mode, armed=(mode,),
                                   w=rng.normal(size=1))
     assert fired >= 40  # most of the starts cross their guard inside the step
+
+
+def _actions(env, rng, steps):
+    passive = getattr(env.unwrapped, "passive_action", None)
+    base = np.zeros(env.action_space.shape) if passive is None else np.asarray(passive, dtype=np.float64)
+    return [np.clip(base + rng.normal(0.0, 0.05 if passive is not None else 0.6, base.shape), -1, 1)
+            for _ in range(steps)]
+
+
+@pytest.mark.parametrize("env_id", __import__("vsa_envs").ENV_IDS)
+def test_env_compiled_equals_numpy_twin(env_id):
+    """Every env: the compiled step and the numpy twin (``env.compiled = False``) give the same episode."""
+    import gymnasium as gym
+
+    envs = [gym.make(env_id).unwrapped for _ in range(2)]
+    assert envs[0].compiled, f"{env_id} has no compiled step"
+    envs[1].compiled = False
+    rng = np.random.default_rng(4)
+    actions = _actions(envs[0], rng, 150)
+    out = []
+    for env in envs:
+        obs, _ = env.reset(seed=0)
+        env.disturbance = np.full(env.model.disturbance_dim, 0.05)  # the disturbance field too
+        rows = [(obs, 0.0, False, [])]
+        for a in actions:
+            obs, r, term, trunc, info = env.step(a)
+            rows.append((obs, r, term, [(e.transition, e.time) for e in info["events"]]))
+            if term or trunc:
+                break
+        out.append(rows)
+    assert len(out[0]) == len(out[1])
+    for (o1, r1, t1, e1), (o2, r2, t2, e2) in zip(*out, strict=True):
+        np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-6)
+        assert r1 == pytest.approx(r2, rel=1e-9, abs=1e-12)
+        assert t1 == t2
+        assert [k for k, _ in e1] == [k for k, _ in e2]
+        np.testing.assert_allclose([t for _, t in e1], [t for _, t in e2], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", __import__("vsa_envs").ENV_IDS)
+def test_vector_env_compiled_equals_numpy_twin(env_id):
+    """Every native vector env: the compiled batch step and the numpy batch give the same transitions."""
+    import gymnasium as gym
+
+    vecs = [gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point") for _ in range(2)]
+    vecs[1].compiled = False
+    assert vecs[0].compiled and not vecs[1].compiled
+    rng = np.random.default_rng(5)
+    acts = _actions(vecs[0].template, rng, 60)
+    res = []
+    for v in vecs:
+        obs, _ = v.reset(seed=1)
+        rows = [obs]
+        for a in acts:
+            obs, r, term, trunc, info = v.step(np.tile(a, (3, 1)) + rng.normal(0, 0.01, (3, a.size)))
+            rows += [obs, r, term, trunc]
+        res.append(rows)
+        rng = np.random.default_rng(5)
+        _actions(vecs[0].template, rng, 60)  # the same noise stream for the second run
+    for a, b in zip(*res, strict=True):
+        np.testing.assert_allclose(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64),
+                                   rtol=1e-6, atol=1e-6)

@@ -1190,25 +1190,29 @@ class HybridTaskVectorEnv(VectorEnv):
         if self._needs_reset:
             raise gym.error.ResetNeeded("Cannot call step() before calling reset()")
         tpl, dt, B = self.template, self.dt, self.num_envs
-        a = _as_action(actions, self.action_space.shape)
-        u = _clip_unit(a) * tpl.control_scale
-        if tpl._offset is not None:
-            u += tpl._offset
         steps = self._steps
         k = int(steps[0])
         if not (steps == k).all():  # sub-envs are in lockstep unless reset apart: then t per env
             k = steps
         t = k * dt
-        tracking, control = self._running_terms(u, k, t)
-        x, modes, events, failure = self._simulate(u, t)
-        if tpl._limited.size:
-            tpl._apply_limits(x)
-        bad = ~(np.einsum("bi,bi->b", x, x) < tpl._state_bound_sq)
-        bad &= failure == None  # noqa: E711 (elementwise on an object array)
-        if bad.any():
-            for b in np.flatnonzero(bad):
-                failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
-            x[bad], modes[bad] = self._x[bad], self._modes[bad]
+        if self._use_compiled():
+            u, tracking, control, x, modes, events, failure = self._compiled_physics(actions, k, t)
+        else:
+            a = _as_action(actions, self.action_space.shape)
+            u = _clip_unit(a) * tpl.control_scale
+            if tpl._offset is not None:
+                u += tpl._offset
+            tracking, control = self._running_terms(u, k, t)
+            x, modes, events, failure = self._simulate(u, t)
+            if tpl._limited.size:
+                tpl._apply_limits(x)
+            bad = ~(np.einsum("bi,bi->b", x, x) < tpl._state_bound_sq)
+            bad &= failure == None  # noqa: E711 (elementwise on an object array)
+            if bad.any():
+                for b in np.flatnonzero(bad):
+                    failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
+                x[bad], modes[bad] = self._x[bad], self._modes[bad]
+        self._check_physics(u, x, modes, events, failure)
         steps = steps + 1
         t1 = steps * dt
         extra = np.zeros(B)
@@ -1288,6 +1292,101 @@ class HybridTaskVectorEnv(VectorEnv):
         k_obs = self._steps if not (self._steps == self._steps[0]).all() else int(self._steps[0])
         obs = tpl._observe(self._x, self._modes, k_obs, self._phase, self._steps * dt - self._phase_t0)
         return obs, -cost, terminated, truncated, info
+
+    def _check_physics(self, u: Array, x: Array, modes: np.ndarray, events: np.ndarray, failure: np.ndarray) -> None:
+        """A robot's rules on the step's physics (both paths), before the task's bookkeeping: may set ``failure[b]``
+        (object array, ``None`` where the sub-env has not failed) in place. ``u (B, m)``: the controls applied;
+        ``x (B, n)``, ``modes (B,)``: the new states (limits applied); ``events (B,)``: lists of events."""
+
+    # --- compiled step --------------------------------------------------------------------------
+    @property
+    def compiled(self) -> bool:
+        """Whether the batch steps with the compiled step (the template's :attr:`HybridTaskEnv.compiled`; assign
+        to switch, as on the single env)."""
+        return self.template.compiled
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        self.template.compiled = value
+        self.__dict__.pop("_ck", None)
+
+    def _use_compiled(self) -> bool:
+        tpl = self.template
+        st = tpl._stepper
+        if st is None or (tpl._multiphase and tpl.switching == "time"):
+            return False
+        ck = self.__dict__.get("_ck")
+        if ck is None or ck[0] is not st or ck[1] != len(self._models):
+            if any(model.transitions != st.model.transitions for model, _ in self._models):
+                return False
+            C = np.stack([model.constants for model, _ in self._models])
+            C.flags.writeable = False  # rows typed as the single env's constants: one compiled env_step for both
+            n, m, P = st.n, st.m, len(tpl._phases)
+            Qs = np.ascontiguousarray(np.stack([q for q, _, _ in tpl._ck_costs]))
+            Rs = np.ascontiguousarray(np.stack([r for _, r, _ in tpl._ck_costs]))
+            L = max(len(a) for a in tpl._ck_armed)
+            armed = np.full((P, L), -1, dtype=np.int64)
+            for j, arm in enumerate(tpl._ck_armed):
+                armed[j, : len(arm)] = arm
+            icfg = st.icfg.copy()
+            icfg[4] = tpl._multiphase
+            ev = np.empty((self.num_envs, st.max_events + 1, 2 + 2 * n))
+            ck = (st, len(self._models), C, Qs, Rs, armed, icfg, np.empty((16, max(n, m, 2))), ev)
+            self._ck = ck
+        return True
+
+    def _compiled_physics(self, actions: Any, k: Any, t: Any) -> tuple:
+        """The compiled batch step: ``(u, tracking, control, x, modes, events, failure)``, as the numpy path."""
+        tpl, B = self.template, self.num_envs
+        st, _, C, Qs, Rs, armed, icfg, ws, ev = self._ck
+        A = np.ascontiguousarray(actions, dtype=np.float64)
+        if A.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {A.shape}")
+        n, m = st.n, st.m
+        quadratic = [q for _, _, q in tpl._ck_costs]
+        phase = self._phase if tpl._multiphase else np.zeros(B, dtype=np.int64)
+        ref = tpl._phases[0].running_cost.reference if quadratic[0] else None
+        if not tpl._multiphase and ref is not None:
+            icfg[-1] = 1
+            X_ref = np.ascontiguousarray(np.broadcast_to(tpl._x_ref_row(k), (B, n)))
+        else:
+            icfg[-1] = 0
+            X_ref = np.zeros((B, n))
+        W = self._disturbance if self._disturbance.shape[1] else np.zeros((B, 1))
+        T = np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=np.float64), (B,)))
+        X_out, U_out = np.empty((B, n)), np.empty((B, m))
+        out_i, out_f = np.empty((B, 3), dtype=np.int64), np.empty((B, 2))
+        X = self._x if self._x.flags.c_contiguous else np.ascontiguousarray(self._x)
+        st.fns.step_batch(X, A, W, C, self._model_id, Qs, Rs, phase, X_ref, tpl._ck_act, tpl._ck_lim, st.fcfg,
+                          T, icfg, self._modes, armed, ws, X_out, U_out, ev, out_i, out_f)
+        status = out_i[:, 2]
+        if (status == _compiled.BAD_ACTION).any():
+            raise ValueError(f"actions must be finite, got {actions!r}")
+        tracking, control = out_f[:, 0].copy(), out_f[:, 1].copy()
+        if not all(quadratic):  # costs the kernels do not evaluate: numpy, per phase
+            for j in np.unique(phase):
+                if not quadratic[int(j)]:
+                    idx = np.flatnonzero(phase == j)
+                    terms = tpl._phases[int(j)].running_cost.terms(self._x[idx], U_out[idx], T[idx])
+                    tracking[idx], control[idx] = terms["tracking"], terms["control"]
+        modes = out_i[:, 0].copy()
+        events = np.empty(B, dtype=object)
+        failure = np.full(B, None, dtype=object)
+        events[:] = [[] for _ in range(B)]
+        trs = tpl._nominal[0].transitions
+        n_ev = out_i[:, 1]
+        for b in np.flatnonzero(n_ev):
+            evs = events[b]
+            for e in ev[b, : n_ev[b]]:
+                tr = trs[int(e[1])]
+                evs.append(Event(float(e[0]), int(e[1]), tr.name, e[2 : 2 + n].copy(), e[2 + n :].copy(),
+                                 int(tr.source), int(tr.target)))
+        bad = np.flatnonzero(status != _compiled.OK)
+        for b in bad:
+            failure[b] = {_compiled.ZENO: "zeno", _compiled.OUT_OF_RANGE: "state_out_of_range",
+                          _compiled.NON_FINITE: "non_finite_state"}[int(status[b])]
+            X_out[b], modes[b] = self._x[b], self._modes[b]
+        return U_out, tracking, control, X_out, modes, events, failure
 
     def _running_terms(self, u: Array, k: Any, t: Any) -> tuple[Array, Array]:
         tpl = self.template

@@ -400,8 +400,7 @@ class HopperVSAVectorEnv(HybridTaskVectorEnv):
 
     env_class = HopperVSAEnv
 
-    def _simulate(self, u: Array, t: Any) -> tuple[Array, np.ndarray, np.ndarray, np.ndarray]:
-        x, modes, events, failure = super()._simulate(u, t)
+    def _check_physics(self, u: Array, x: Array, modes: np.ndarray, events: np.ndarray, failure: np.ndarray) -> None:
         tpl = self.template
         # the normal-force rule of a step spent wholly in stance (no event), where no fall already fails it (the
         # single env's order); the base's state-range rule comes first there too
@@ -415,7 +414,6 @@ class HopperVSAVectorEnv(HybridTaskVectorEnv):
                 w = None if w_all is None or not w_all[b].any() else w_all[b]
                 if tpl._fall(x[b]) is None and tpl._pulls(model, x[b], u[b], w):
                     failure[b] = "negative_normal_force"
-        return x, modes, events, failure
 
     def step(self, actions: Any) -> tuple[np.ndarray, Array, np.ndarray, np.ndarray, dict[str, Any]]:
         if self._needs_reset:

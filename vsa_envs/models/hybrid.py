@@ -258,7 +258,8 @@ class ModelKernels:
     """A model's simulation equations as plain functions that numpy and numba both run (module docstring).
 
     Every array argument is component first (``x[i]`` a float in a compiled step, an array over the batch in
-    numpy); ``c`` is :meth:`HybridModel.kernel_constants`; outputs are written into ``out`` (all of it).
+    numpy); ``c`` is :meth:`HybridModel.kernel_constants`; outputs are written into ``out`` (all of it), which
+    never shares memory with the inputs (a kernel may read ``x`` after writing ``out``).
 
     Attributes:
         name: a short identifier of the kernels (part of the compiled functions' cache names).

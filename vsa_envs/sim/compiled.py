@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from vsa_envs.models import hybrid as hybrid_module
 from vsa_envs.models.hybrid import Array, HybridModel, ModelKernels
 
 __all__ = ["HAVE_NUMBA", "CompiledStepper", "compile_kernels", "compiled_available"]
@@ -392,19 +393,20 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_
     return mode, n_ev, status, tracking, control
 
 
-def step_batch(X, A, W, C, model_id, Q, R, X_ref, act, lim, fcfg, T, icfg, modes, armed, armed_row, ws, X_out,
-               U_out, ev, out_i, out_f):
-    """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``,
-    reference ``X_ref[b]``, time ``T[b]``, mode ``modes[b]``, armed transitions ``armed[armed_row[b]]``; events
-    into ``ev[b]`` (``(B, E, 2 + 2 n)``), ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking,
-    control)`` into ``out_f[b]``."""
+def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, icfg, modes, armed, ws, X_out, U_out,
+               ev, out_i, out_f):
+    """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``, the
+    running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[b]``, time ``T[b]``, mode
+    ``modes[b]``, armed transitions ``armed[phase[b]]``; the events into ``ev[b]`` (``(B, E, 2 + 2 n)``),
+    ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking, control)`` into ``out_f[b]``."""
     fc = fcfg.copy()
     ic = icfg.copy()
     for b in range(X.shape[0]):
         fc[0] = T[b]
         ic[0] = modes[b]
-        mode, ne, st, tr, co = env_step(X[b], A[b], W[b], C[model_id[b]], Q, R, X_ref[b], act, lim, fc, ic,
-                                        armed[armed_row[b]], ws, X_out[b], U_out[b], ev[b])
+        j = phase[b]
+        mode, ne, st, tr, co = env_step(X[b], A[b], W[b], C[model_id[b]], Qs[j], Rs[j], X_ref[b], act, lim, fc, ic,
+                                        armed[j], ws, X_out[b], U_out[b], ev[b])
         out_i[b, 0] = mode
         out_i[b, 1] = ne
         out_i[b, 2] = st
@@ -415,7 +417,7 @@ def step_batch(X, A, W, C, model_id, Q, R, X_ref, act, lim, fcfg, T, icfg, modes
 #: the template's functions, in dependency order (and those inlined into their callers)
 TEMPLATE = (_field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _first_event, _watch_list, step_one,
             quadratic_terms, env_step, step_batch)
-_INLINED = (_field, _rk4, _crossed, _hermite_extrema, _watch_list, quadratic_terms)
+_INLINED = (_field, _rk4)
 
 
 # ================================================================================================
@@ -426,7 +428,7 @@ _COMPILED: dict[tuple[Any, ...], types.SimpleNamespace] = {}
 
 def _source_hash(kernels: ModelKernels) -> str:
     h = hashlib.sha1(kernels.name.encode())
-    for path in (*kernels.source, __file__):
+    for path in (*kernels.source, __file__, hybrid_module.__file__):  # the kernels, this template, kernel_helper
         try:
             h.update(Path(path).read_bytes())
         except OSError:  # pragma: no cover - a source that cannot be read: hash its name only
@@ -455,7 +457,7 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
     tag = f"{kernels.name}_{_source_hash(kernels)}"
     njit = numba.njit(cache=True)
     # inlined into their callers at numba's IR level: a call boundary costs array reference counting
-    inline = numba.njit(cache=True, inline="always")
+    inline = numba.njit(cache=True)
     ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
     ns.update(
         model_f=inline(kernels.f),
