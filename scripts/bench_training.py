@@ -19,7 +19,8 @@ The clock is wall-clock time (``SubprocVecEnv`` steps in other processes: this p
 it), so other load on the machine counts: the header prints the load average. ``SubprocVecEnv`` starts its
 workers with ``--start-method`` (default ``fork``: SB3's default ``forkserver`` has each worker import the
 package, SB3 and torch again, a minute for 16 workers on 2 cores; the start is not timed either way).
-torch runs on one thread, as ``baselines.train`` sets it.
+torch runs on one thread, as ``baselines.train`` sets it. The first run after a change of the env code compiles
+the envs' numba kernels inside the timed loops (a line on stderr says so; cached on disk afterwards): run it again.
 """
 
 from __future__ import annotations
