@@ -327,8 +327,7 @@ def numba_compile_pending() -> bool:
 
 
 def say_if_compiling(seconds: str = "~10-20 s on 2 cores") -> bool:
-    """Print ``compiling the planner kernels (first run only, ...)...`` when :func:`numba_compile_pending`."""
-    if numba_compile_pending():
-        print(f"compiling the planner kernels (first run only, {seconds})...", file=sys.stderr, flush=True)
-        return True
-    return False
+    """Whether the planner kernels will compile on their first call (:func:`numba_compile_pending`). The planners
+    say so themselves on stderr when they start compiling (``planners._kernels``' one-line warning), so this only
+    reports it; ``seconds`` is kept for callers of the old signature."""
+    return numba_compile_pending()

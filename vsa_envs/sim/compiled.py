@@ -15,7 +15,8 @@ global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_
 ``model_control_jump``. :func:`compile_kernels` makes a copy of each of them whose globals bind those names
 to one robot's kernels (compiled with ``numba.njit``), named after the robot and a hash of its kernels'
 source, and compiles it with numba's disk cache (``cache=True``): the first process that steps a robot pays
-the compilation (a few seconds, logged once at INFO level by the ``vsa_envs`` logger and printed to stderr),
+the compilation (5-50 s of CPU time on these 2-core machines, announced once on stderr and logged at INFO level
+by the ``vsa_envs`` logger),
 later processes load it from the cache in well under a second. A change of the kernels' source files changes
 the hash and so compiles afresh.
 
@@ -534,7 +535,7 @@ class CompiledStepper:
         if fns.tag not in cls._announced:
             cls._announced.add(fns.tag)
             if not _cached_on_disk(fns.step_one):
-                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, a few seconds; "
+                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, ~5-50 s of CPU; "
                        "cached on disk afterwards)")
                 log.info(msg)
                 print(msg, file=sys.stderr, flush=True)
