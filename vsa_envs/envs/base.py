@@ -518,6 +518,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``), in phases ``phase`` (int or
         ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``)."""
         if self._multiphase:
+            if np.ndim(step) == 0 and np.ndim(phase) == 0 and np.ndim(phase_time) == 0:  # one env
+                return np.array([float(phase), float(phase_time), step * self.dt])
             return np.stack(np.broadcast_arrays(np.asarray(phase, dtype=np.float64),
                                                 np.asarray(phase_time, dtype=np.float64),
                                                 np.asarray(step) * self.dt), axis=-1)

@@ -20,6 +20,7 @@ torque limit, servo bandwidth) is said in each class docstring.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -91,12 +92,24 @@ class _BrachiationBase(HybridTaskEnv):
 
     def _state_features(self, x: Array, phase: Any) -> Array:
         model = self.nominal_model
+        tables = self.__dict__.get("_feature_tables")
+        if tables is None:  # each phase's mode and the bar it swings to, once
+            tables = self._feature_tables = (
+                np.array([ph.mode for ph in self._phases]),
+                np.array([model.bar_position(self._grasp_of(j)) for j in range(len(self._phases))]),
+            )
+        if x.ndim == 1:  # one state (the single env's step): the same numbers without batched numpy calls
+            j = int(phase)
+            q1, q2 = float(x[0]), float(x[1])
+            r = model.gripper(int(tables[0][j]), x)
+            bar = tables[1][j]
+            return np.array([math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), r[0] - bar[0], r[1] - bar[1]])
         q1, q2 = x[..., 0], x[..., 1]
         out = np.empty(x.shape[:-1] + (6,))
         out[..., 0], out[..., 1], out[..., 2], out[..., 3] = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)
         phases = np.asarray(phase, dtype=np.int64)
-        modes = np.array([ph.mode for ph in self._phases])[phases]
-        bars = np.array([model.bar_position(self._grasp_of(j)) for j in range(len(self._phases))])[phases]
+        modes = tables[0][phases]
+        bars = tables[1][phases]
         if np.ndim(modes) == 0:
             r = model.gripper(int(modes), x)[..., :2]
         else:  # a batch: one gripper call per mode
