@@ -48,7 +48,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim.integrators import field, rk4
@@ -352,6 +351,8 @@ class HybridSimulator:
                     break  # an earlier transition already fires
                 gs = g1 if s == h else fn(s)
                 if _crossed(direction, ga, gs):
+                    from scipy.optimize import brentq  # here, not at the top: scipy.optimize takes ~1 s to import
+
                     tau = s if gs == 0.0 else brentq(fn, sa, s, xtol=self.event_tol, rtol=4 * np.finfo(float).eps)
                     break
                 sa, ga = s, gs
