@@ -155,3 +155,35 @@ def test_vector_env_compiled_equals_numpy_twin(env_id):
     for a, b in zip(*res, strict=True):
         np.testing.assert_allclose(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64),
                                    rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("make", [Pendulum, VSAPendulum])
+def test_compiled_linearization_equals_numpy(make):
+    """The planners' RK4 map and its Jacobians (paper 2 eq. 17) compiled equal the numpy chain rule."""
+    from vsa_envs.sim.integrators import rk4_with_jacobians
+
+    model = make()
+    rng = np.random.default_rng(6)
+    X = rng.normal(size=(50, model.state_dim)) * 2.0
+    U = rng.normal(size=(50, model.control_dim))
+    compiled = rk4_with_jacobians(model, 0, X, U, 0.01)
+    reference = rk4_with_jacobians(model, 0, X, U, 0.01, backend="numpy")
+    for c, r in zip(compiled, reference, strict=True):
+        np.testing.assert_allclose(c, r, rtol=1e-13, atol=1e-15)
+
+
+def test_subclass_overriding_the_dynamics_runs_numpy():
+    """A model whose ``f`` is overridden below the class that set the kernels is not run by the kernels: the
+    linearisation (and an env of it) follows the override."""
+    from vsa_envs.models.hybrid import runs_kernels
+    from vsa_envs.sim.integrators import rk4_with_jacobians
+
+    class Faster(VSAPendulum):
+        def f(self, mode, x, u):
+            return super().f(mode, x, u) * 2.0
+
+    assert runs_kernels(VSAPendulum(), jacobians=True) and not runs_kernels(Faster())
+    X, U = np.full((20, 3), 0.3), np.full((20, 2), 0.1)
+    x_next = rk4_with_jacobians(Faster(), 0, X, U, 0.01)[0]
+    np.testing.assert_array_equal(x_next, rk4_with_jacobians(Faster(), 0, X, U, 0.01, backend="numpy")[0])
+    assert not np.allclose(x_next, rk4_with_jacobians(VSAPendulum(), 0, X, U, 0.01)[0])

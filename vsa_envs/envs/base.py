@@ -62,7 +62,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from vsa_envs.costs import QuadraticRunningCost
-from vsa_envs.models.hybrid import Array, HybridModel
+from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
 from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
 from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
@@ -378,8 +378,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def compiled_available(self) -> bool:
         """Whether this env can step with the compiled step: numba is importable (and ``VSA_ENVS_NO_NUMBA`` is
-        not set) and the model has kernels."""
-        return _compiled.compiled_available() and self._nominal[0].kernels is not None
+        not set) and the model's simulation methods are its kernels (:func:`~vsa_envs.models.hybrid.runs_kernels`)."""
+        return _compiled.compiled_available() and runs_kernels(self._nominal[0])
 
     @property
     def compiled(self) -> bool:

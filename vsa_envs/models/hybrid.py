@@ -34,6 +34,7 @@ use), and :mod:`vsa_envs.sim.compiled` compiles the same functions into one call
 from __future__ import annotations
 
 import abc
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,7 +51,10 @@ except ImportError:  # pragma: no cover - numba is optional
 
 Array = NDArray[np.float64]
 
-__all__ = ["Array", "HybridModel", "KernelModel", "ModelKernels", "Transition", "component_first", "kernel_helper"]
+__all__ = [
+    "Array", "HybridModel", "KernelModel", "ModelKernels", "Transition", "component_first", "kernel_helper",
+    "runs_kernels",
+]
 
 
 @dataclass(frozen=True)
@@ -253,6 +257,10 @@ def no_disturbance(mode, x, w, c, out):  # pragma: no cover - trivial
         out[i] = 0.0
 
 
+def no_jacobians(mode, x, u, c, fx, fu):  # pragma: no cover - never called (ModelKernels.jacobians is None)
+    fx[0, 0] = math.nan
+
+
 @dataclass(frozen=True)
 class ModelKernels:
     """A model's simulation equations as plain functions that numpy and numba both run (module docstring).
@@ -272,6 +280,10 @@ class ModelKernels:
         control_jump: ``control_jump(k, u, out)``: the held input after the jump into ``out (m,)``
             (:meth:`HybridModel.control_jump`).
         source: the files whose text the kernels come from (a change there recompiles the step).
+        jacobians: ``jacobians(mode, x, u, c, fx, fu)``: every entry of ``f_x`` into ``fx (n, n)`` and of ``f_u``
+            into ``fu (n, m)``, or ``None`` (the model then implements :meth:`HybridModel.jacobians` in numpy). With
+            it, :meth:`KernelModel.jacobians` calls it, and the planners' linearisation of the discrete map
+            (:func:`vsa_envs.sim.integrators.rk4_with_jacobians`) runs compiled.
     """
 
     name: str
@@ -282,6 +294,26 @@ class ModelKernels:
     jump: Callable = identity_jump
     control_jump: Callable = identity_control_jump
     source: tuple[str, ...] = ()
+    jacobians: Callable | None = None
+
+
+#: the methods :class:`KernelModel` implements with the kernels (and ``jacobians`` where the kernels have it)
+KERNEL_METHODS = ("f", "disturbance_field", "guard", "guard_gradient", "jump", "control_jump")
+
+
+def runs_kernels(model: HybridModel, jacobians: bool = False) -> bool:
+    """Whether ``model``'s simulation methods are its kernels, so a compiled path computes what its numpy methods
+    do: it has :attr:`HybridModel.kernels` and no subclass of the class that set them overrides
+    :data:`KERNEL_METHODS` (nor ``jacobians``, if asked; e.g. a test's model with a broken ``f``)."""
+    kernels = getattr(model, "kernels", None)
+    if kernels is None or (jacobians and kernels.jacobians is None):
+        return False
+    mro = type(model).__mro__
+    owner = next((i for i, cls in enumerate(mro) if "kernels" in cls.__dict__), None)
+    if owner is None:  # kernels set on the instance
+        return False
+    names = KERNEL_METHODS + (("jacobians",) if jacobians else ())
+    return not any(name in cls.__dict__ for cls in mro[:owner] for name in names)
 
 
 class KernelModel(HybridModel):
@@ -346,3 +378,16 @@ class KernelModel(HybridModel):
         out = np.empty(u.shape)
         self.kernels.control_jump(transition, component_first(u), component_first(out))
         return out
+
+    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
+        """``(f_x (..., n, n), f_u (..., n, m))`` from the kernels' ``jacobians`` (models without it override)."""
+        if self.kernels.jacobians is None:
+            raise NotImplementedError(f"{type(self).__name__} defines no jacobians")
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        batch = _out_shape(x, u, 0)
+        n, m = self.state_dim, self.control_dim
+        fx, fu = np.empty(batch + (n, n)), np.empty(batch + (n, m))
+        cf = (lambda a: np.moveaxis(a, (-2, -1), (0, 1))) if batch else (lambda a: a)
+        self.kernels.jacobians(mode, component_first(x), component_first(u), self._c, cf(fx), cf(fu))
+        return fx, fu

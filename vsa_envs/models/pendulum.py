@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, _out_shape, kernel_helper
+from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, kernel_helper
 
 __all__ = ["GRAVITY", "Pendulum", "PendulumParams", "VSAPendulum"]
 
@@ -106,9 +106,44 @@ def pendulum_disturbance(mode, x, w, c, out):
     out[1] = w[0] / c[_INERTIA]
 
 
+@kernel_helper
+def _dtorque_dq(q, k, c):
+    """Derivative of the restoring torque w.r.t. ``q`` (eqs. 29, 31, 33)."""
+    return c[_MGL] * np.cos(q) + k + 3.0 * c[_CUBIC] * q**2
+
+
+def pendulum_jacobians(mode, x, u, c, fx, fu):
+    """Jacobians of eq. (30): ``f_x = [[0, 1], [-dtorque/dq, -d] / (m l^2)]``, ``f_u = [0, 1 / (m l^2)]``."""
+    inv_i = 1.0 / c[_INERTIA]
+    fx[0, 0] = 0.0
+    fx[0, 1] = 1.0
+    fx[1, 0] = -_dtorque_dq(x[0], c[_STIFFNESS], c) * inv_i
+    fx[1, 1] = -c[_DAMPING] * inv_i
+    fu[0, 0] = 0.0
+    fu[1, 0] = inv_i
+
+
+def vsa_pendulum_jacobians(mode, x, u, c, fx, fu):
+    """Jacobians of eq. (32), state ``[q, q', k]``, input ``[u, k']``."""
+    inv_i = 1.0 / c[_INERTIA]
+    for i in range(3):
+        for j in range(3):
+            fx[i, j] = 0.0
+        for j in range(2):
+            fu[i, j] = 0.0
+    fx[0, 1] = 1.0
+    fx[1, 0] = -_dtorque_dq(x[0], x[2], c) * inv_i
+    fx[1, 1] = -c[_DAMPING] * inv_i
+    fx[1, 2] = -x[0] * inv_i
+    fu[1, 0] = inv_i
+    fu[2, 1] = 1.0
+
+
 _SOURCE = (__file__,)
-PENDULUM_KERNELS = ModelKernels("pendulum", pendulum_f, pendulum_disturbance, source=_SOURCE)
-VSA_PENDULUM_KERNELS = ModelKernels("vsa_pendulum", vsa_pendulum_f, pendulum_disturbance, source=_SOURCE)
+PENDULUM_KERNELS = ModelKernels("pendulum", pendulum_f, pendulum_disturbance, source=_SOURCE,
+                                jacobians=pendulum_jacobians)
+VSA_PENDULUM_KERNELS = ModelKernels("vsa_pendulum", vsa_pendulum_f, pendulum_disturbance, source=_SOURCE,
+                                    jacobians=vsa_pendulum_jacobians)
 
 
 class _PendulumBase(KernelModel):
@@ -134,10 +169,6 @@ class _PendulumBase(KernelModel):
         p = self._params
         return np.array([self._mgl, self._inertia, p.damping, p.stiffness, p.cubic_stiffness])
 
-    def _dtorque_dq(self, q: Array, k: Array | float) -> Array:
-        """Derivative of the restoring torque w.r.t. ``q`` (eqs. 29, 31, 33)."""
-        return self._mgl * np.cos(q) + k + 3.0 * self._params.cubic_stiffness * q**2
-
     def _potential(self, q: Array, k: Array | float) -> Array:
         p = self.params
         return (
@@ -156,20 +187,6 @@ class Pendulum(_PendulumBase):
     state_names = ("q", "qdot")
     control_names = ("tau",)
     kernels = PENDULUM_KERNELS
-
-    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        batch = _out_shape(x, u, 0)
-        dtorque_dq = self._dtorque_dq(x[..., 0], self.params.stiffness)
-        inv_i = 1.0 / self.params.inertia
-        fx = np.zeros(batch + (2, 2))
-        fx[..., 0, 1] = 1.0
-        fx[..., 1, 0] = -dtorque_dq * inv_i
-        fx[..., 1, 1] = -self.params.damping * inv_i
-        fu = np.zeros(batch + (2, 1))
-        fu[..., 1, 0] = inv_i
-        return fx, fu
 
     def energy(self, mode: int, x: Array) -> Array:
         """Kinetic + gravitational + spring energy (J); conserved for d = 0, u = 0."""
@@ -194,23 +211,6 @@ class VSAPendulum(_PendulumBase):
         super().__init__(params)
         if self.params.stiffness != 0.0:
             raise ValueError("VSAPendulum carries the stiffness in its state: leave params.stiffness at 0")
-
-    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        batch = _out_shape(x, u, 0)
-        q, k = x[..., 0], x[..., 2]
-        dtorque_dq = self._dtorque_dq(q, k)
-        inv_i = 1.0 / self.params.inertia
-        fx = np.zeros(batch + (3, 3))
-        fx[..., 0, 1] = 1.0
-        fx[..., 1, 0] = -dtorque_dq * inv_i
-        fx[..., 1, 1] = -self.params.damping * inv_i
-        fx[..., 1, 2] = -q * inv_i
-        fu = np.zeros(batch + (3, 2))
-        fu[..., 1, 0] = inv_i
-        fu[..., 2, 1] = 1.0
-        return fx, fu
 
     def energy(self, mode: int, x: Array) -> Array:
         """Energy including the spring ``k q^2 / 2`` (J); conserved for d = 0, u = 0, k' = 0."""

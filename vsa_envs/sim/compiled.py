@@ -415,9 +415,74 @@ def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, ic
         out_f[b, 1] = co
 
 
+def _mat_into(out, P, Q, alpha, R):
+    """``out = P (alpha Q) + R`` for ``P (n, n)``, ``Q (n, k)``, ``R (n, k)`` (``R`` may be ``None``-like: pass
+    zeros)."""
+    n, k = Q.shape
+    for i in range(n):
+        for j in range(k):
+            s = 0.0
+            for p in range(n):
+                s += P[i, p] * (alpha * Q[p, j])
+            out[i, j] = s + R[i, j]
+
+
+def linearize_rk4(mode, X, U, c, h, Xn, A, B):
+    """The RK4 map and its exact Jacobians at every row of ``X (N, n)``, ``U (N, m)`` into ``Xn``, ``A (N, n, n)``,
+    ``B (N, n, m)``: :func:`vsa_envs.sim.integrators.rk4_with_jacobians` (chain rule through the stages)."""
+    N, n = X.shape
+    m = U.shape[1]
+    k = np.empty((4, n))
+    y = np.empty(n)
+    a = np.empty((4, n, n))
+    b = np.empty((4, n, m))
+    dx = np.empty((4, n, n))  # dk_i/dx
+    du = np.empty((4, n, m))  # dk_i/du
+    eye_dx = np.empty((n, n))
+    zeros = np.zeros((n, max(n, m)))
+    for r in range(N):
+        x, u = X[r], U[r]
+        model_f(mode, x, u, c, k[0])  # noqa: F821
+        model_jacobians(mode, x, u, c, a[0], b[0])  # noqa: F821
+        for i in range(n):
+            for j in range(n):
+                dx[0, i, j] = a[0, i, j]
+            for j in range(m):
+                du[0, i, j] = b[0, i, j]
+        for s in range(1, 4):
+            w = 0.5 * h if s < 3 else h
+            for i in range(n):
+                y[i] = x[i] + w * k[s - 1, i]
+            model_f(mode, y, u, c, k[s])  # noqa: F821
+            model_jacobians(mode, y, u, c, a[s], b[s])  # noqa: F821
+            # dk_s/dx = a_s (I + w dk_{s-1}/dx), dk_s/du = a_s (w dk_{s-1}/du) + b_s
+            for i in range(n):
+                for j in range(n):
+                    eye_dx[i, j] = w * dx[s - 1, i, j] + (1.0 if i == j else 0.0)
+            _mat_into(dx[s], a[s], eye_dx, 1.0, zeros[:, :n])
+            _mat_into(du[s], a[s], du[s - 1], w, b[s])
+        h6 = h / 6.0
+        for i in range(n):
+            Xn[r, i] = x[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+            for j in range(n):
+                A[r, i, j] = (1.0 if i == j else 0.0) + h6 * (dx[0, i, j] + 2.0 * dx[1, i, j] + 2.0 * dx[2, i, j]
+                                                               + dx[3, i, j])
+            for j in range(m):
+                B[r, i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
+
+
+def rk4_rows(mode, X, U, c, h, Xn):
+    """One RK4 step of every row of ``X (N, n)``, ``U (N, m)`` into ``Xn`` (:func:`vsa_envs.sim.integrators.rk4`)."""
+    N, n = X.shape
+    ws = np.empty((6, n))
+    w0 = np.zeros(1)
+    for r in range(N):
+        _rk4(mode, X[r], U[r], w0, False, c, h, Xn[r], ws)
+
+
 #: the template's functions, in dependency order (and those inlined into their callers)
 TEMPLATE = (_field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _first_event, _watch_list, step_one,
-            quadratic_terms, env_step, step_batch)
+            quadratic_terms, env_step, step_batch, _mat_into, linearize_rk4, rk4_rows)
 _INLINED = (_field, _rk4)
 
 
@@ -451,7 +516,7 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
     if not HAVE_NUMBA:
         raise ImportError("numba is not importable (pip install vsa-envs[fast]) or VSA_ENVS_NO_NUMBA is set")
     key = (kernels.name, kernels.f, kernels.disturbance, kernels.guard, kernels.guard_gradient, kernels.jump,
-           kernels.control_jump)
+           kernels.control_jump, kernels.jacobians)
     done = _COMPILED.get(key)
     if done is not None:
         return done
@@ -467,6 +532,7 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
         model_guard_gradient=inline(kernels.guard_gradient),
         model_jump=inline(kernels.jump),
         model_control_jump=inline(kernels.control_jump),
+        model_jacobians=inline(kernels.jacobians if kernels.jacobians is not None else hybrid_module.no_jacobians),
     )
     out = types.SimpleNamespace(tag=tag)
     for fn in TEMPLATE:

@@ -11,9 +11,11 @@ arithmetic is exactly that of the undisturbed field.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from vsa_envs.models.hybrid import Array, HybridModel
+from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
 
 __all__ = ["euler", "euler_with_jacobians", "field", "rk4", "rk4_with_jacobians"]
 
@@ -63,15 +65,36 @@ def rk4(model: HybridModel, mode: int, x: Array, u: Array, h: float | Array, w: 
     return x + (hv / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def _compiled_rows(model: HybridModel, x: Array, u: Array, h: float | Array, jacobians: bool) -> Any:
+    """The robot's compiled template when ``x (N, n)``, ``u (N, m)`` and a scalar ``h`` can run compiled (the model
+    has kernels, with ``jacobians`` if asked, and numba is there), else ``None``."""
+    if not runs_kernels(model, jacobians) or np.ndim(h) != 0:
+        return None
+    if x.ndim != 2 or u.ndim != 2 or x.shape[0] != u.shape[0] or x.shape[0] < 8:  # a few rows: numpy is as fast
+        return None
+    from vsa_envs.sim import compiled
+
+    return compiled.compile_kernels(model.kernels) if compiled.compiled_available() else None
+
+
 def rk4_with_jacobians(
-    model: HybridModel, mode: int, x: Array, u: Array, h: float | Array
+    model: HybridModel, mode: int, x: Array, u: Array, h: float | Array, backend: str = "auto"
 ) -> tuple[Array, Array, Array]:
     """RK4 step and the exact Jacobians of the discrete RK4 map (chain rule through the stages).
 
-    Returns ``(x_next (..., n), A = dx_next/dx (..., n, n), B = dx_next/du (..., n, m))``.
+    Returns ``(x_next (..., n), A = dx_next/dx (..., n, n), B = dx_next/du (..., n, m))``. ``backend="auto"`` runs a
+    batch ``(N, n)`` of a model with kernel Jacobians compiled (:func:`vsa_envs.sim.compiled.linearize_rk4`, the same
+    arithmetic to round-off), ``"numpy"`` always the code below.
     """
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
+    fns = _compiled_rows(model, x, u, h, True) if backend == "auto" else None
+    if fns is not None:
+        N, n = x.shape
+        m = u.shape[1]
+        out = (np.empty((N, n)), np.empty((N, n, n)), np.empty((N, n, m)))
+        fns.linearize_rk4(int(mode), np.ascontiguousarray(x), np.ascontiguousarray(u), model.constants, float(h), *out)
+        return out
     hv = _h(h)
     hm = h if np.ndim(h) == 0 else np.asarray(h)[..., None, None]
     n = x.shape[-1]
