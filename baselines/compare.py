@@ -57,13 +57,19 @@ __all__ = [
     "ALL_AGENTS",
     "Condition",
     "ZeroAgent",
+    "condition",
+    "condition_env",
+    "condition_families",
+    "condition_sizes",
     "conditions",
     "evaluate",
     "initial_states",
     "main",
     "make_agents",
     "markdown",
+    "rl_available",
     "rollout",
+    "success_rate",
 ]
 
 ALL_AGENTS = ("oc_open", "oc_closed", "oc_rh", "sac", "ppo", "zero")
@@ -183,54 +189,100 @@ def _push_time(base: Any) -> float:
     return 0.25 * float(base.task.phases[0].duration)
 
 
-def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
-    """The perturbations for ``env``: pushes sized on the inertia of its first coordinate
-    (``push_inertia``), model-plant mismatch of each family the env lists (``mismatch_parameters``: mass,
-    length, damping by +-10 / 20 %; the env's own factors where it gives them, e.g. the MACCEPA servo bandwidth
-    20 -> 50 1/s), action and observation noise. ``quick`` keeps the larger sizes and skips damping."""
-    from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
+#: the condition families every env has (the model-plant mismatch families are the env's ``mismatch_parameters``,
+#: ``paper_pushes`` is the env's ``paper_push_schedule`` where it has one)
+FAMILIES = ("nominal", "push", "paper_pushes", "action_noise", "obs_noise")
+#: duration of the comparison's impulse push (s)
+PUSH_DURATION = 0.05
 
+
+def condition_sizes(env: gym.Env, quick: bool = False) -> list[tuple[str, float]]:
+    """``(family, size)`` of each perturbation of the comparison for ``env``, in order (see :func:`conditions`):
+    the sizes of :func:`condition`. ``quick`` keeps the larger sizes and skips damping."""
     base = env.unwrapped
-    t_push = _push_time(base)
-    inertia = float(base.push_inertia)
-    out = [Condition("nominal", 0.0, "nominal", lambda e: e)]
-    duration = 0.05
-    # impulses giving a velocity jump dq' = impulse / inertia of 0.25, 0.5 and 1 rad/s
-    dqs = (0.5, 1.0) if quick else (0.25, 0.5, 1.0)
-    for dq in dqs:
-        torque = dq * inertia / duration
-        out.append(
-            Condition(
-                "push",
-                dq,
-                f"push {dq:g} {base.push_units}",
-                lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=duration),
-            )
-        )
-    schedule = getattr(base, "paper_push_schedule", None)
-    if schedule:  # the paper's own pushes (paper 2 Fig. 7: the hopper), an env argument
-        out.append(Condition("paper_pushes", 0.0, "paper's push schedule", lambda e: e, {"push_schedule": schedule}))
+    out = [("nominal", 0.0)]
+    out += [("push", dq) for dq in ((0.5, 1.0) if quick else (0.25, 0.5, 1.0))]
+    if getattr(base, "paper_push_schedule", None):
+        out.append(("paper_pushes", 0.0))
     default = (0.8, 1.2) if quick else (0.8, 0.9, 1.1, 1.2)
-    for name, paths in base.mismatch_parameters.items():
+    for name in base.mismatch_parameters:
         own = base.mismatch_factors.get(name)
         if quick and own is None and name == "damping":
             continue
         factors = own or default
         if quick and len(factors) > 2:
             factors = (factors[0], factors[-1])
-        for f in factors:
-            what = name.replace("_", " ")
-            label = f"{what} x{f:g}" if abs(f - 1) >= 1 else f"{what} {100 * (f - 1):+.0f} %"
-            out.append(
-                Condition(
-                    name, f - 1.0, label, lambda e, p=paths, f=f: ParameterMismatch(e, dict.fromkeys(p, f))
-                )
-            )
-    for std in (0.1,) if quick else (0.05, 0.1, 0.2):
-        out.append(Condition("action_noise", std, f"action noise {std:g}", lambda e, sd=std: ActionNoise(e, sd)))
-    for std in (0.02,) if quick else (0.01, 0.02, 0.05):
-        out.append(Condition("obs_noise", std, f"obs. noise {std:g}", lambda e, sd=std: ObservationNoise(e, sd)))
+        out += [(name, f - 1.0) for f in factors]
+    out += [("action_noise", std) for std in ((0.1,) if quick else (0.05, 0.1, 0.2))]
+    out += [("obs_noise", std) for std in ((0.02,) if quick else (0.01, 0.02, 0.05))]
     return out
+
+
+def condition_families(env: gym.Env) -> tuple[str, ...]:
+    """The condition families :func:`condition` knows for ``env``."""
+    base = env.unwrapped
+    papers = ("paper_pushes",) if getattr(base, "paper_push_schedule", None) else ()
+    return ("nominal", "push", *papers, *base.mismatch_parameters, "action_noise", "obs_noise")
+
+
+def condition(env: gym.Env, family: str, size: float) -> Condition:
+    """One perturbation of ``env``'s comparison, by ``family`` and signed ``size``:
+
+    * ``nominal`` (size 0);
+    * ``push``: an impulse giving a velocity jump ``dq' = size`` (rad/s; the hopper: m/s) on the first coordinate
+      (``impulse = size * push_inertia``, over :data:`PUSH_DURATION` a quarter into the movement);
+    * ``paper_pushes`` (size 0): the paper's push schedule, an env argument (the hopper);
+    * a family of the env's ``mismatch_parameters`` (mass, length, damping, ...): the plant's parameters times
+      ``1 + size`` (the model keeps the nominal ones);
+    * ``action_noise``, ``obs_noise``: Gaussian noise of std ``size``.
+
+    Raises:
+        ValueError: a family the env does not have (:func:`condition_families`).
+    """
+    from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
+
+    base = env.unwrapped
+    size = float(size)
+    if family == "nominal":
+        return Condition("nominal", 0.0, "nominal", lambda e: e)
+    if family == "push":
+        t_push = _push_time(base)
+        torque = size * float(base.push_inertia) / PUSH_DURATION
+        return Condition(
+            "push",
+            size,
+            f"push {size:g} {base.push_units}",
+            lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=PUSH_DURATION),
+        )
+    schedule = getattr(base, "paper_push_schedule", None)
+    if family == "paper_pushes" and schedule:  # the paper's own pushes (paper 2 Fig. 7: the hopper), an env argument
+        return Condition("paper_pushes", 0.0, "paper's push schedule", lambda e: e, {"push_schedule": schedule})
+    if family in base.mismatch_parameters:
+        paths = base.mismatch_parameters[family]
+        f = round(1.0 + size, 12)  # the factor as written (0.8, not 0.8000000000000000444 - 1 + 1)
+        what = family.replace("_", " ")
+        label = f"{what} x{f:g}" if abs(f - 1) >= 1 else f"{what} {100 * (f - 1):+.0f} %"
+        return Condition(family, size, label, lambda e, p=paths, f=f: ParameterMismatch(e, dict.fromkeys(p, f)))
+    if family == "action_noise":
+        return Condition("action_noise", size, f"action noise {size:g}", lambda e, sd=size: ActionNoise(e, sd))
+    if family == "obs_noise":
+        return Condition("obs_noise", size, f"obs. noise {size:g}", lambda e, sd=size: ObservationNoise(e, sd))
+    raise ValueError(f"{base.spec.id if base.spec else type(base).__name__} has no condition family {family!r}; "
+                     f"it has {', '.join(condition_families(env))}")  # fmt: skip
+
+
+def conditions(env: gym.Env, quick: bool = False) -> list[Condition]:
+    """The perturbations for ``env``: pushes sized on the inertia of its first coordinate
+    (``push_inertia``), model-plant mismatch of each family the env lists (``mismatch_parameters``: mass,
+    length, damping by +-10 / 20 %; the env's own factors where it gives them, e.g. the MACCEPA servo bandwidth
+    20 -> 50 1/s), action and observation noise. ``quick`` keeps the larger sizes and skips damping.
+    (:func:`condition` of each of :func:`condition_sizes`.)"""
+    return [condition(env, family, size) for family, size in condition_sizes(env, quick)]
+
+
+def condition_env(env_id: str, cond: Condition, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
+    """The plant of ``cond``: ``gym.make(env_id, **env_kwargs, **cond.kwargs)`` wrapped by the condition."""
+    return cond.wrap(gym.make(env_id, **{**(env_kwargs or {}), **cond.kwargs}))
 
 
 def initial_states(env: gym.Env, n: int, seed: int) -> list[np.ndarray]:
@@ -281,14 +333,23 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
 
 
 def make_agents(
-    env: gym.Env, env_id: str, names: Sequence[str], models_dir: Path | None = None, replan_every: int = 20
+    env: gym.Env,
+    env_id: str,
+    names: Sequence[str],
+    models_dir: Path | None = None,
+    replan_every: int = 20,
+    plans: dict[str, Any] | None = None,
 ):
-    """``{name: agent}`` for the requested names; a missing RL zip is reported and skipped."""
+    """``{name: agent}`` for the requested names, and notes; a missing RL zip is reported and skipped.
+
+    The OC agents share one plan of ``env`` (its nominal model); ``plans``: a cache of it, ``{"oc": agent}``,
+    filled on the first call and reused by the next ones with the same dict (one plan per env and worker of
+    :mod:`baselines.benchmark`)."""
     from planners.agent import OCAgent
 
     agents: dict[str, Any] = {}
     notes: list[str] = []
-    oc = None
+    oc = None if plans is None else plans.get("oc")
     for name in names:
         if name.startswith("oc_"):
             if oc is None:
@@ -299,6 +360,8 @@ def make_agents(
                     f"{env_id}: OC plan J={oc.plan.cost:.6g} in {time.perf_counter() - t0:.2f} s "
                     f"(converged={oc.plan.converged})"
                 )
+                if plans is not None:
+                    plans["oc"] = oc
             mode = {"oc_open": "open_loop", "oc_closed": "closed_loop", "oc_rh": "receding_horizon"}[name]
             if mode == "receding_horizon" and not hasattr(oc.task, "reference"):
                 notes.append(f"{env_id}: {name} skipped (the receding horizon re-plans periodic tasks only)")
@@ -320,6 +383,15 @@ def make_agents(
         else:
             raise ValueError(f"unknown agent {name!r}; choose from {ALL_AGENTS}")
     return agents, notes
+
+
+def success_rate(results: Sequence[dict[str, Any]]) -> float:
+    """The success of :func:`rollout` results: for tasks with switches (the bars of brachiation, the hopper's
+    touchdowns) the switches reached of those to reach, summed over the episodes; for a tracking task the
+    fraction of episodes that did not fail."""
+    if results[0]["goal"]:
+        return sum(r["reached"] for r in results) / sum(r["goal"] for r in results)
+    return 1.0 - sum(r["failure"] is not None for r in results) / len(results)
 
 
 def _oc_initial_guess(env: gym.Env):
@@ -375,7 +447,7 @@ def evaluate(
         total=len(conds) * len(agents) * len(x0s), desc=f"{env_id.split('/')[-1]} episodes", disable=not show_progress
     )
     for cond in conds:
-        env = cond.wrap(gym.make(env_id, **{**kwargs, **cond.kwargs}))
+        env = condition_env(env_id, cond, kwargs)
         for name, agent in agents.items():
             bar.set_postfix_str(f"{cond.label}, {name}", refresh=False)
             t0 = time.perf_counter()
@@ -402,11 +474,7 @@ def evaluate(
                     "failures": int(sum(r["failure"] is not None for r in res)),
                     "goal_events": res[0]["goal"],
                     # bars grasped of bars to grasp (the task's switches); 1 - failures for a tracking task
-                    "success": (
-                        sum(r["reached"] for r in res) / sum(r["goal"] for r in res)
-                        if res[0]["goal"]
-                        else 1.0 - sum(r["failure"] is not None for r in res) / len(res)
-                    ),
+                    "success": success_rate(res),
                     "wall_s": time.perf_counter() - t0,
                 }
             )
@@ -621,7 +689,8 @@ def _build_parser():
     return p
 
 
-def _rl_available() -> bool:
+def rl_available() -> bool:
+    """Whether torch and Stable-Baselines3 import (the ``rl`` extra: the ``sac`` and ``ppo`` agents)."""
     try:
         import stable_baselines3  # noqa: F401
         import torch  # noqa: F401
@@ -643,7 +712,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.agents is not None:  # asked for explicitly: an error without the rl extra
             for mod in ("torch", "stable_baselines3"):
                 require(mod, f"agent(s) {','.join(a for a in names if a in RL_AGENTS)}")
-        elif not _rl_available():
+        elif not rl_available():
             names = [a for a in names if a not in RL_AGENTS]
             pre_notes.append('sac, ppo skipped: torch / stable-baselines3 not installed (pip install -e ".[rl]")')
     if any(a in RL_AGENTS for a in names):

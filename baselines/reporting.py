@@ -57,6 +57,8 @@ EXTRAS = {
     "moviepy": "render",
     "numba": "fast",
     "tensorboard": "tensorboard",
+    "ray": "ray",
+    "rliable": "stats",
 }
 
 

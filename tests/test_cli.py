@@ -12,6 +12,7 @@ from _cli import ROOT, run_cli
 CLIS = {
     "compare": ["-m", "baselines.compare"],
     "compare wrapper": ["scripts/compare.py"],
+    "benchmark": ["-m", "baselines.benchmark"],
     "train": ["-m", "baselines.train"],
     "paper 1": ["scripts/reproduce_paper1_pendulum.py"],
     "paper 2": ["scripts/reproduce_paper2_linear.py"],
@@ -64,7 +65,7 @@ def test_help_documents_every_option_and_the_common_ones(helps, name):
         assert opt in text, f"{name}: no {opt}"
 
 
-@pytest.mark.parametrize("name", ["compare", "paper 1", "paper 2", "bench envs", "bench planners", "demo"])
+@pytest.mark.parametrize("name", ["compare", "benchmark", "paper 1", "paper 2", "bench envs", "bench planners", "demo"])
 def test_help_lists_the_figures(helps, name):
     assert "figures written to --out" in helps[name] and ".png" in helps[name]
 
@@ -90,7 +91,8 @@ def test_train_without_torch_is_a_one_line_error(tmp_path):
 
 
 def test_reporting_needs_no_torch_nor_matplotlib():
-    code = "import sys, baselines.reporting, baselines.compare; print(sorted({'torch', 'stable_baselines3', " \
+    code = "import sys, baselines.reporting, baselines.compare, baselines.benchmark, baselines.stats; " \
+           "print(sorted({'torch', 'stable_baselines3', " \
            "'matplotlib', 'tqdm'} & set(sys.modules)))"  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
