@@ -518,7 +518,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``), in phases ``phase`` (int or
         ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``)."""
         if self._multiphase:
-            if np.ndim(step) == 0 and np.ndim(phase) == 0 and np.ndim(phase_time) == 0:  # one env
+            if not isinstance(step, np.ndarray) and not isinstance(phase, np.ndarray) \
+                    and not isinstance(phase_time, np.ndarray):  # one env
                 return np.array([float(phase), float(phase_time), step * self.dt])
             return np.stack(np.broadcast_arrays(np.asarray(phase, dtype=np.float64),
                                                 np.asarray(phase_time, dtype=np.float64),
@@ -910,6 +911,19 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         observation bounds."""
         if self._plain_obs and x.ndim == 1 and step < len(self._ref_table):  # one state, the periodic reference
             obs = np.concatenate((x, self._ref_table[step]))
+            np.maximum(obs, self._obs_low, out=obs)
+            np.minimum(obs, self._obs_high, out=obs)
+            return obs.astype(np.float32)
+        if x.ndim == 1:  # one state: [x, state features, mode one-hot, task features] in one concatenate
+            parts = [x]
+            if self._n_extra:
+                parts.append(self._state_features(x, phase))
+            if self._n_modes_obs:
+                onehot = np.zeros(self._n_modes_obs)
+                onehot[int(mode)] = 1.0
+                parts.append(onehot)
+            parts.append(self._task_features(step, phase, phase_time))
+            obs = np.concatenate(parts)
             np.maximum(obs, self._obs_low, out=obs)
             np.minimum(obs, self._obs_high, out=obs)
             return obs.astype(np.float32)

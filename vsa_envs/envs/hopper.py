@@ -280,6 +280,10 @@ class HopperVSAEnv(HybridTaskEnv):
         return np.array([-1.0, -1.0, -1.0, -1.0, -b, -v]), np.array([1.0, 1.0, 1.0, 1.0, b, v])
 
     def _state_features(self, x: Array, phase: Any) -> Array:
+        if x.ndim == 1:  # one state (the single env's step): the same numbers on floats
+            th, ph, c0 = float(x[2]), float(x[3]), self.nominal_model.params.r0
+            s, c = math.sin(th), math.cos(th)
+            return np.array([s, c, math.sin(ph), math.cos(ph), x[1] - x[4] * c, x[5] * c + x[6] * s + c0 * x[7]])
         th, ph = x[..., 2], x[..., 3]
         out = np.empty(x.shape[:-1] + (6,))
         s, c = np.sin(th), np.cos(th)
