@@ -480,7 +480,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         return type(self._nominal[0])(params)
 
     def _failure(self, x: Array, mode: int, phase: int, t: float) -> str | None:
-        """The robot's own failure predicate on the new state (a fall, a miss): a reason, or ``None``."""
+        """The robot's own failure predicate on the new state (a fall, a miss): a reason, or ``None``. In
+        :meth:`step`, ``self._step_control`` holds the control applied in the step and ``self.disturbance`` the
+        generalised force."""
         return None
 
     def _event_failure(self, event: Event) -> str | None:
@@ -756,6 +758,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 frac = min(max((self._phase_t0 - t) / dt, 0.0), 1.0)
                 tracking, control = tracking * frac, control * frac
         if failure is None and not success:
+            self._step_control = u  # what _failure may read: the control applied in this step
             failure = self._failure(x, mode, self._phase, t1)
         if failure is None and not success and self._multiphase:
             elapsed = t1 - self._phase_t0

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, _as_action, _info_array, make_params, positive
+from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, _info_array, make_params, positive
 from vsa_envs.models.hopper import FLIGHT, STANCE, HopperParams, PassiveGait, VSAHopper
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.simulator import Event
@@ -236,8 +236,7 @@ class HopperVSAEnv(HybridTaskEnv):
         task = hopper_task(model, n_hops=self.n_hops, times=times, dt=positive(dt, "dt"), Q_T1=Q_T1, Q_Tf=Q_Tf,
                            R=R, x0=self.gait.x0)  # fmt: skip
         lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)
-        self._u_now: Array | None = None  # the command and push of the step in progress (the normal-force rule)
-        self._w_now: Array | None = None
+        self._in_step = False  # in step(): the normal-force rule reads the step's control and push
         self._phase_before = 0
         self._event_starts: dict[int, float] | None = None
         super().__init__(
@@ -311,8 +310,9 @@ class HopperVSAEnv(HybridTaskEnv):
 
     def _failure(self, x: Array, mode: int, phase: int, t: float) -> str | None:
         reason = self._fall(x)
-        if reason is None and mode == STANCE and self._u_now is not None and phase == self._phase_before:
-            if self._pulls(self.model, x, self._u_now, self._w_now):
+        if reason is None and mode == STANCE and self._in_step and phase == self._phase_before:
+            w = self._disturbance if self._disturbance.any() else None
+            if self._pulls(self.model, x, self._step_control, w):
                 return "negative_normal_force"
         return reason
 
@@ -350,18 +350,16 @@ class HopperVSAEnv(HybridTaskEnv):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             return super().step(action)  # raises ResetNeeded
-        u = self.action_to_control(_as_action(action, self.action_space.shape))
         d0 = self._disturbance
         push = float(self.push_at(self.t)) if self.push_schedule else 0.0
         if push:
             self._disturbance = d0 + push
-        self._u_now = u
-        self._w_now = self._disturbance if self._disturbance.any() else None
+        self._in_step = True
         self._phase_before = self._phase
         try:
             obs, reward, terminated, truncated, info = super().step(action)
         finally:
-            self._disturbance, self._u_now, self._w_now = d0, None, None
+            self._disturbance, self._in_step = d0, False
         self._success = bool(info.get("success", False))
         hops = self.n_hops if self._success else self._phase // 2
         info["hops"] = hops
