@@ -101,9 +101,9 @@ class _BrachiationBase(HybridTaskEnv):
         if x.ndim == 1:  # one state (the single env's step): the same numbers without batched numpy calls
             j = int(phase)
             q1, q2 = float(x[0]), float(x[1])
-            r = model.gripper(int(tables[0][j]), x)
+            rx, ry = model.gripper_xy(int(tables[0][j]), q1, q2)
             bar = tables[1][j]
-            return np.array([math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), r[0] - bar[0], r[1] - bar[1]])
+            return np.array([math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), rx - bar[0], ry - bar[1]])
         q1, q2 = x[..., 0], x[..., 1]
         out = np.empty(x.shape[:-1] + (6,))
         out[..., 0], out[..., 1], out[..., 2], out[..., 3] = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)

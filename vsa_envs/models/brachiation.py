@@ -729,6 +729,18 @@ class _BrachiatorBase(KernelModel):
         """Bar of ``grasp_{transition+1}`` relative to the handhold it is swung from, ``(d_j, h_j)`` (m)."""
         return np.array(self._bar_xy[transition])
 
+    def gripper_xy(self, mode: int, q1: float, q2: float) -> tuple[float, float]:
+        """The free gripper's position ``r`` (m) at one configuration, on floats (the single env's observation):
+        the same kernel helper as :meth:`gripper`, without numpy arrays."""
+        ks = self.__dict__.get("_arm_floats")
+        if ks is None:
+            ks = self._arm_floats = {}
+        k = ks.get(mode)
+        if k is None:
+            k = ks[mode] = tuple(float(v) for v in self.arm(mode).constants)
+        rx, ry, _, _ = _arm_gripper_state(k, 0, q1, q2, 0.0, 0.0)
+        return float(rx), float(ry)
+
     def gripper(self, mode: int, x: Array) -> Array:
         """``y = [r, r']`` of the free gripper, origin at the current handhold (m, m/s): ``(..., 4)``."""
         x = np.asarray(x, dtype=np.float64)
