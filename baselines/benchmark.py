@@ -660,6 +660,8 @@ def plot_env(summary: Sequence[Mapping[str, Any]], env_id: str, out: Path, confi
         err = np.array([[r["iqm"] - r["ci_low"] for _, r in pts], [r["ci_high"] - r["iqm"] for _, r in pts]])
         style = {k: v for k, v in AGENT_STYLES.get(agent, {}).items() if k in ("color", "marker", "ms", "mfc")}
         ax.errorbar(x, y, yerr=np.maximum(err, 0), ls="none", capsize=2, label=AGENT_LABELS.get(agent, agent), **style)
+    for i in range(1, len(keys)):  # a faint line between the conditions
+        ax.axvline(i - 0.5, color="0.88", lw=0.8, zorder=0)
     if all(r["ci_low"] > 0 for r in er):
         ax.set_yscale("log")
     ax.set_xticks(range(len(keys)), labels, rotation=35, ha="right", fontsize=8)
