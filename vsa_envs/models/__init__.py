@@ -12,7 +12,7 @@ from vsa_envs.models.brachiation import (
     paper1_arm,
 )
 from vsa_envs.models.hopper import HopperParams, PassiveGait, VSAHopper, passive_gait, run_strides
-from vsa_envs.models.hybrid import Array, HybridModel, Transition
+from vsa_envs.models.hybrid import Array, HybridModel, KernelModel, ModelKernels, Transition, runs_kernels
 from vsa_envs.models.linear_switching import LinearSwitchingParams, LinearSwitchingSystem
 from vsa_envs.models.pendulum import GRAVITY, Pendulum, PendulumParams, VSAPendulum
 
@@ -21,10 +21,12 @@ __all__ = [
     "Array",
     "HopperParams",
     "HybridModel",
+    "KernelModel",
     "LinearSwitchingParams",
     "LinearSwitchingSystem",
     "MACCEPABrachiator",
     "MACCEPABrachiatorParams",
+    "ModelKernels",
     "PassiveGait",
     "Pendulum",
     "PendulumParams",
@@ -40,4 +42,5 @@ __all__ = [
     "paper1_arm",
     "passive_gait",
     "run_strides",
+    "runs_kernels",
 ]
