@@ -517,3 +517,34 @@ def test_goal_events_count_the_switches_to_reach(env_id, kwargs, goal):
     env.reset(seed=0)
     assert env.n_goal_events == goal
     assert env.events_reached(True) == goal and env.events_reached(False) == 0
+
+
+def test_vector_env_periodicity_cost_uses_each_start():
+    """A periodic task with a periodicity weight (paper 1 eq. 9): the vector env charges each sub-env's final cost
+    against its own start (a reset option's state), as the single env does."""
+    from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv
+    from vsa_envs.models import Pendulum
+    from vsa_envs.primitives import PeriodicPrimitive
+    from vsa_envs.tasks import PeriodicTrackingTask
+
+    class _PeriodicEnv(HybridTaskEnv):
+        def __init__(self, render_mode=None, max_episode_steps=None):
+            task = PeriodicTrackingTask(PeriodicPrimitive.sine(0.5, 2 * np.pi), Q=np.eye(2), R=np.eye(1) * 0.1,
+                                        state_dim=2, dt=0.05, P_T=np.eye(2) * 100.0)
+            super().__init__(Pendulum(), task, control_scale=(5.0,), render_mode=render_mode,
+                             max_episode_steps=max_episode_steps)
+
+    class _PeriodicVectorEnv(HybridTaskVectorEnv):
+        env_class = _PeriodicEnv
+
+    starts = np.array([[0.3, 0.0], [-0.2, 0.5]])
+    vec = _PeriodicVectorEnv(num_envs=2)
+    vec.reset(seed=0, options={"state": starts})
+    singles = [_PeriodicEnv() for _ in range(2)]
+    for env, x0 in zip(singles, starts, strict=True):
+        env.reset(seed=0, options={"state": x0})
+    a = np.full((2, 1), 0.2, dtype=np.float32)
+    for _ in range(singles[0].max_episode_steps):
+        _, r_vec, *_ = vec.step(a)
+        r_single = [env.step(a[b])[1] for b, env in enumerate(singles)]
+        np.testing.assert_allclose(r_vec, r_single, rtol=1e-12, atol=1e-12)

@@ -1084,6 +1084,7 @@ class HybridTaskVectorEnv(VectorEnv):
         B, tpl = self.num_envs, self.template
         if which.all():
             self._x = x
+            self._x_start = x.copy()  # each sub-env's start (the periodicity cost, eq. 9, compares with it)
             self._modes = np.full(B, tpl._phases[0].mode, dtype=np.int64)
             self._steps = np.zeros(B, dtype=np.int64)
             self._phase = np.zeros(B, dtype=np.int64)
@@ -1093,6 +1094,7 @@ class HybridTaskVectorEnv(VectorEnv):
             self._last_control = np.zeros((B, tpl.control_scale.size))
             return
         self._x[which] = x[which]
+        self._x_start[which] = x[which]
         self._modes[which] = tpl._phases[0].mode
         self._steps[which] = 0
         self._phase[which] = 0
@@ -1483,10 +1485,6 @@ class HybridTaskVectorEnv(VectorEnv):
             sim = HybridSimulator(model, tpl.dt, tpl._substeps, watch=tpl._armed[phase][:1])
             cache[(model_id, phase)] = sim
         return sim
-
-    @property
-    def _x_start(self) -> Array:
-        return np.broadcast_to(self.template.initial_state, self._x.shape)
 
     def _autoreset(self, done: Array) -> None:
         tpl = self.template
