@@ -157,7 +157,13 @@ def test_vector_env_compiled_equals_numpy_twin(env_id):
                                    rtol=1e-6, atol=1e-6)
 
 
-@pytest.mark.parametrize("make", [Pendulum, VSAPendulum])
+def _torque_brachiator():
+    from vsa_envs.models import TorqueBrachiator
+
+    return TorqueBrachiator()
+
+
+@pytest.mark.parametrize("make", [Pendulum, VSAPendulum, _torque_brachiator])
 def test_compiled_linearization_equals_numpy(make):
     """The planners' RK4 map and its Jacobians (paper 2 eq. 17) compiled equal the numpy chain rule."""
     from vsa_envs.sim.integrators import rk4_with_jacobians

@@ -257,6 +257,32 @@ def _arm_accel(c, a, q1, q2, qd1, qd2, t1, t2):
 
 
 @kernel_helper
+def _arm_accel_jac(c, a, s1, c1, s2, c2, s12, c12, qd1, qd2, t1, t2, dt2):
+    """Accelerations and their Jacobian: ``(q1'', q2'', d q1''/d[q1, q2, q1', q2'] (4 values), d q2''/d[...] (4
+    values), i11, i12, i22)``; ``d q''/dz = M^-1 (db/dz - dM/dz q'')``, ``dM/dq2 q'' = [-h (2 q1'' + q2''), -h q1'']``;
+    ``dt2``: ``d tau2 / d q2`` of a joint-2 torque that depends on ``q2`` (the MACCEPA's ``-K``; 0 otherwise)."""
+    gc12 = c[a + _B2] * c12
+    h, hc = c[a + _A2] * s2, c[a + _A2] * c2
+    w = 2.0 * qd1 * qd2 + qd2 * qd2
+    r1, r2 = _arm_bias(c, a, s1, s2, s12, qd1, qd2, t1, t2)  # the accelerations of f, the same helpers
+    i11, i12, i22 = _arm_minv(c, a, c2)
+    qdd1 = i11 * r1 + i12 * r2
+    qdd2 = i12 * r1 + i22 * r2
+    e1_q1 = -c[a + _B1] * c1 - gc12
+    e2_q1 = -gc12
+    e1_q2 = hc * w - gc12 + h * (2.0 * qdd1 + qdd2)
+    e2_q2 = -hc * qd1 * qd1 - gc12 + h * qdd1 + dt2
+    e1_v1 = 2.0 * h * qd2 - c[a + _D1]
+    e2_v1 = -2.0 * h * qd1
+    e1_v2 = 2.0 * h * (qd1 + qd2)
+    e2_v2 = -c[a + _D2]
+    return (qdd1, qdd2,
+            i11 * e1_q1 + i12 * e2_q1, i11 * e1_q2 + i12 * e2_q2, i11 * e1_v1 + i12 * e2_v1, i11 * e1_v2 + i12 * e2_v2,
+            i12 * e1_q1 + i22 * e2_q1, i12 * e1_q2 + i22 * e2_q2, i12 * e1_v1 + i22 * e2_v1, i12 * e1_v2 + i22 * e2_v2,
+            i11, i12, i22)  # fmt: skip
+
+
+@kernel_helper
 def _arm_gripper_state(c, a, q1, q2, qd1, qd2):
     """``(r_x, r_y, r_x', r_y')`` of the free gripper: ``r = [l1 sin q1 + l2 sin(q1+q2), -l1 cos q1 - l2 cos(q1+q2)]``,
     ``r' = J(q) q'`` (models.md §2.2)."""
@@ -295,6 +321,25 @@ def torque_brachiator_f(mode, x, u, c, out):
     out[1] = x[3]
     out[2] = qdd1
     out[3] = qdd2
+
+
+def torque_brachiator_jacobians(mode, x, u, c, fx, fu):
+    """Jacobians of paper 1 eq. (11): ``f_x = [[0, I], [d q''/dq, d q''/dq']]``, ``f_u = [0, 0, i12, i22]^T``."""
+    q1, q2 = x[0], x[1]
+    s1, c1, s2, c2 = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)
+    r = _arm_accel_jac(c, _arm_at(mode), s1, c1, s2, c2, s1 * c2 + c1 * s2, c1 * c2 - s1 * s2, x[2], x[3], 0.0, u[0],
+                       0.0)
+    for i in range(4):
+        for j in range(4):
+            fx[i, j] = 0.0
+        fu[i, 0] = 0.0
+    fx[0, 2] = 1.0
+    fx[1, 3] = 1.0
+    for j in range(4):
+        fx[2, j] = r[2 + j]
+        fx[3, j] = r[6 + j]
+    fu[2, 0] = r[11]
+    fu[3, 0] = r[12]
 
 
 def maccepa_brachiator_f(mode, x, u, c, out):
@@ -403,7 +448,7 @@ def maccepa_brachiator_control_jump(k, u, out):
 _KERNEL_SOURCE = (__file__,)
 TORQUE_BRACHIATOR_KERNELS = ModelKernels(
     "torque_brachiator", torque_brachiator_f, brachiation_disturbance, brachiation_guard, brachiation_guard_gradient,
-    torque_brachiator_jump, source=_KERNEL_SOURCE,
+    torque_brachiator_jump, source=_KERNEL_SOURCE, jacobians=torque_brachiator_jacobians,
 )  # fmt: skip
 MACCEPA_BRACHIATOR_KERNELS = ModelKernels(
     "maccepa_brachiator", maccepa_brachiator_f, brachiation_disturbance, brachiation_guard, brachiation_guard_gradient,
@@ -619,29 +664,8 @@ class TwoLinkArm:
         ``q2``, e.g. the MACCEPA's ``-K``).
         """
         s1, c1, s2, c2, s12, c12 = self._trig(q)
-        gc12 = self._b2 * c12
-        h, hc = self._a2 * s2, self._a2 * c2
-        w = 2.0 * qd1 * qd2 + qd2 * qd2
-        r1, r2 = _arm_bias(self._k, 0, s1, s2, s12, qd1, qd2, t1, t2)  # the accelerations of f, the same helpers
-        i11, i12, i22 = _arm_minv(self._k, 0, c2)
-        qdd1 = i11 * r1 + i12 * r2
-        qdd2 = i12 * r1 + i22 * r2
-        # d q''/dz = M^-1 (db/dz - dM/dz q''); dM/dq2 q'' = [-h (2 q1'' + q2''), -h q1'']
-        e1_q1 = -self._b1 * c1 - gc12
-        e2_q1 = -gc12
-        e1_q2 = hc * w - gc12 + h * (2.0 * qdd1 + qdd2)
-        e2_q2 = -hc * qd1 * qd1 - gc12 + h * qdd1
-        if dt2 is not None:
-            e2_q2 = e2_q2 + dt2
-        e1_v1 = 2.0 * h * qd2 - self._d1
-        e2_v1 = -2.0 * h * qd1
-        e1_v2 = 2.0 * h * (qd1 + qd2)
-        e2_v2 = -self._d2
-        e1 = (e1_q1, e1_q2, e1_v1, e1_v2)
-        e2 = (e2_q1, e2_q2, e2_v1, e2_v2)
-        jac = [[i11 * a + i12 * b for a, b in zip(e1, e2, strict=True)],
-               [i12 * a + i22 * b for a, b in zip(e1, e2, strict=True)]]  # fmt: skip
-        return qdd1, qdd2, jac, (i11, i12, i22)
+        r = _arm_accel_jac(self._k, 0, s1, c1, s2, c2, s12, c12, qd1, qd2, t1, t2, 0.0 if dt2 is None else dt2)
+        return r[0], r[1], [list(r[2:6]), list(r[6:10])], r[10:13]
 
     def _gripper_state(self, q1, q2, qd1, qd2):
         return _arm_gripper_state(self._k, 0, q1, q2, qd1, qd2)
@@ -840,22 +864,6 @@ class TorqueBrachiator(_BrachiatorBase):
         self._arms = (self._arm,)
         self._set_grasps(value, lambda j: (0, 0))  # one mode: every grasp 0 -> 0
         self._set_constants()
-
-    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        batch = _out_shape(x, u, 0)
-        _, _, jac, (_, i12, i22) = self._arm._accel_jac(x[..., :2], x[..., 2], x[..., 3], 0.0, u[..., 0])
-        fx = np.zeros(batch + (4, 4))
-        fx[..., 0, 2] = 1.0
-        fx[..., 1, 3] = 1.0
-        for c in range(4):
-            fx[..., 2, c] = jac[0][c]
-            fx[..., 3, c] = jac[1][c]
-        fu = np.zeros(batch + (4, 1))
-        fu[..., 2, 0] = i12
-        fu[..., 3, 0] = i22
-        return fx, fu
 
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         out = np.zeros(np.shape(x) + (4,))
