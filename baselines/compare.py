@@ -114,11 +114,15 @@ FAMILY_TITLES = {
     "paper_pushes": "the paper's push schedule",
     "action_noise": "Gaussian action noise",
     "obs_noise": "Gaussian observation noise",
+    "delay": "control delay (whole control steps)",
+    "lag": "actuator lag (first-order, time constant)",
 }
 FAMILY_AXES = {
     "push": "velocity jump of the push, dq' (rad/s; the hopper: dx', m/s)",
     "action_noise": "action noise std (fraction of the action range's half-width)",
     "obs_noise": "observation noise std (rad, rad/s)",
+    "delay": "delay of the applied action (control steps)",
+    "lag": "actuator time constant tau (s)",
 }
 STATE_LABELS = {
     "q": "joint angle q (rad)",
@@ -191,7 +195,11 @@ def _push_time(base: Any) -> float:
 
 #: the condition families every env has (the model-plant mismatch families are the env's ``mismatch_parameters``,
 #: ``paper_pushes`` is the env's ``paper_push_schedule`` where it has one)
-FAMILIES = ("nominal", "push", "paper_pushes", "action_noise", "obs_noise")
+FAMILIES = ("nominal", "push", "paper_pushes", "action_noise", "obs_noise", "delay", "lag")
+#: the sweeps of the actuator's response (the full run only; issue 12 asks five magnitudes per sweep): a dead time
+#: of whole control steps, and a first-order lag's time constant (s)
+DELAY_STEPS = (1, 2, 3, 5, 8)
+LAG_TAUS = (0.005, 0.01, 0.02, 0.05, 0.1)
 #: duration of the comparison's impulse push (s)
 PUSH_DURATION = 0.05
 
@@ -215,6 +223,9 @@ def condition_sizes(env: gym.Env, quick: bool = False) -> list[tuple[str, float]
         out += [(name, f - 1.0) for f in factors]
     out += [("action_noise", std) for std in ((0.1,) if quick else (0.05, 0.1, 0.2))]
     out += [("obs_noise", std) for std in ((0.02,) if quick else (0.01, 0.02, 0.05))]
+    if not quick:
+        out += [("delay", float(k)) for k in DELAY_STEPS]
+        out += [("lag", tau) for tau in LAG_TAUS]
     return out
 
 
@@ -222,7 +233,7 @@ def condition_families(env: gym.Env) -> tuple[str, ...]:
     """The condition families :func:`condition` knows for ``env``."""
     base = env.unwrapped
     papers = ("paper_pushes",) if getattr(base, "paper_push_schedule", None) else ()
-    return ("nominal", "push", *papers, *base.mismatch_parameters, "action_noise", "obs_noise")
+    return ("nominal", "push", *papers, *base.mismatch_parameters, "action_noise", "obs_noise", "delay", "lag")
 
 
 def condition(env: gym.Env, family: str, size: float) -> Condition:
@@ -234,12 +245,22 @@ def condition(env: gym.Env, family: str, size: float) -> Condition:
     * ``paper_pushes`` (size 0): the paper's push schedule, an env argument (the hopper);
     * a family of the env's ``mismatch_parameters`` (mass, length, damping, ...): the plant's parameters times
       ``1 + size`` (the model keeps the nominal ones);
-    * ``action_noise``, ``obs_noise``: Gaussian noise of std ``size``.
+    * ``action_noise``, ``obs_noise``: Gaussian noise of std ``size``;
+    * ``delay``: the env applies the action of ``size`` control steps ago (:class:`vsa_envs.wrappers.ControlDelay`);
+    * ``lag``: a first-order lag of time constant ``size`` (s) on the applied action
+      (:class:`vsa_envs.wrappers.ActuatorLag`).
 
     Raises:
         ValueError: a family the env does not have (:func:`condition_families`).
     """
-    from vsa_envs.wrappers import ActionNoise, ImpulsePush, ObservationNoise, ParameterMismatch
+    from vsa_envs.wrappers import (
+        ActionNoise,
+        ActuatorLag,
+        ControlDelay,
+        ImpulsePush,
+        ObservationNoise,
+        ParameterMismatch,
+    )
 
     base = env.unwrapped
     size = float(size)
@@ -267,6 +288,13 @@ def condition(env: gym.Env, family: str, size: float) -> Condition:
         return Condition("action_noise", size, f"action noise {size:g}", lambda e, sd=size: ActionNoise(e, sd))
     if family == "obs_noise":
         return Condition("obs_noise", size, f"obs. noise {size:g}", lambda e, sd=size: ObservationNoise(e, sd))
+    if family == "delay":
+        if size != int(size) or size < 0:
+            raise ValueError(f"a delay is a whole number of control steps, got {size!r}")
+        k = int(size)
+        return Condition("delay", size, f"delay {k} step{'s' if k != 1 else ''}", lambda e, k=k: ControlDelay(e, k))
+    if family == "lag":
+        return Condition("lag", size, f"actuator lag {size:g} s", lambda e, tau=size: ActuatorLag(e, tau))
     raise ValueError(f"{base.spec.id if base.spec else type(base).__name__} has no condition family {family!r}; "
                      f"it has {', '.join(condition_families(env))}")  # fmt: skip
 

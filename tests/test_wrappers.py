@@ -159,3 +159,46 @@ def test_observation_noise_reaches_the_features_derived_from_the_state():
     # the clock features are not a measurement
     clean = base.observe_state(x)
     np.testing.assert_array_equal(obs[base.model.state_dim + 6 :], clean[base.model.state_dim + 6 :])
+
+
+def _applied_controls(env, actions):
+    env.reset(seed=0)
+    out = []
+    for a in actions:
+        env.step(a)
+        out.append(env.unwrapped._last_control.copy())
+    return np.array(out)
+
+
+def test_control_delay_applies_the_action_of_k_steps_ago():
+    from vsa_envs.wrappers import ControlDelay
+
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (12, 2)).astype(np.float32)
+    plain = _applied_controls(gym.make("vsa_envs/PendulumVSA-v0"), actions)
+    np.testing.assert_array_equal(_applied_controls(ControlDelay(gym.make("vsa_envs/PendulumVSA-v0"), 0), actions),
+                                  plain)
+    delayed = _applied_controls(ControlDelay(gym.make("vsa_envs/PendulumVSA-v0"), 3), actions)
+    np.testing.assert_array_equal(delayed[3:], plain[:-3])  # step k applies action k - 3
+    np.testing.assert_array_equal(delayed[:3], np.repeat(plain[:1], 3, axis=0))  # the first action before that
+    env = ControlDelay(gym.make("vsa_envs/PendulumVSA-v0"), 3)
+    again = _applied_controls(env, actions)  # a reset empties the queue
+    np.testing.assert_array_equal(again, delayed)
+    with pytest.raises(ValueError):
+        ControlDelay(gym.make("vsa_envs/PendulumVSA-v0"), 1.5)
+
+
+def test_actuator_lag_is_a_first_order_step_response():
+    from vsa_envs.wrappers import ActuatorLag
+
+    env = gym.make("vsa_envs/PendulumVSA-v0")
+    dt, tau = env.unwrapped.dt, 0.05
+    actions = np.array([[0.0, 0.0]] + [[0.8, -0.4]] * 30, dtype=np.float32)
+    lagged = _applied_controls(ActuatorLag(gym.make("vsa_envs/PendulumVSA-v0"), tau), actions)
+    scale = env.unwrapped.control_scale
+    k = np.arange(30)
+    want = np.outer(1.0 - np.exp(-(k + 1) * dt / tau), np.array([0.8, -0.4])) * scale  # tau a' = a - a_applied
+    np.testing.assert_allclose(lagged[1:], want, rtol=1e-6, atol=1e-9)
+    plain = _applied_controls(gym.make("vsa_envs/PendulumVSA-v0"), actions)
+    np.testing.assert_array_equal(_applied_controls(ActuatorLag(gym.make("vsa_envs/PendulumVSA-v0"), 0.0), actions),
+                                  plain)

@@ -12,6 +12,8 @@ wrapper                what it does
                        ``"params"``); an agent that copied the model keeps its nominal one
 :class:`ActionNoise`   Gaussian noise on the normalised action, then clipped to the action space
 :class:`ObservationNoise`  Gaussian noise on the plant-state part of the observation (the sensor)
+:class:`ControlDelay`  the env applies the action of ``steps`` control steps ago (a dead time)
+:class:`ActuatorLag`   the env applies a first-order lag of the actions, time constant ``tau`` (s)
 =====================  ===================================================================================
 
 Randomness: every wrapper with noise owns a :class:`numpy.random.Generator`. ``reset(seed=s)`` reseeds it
@@ -32,7 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["ActionNoise", "ImpulsePush", "ObservationNoise", "ParameterMismatch"]
+__all__ = ["ActionNoise", "ActuatorLag", "ControlDelay", "ImpulsePush", "ObservationNoise", "ParameterMismatch"]
 
 
 def _salted_rng(seed: int | None, salt: str, fallback: np.random.Generator | None) -> np.random.Generator:
@@ -318,3 +320,66 @@ class ObservationNoise(_SeededWrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._noisy(obs), reward, terminated, truncated, info
+
+
+class ControlDelay(gym.Wrapper):
+    """A dead time of whole control steps: step ``k`` applies the action given at step ``k - steps``.
+
+    Before ``steps`` actions have been given, the first action of the episode is applied (as if the controller had
+    commanded it since before the start), so the start is not an artificial jolt. ``steps = 0`` is the env itself.
+
+    Args:
+        env: a Box-action env.
+        steps: the delay in control steps, ``>= 0``.
+    """
+
+    def __init__(self, env: gym.Env, steps: int) -> None:
+        super().__init__(env)
+        if int(steps) != steps or steps < 0:
+            raise ValueError(f"steps must be a non-negative integer, got {steps!r}")
+        self.steps = int(steps)
+        self._queue: list[np.ndarray] = []
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._queue = []
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        a = np.array(action, dtype=self.action_space.dtype)
+        if not self._queue:
+            self._queue = [a] * self.steps
+        self._queue.append(a)
+        return self.env.step(self._queue.pop(0))
+
+
+class ActuatorLag(gym.Wrapper):
+    """A first-order lag between the commanded and the applied action (an actuator's response): over each control
+    step of length ``dt`` the applied action moves towards the command by ``1 - exp(-dt / tau)`` of the gap, the
+    exact step response of ``tau a_applied' = a - a_applied`` under a held command, sampled at the steps.
+
+    The applied action starts at the first command of the episode (no transient at the start); ``tau = 0`` is the
+    env itself.
+
+    Args:
+        env: a Box-action env with a control step ``env.unwrapped.dt`` (s).
+        tau: time constant (s), ``>= 0``.
+    """
+
+    def __init__(self, env: gym.Env, tau: float) -> None:
+        super().__init__(env)
+        tau = float(tau)
+        if not (np.isfinite(tau) and tau >= 0):
+            raise ValueError(f"tau must be finite and >= 0, got {tau!r}")
+        self.tau = tau
+        dt = float(env.unwrapped.dt)
+        self.gain = 1.0 if tau == 0 else float(-np.expm1(-dt / tau))
+        self._applied: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self._applied = None
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        self._applied = a.copy() if self._applied is None else self._applied + self.gain * (a - self._applied)
+        return self.env.step(self._applied.astype(self.action_space.dtype))
