@@ -451,18 +451,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if not quadratic:
             terms = phase.running_cost.terms(self._x, u, t)
             tracking, control = float(terms["tracking"]), float(terms["control"])
-        events: list[Event] = []
-        if n_ev:
-            n, trs = st.n, self._model.transitions
-            for ev in st.ev[:n_ev]:
-                tr = trs[int(ev[1])]
-                events.append(Event(float(ev[0]), int(ev[1]), tr.name, ev[2 : 2 + n].copy(), ev[2 + n :].copy(),
-                                    int(tr.source), int(tr.target)))
+        events = _compiled.events_of(st.ev[:n_ev], self._model.transitions) if n_ev else []
         if status == _compiled.OK:
             return u, tracking, control, x_out, int(mode), events, None
-        failure = {_compiled.ZENO: "zeno", _compiled.OUT_OF_RANGE: "state_out_of_range",
-                   _compiled.NON_FINITE: "non_finite_state"}[status]
-        return u, tracking, control, self._x, self._mode, events, failure
+        return u, tracking, control, self._x, self._mode, events, _compiled.FAILURES[status]
 
     # --- episode state --------------------------------------------------------------------------
     def _start(self, x: Array) -> None:
@@ -1397,15 +1389,9 @@ class HybridTaskVectorEnv(VectorEnv):
         trs = tpl._nominal[0].transitions
         n_ev = out_i[:, 1]
         for b in np.flatnonzero(n_ev):
-            evs = events[b]
-            for e in ev[b, : n_ev[b]]:
-                tr = trs[int(e[1])]
-                evs.append(Event(float(e[0]), int(e[1]), tr.name, e[2 : 2 + n].copy(), e[2 + n :].copy(),
-                                 int(tr.source), int(tr.target)))
-        bad = np.flatnonzero(status != _compiled.OK)
-        for b in bad:
-            failure[b] = {_compiled.ZENO: "zeno", _compiled.OUT_OF_RANGE: "state_out_of_range",
-                          _compiled.NON_FINITE: "non_finite_state"}[int(status[b])]
+            events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
+        for b in np.flatnonzero(status != _compiled.OK):
+            failure[b] = _compiled.FAILURES[int(status[b])]
             X_out[b], modes[b] = self._x[b], self._modes[b]
         return U_out, tracking, control, X_out, modes, events, failure
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from vsa_envs.models import hybrid as hybrid_module
 from vsa_envs.models.hybrid import Array, HybridModel, ModelKernels
+from vsa_envs.sim.simulator import Event
 
 __all__ = ["HAVE_NUMBA", "CompiledStepper", "compile_kernels", "compiled_available"]
 
@@ -61,6 +62,8 @@ except ImportError:  # pragma: no cover - exercised by the tests through VSA_ENV
 #: status codes of a compiled step: fine, too many events, the state left the bound, a non-finite state, a
 #: non-finite action (nothing was stepped)
 OK, ZENO, OUT_OF_RANGE, NON_FINITE, BAD_ACTION = 0, 1, 2, 3, 4
+#: the env's failure reason of each status that ends an episode
+FAILURES = {ZENO: "zeno", OUT_OF_RANGE: "state_out_of_range", NON_FINITE: "non_finite_state"}
 _EPS = float(np.finfo(np.float64).eps)
 
 
@@ -471,18 +474,9 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
                 B[r, i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
 
 
-def rk4_rows(mode, X, U, c, h, Xn):
-    """One RK4 step of every row of ``X (N, n)``, ``U (N, m)`` into ``Xn`` (:func:`vsa_envs.sim.integrators.rk4`)."""
-    N, n = X.shape
-    ws = np.empty((6, n))
-    w0 = np.zeros(1)
-    for r in range(N):
-        _rk4(mode, X[r], U[r], w0, False, c, h, Xn[r], ws)
-
-
 #: the template's functions, in dependency order (and those inlined into their callers)
 TEMPLATE = (_field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _first_event, _watch_list, step_one,
-            quadratic_terms, env_step, step_batch, _mat_into, linearize_rk4, rk4_rows)
+            quadratic_terms, env_step, step_batch, _mat_into, linearize_rk4)
 _INLINED = (_field, _rk4)
 
 
@@ -545,6 +539,19 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
         ns[fn.__name__] = compiled = (inline if fn in _INLINED else njit)(copy)
         setattr(out, fn.__name__, compiled)
     _COMPILED[key] = out
+    return out
+
+
+def events_of(rows: Array, transitions: Any) -> list[Event]:
+    """The :class:`~vsa_envs.sim.Event` list of a compiled step's event rows ``[time, transition, x-, x+]``
+    (``(E, 2 + 2 n)``) of a model with ``transitions``."""
+    n = (rows.shape[1] - 2) // 2
+    out = []
+    for ev in rows:
+        k = int(ev[1])
+        tr = transitions[k]
+        out.append(Event(float(ev[0]), k, tr.name, ev[2 : 2 + n].copy(), ev[2 + n :].copy(), int(tr.source),
+                         int(tr.target)))
     return out
 
 
