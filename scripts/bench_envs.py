@@ -188,16 +188,15 @@ def figures(records: list[dict], out: Path) -> list[Path]:
         if r.get("goal_us") is not None:
             a0.plot([r["goal_us"]] * 2, [i - 0.4, i + 0.4], color="tab:red", lw=2,
                     label="goal (issue 11)" if i == next(j for j, q in enumerate(single) if "goal_us" in q) else None)
-    a0.set_xscale("log")
-    a0.set_xlabel("time per step() (microseconds, unwrapped env, log scale)")
+    a0.set_xlabel("time per step() (microseconds, unwrapped env)")
     a0.set_title("Single env: time per step (lower is better)")
     a0.invert_yaxis()
     a0.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0, -0.22), frameon=False)
     labels = [f"{r['env'].removeprefix('vsa_envs/')}, {r['num_envs']} envs" for r in vector]
     colors = ["0.6" if r["env"] == VECTOR_BASELINE else "tab:green" for r in vector]
     a1.barh(labels, [r["env_steps_per_s"] for r in vector], color=colors)
-    a1.axvline(1e6, color="tab:red", ls="--", lw=1.2, label="goals at 1024 envs: 1M env-steps/s, 3M (pendulums)")
-    a1.axvline(3e6, color="tab:red", ls=":", lw=1.2)
+    a1.axvline(1e6, color="tab:red", ls="--", lw=1.2, label="goal at 1024 envs: 1M env-steps/s (brachiators, hopper)")
+    a1.axvline(3e6, color="tab:red", ls=":", lw=1.2, label="goal at 1024 envs: 3M env-steps/s (pendulums)")
     a1.set_xscale("log")
     a1.set_xlabel("env-steps per second (log scale)")
     a1.set_title("Native vector envs: throughput (higher is better)")
