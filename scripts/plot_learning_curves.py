@@ -1,0 +1,51 @@
+"""Learning curves of the RL baselines over training seeds: a figure and a table of the final costs.
+
+    python scripts/plot_learning_curves.py                       # baselines/models/curves/*.csv
+    python scripts/plot_learning_curves.py --models outputs/models --out outputs/figures --env vsa_envs/PendulumVSA-v0
+
+reads ``<models>/curves/<EnvName>_<algo>_seed<k>.csv`` (written by ``python -m baselines.train --seeds ...``: the
+true cost ``J`` of deterministic evaluation episodes during training), writes ``<out>/learning_curves.png`` (one
+subplot per env, one line per algo: the mean over seeds, the min..max range shaded; :mod:`baselines.curves`)
+and prints, per env and algo, the number of seeds and the final cost (each seed's last evaluation) as the mean,
+min and max over seeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from baselines.curves import curves_dir, final_table, plot_learning_curves, read_curves
+from baselines.reporting import figures_or_note, fmt_sig, parser, write_json
+
+EPILOG = "figures written to --out (default outputs/figures/):\n  learning_curves.png   one subplot per env"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser(__doc__.splitlines()[0], epilog=EPILOG, out_default="outputs/figures",
+               fast_help="accepted for uniformity (nothing to compute)")  # fmt: skip
+    p.add_argument("--models", type=Path, default=Path("baselines/models"),
+                   help="models folder holding curves/ (or the curves folder itself)")  # fmt: skip
+    p.add_argument("--env", nargs="+", default=None, metavar="ID", help="only these env ids (default: all found)")
+    p.add_argument("--algo", nargs="+", default=None, metavar="ALGO", help="only these algos (default: all found)")
+    args = p.parse_args(argv)
+    curves = read_curves(args.models, args.env, args.algo)
+    if not curves:
+        print(f"no learning curves (<EnvName>_<algo>_seed<k>.csv) in {curves_dir(args.models)}; "
+              "train with: python -m baselines.train --env ID --algo ALGO --seeds 0 1 2 --out DIR")  # fmt: skip
+        return 1
+    rows = final_table(curves)
+    head = f"{'env':24s} {'algo':5s} {'seeds':>5s} {'steps':>8s} {'final J mean':>13s} {'min':>10s} {'max':>10s}"
+    print(f"final eval cost J per (env, algo) over training seeds ({curves_dir(args.models)})")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['env']:24s} {r['algo']:5s} {r['seeds']:5d} {r['timesteps']:8d} {fmt_sig(r['final_J_mean'], 4):>13s} "
+              f"{fmt_sig(r['final_J_min'], 4):>10s} {fmt_sig(r['final_J_max'], 4):>10s}")  # fmt: skip
+    write_json(rows, args.json)
+    if not args.no_figures:
+        figures_or_note(lambda: [plot_learning_curves(args.models, args.out / "learning_curves.png", curves=curves)])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
