@@ -58,6 +58,7 @@ EXTRAS = {
     "numba": "fast",
     "tensorboard": "tensorboard",
     "ray": "ray",
+    "optuna": "zoo",
     "rliable": "stats",
 }
 

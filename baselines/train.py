@@ -4,11 +4,14 @@ Usage::
 
     python -m baselines.train --env vsa_envs/PendulumVSA-v0 --algo sac --timesteps 25000 --seed 0 \
         [--out outputs/models] [--tensorboard DIR] [--no-progress] [--eval-episodes 10] [--json PATH] \
-        [--vec-env {dummy,subproc,native}]
+        [--vec-env {dummy,subproc,native}] [--seeds 0 1 2 3 4] [--curve-points 10]
 
 writes ``<out>/<EnvName>_<algo>.zip`` (e.g. ``PendulumVSA-v0_sac.zip``) and updates
 ``<out>/manifest.json`` with the exact command, budget, wall time and final evaluation (mean and
-std of the cost ``J = -return`` on the unscaled env). Hyperparameters come from
+std of the cost ``J = -return`` on the unscaled env). ``--seeds K ...`` trains one model per training seed
+into ``<out>/seeds/<EnvName>_<algo>_seed<K>.zip`` (seed 0 is also written as the default zip) and logs each
+one's learning curve, the true cost of deterministic evaluation episodes at ``--curve-points`` budgets, to
+``<out>/curves/<EnvName>_<algo>_seed<K>.csv`` (``timesteps,J_mean,J_std,episodes``). Hyperparameters come from
 :mod:`baselines.hyperparams`. ``--out`` defaults to the untracked ``outputs/models/``; the shipped
 models are in ``baselines/models/`` (``--out baselines/models`` replaces them, as
 ``scripts/train_all.sh`` does).
@@ -36,6 +39,7 @@ __all__ = [
     "PerturbInitialState",
     "ScaleReward",
     "evaluate_cost",
+    "EvalCurve",
     "main",
     "make_train_env",
     "model_path",
@@ -138,9 +142,75 @@ def perturbed_initial_states(env: gym.Env, n: int, seed: int, q_std: float = 0.0
     return out
 
 
-def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT) -> Path:
-    """``<out>/<EnvName>_<algo>.zip`` for ``vsa_envs/<EnvName>``."""
-    return Path(out) / f"{env_id.split('/')[-1]}_{algo.lower()}.zip"
+def model_path(env_id: str, algo: str, out: str | os.PathLike = DEFAULT_OUT, seed: int | None = None) -> Path:
+    """``<out>/<EnvName>_<algo>.zip`` for ``vsa_envs/<EnvName>`` (the default model); with a training ``seed``,
+    ``<out>/seeds/<EnvName>_<algo>_seed<seed>.zip``."""
+    name = f"{env_id.split('/')[-1]}_{algo.lower()}"
+    return Path(out) / (f"{name}.zip" if seed is None else f"seeds/{name}_seed{int(seed)}.zip")
+
+
+def curve_path(env_id: str, algo: str, out: str | os.PathLike, seed: int) -> Path:
+    """``<out>/curves/<EnvName>_<algo>_seed<seed>.csv``: the learning curve of one training seed."""
+    return Path(out) / "curves" / f"{env_id.split('/')[-1]}_{algo.lower()}_seed{int(seed)}.csv"
+
+
+#: the evaluation seed of learning curves (the final evaluation uses 1000, tuning 2000: three disjoint sets of starts)
+CURVE_EVAL_SEED = 3000
+
+
+def _eval_curve_callback(env_id: str, points: int, total: int, episodes: int):
+    """An SB3 callback (:class:`EvalCurve`); built here so that this module imports without SB3."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _EvalCurve(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.at = [round(total * k / points) for k in range(points + 1)]
+            self.rows: list[tuple[int, float, float, int]] = []
+
+        def _evaluate(self) -> None:
+            t0 = time.perf_counter()
+            mean, std = evaluate_cost(self.model, env_id, episodes, seed=CURVE_EVAL_SEED)
+            self.rows.append((int(self.num_timesteps), mean, std, episodes))
+            self.eval_s = getattr(self, "eval_s", 0.0) + time.perf_counter() - t0
+
+        def _on_training_start(self) -> None:
+            self._evaluate()
+            self.at = [a for a in self.at if a > 0]
+
+        def _on_step(self) -> bool:
+            # the last point waits for the end of training: SB3 updates after the steps of a rollout
+            if self.at and self.num_timesteps >= self.at[0] and self.at[0] < total:
+                while self.at and self.num_timesteps >= self.at[0] and self.at[0] < total:
+                    self.at.pop(0)
+                self._evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate()  # the final model
+
+    return _EvalCurve()
+
+
+class EvalCurve:
+    """The learning curve of a training run: the true cost ``J = -return`` (mean, std over ``episodes``
+    deterministic episodes of :func:`evaluate_cost` at :data:`CURVE_EVAL_SEED`) before training and at
+    ``points`` evenly spaced budgets. ``callback`` is the SB3 callback to pass to ``learn``; ``rows`` holds
+    ``(timesteps, J_mean, J_std, episodes)``."""
+
+    def __init__(self, env_id: str, total_timesteps: int, points: int = 10, episodes: int = 5) -> None:
+        self.callback = _eval_curve_callback(env_id, points, total_timesteps, episodes)
+
+    @property
+    def rows(self) -> list[tuple[int, float, float, int]]:
+        return self.callback.rows
+
+    def write(self, path: str | os.PathLike) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lines = ["timesteps,J_mean,J_std,episodes"] + [f"{t},{m!r},{s!r},{n}" for t, m, s, n in self.rows]
+        path.write_text("\n".join(lines) + "\n")
+        return path
 
 
 #: the SB3 VecEnv kinds of ``--vec-env``: SB3's ``DummyVecEnv`` (one process, the default), ``SubprocVecEnv`` (a
@@ -230,11 +300,17 @@ def train(
     verbose: int = 0,
     eval_episodes: int = 10,
     vec_env: str = "dummy",
+    per_seed: bool = False,
+    curve_points: int = 0,
+    curve_episodes: int = 5,
     **overrides: Any,
 ) -> tuple[Any, dict[str, Any]]:
     """Train ``algo`` on ``env_id`` with :func:`baselines.hyperparams.config_for`; save to ``out``
     (skipped for ``out=None``); ``vec_env``: the training VecEnv (:data:`VEC_ENVS`, see :func:`make_train_env`).
-    Returns ``(model, record)`` where ``record`` is the manifest entry."""
+    ``per_seed``: save as ``out``'s per-seed model (:func:`model_path` with ``seed``; seed 0 also as the
+    default zip). ``curve_points > 0``: log the learning curve (:class:`EvalCurve`, ``curve_episodes`` episodes
+    per point), written to :func:`curve_path` when saving. Returns ``(model, record)`` where ``record`` is the
+    manifest entry."""
     import torch
     from stable_baselines3 import PPO, SAC
 
@@ -248,10 +324,13 @@ def train(
     model = cls(
         "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
     )
+    curve = EvalCurve(env_id, cfg.total_timesteps, curve_points, curve_episodes) if curve_points > 0 else None
     start = time.perf_counter()
     with warnings.catch_warnings():  # SB3's bar is tqdm.rich, which warns that it is experimental
         warnings.filterwarnings("ignore", message=".*rich is experimental.*")
-        model.learn(total_timesteps=cfg.total_timesteps, progress_bar=progress)
+        model.learn(
+            total_timesteps=cfg.total_timesteps, progress_bar=progress, callback=curve.callback if curve else None
+        )
     wall = time.perf_counter() - start
     env.close()
     record: dict[str, Any] = {
@@ -267,12 +346,19 @@ def train(
     if eval_episodes > 0:
         mean, std = evaluate_cost(model, env_id, eval_episodes)
         record.update(eval_episodes=eval_episodes, eval_cost_mean=mean, eval_cost_std=std)
+    if curve is not None:  # the wall time above includes these evaluations
+        record["curve_points"] = len(curve.rows)
+        record["curve_eval_s"] = round(curve.callback.eval_s, 1)
     if out is not None:
-        path = model_path(env_id, algo, out)
+        path = model_path(env_id, algo, out, seed if per_seed else None)
         path.parent.mkdir(parents=True, exist_ok=True)
         model.save(path)
-        record["file"] = path.name
+        record["file"] = path.relative_to(Path(out)).as_posix()
         record["size_kb"] = round(path.stat().st_size / 1024, 1)
+        if per_seed and seed == 0:  # the default model is training seed 0's (git stores the one blob)
+            model.save(model_path(env_id, algo, out))
+        if curve is not None:
+            record["curve"] = curve.write(curve_path(env_id, algo, out, seed)).relative_to(Path(out)).as_posix()
     return model, record
 
 
@@ -351,6 +437,23 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the model, the envs and the evaluation")
     parser.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="K",
+        help="train one model per training seed K into <out>/seeds/<EnvName>_<algo>_seed<K>.zip (seed 0 also as "
+        "the default zip), each with its learning curve in <out>/curves/ (overrides --seed)",
+    )
+    parser.add_argument(
+        "--curve-points",
+        type=int,
+        default=None,
+        help="learning-curve evaluations after the initial one, evenly spaced over the budget (default 10 with "
+        "--seeds, else 0: none)",
+    )
+    parser.add_argument("--curve-episodes", type=int, default=5, help="episodes per learning-curve evaluation")
+    parser.add_argument(
         "--tensorboard", default=None, metavar="DIR", help='TensorBoard log folder (pip install -e ".[tensorboard]")'
     )
     parser.add_argument(
@@ -388,32 +491,45 @@ def main(argv: list[str] | None = None) -> int:
     records = []
     env_ids = registered_env_ids() if args.env == "all" else [args.env]
     algos = list(ALGOS) if args.algo == "all" else [args.algo]
+    per_seed = args.seeds is not None
+    seeds = args.seeds if per_seed else [args.seed]
+    points = args.curve_points if args.curve_points is not None else (10 if per_seed else 0)
     for env_id in env_ids:
         for algo in algos:
-            _, record = train(
-                env_id,
-                algo,
-                args.timesteps,
-                args.seed,
-                args.out,
-                args.tensorboard,
-                progress,
-                args.verbose,
-                args.eval_episodes,
-                args.vec_env,
-            )
-            one = [a for a in argv_used]
-            if args.env == "all" or args.algo == "all":
-                one = ["--env", env_id, "--algo", algo, "--seed", str(args.seed)]
-                if args.timesteps is not None:
-                    one += ["--timesteps", str(args.timesteps)]
-                if args.vec_env != "dummy":
-                    one += ["--vec-env", args.vec_env]
-            record["command"] = "python -m baselines.train " + shlex.join(one)
-            record["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"
-            update_manifest(args.out, record)
-            records.append(record)
-            print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}))
+            for seed in seeds:
+                _, record = train(
+                    env_id,
+                    algo,
+                    args.timesteps,
+                    seed,
+                    args.out,
+                    args.tensorboard,
+                    progress,
+                    args.verbose,
+                    args.eval_episodes,
+                    args.vec_env,
+                    per_seed=per_seed,
+                    curve_points=points,
+                    curve_episodes=args.curve_episodes,
+                )
+                one = [a for a in argv_used]
+                if args.env == "all" or args.algo == "all" or len(seeds) > 1:
+                    one = ["--env", env_id, "--algo", algo, *(["--seeds"] if per_seed else ["--seed"]), str(seed)]
+                    if args.timesteps is not None:
+                        one += ["--timesteps", str(args.timesteps)]
+                    if args.vec_env != "dummy":
+                        one += ["--vec-env", args.vec_env]
+                    if args.curve_points is not None:
+                        one += ["--curve-points", str(args.curve_points)]
+                    if args.out != DEFAULT_OUT:
+                        one += ["--out", str(args.out)]
+                record["command"] = "python -m baselines.train " + shlex.join(one)
+                record["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"
+                update_manifest(args.out, record)
+                if per_seed and seed == 0:  # the default zip is seed 0's model
+                    update_manifest(args.out, {**record, "file": model_path(env_id, algo, ".").name})
+                records.append(record)
+                print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}))
     print(f"wrote {Path(args.out) / 'manifest.json'} (shipped models: {SHIPPED_DIR})")
     write_json(records, args.json)
     return 0

@@ -1,0 +1,114 @@
+"""Hyperparameter search (baselines.tune) and per-seed training with learning curves (baselines.train)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines.hyperparams import ALGOS, config_for, registered_env_ids  # noqa: E402
+from baselines.train import (  # noqa: E402
+    CURVE_EVAL_SEED,
+    evaluate_cost,
+    model_path,
+    train,  # noqa: E402
+)
+from baselines.train import main as train_main  # noqa: E402
+
+ENV = "vsa_envs/PendulumVSA-v0"
+TUNING = Path(__file__).resolve().parents[1] / "baselines" / "tuning"
+TINY_PPO = {"n_steps": 32, "batch_size": 32, "n_epochs": 1}  # 4 envs x 32 steps per update
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_search_space_maps_to_config_fields(algo):
+    from baselines.tune import SEARCH_SPACES, to_overrides
+
+    point = {k: (v[1][0] if v[0] == "categorical" else v[1]) for k, v in SEARCH_SPACES[algo].items()}
+    cfg = config_for(ENV, algo, **to_overrides(algo, point))  # every name is a config field
+    assert cfg.net_arch == (64, 64)
+    if algo == "sac":
+        assert cfg.gradient_steps == cfg.train_freq == point["train_freq"]
+
+
+@pytest.mark.parametrize("env_id", registered_env_ids())
+@pytest.mark.parametrize("algo", ALGOS)
+def test_trial_zero_is_the_hand_set_config(env_id, algo):
+    """The hand-set config is a point of the space, so trial 0 measures it (no field is left to the sampler)."""
+    from baselines.tune import SEARCH_SPACES, _defaults_as_params, to_overrides
+
+    point = _defaults_as_params(env_id, algo)
+    assert set(point) == set(SEARCH_SPACES[algo])
+    assert config_for(env_id, algo, **to_overrides(algo, point)) == config_for(env_id, algo)
+
+
+def test_study_runs_resumes_and_records(tmp_path):
+    pytest.importorskip("optuna")
+    from baselines.tune import main
+
+    # SAC with 200 steps: before learning_starts (500 or 1000), so the trials are seconds (PPO's rollouts are 4096)
+    argv = ["--env", ENV, "--algo", "sac", "--trials", "2", "--timesteps", "200", "--evaluations", "2",
+            "--eval-episodes", "1", "--out", str(tmp_path), "--storage", f"sqlite:///{tmp_path / 's.db'}"]  # fmt: skip
+    assert main(argv) == 0
+    rec = json.loads((tmp_path / "PendulumVSA-v0_sac.json").read_text())
+    assert [t["number"] for t in rec["trials"]] == [0, 1]
+    assert rec["trials"][0]["hand_set"] and rec["trials"][0]["params"]["learning_rate"] == 1e-3
+    values = [t["value"] for t in rec["trials"]]
+    assert rec["best"]["value"] == min(values) and rec["hand_set_value"] == values[0]
+    assert set(rec["trials"][0]["intermediate"]) == {"1", "2"}
+    assert rec["trials"][0]["intermediate"]["2"] == values[0]  # the value is the last evaluation
+    assert "| PendulumVSA-v0_sac | 2 / 0 / 0 | 200 | 1 |" in (tmp_path / "summary.md").read_text()
+    assert main([*argv[:5], "3", *argv[6:]]) == 0  # resumes the stored study: one more trial
+    rec = json.loads((tmp_path / "PendulumVSA-v0_sac.json").read_text())
+    assert len(rec["trials"]) == 3 and rec["trials"][0]["value"] == values[0]
+
+
+@pytest.mark.parametrize("path", sorted(TUNING.glob("*.json")), ids=lambda p: p.stem)
+def test_shipped_configs_use_their_studies_best_trial(path):
+    """baselines/hyperparams.py carries each study's best parameters (copied by hand: this keeps them equal)."""
+    rec = json.loads(path.read_text())
+    cfg = config_for(rec["env"], rec["algo"])
+    for name, value in rec["best"]["overrides"].items():
+        got = getattr(cfg, name)
+        assert (list(got) if isinstance(got, tuple) else got) == value, name
+
+
+def test_per_seed_training_writes_model_and_learning_curve(tmp_path):
+    model, rec = train(ENV, "ppo", 256, seed=1, out=tmp_path, eval_episodes=1, per_seed=True, curve_points=2,
+                       curve_episodes=1, **TINY_PPO)  # fmt: skip
+    assert rec["file"] == "seeds/PendulumVSA-v0_ppo_seed1.zip" and (tmp_path / rec["file"]).exists()
+    assert not model_path(ENV, "ppo", tmp_path).exists()  # only seed 0 is also the default model
+    lines = (tmp_path / rec["curve"]).read_text().splitlines()
+    assert lines[0] == "timesteps,J_mean,J_std,episodes"
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    assert rows[:, 0].tolist() == [0, 128, 256] and rows[:, 3].tolist() == [1, 1, 1]
+    assert rows[-1, 1] == pytest.approx(evaluate_cost(model, ENV, 1, seed=CURVE_EVAL_SEED)[0], rel=1e-12)
+
+
+def test_seeds_cli_writes_each_seed_and_seed_zero_as_default(tmp_path):
+    argv = ["--env", ENV, "--algo", "ppo", "--seeds", "0", "1", "--timesteps", "128", "--eval-episodes", "1",
+            "--curve-points", "1", "--curve-episodes", "1", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    import baselines.hyperparams as hp
+
+    old = hp.OVERRIDES[ENV]
+    hp.OVERRIDES[ENV] = {**old, "ppo": {**old.get("ppo", {}), **TINY_PPO}}
+    try:
+        assert train_main(argv) == 0
+    finally:
+        hp.OVERRIDES[ENV] = old
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    names = {"seeds/PendulumVSA-v0_ppo_seed0.zip", "seeds/PendulumVSA-v0_ppo_seed1.zip", "PendulumVSA-v0_ppo.zip"}
+    assert set(manifest) == names and all((tmp_path / n).exists() for n in names)
+    import baselines
+
+    default = baselines.load(ENV, "ppo", tmp_path / "PendulumVSA-v0_ppo.zip").policy.state_dict()
+    seed0 = baselines.load(ENV, "ppo", tmp_path / "seeds/PendulumVSA-v0_ppo_seed0.zip").policy.state_dict()
+    assert all(np.array_equal(default[k].numpy(), seed0[k].numpy()) for k in seed0)
+    assert manifest["seeds/PendulumVSA-v0_ppo_seed1.zip"]["command"].endswith(
+        f"--seeds 1 --timesteps 128 --curve-points 1 --out {tmp_path}"
+    )
+    assert manifest["PendulumVSA-v0_ppo.zip"]["seed"] == 0
