@@ -14,9 +14,10 @@ installed (``pip install -e ".[zoo]"``), from a checkout::
 
 trains the same model as ``python -m baselines.train --env vsa_envs/PendulumVSA-v0 --algo ppo --seed 0``: the
 same SB3 keywords, budget (``n_timesteps``), ``n_envs``, network, training wrappers and seeds (checked in
-``tests/test_zoo.py``: the zoo's ExperimentManager builds a model whose initial weights equal ours). ``--seed``,
-``--device cpu`` and ``--num-threads 1`` are what :func:`baselines.train.train` uses; the zoo's defaults are a
-random seed, ``auto`` (a GPU if there is one) and torch's thread count.
+``tests/test_zoo.py``: the zoo's ExperimentManager builds a model whose weights equal ours bit for bit, before
+and after a short training on ``PendulumVSA-v0``). ``--seed``, ``--device cpu`` and ``--num-threads 1`` are
+what :func:`baselines.train.train` uses; the zoo's defaults are a random seed, ``auto`` (a GPU if there is one)
+and torch's thread count.
 
 How the zoo (rl_zoo3 2.9.2) builds the env, and where it differs from :func:`baselines.train.make_train_env`:
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 yaml = pytest.importorskip("yaml")
@@ -100,11 +101,36 @@ def _zoo_model(algo: str, env_id: str, log_folder: Path):
     return em, model, saved
 
 
+@pytest.fixture
+def one_torch_thread():
+    """torch on one thread, as baselines.train and rl_zoo3.train --num-threads 1 (two run ~10x slower here)."""
+    torch = pytest.importorskip("torch")
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _weights(model) -> dict:
+    return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+
+def _assert_same_weights(a: dict, b: dict) -> None:
+    import torch
+
+    assert list(a) == list(b)
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
 @pytest.mark.parametrize(
     ("algo", "env_id"),
     [("ppo", "vsa_envs/PendulumVSA-v0"), ("sac", "vsa_envs/PendulumVSA-v0"), ("ppo", "vsa_envs/Brachiation-v0")],
 )
-def test_rl_zoo_builds_the_same_model(algo, env_id, tmp_path):
+def test_rl_zoo_builds_the_same_model(algo, env_id, tmp_path, one_torch_thread):
+    """rl_zoo3's ExperimentManager on the shipped file: the SB3 settings and the env's wrappers of
+    config_for, and (seed 0) the initial weights and first observations of baselines.train's model; on
+    PendulumVSA-v0 also the weights after a little training (PPO: one rollout and its epochs; SAC: 50 updates)."""
     pytest.importorskip("stable_baselines3")
     import torch
     from stable_baselines3 import PPO, SAC
@@ -132,9 +158,8 @@ def test_rl_zoo_builds_the_same_model(algo, env_id, tmp_path):
 
     # the wrappers, with our values: ScaleReward(GripperShaping?(PerturbInitialState(Monitor(env))))
     env0 = model.env.envs[0]
-    chain = _chain(env0)
     want = ["ScaleReward", *(["GripperShaping"] if cfg.gripper_shaping else []), "PerturbInitialState", "Monitor"]
-    assert chain[: len(want)] == want
+    assert _chain(env0)[: len(want)] == want
     assert isinstance(env0, ScaleReward) and env0.scale == cfg.reward_scale
     inner = env0.env
     if cfg.gripper_shaping:
@@ -143,15 +168,23 @@ def test_rl_zoo_builds_the_same_model(algo, env_id, tmp_path):
     assert isinstance(inner, PerturbInitialState) and inner.std == (cfg.init_q_std, cfg.init_qdot_std)
     assert isinstance(inner.env, Monitor)
 
-    # baselines.train's model with the same seed: the same initial weights, and the same first observations
+    # baselines.train's model with the same seed, built after the zoo's has trained (both seed the global RNGs
+    # when built, and training draws from them)
+    train = env_id == "vsa_envs/PendulumVSA-v0"
+    n = cfg.n_envs * cfg.n_steps if algo == "ppo" else cfg.learning_starts + 50
+    zoo_w0, zoo_obs = _weights(model), model.env.reset()
+    if train:
+        model.learn(n)
+    zoo_w1 = _weights(model)
+    model.env.close()
     ours_env = make_train_env(env_id, cfg, seed=0)
     ours = (PPO if algo == "ppo" else SAC)("MlpPolicy", ours_env, seed=0, device="cpu", **cfg.sb3_kwargs())
-    for (k, a), (k2, b) in zip(model.policy.state_dict().items(), ours.policy.state_dict().items(), strict=True):
-        assert k == k2 and torch.equal(a, b), k
-    import numpy as np
-
-    np.testing.assert_array_equal(model.env.reset(), ours_env.reset())
-    model.env.close()
+    _assert_same_weights(zoo_w0, _weights(ours))
+    np.testing.assert_array_equal(zoo_obs, ours_env.reset())
+    if train:
+        ours.learn(n)
+        assert any(not torch.equal(zoo_w0[k], zoo_w1[k]) for k in zoo_w0)  # it did train
+        _assert_same_weights(zoo_w1, _weights(ours))
     ours_env.close()
 
 
