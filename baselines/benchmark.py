@@ -1,7 +1,7 @@
 """Benchmark runner: agents x envs x conditions x magnitudes x seeds from a config file, with IQM and bootstrap CIs.
 
 A config (TOML, or YAML with PyYAML installed) names what to run; ``baselines/configs/`` ships ``quick`` (the
-pendulums of ``vsa-compare --quick``) and ``full`` (every env, agent and condition)::
+pendulums of ``vsa-compare --quick``, which runs it) and ``full`` (every env, agent and sweep)::
 
     name = "quick"
     envs = ["vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0"]
@@ -29,13 +29,31 @@ every agent and condition sees the same starts and noise for a seed. Cells run i
 (``--workers``, all cores by default) or as Ray tasks (``--ray ADDRESS``); each finished cell is stored as
 ``<out>/cells/<hash of its spec>.json``, so a rerun resumes where the last one stopped.
 
-The report (:mod:`baselines.stats`): per env, the interquartile mean of the cost J over the seeds x episodes of
-each (agent, condition), with a 95 % stratified bootstrap interval over the seeds (rliable's method), the seeds and
-episodes behind each number, and which agents' intervals overlap.
+An RL cell (``sac``, ``ppo``) of seed ``k`` runs the per-training-seed model
+``<models>/seeds/<EnvName>_<algo>_seed<k>.zip`` where it exists, else the default ``<models>/<EnvName>_<algo>.zip``;
+the file and the first 12 hex digits of its SHA-256 are part of the cell's spec (:func:`rl_model`), so a cell is
+recomputed when its model changes.
+
+The report (:mod:`baselines.stats`), per env:
+
+* the env's success criterion (its ``success_criterion``; every episode's ``success`` is 0 or 1 by
+  :func:`baselines.compare.episode_success`: a tracking error below the env's bound, all bars grasped, all hops);
+* per sweep (condition family) and agent: the success fraction of its episodes and the *normalised cost*, the
+  IQM of ``J / J_ref`` with its bootstrap CI, ``J_ref`` = the IQM of J of the OC closed loop under the nominal
+  condition on the same env (:func:`reference_costs`: 1 is the planned feedback law's nominal cost);
+* per (agent, condition): the interquartile mean of the cost J over the seeds x episodes, with a 95 % stratified
+  bootstrap interval over the seeds (rliable's method), the seeds and episodes behind each number, the success
+  fraction, and which agents' intervals overlap;
+* per RL agent, how many training seeds (distinct model files) are behind its numbers.
+
+``--readme README.md`` writes the headline table (per env and agent: nominal IQM J [CI], success fraction and
+normalised cost over all conditions) between the README's ``<!-- benchmark-table: CONFIG ... -->`` and
+``<!-- /benchmark-table -->`` lines and copies the report to ``baselines/reports/CONFIG.md``.
 
 Usage::
 
     vsa-benchmark quick                          # or python -m baselines.benchmark baselines/configs/quick.toml
+    vsa-benchmark quick --readme README.md       # and regenerate the README's table
     vsa-benchmark full --workers 2 --dry-run     # the cells and episodes it would run
     vsa-benchmark my.toml --ray auto             # on a running Ray cluster (pip install -e ".[ray]")
 """
@@ -77,12 +95,17 @@ __all__ = [
 #: the shipped configs (``vsa-benchmark quick`` is ``baselines/configs/quick.toml``)
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 #: part of every cell's hash: bump it when what a cell computes changes, so that stored cells are not reused
-CELL_VERSION = 1
-#: the columns of ``episodes.csv``, in order
+CELL_VERSION = 2  # 2: the env's success per episode, q_rms, the RL model file and its hash in the spec
+#: the columns of ``episodes.csv``, in order (``success``: 0 or 1 by the env's ``success_criterion``,
+#: :func:`baselines.compare.episode_success`; ``q_rms``: a tracking task's RMS joint-angle error, rad; ``model``,
+#: ``model_sha``: an RL agent's zip, relative to the models folder, and its SHA-256's first 12 hex digits)
 EPISODE_COLUMNS = (
     "env", "agent", "condition", "magnitude", "label", "seed", "episode", "reset_seed",
-    "J", "J_tracking", "J_control", "success", "reached", "goal", "terminated", "failure",
+    "J", "J_tracking", "J_control", "success", "reached", "goal", "terminated", "failure", "q_rms",
+    "model", "model_sha",
 )  # fmt: skip
+#: the agent whose nominal cost normalises every agent's (``normalised cost = J / J_ref``, :func:`reference_costs`)
+REFERENCE_AGENT = "oc_closed"
 _CONFIG_KEYS = {
     "name", "description", "envs", "agents", "conditions", "seeds", "episodes", "env_kwargs", "models",
     "replan_every", "bootstrap_reps", "bootstrap_seed", "confidence",
@@ -91,9 +114,12 @@ _CONFIG_KEYS = {
 FIGURES = """files written to --out (default outputs/benchmark/<config name>):
   cells/<hash>.json              one finished cell (its spec and episodes): a rerun skips it
   episodes.csv                   one row per episode (agent, env, condition, magnitude, seed, episode, J, ...)
-  report.md                      per env: IQM [95 % CI] of J per agent and condition, seeds and episodes, overlaps
+  report.md                      per env: the success criterion, per sweep the success fraction and the normalised
+                                 cost of each agent, IQM [95 % CI] of J per agent and condition, overlaps
 figures written to --out:
   benchmark_<EnvName>.png        IQM and 95 % CI of J per condition, the agents side by side (log scale)
+  benchmark_<EnvName>_summary.png
+                                 per sweep: success fraction and normalised cost vs magnitude, one line per agent
 """
 
 
@@ -112,6 +138,11 @@ class CellSpec:
     env_kwargs: tuple[tuple[str, Any], ...] = ()
     models_dir: str | None = None
     replan_every: int = 20
+    #: an RL agent's zip, relative to the models folder (``seeds/<EnvName>_<algo>_seed<k>.zip`` for the cell's
+    #: training seed where it exists, else the default ``<EnvName>_<algo>.zip``; :func:`baselines.compare.model_file`)
+    #: and the first 12 hex digits of its SHA-256: a changed model file is another cell
+    model: str = ""
+    model_sha: str = ""
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -276,13 +307,45 @@ def _magnitudes(env: Any, family: str, mags: tuple[float, ...] | str) -> tuple[f
     return mags
 
 
+_SHA: dict[tuple[str, int, int], str] = {}
+
+
+def file_sha(path: str | os.PathLike, digits: int = 12) -> str:
+    """The first ``digits`` hex digits of the SHA-256 of a file's bytes (cached on its path, size and mtime)."""
+    st = os.stat(path)
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _SHA:
+        _SHA[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return _SHA[key][:digits]
+
+
+def models_root(models_dir: str | os.PathLike | None) -> Path:
+    """The folder of the RL zips: ``models_dir``, else the shipped ``baselines/models``."""
+    import baselines
+
+    return Path(models_dir) if models_dir else baselines.MODELS_DIR
+
+
+def rl_model(env_id: str, agent: str, seed: int, models_dir: str | os.PathLike | None = None) -> tuple[str, str]:
+    """``(model, model_sha)`` of an RL cell: the zip :func:`baselines.compare.model_file` picks for the training
+    ``seed`` (the per-seed model, else the default one), relative to the models folder, and its content hash;
+    ``("", "")`` where there is none (the cell is skipped with a note)."""
+    from baselines.compare import model_file
+
+    root = models_root(models_dir)
+    path = model_file(env_id, agent, root, seed)
+    if not path.exists():
+        return "", ""
+    return path.relative_to(root).as_posix(), file_sha(path)
+
+
 def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
     """The config's cells, in order (env, agent, condition, magnitude, seed), and notes on what was left out (a
-    family an env does not have)."""
+    family an env does not have). An RL cell of seed ``s`` names the model it runs (:func:`rl_model`)."""
     import gymnasium as gym
 
     import vsa_envs  # noqa: F401  (registers the envs)
-    from baselines.compare import condition_families
+    from baselines.compare import RL_AGENTS, condition_families
 
     out, notes = [], []
     for env_id in config.envs:
@@ -298,6 +361,8 @@ def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
             todo += [(family, m) for m in _magnitudes(env, family, mags)]
         env.close()
         for agent in config.agents:
+            models = {s: rl_model(env_id, agent, s, config.models) if agent in RL_AGENTS else ("", "")
+                      for s in config.seeds}  # fmt: skip
             for family, mag in todo:
                 for seed in config.seeds:
                     out.append(
@@ -311,6 +376,7 @@ def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
                             _freeze_kwargs(kwargs),
                             config.models,
                             config.replan_every,
+                            *models[seed],
                         )  # fmt: skip
                     )
     return out, notes
@@ -331,11 +397,17 @@ def _agent(spec: CellSpec, env: Any) -> tuple[Any, list[str]]:
     from baselines.compare import make_agents
 
     where = (spec.env, spec.env_kwargs, spec.models_dir, spec.replan_every)
-    key = (*where, spec.agent)
+    key = (*where, spec.agent, spec.model, spec.model_sha)
     if key not in _AGENTS:
         models = Path(spec.models_dir) if spec.models_dir else None
         plans = _PLANS.setdefault(where, {})
-        agents, notes = make_agents(env, spec.env, [spec.agent], models, spec.replan_every, plans)
+        paths = {}
+        if spec.model:
+            path = models_root(spec.models_dir) / spec.model
+            if path.exists() and file_sha(path) != spec.model_sha:
+                raise RuntimeError(f"{path} changed since the cells were listed (sha {spec.model_sha}): rerun")
+            paths[spec.agent] = path
+        agents, notes = make_agents(env, spec.env, [spec.agent], models, spec.replan_every, plans, paths)
         _AGENTS[key] = (agents.get(spec.agent), notes)
         return _AGENTS[key]
     return _AGENTS[key][0], []  # the notes (the OC plan's cost and time) once per process
@@ -348,7 +420,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
     import gymnasium as gym
 
     import vsa_envs  # noqa: F401  (registers the envs, in a fresh worker too)
-    from baselines.compare import condition, condition_env, initial_states, rollout, success_rate
+    from baselines.compare import condition, condition_env, episode_success, initial_states, rollout
 
     t0 = time.perf_counter()
     kwargs = json.loads(json.dumps(dict(spec.env_kwargs)))  # the JSON values (lists, dicts) the config gave
@@ -374,11 +446,14 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
                     "J": float(r["J"]),
                     "J_tracking": float(r["J_tracking"]),
                     "J_control": float(r["J_control"]),
-                    "success": float(success_rate([r])),
+                    "success": float(episode_success(env, r)),
                     "reached": int(r["reached"]),
                     "goal": int(r["goal"]),
                     "terminated": bool(r["terminated"]),
                     "failure": "" if r["failure"] is None else str(r["failure"]),
+                    "q_rms": float(r["q_rms"]),
+                    "model": spec.model,
+                    "model_sha": spec.model_sha,
                 }
             )
         env.close()
@@ -520,7 +595,7 @@ def write_episodes_csv(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
 def read_episodes_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
     """The rows of an ``episodes.csv`` with their types back (for :func:`summarise` of a finished run)."""
     ints = ("seed", "episode", "reset_seed", "reached", "goal")
-    floats = ("magnitude", "J", "J_tracking", "J_control", "success")
+    floats = ("magnitude", "J", "J_tracking", "J_control", "success", "q_rms")
     out = []
     for r in csv.DictReader(open(path, newline="")):
         d: dict[str, Any] = dict(r)
@@ -534,6 +609,20 @@ def read_episodes_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
 
 
 # ------------------------------------------------------------------------------------------------------ statistics
+def _score_matrix(rs: Sequence[Mapping[str, Any]], value: Callable[[Mapping[str, Any]], float]) -> np.ndarray:
+    """``(seeds, strata)`` of ``value(row)``: one row per seed, one column per (condition, magnitude, episode) slot;
+    a ragged set (cells of several configs) is one stratum of all the rows."""
+    seeds = sorted({r["seed"] for r in rs})
+    slots = list(dict.fromkeys((r["condition"], r["magnitude"], r["episode"]) for r in rs))
+    col = {k: i for i, k in enumerate(slots)}
+    scores = np.full((len(seeds), len(slots)), np.nan)
+    for r in rs:
+        scores[seeds.index(r["seed"]), col[r["condition"], r["magnitude"], r["episode"]]] = value(r)
+    if np.isnan(scores).any() or len(rs) != scores.size:
+        scores = np.array([value(r) for r in rs])[:, None]
+    return scores
+
+
 def summarise(
     rows: Sequence[Mapping[str, Any]],
     reps: int = 2000,
@@ -542,7 +631,9 @@ def summarise(
     backend: str = "numpy",
 ) -> list[dict[str, Any]]:
     """One record per (env, agent, condition, magnitude), in the rows' order: the IQM of J and its bootstrap CI
-    over the seeds (:func:`baselines.stats.estimate` of the seeds x episodes matrix), seeds, episodes, success."""
+    over the seeds (:func:`baselines.stats.estimate` of the seeds x episodes matrix), seeds, episodes, the success
+    fraction (episodes that meet the env's ``success_criterion``) and, for tasks with switches, the fraction of
+    the switches reached (``events``)."""
     from baselines.stats import estimate
 
     groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
@@ -550,16 +641,9 @@ def summarise(
         groups.setdefault((r["env"], r["agent"], r["condition"], r["magnitude"]), []).append(r)
     out = []
     for (env, agent, family, mag), rs in groups.items():
-        seeds = sorted({r["seed"] for r in rs})
-        n_ep = max(r["episode"] for r in rs) + 1
-        scores = np.full((len(seeds), n_ep), np.nan)
-        for r in rs:
-            scores[seeds.index(r["seed"]), r["episode"]] = r["J"]
-        if np.isnan(scores).any():  # a ragged group (cells of several configs): one stratum of all the episodes
-            scores = np.array([r["J"] for r in rs])[:, None]
+        scores = _score_matrix(rs, lambda r: r["J"])
         est = estimate(scores, reps=reps, confidence=confidence, seed=seed, backend=backend)
         goal = sum(r["goal"] for r in rs)
-        success = (sum(r["reached"] for r in rs) / goal) if goal else float(np.mean([r["success"] for r in rs]))
         out.append(
             {
                 "env": env,
@@ -570,13 +654,87 @@ def summarise(
                 "iqm": est.iqm,
                 "ci_low": est.low,
                 "ci_high": est.high,
-                "seeds": len(seeds),
+                "seeds": len({r["seed"] for r in rs}),
                 "episodes": len(rs),
-                "success": success,
+                "success": float(np.mean([r["success"] for r in rs])),
+                "events": (sum(r["reached"] for r in rs) / goal) if goal else float("nan"),
                 "goal_events": rs[0]["goal"],
-                "J_mean": float(np.mean(scores)),
+                "J_mean": float(np.mean([r["J"] for r in rs])),
             }
         )
+    return out
+
+
+def reference_costs(summary: Sequence[Mapping[str, Any]], agent: str = REFERENCE_AGENT) -> dict[str, float]:
+    """``J_ref`` per env, the denominator of the normalised cost ``J / J_ref``: the IQM of J of ``agent`` (the OC
+    closed loop: the planned feedback law on the model it was planned on) under the nominal condition. An env
+    without that record has no normalised cost."""
+    return {r["env"]: float(r["iqm"]) for r in summary if r["agent"] == agent and r["condition"] == "nominal"}
+
+
+def _pooled(
+    rs: Sequence[Mapping[str, Any]], j_ref: float | None, reps: int, confidence: float, seed: int, backend: str
+) -> dict[str, Any]:
+    """Success fraction and normalised cost (IQM of J / J_ref, with its CI over seeds) of a set of episodes."""
+    from baselines.stats import estimate
+
+    out: dict[str, Any] = {"success": float(np.mean([r["success"] for r in rs])), "episodes": len(rs),
+                           "seeds": len({r["seed"] for r in rs})}  # fmt: skip
+    if j_ref is None or not j_ref > 0:
+        return {**out, "norm": float("nan"), "norm_low": float("nan"), "norm_high": float("nan")}
+    est = estimate(_score_matrix(rs, lambda r: r["J"] / j_ref), reps=reps, confidence=confidence, seed=seed,
+                   backend=backend)  # fmt: skip
+    return {**out, "norm": est.iqm, "norm_low": est.low, "norm_high": est.high}
+
+
+def sweep_summary(
+    rows: Sequence[Mapping[str, Any]],
+    ref: Mapping[str, float],
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+    backend: str = "numpy",
+) -> list[dict[str, Any]]:
+    """One record per (env, agent, sweep family), in the rows' order: the magnitudes, the success fraction of all
+    the family's episodes and their normalised cost (IQM of ``J / ref[env]`` over the seeds x (magnitude,
+    episode) matrix, with its bootstrap CI over seeds)."""
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["env"], r["agent"], r["condition"]), []).append(r)
+    return [
+        {"env": env, "agent": agent, "condition": family,
+         "magnitudes": tuple(sorted({r["magnitude"] for r in rs})),
+         **_pooled(rs, ref.get(env), reps, confidence, seed, backend)}
+        for (env, agent, family), rs in groups.items()
+    ]  # fmt: skip
+
+
+def training_seeds(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], str]:
+    """Per (env, RL agent): how many training seeds are behind its numbers, in words (the distinct model files
+    its cells ran: per-seed models ``seeds/..._seed<k>.zip``, or the one default model), and the evaluation
+    seeds they ran under."""
+    from baselines.compare import AGENT_LABELS
+
+    by: dict[tuple[str, str], dict[int, str]] = {}
+    for r in rows:
+        if r.get("model"):
+            by.setdefault((r["env"], r["agent"]), {})[r["seed"]] = r["model"]
+    out = {}
+    for (env, agent), seed_model in by.items():
+        n_eval = len(seed_model)
+        ev = f"{n_eval} evaluation seed{'s' if n_eval != 1 else ''}"
+        per_seed = sorted({m for m in seed_model.values() if m.startswith("seeds/")})
+        default = sorted({m for m in seed_model.values() if not m.startswith("seeds/")})
+        name = AGENT_LABELS.get(agent, agent)
+        if not per_seed:
+            out[env, agent] = f"{name}: 1 training seed (the default model {default[0]}) under {ev}"
+        elif not default:
+            n = len(per_seed)
+            out[env, agent] = f"{name}: {n} training seed{'s' if n != 1 else ''} (per-seed models seeds/) under {ev}"
+        else:
+            missing = sorted(s for s, m in seed_model.items() if not m.startswith("seeds/"))
+            out[env, agent] = (f"{name}: {len(per_seed)} per-seed models and the default model {default[0]} "
+                               f"(for evaluation seed(s) {', '.join(map(str, missing))}) under {ev}")  # fmt: skip
     return out
 
 
@@ -593,11 +751,38 @@ def _overlaps(recs: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
 
 def _fmt_estimate(r: Mapping[str, Any], per_cell_n: bool) -> str:
     s = f"{fmt_sig(r['iqm'], 4)} [{fmt_sig(r['ci_low'], 4)}, {fmt_sig(r['ci_high'], 4)}]"
-    if r["goal_events"]:
-        s += f" ({100 * r['success']:.0f} %)"
+    s += f" ({100 * r['success']:.0f} %)"
     if per_cell_n:
         s += f" (n = {r['seeds']}x{r['episodes'] // max(1, r['seeds'])})"
     return s
+
+
+def _fmt_norm(rec: Mapping[str, Any], ci: bool = True) -> str:
+    if not np.isfinite(rec["norm"]):
+        return "-"
+    s = fmt_sig(rec["norm"], 3)
+    return s + (f" [{fmt_sig(rec['norm_low'], 3)}, {fmt_sig(rec['norm_high'], 3)}]" if ci else "")
+
+
+def _is_mismatch(family: str) -> bool:
+    from baselines.compare import FAMILIES
+
+    return family not in FAMILIES
+
+
+def _fmt_magnitudes(family: str, mags: Sequence[float]) -> str:
+    if family in ("nominal", "paper_pushes"):
+        return "-"
+    if _is_mismatch(family):
+        return ", ".join(f"x{1 + m:g}" for m in mags)
+    return ", ".join(f"{m:g}" for m in mags)
+
+
+NORMALISED_COST = (
+    "Normalised cost = J / J_ref, J_ref = the IQM of J of the OC closed loop (the feedback law planned on the "
+    "env's nominal model) under the nominal condition on the same env: 1 is the planned law's nominal cost, lower "
+    "is better, and the ratio compares envs whose costs differ by orders of magnitude."
+)
 
 
 def report(
@@ -605,9 +790,16 @@ def report(
     agents: Sequence[str],
     confidence: float = 0.95,
     header: Sequence[str] = (),
+    sweeps: Sequence[Mapping[str, Any]] = (),
+    criteria: Mapping[str, str] | None = None,
+    ref: Mapping[str, float] | None = None,
+    seeds_text: Mapping[tuple[str, str], str] | None = None,
 ) -> str:
-    """The markdown report: per env a table (conditions down, agents across) of ``IQM [CI]`` of J, the seeds and
-    episodes behind each number, and per condition the agents whose intervals overlap."""
+    """The markdown report: per env its success criterion (``criteria``), the normalised cost's reference
+    (``ref``), the RL models' training seeds (``seeds_text``), a table (sweeps down, agents across) of the success
+    fraction and the normalised cost (``sweeps``, :func:`sweep_summary`), then a table (conditions down, agents
+    across) of ``IQM [CI] (success %)`` of J, the seeds and episodes behind each number, and per condition the
+    agents whose intervals overlap."""
     from baselines.compare import AGENT_LABELS
 
     pct = f"{100 * confidence:g} %"
@@ -615,10 +807,32 @@ def report(
     for env_id in dict.fromkeys(r["env"] for r in summary):
         er = [r for r in summary if r["env"] == env_id]
         names = [a for a in agents if any(r["agent"] == a for r in er)]
+        heads = " | ".join(AGENT_LABELS.get(a, a) for a in names)
         ns = {(r["seeds"], r["episodes"]) for r in er}
         per_cell = len(ns) > 1
-        goals = any(r["goal_events"] for r in er)
         out += ["", f"## {env_id.split('/')[-1]}", ""]
+        if criteria and env_id in criteria:
+            out.append(f"Success (the env's `success_criterion`): {criteria[env_id]}.")
+        if ref is not None:
+            j = ref.get(env_id)
+            none = f"No normalised cost: the run has no {AGENT_LABELS[REFERENCE_AGENT]} nominal condition."
+            out.append(f"{NORMALISED_COST} Here J_ref = {fmt_sig(j, 4)}." if j else none)
+        rl = [seeds_text[env_id, a] for a in names if seeds_text and (env_id, a) in seeds_text]
+        if rl:
+            out.append("RL models: " + "; ".join(rl) + ".")
+        es = [w for w in sweeps if w["env"] == env_id]
+        if es:
+            out += ["", "### Per sweep: success fraction and normalised cost", "",
+                    f"Each cell: the fraction of the sweep's episodes (all its magnitudes) that succeed, then the IQM "
+                    f"of J / J_ref over them [{pct} stratified bootstrap CI over the seeds].", "",
+                    f"| sweep | magnitudes | {heads} |", "|---" * (len(names) + 2) + "|"]  # fmt: skip
+            for family in dict.fromkeys(w["condition"] for w in es):
+                recs = {w["agent"]: w for w in es if w["condition"] == family}
+                mags = next(iter(recs.values()))["magnitudes"]
+                cells_ = [f"{100 * recs[a]['success']:.0f} % · {_fmt_norm(recs[a])}" if a in recs else "-"
+                          for a in names]  # fmt: skip
+                out.append(f"| {family} | {_fmt_magnitudes(family, mags)} | " + " | ".join(cells_) + " |")
+            out += ["", "### Per condition: IQM [CI] of J", ""]
         if per_cell:
             what = "n = seeds x episodes per seed, in brackets"
         else:
@@ -626,12 +840,10 @@ def report(
             what = f"each number: {n_seeds} seeds x {n_eps // n_seeds} episodes = {n_eps} episodes"
         out.append(
             f"Cost J = minus the return (lower is better): interquartile mean [{pct} stratified bootstrap CI over the "
-            f"seeds]; {what}"
-            + ("; for tasks with switches, the switches reached of those to reach in brackets" if goals else "")
-            + ". The last column lists the agents whose intervals overlap (no clear order between them)."
+            f"seeds]; {what}; in brackets the fraction of the episodes that succeed. The last column lists the "
+            "agents whose intervals overlap (no clear order between them)."
         )
-        out += ["", "| condition | " + " | ".join(AGENT_LABELS.get(a, a) for a in names) + " | overlapping CIs |",
-                "|---" * (len(names) + 2) + "|"]  # fmt: skip
+        out += ["", f"| condition | {heads} | overlapping CIs |", "|---" * (len(names) + 2) + "|"]
         for key in dict.fromkeys((r["condition"], r["magnitude"]) for r in er):
             recs = {r["agent"]: r for r in er if (r["condition"], r["magnitude"]) == key}
             cells_ = [_fmt_estimate(recs[a], per_cell) if a in recs else "-" for a in names]
@@ -642,6 +854,104 @@ def report(
     return "\n".join(out) + "\n"
 
 
+# ------------------------------------------------------------------------------------------------ README headline
+#: the README's generated table sits between these (the name: the config's)
+README_BEGIN = "<!-- benchmark-table: {name} (generated: {command}) -->"
+README_END = "<!-- /benchmark-table -->"
+README_HEADER = (
+    "| env | agent | nominal J: IQM [95 % CI] | success, all conditions | normalised cost, all conditions | "
+    "RL training seeds |",
+    "|---|---|---|---|---|---|",
+)
+#: where ``--readme README.md`` copies the full report, relative to the README's folder
+REPORT_COPY = "baselines/reports/{name}.md"
+
+
+def headline(
+    rows: Sequence[Mapping[str, Any]],
+    summary: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    ref: Mapping[str, float],
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> list[dict[str, Any]]:
+    """Per (env, agent), in the config's agent order: the nominal IQM of J and its CI, the success fraction and the
+    normalised cost (IQM of J / J_ref) of all its episodes under all conditions, the RL training seeds."""
+    out = []
+    for env_id in dict.fromkeys(r["env"] for r in summary):
+        for agent in agents:
+            rs = [r for r in rows if r["env"] == env_id and r["agent"] == agent]
+            nominal = [r for r in summary if (r["env"], r["agent"], r["condition"]) == (env_id, agent, "nominal")]
+            if not rs or not nominal:
+                continue
+            models = {r["seed"]: r.get("model", "") for r in rs}
+            n_train = len({m for m in models.values() if m})
+            out.append({"env": env_id, "agent": agent, "nominal": nominal[0],
+                        "training_seeds": n_train, "per_seed": any(m.startswith("seeds/") for m in models.values()),
+                        **_pooled(rs, ref.get(env_id), reps, confidence, seed, "numpy")})  # fmt: skip
+    return out
+
+
+def readme_table(
+    lines: Sequence[Mapping[str, Any]],
+    config: BenchmarkConfig,
+    rows: Sequence[Mapping[str, Any]],
+    command: str,
+) -> str:
+    """The README's block: the markers, what the numbers are (seeds x episodes, conditions, the definitions), the
+    :data:`README_HEADER` table of :func:`headline`'s records, and a link to the full report."""
+    from baselines.compare import AGENT_LABELS
+
+    per_env = []
+    for env_id in dict.fromkeys(r["env"] for r in rows):
+        er = [r for r in rows if r["env"] == env_id]
+        n_cond = len({(r["condition"], r["magnitude"]) for r in er})
+        per_env.append(f"`{env_id.split('/')[-1]}` {n_cond} conditions")
+    body = [
+        README_BEGIN.format(name=config.name, command=command),
+        f"Config `{config.name}`: {len(config.seeds)} seeds x {config.episodes} episode{'s' * (config.episodes != 1)} "
+        "per (agent, condition); "
+        f"{', '.join(per_env)}. Nominal J: IQM [{100 * config.confidence:g} % stratified bootstrap CI over seeds]. "
+        "Success: the fraction of all the agent's episodes (every condition) that meet the env's "
+        "`success_criterion`. Normalised cost: the IQM over the same episodes of J / J_ref, J_ref = the OC closed "
+        "loop's nominal IQM J on the same env (1 = the planned feedback law's nominal cost). "
+        f"Full report (per sweep and per condition): [{REPORT_COPY.format(name=config.name)}]"
+        f"({REPORT_COPY.format(name=config.name)}).",
+        "",
+        *README_HEADER,
+    ]
+    for h in lines:
+        n = h["nominal"]
+        nominal = f"{fmt_sig(n['iqm'], 4)} [{fmt_sig(n['ci_low'], 4)}, {fmt_sig(n['ci_high'], 4)}]"
+        if h["training_seeds"]:
+            ts = f"{h['training_seeds']}" + (" (per-seed models)" if h["per_seed"] else " (the default model)")
+        else:
+            ts = "-"
+        body.append(f"| {h['env'].split('/')[-1]} | {AGENT_LABELS.get(h['agent'], h['agent'])} | {nominal} | "
+                    f"{100 * h['success']:.0f} % | {_fmt_norm(h, ci=False)} | {ts} |")  # fmt: skip
+    return "\n".join([*body, README_END]) + "\n"
+
+
+def write_readme(readme: str | os.PathLike, block: str, name: str) -> Path:
+    """Replace the README's block of config ``name`` (from its ``<!-- benchmark-table: name ...-->`` line to
+    :data:`README_END`, inclusive) by ``block``.
+
+    Raises:
+        ValueError: the README has no such block."""
+    import re
+
+    path = Path(readme)
+    text = path.read_text()
+    pat = re.compile(r"<!-- benchmark-table: " + re.escape(name) + r"\b[^\n]*-->\n.*?" + re.escape(README_END) + r"\n",
+                     re.S)  # fmt: skip
+    if not pat.search(text):
+        raise ValueError(f"{path} has no '<!-- benchmark-table: {name} ... -->' ... '{README_END}' block")
+    path.write_text(pat.sub(lambda m: block, text, count=1))
+    return path
+
+
+# ----------------------------------------------------------------------------------------------------------- plots
 def plot_env(summary: Sequence[Mapping[str, Any]], env_id: str, out: Path, confidence: float = 0.95) -> Path:
     """``benchmark_<EnvName>.png``: the IQM of J per condition (x) with its CI, the agents side by side."""
     from baselines.compare import AGENT_LABELS, AGENT_STYLES
@@ -673,6 +983,63 @@ def plot_env(summary: Sequence[Mapping[str, Any]], env_id: str, out: Path, confi
     return save_figure(fig, out, f"benchmark_{env_id.split('/')[-1]}.png", dpi=110)
 
 
+def plot_summary(
+    summary: Sequence[Mapping[str, Any]], env_id: str, out: Path, ref: Mapping[str, float], confidence: float = 0.95
+) -> Path:
+    """``benchmark_<EnvName>_summary.png``: per sweep family (a column), the success fraction (top) and the
+    normalised cost J / J_ref (bottom, log scale, IQM with its CI) vs the magnitude, one line per agent; each line
+    starts at the nominal condition (magnitude 0)."""
+    from baselines.compare import AGENT_LABELS, AGENT_STYLES, FAMILY_AXES, FAMILY_TITLES
+
+    plt = pyplot()
+    er = [r for r in summary if r["env"] == env_id]
+    fams = [f for f in dict.fromkeys(r["condition"] for r in er) if f not in ("nominal", "paper_pushes")]
+    agents = list(dict.fromkeys(r["agent"] for r in er))
+    j_ref = ref.get(env_id)
+    ncol = max(1, min(5, len(fams)))
+    nblk = -(-max(1, len(fams)) // ncol)
+    fig, axes = plt.subplots(2 * nblk, ncol, figsize=(3.1 * ncol + 2.0, 4.4 * nblk + 0.6), squeeze=False)
+    handles = {}
+    for k in range(nblk * ncol):
+        top, bot = axes[2 * (k // ncol), k % ncol], axes[2 * (k // ncol) + 1, k % ncol]
+        if k >= len(fams):
+            top.axis("off")
+            bot.axis("off")
+            continue
+        fam = fams[k]
+        scale = 100.0 if _is_mismatch(fam) else 1.0
+        mags = sorted({r["magnitude"] for r in er if r["condition"] in (fam, "nominal")})
+        span = (max(mags) - min(mags)) * scale or 1.0
+        for j, agent in enumerate(agents):
+            pts = sorted((r for r in er if r["agent"] == agent and r["condition"] in (fam, "nominal")),
+                         key=lambda r: r["magnitude"])  # fmt: skip
+            x = np.array([r["magnitude"] for r in pts]) * scale + (j - (len(agents) - 1) / 2) * 0.012 * span
+            st = AGENT_STYLES.get(agent, {})
+            h = top.plot(x, [100 * r["success"] for r in pts], label=AGENT_LABELS.get(agent, agent), **st)[0]
+            handles.setdefault(agent, h)
+            if j_ref:
+                y = np.array([r["iqm"] for r in pts]) / j_ref
+                err = np.array([[r["iqm"] - r["ci_low"] for r in pts], [r["ci_high"] - r["iqm"] for r in pts]]) / j_ref
+                bot.errorbar(x, y, yerr=np.maximum(err, 0), capsize=2, **st)
+        top.set_title(FAMILY_TITLES.get(fam, fam), fontsize=9)
+        top.set_ylim(-5, 105)
+        top.set_ylabel("success (%)", fontsize=8)
+        bot.set_ylabel("J / J_ref (IQM)", fontsize=8)
+        if j_ref and all(r["ci_low"] > 0 for r in er if r["condition"] in (fam, "nominal")):
+            bot.set_yscale("log")
+        bot.set_xlabel(FAMILY_AXES.get(fam, f"{fam.replace('_', ' ')} of the plant vs the model (%)"), fontsize=7)
+        for ax in (top, bot):
+            ax.grid(True, which="both", alpha=0.3)
+            ax.tick_params(labelsize=7)
+    fig.legend(list(handles.values()), [AGENT_LABELS.get(a, a) for a in handles], loc="center right", fontsize=8,
+               frameon=False)  # fmt: skip
+    what = f"J_ref = {fmt_sig(j_ref, 4)}, OC closed loop nominal" if j_ref else "no J_ref"
+    fig.suptitle(f"{env_id.split('/')[-1]}: success fraction and normalised cost per sweep ({what}; "
+                 f"{100 * confidence:g} % bootstrap CI over seeds)", fontsize=10)  # fmt: skip
+    fig.tight_layout(rect=(0, 0, 1 - 1.9 / fig.get_figwidth(), 1))
+    return save_figure(fig, out, f"benchmark_{env_id.split('/')[-1]}_summary.png", dpi=100)
+
+
 # ------------------------------------------------------------------------------------------------------------- CLI
 def _build_parser():
     p = parser(
@@ -696,6 +1063,10 @@ def _build_parser():
     )
     p.add_argument("--dry-run", action="store_true", help="list the cells and episodes the config runs, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--readme", default=None, metavar="README",
+                   help="write the headline table (per env and agent: nominal IQM J [CI], success, normalised cost) "
+                        "between the README's '<!-- benchmark-table: CONFIG ... -->' and '<!-- /benchmark-table -->' "
+                        f"lines, and copy report.md to {REPORT_COPY} next to it")  # fmt: skip
     return p
 
 
@@ -709,6 +1080,75 @@ def _dry_run(config: BenchmarkConfig) -> int:
         conds = len({(s.condition, s.magnitude) for s in es})
         print(f"  {env_id}: {len({s.agent for s in es})} agents x {conds} conditions x {len(config.seeds)} seeds "
               f"= {len(es)} cells, {sum(s.episodes for s in es)} episodes")  # fmt: skip
+    return 0
+
+
+def run_and_report(
+    config: BenchmarkConfig,
+    out: Path,
+    cmd: str,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    fresh: bool = False,
+    show_progress: bool = True,
+    backend: str = "numpy",
+    json_path: Path | None = None,
+    figures: bool = True,
+    readme: str | os.PathLike | None = None,
+) -> int:
+    """Run the config (:func:`run_benchmark`), write ``report.md`` (printed), the JSON summary and the figures;
+    with ``readme``, write :func:`readme_table` into that README and copy the report to :data:`REPORT_COPY` next to
+    it (``vsa-benchmark quick --readme README.md``)."""
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401
+    from baselines.compare import success_criterion
+
+    summary, rows = run_benchmark(config, out, workers=workers, ray_address=ray_address, fresh=fresh,
+                                  show_progress=show_progress)  # fmt: skip
+    stats = summarise(rows, config.bootstrap_reps, config.confidence, config.bootstrap_seed, backend)
+    ref = reference_costs(stats)
+    sweeps = sweep_summary(rows, ref, config.bootstrap_reps, config.confidence, config.bootstrap_seed, backend)
+    criteria = {}
+    for env_id in dict.fromkeys(r["env"] for r in stats):
+        env = gym.make(env_id, **config.kwargs_of(env_id))
+        criteria[env_id] = success_criterion(env)
+        env.close()
+    impl = "rliable" if backend == "rliable" else "baselines.stats (numpy)"
+    header = [
+        f"# Benchmark: {config.name}",
+        "",
+        *([config.description, ""] if config.description else []),
+        f"Command: `{cmd}`; {summary.cells} cells ({summary.run} run, {summary.resumed} resumed from {out / 'cells'}), "
+        f"{summary.episodes} episodes, {summary.wall_s:.0f} s. Bootstrap: {config.bootstrap_reps} replicates, seed "
+        f"{config.bootstrap_seed}, {impl}.",
+        "",
+        *[f"- {n}" for n in summary.notes],
+    ]
+    md = report(stats, config.agents, config.confidence, header, sweeps, criteria, ref, training_seeds(rows))
+    (out / "report.md").write_text(md)
+    print(md)
+    print(f"wrote {out / 'episodes.csv'}, {out / 'report.md'}")
+    from baselines.reporting import write_json
+
+    write_json(stats, json_path)
+    if readme is not None and stats:
+        lines = headline(rows, stats, config.agents, ref, config.bootstrap_reps, config.confidence,
+                         config.bootstrap_seed)  # fmt: skip
+        readme_cmd = f"vsa-benchmark {config.name} --readme {Path(readme).name}"
+        path = write_readme(readme, readme_table(lines, config, rows, readme_cmd), config.name)
+        copy = Path(readme).parent / REPORT_COPY.format(name=config.name)
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        copy.write_text(md)
+        print(f"wrote the headline table into {path}, the report to {copy}")
+    if figures and stats:
+        envs = list(dict.fromkeys(r["env"] for r in stats))
+
+        def make() -> list[Path]:
+            paths = [plot_env(stats, e, out, config.confidence) for e in envs]
+            return paths + [plot_summary(stats, e, out, ref, config.confidence) for e in envs]
+
+        figures_or_note(make)
     return 0
 
 
@@ -729,31 +1169,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run:
         return _dry_run(config)
     out = Path(str(args.out).replace("<config name>", config.name))
-    summary, rows = run_benchmark(config, out, workers=args.workers, ray_address=args.ray, fresh=args.fresh,
-                                  show_progress=not args.no_progress)  # fmt: skip
-    stats = summarise(rows, config.bootstrap_reps, config.confidence, config.bootstrap_seed, args.stats)
-    impl = "rliable" if args.stats == "rliable" else "baselines.stats (numpy)"
-    header = [
-        f"# Benchmark: {config.name}",
-        "",
-        *([config.description, ""] if config.description else []),
-        f"Command: `{cmd}`; {summary.cells} cells ({summary.run} run, {summary.resumed} resumed from {out / 'cells'}), "
-        f"{summary.episodes} episodes, {summary.wall_s:.0f} s. Bootstrap: {config.bootstrap_reps} replicates, seed "
-        f"{config.bootstrap_seed}, {impl}.",
-        "",
-        *[f"- {n}" for n in summary.notes],
-    ]
-    md = report(stats, config.agents, config.confidence, header)
-    (out / "report.md").write_text(md)
-    print(md)
-    print(f"wrote {out / 'episodes.csv'}, {out / 'report.md'}")
-    from baselines.reporting import write_json
-
-    write_json(stats, args.json)
-    if not args.no_figures and stats:
-        envs = list(dict.fromkeys(r["env"] for r in stats))
-        figures_or_note(lambda: [plot_env(stats, e, out, config.confidence) for e in envs])
-    return 0
+    return run_and_report(config, out, cmd, workers=args.workers, ray_address=args.ray, fresh=args.fresh,
+                          show_progress=not args.no_progress, backend=args.stats, json_path=args.json,
+                          figures=not args.no_figures, readme=args.readme)  # fmt: skip
 
 
 if __name__ == "__main__":

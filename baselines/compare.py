@@ -12,16 +12,23 @@ Envs: the pendulums (``--quick``) and the three brachiators (the default adds th
 same list of initial states (the env's start, then seeded perturbations of its coordinates and rates), in
 the nominal env and under perturbations (:mod:`vsa_envs.wrappers`): impulse pushes of several sizes (on the
 first coordinate: the pendulum's joint, the brachiator's shoulder), model-plant mismatch of the families
-each env lists (``mismatch_parameters``: mass, length, damping by -20, -10, +10, +20 %; the brachiators'
-link lengths by +-5 and 10 %; the MACCEPA servo bandwidth 20 -> 50 1/s), action and observation noise
-(on the state; the features derived from it see it). For each (agent, condition) it reports the cost
-``J = -return`` (mean, std), its terms (tracking, control: the sums of the env's per-step ``info`` terms
-``cost_tracking``, ``cost_control``) and, for tasks with switches, the success rate: bars grasped of bars
-to grasp. The receding horizon re-plans periodic tasks only (skipped on the brachiators, with a note).
+each env lists (``mismatch_parameters``: mass, length, damping x0.7 .. x1.3; the brachiators' link lengths
+x0.9 .. x1.1, the hopper's x0.95 .. x1.05; the MACCEPA servo bandwidth 20 -> 10 .. 50 1/s), action and
+observation noise (on the state; the features derived from it see it), control delay and actuator lag: five
+magnitudes or more per family (:func:`condition_sizes`; ``--quick`` fewer). For each (agent, condition) it
+reports the cost ``J = -return`` (mean, std), its terms (tracking, control: the sums of the env's per-step
+``info`` terms ``cost_tracking``, ``cost_control``) and, for tasks with switches, the success rate: bars grasped of bars
+to grasp. Each env also states its own success per episode (``success_criterion``, :func:`episode_success`: a
+tracking error below a bound, all bars grasped, all hops), which the benchmark reports. The receding horizon
+re-plans periodic tasks only (skipped on the brachiators, with a note).
+
+``--quick`` runs the benchmark config ``baselines/configs/quick.toml`` through :mod:`baselines.benchmark` (the
+pendulums under the quick conditions, 3 seeds x 3 episodes; ``--env``, ``--agents``, ``--episodes``, ``--seed``
+narrow it): its report (IQM [95 % CI] of J, success fraction and normalised cost per sweep) and figures.
 
 Usage::
 
-    vsa-compare --quick                               # or python -m scripts.compare --quick; ~1 min on 2 cores
+    vsa-compare --quick                               # or python -m scripts.compare --quick; ~3 min on 2 cores
     vsa-compare --env vsa_envs/PendulumVSA-v0 --agents oc_closed,sac --episodes 10
     vsa-compare --env vsa_envs/Brachiation-v0 --episodes 5
 """
@@ -62,13 +69,16 @@ __all__ = [
     "condition_families",
     "condition_sizes",
     "conditions",
+    "episode_success",
     "evaluate",
     "initial_states",
     "main",
     "make_agents",
     "markdown",
+    "model_file",
     "rl_available",
     "rollout",
+    "success_criterion",
     "success_rate",
 ]
 
@@ -140,19 +150,19 @@ CONTROL_LABELS = {
     "u": "motor torque u (N m)",
     "kdot": "stiffness rate k' (N m/rad/s)",
 }  # other names (the MACCEPA servo commands u1, u2; the hopper's u1..u4) as the model calls them
-#: rows of the table that the README shows (its excerpt of this command's output)
-README_CONDITIONS = ("nominal", "push 1 rad/s", "mass +20 %")
-
-FIGURES = """figures written to --out (default outputs/compare):
+FIGURES = """files written to --out (default outputs/compare):
+  with --quick (the benchmark config quick.toml, vsa-benchmark's files; see vsa-benchmark --help):
+  cells/, episodes.csv, report.md, benchmark_<EnvName>.png, benchmark_<EnvName>_summary.png
+  without --quick:
   results.md                     the printed tables (with the command line that ran)
   results.csv                    one row per (env, agent, condition): J mean, std, terms, wall time
   trajectories_<EnvName>.png     reference, joint angle, controls (and stiffness) of every agent,
                                  first nominal episode
   cost_vs_push.png               J vs push size, one line per agent, one panel per env
-  cost_vs_mass.png, cost_vs_length.png (and cost_vs_damping.png without --quick)
+  cost_vs_mass.png, cost_vs_length.png, cost_vs_damping.png
                                  J vs model/plant parameter mismatch (%)
-  cost_vs_action_noise.png, cost_vs_obs_noise.png
-                                 J vs noise std
+  cost_vs_action_noise.png, cost_vs_obs_noise.png, cost_vs_delay.png, cost_vs_lag.png
+                                 J vs noise std, delay, actuator lag
 """
 
 
@@ -200,29 +210,42 @@ FAMILIES = ("nominal", "push", "paper_pushes", "action_noise", "obs_noise", "del
 #: of whole control steps, and a first-order lag's time constant (s)
 DELAY_STEPS = (1, 2, 3, 5, 8)
 LAG_TAUS = (0.005, 0.01, 0.02, 0.05, 0.1)
+#: the full run's sweeps (five magnitudes or more each): push sizes (rad/s; the hopper: m/s), model-plant mismatch
+#: factors of a family without the env's own ``mismatch_factors``, action noise std (fraction of the action range's
+#: half-width) and observation noise std (rad, rad/s)
+PUSH_SIZES = (0.1, 0.25, 0.5, 1.0, 2.0)
+MISMATCH_FACTORS = (0.7, 0.8, 0.9, 1.1, 1.2, 1.3)
+ACTION_NOISE_STDS = (0.02, 0.05, 0.1, 0.2, 0.4)
+OBS_NOISE_STDS = (0.005, 0.01, 0.02, 0.05, 0.1)
 #: duration of the comparison's impulse push (s)
 PUSH_DURATION = 0.05
 
 
 def condition_sizes(env: gym.Env, quick: bool = False) -> list[tuple[str, float]]:
     """``(family, size)`` of each perturbation of the comparison for ``env``, in order (see :func:`conditions`):
-    the sizes of :func:`condition`. ``quick`` keeps the larger sizes and skips damping."""
+    the sizes of :func:`condition`: five magnitudes or more per family (:data:`PUSH_SIZES`,
+    :data:`MISMATCH_FACTORS` or the env's own ``mismatch_factors``, :data:`ACTION_NOISE_STDS`,
+    :data:`OBS_NOISE_STDS`, :data:`DELAY_STEPS`, :data:`LAG_TAUS`). ``quick`` keeps two pushes, the extreme
+    mismatch factors (the env's ``mismatch_factors_quick`` where it gives them), one noise std each, and skips
+    damping, delay and lag."""
     base = env.unwrapped
     out = [("nominal", 0.0)]
-    out += [("push", dq) for dq in ((0.5, 1.0) if quick else (0.25, 0.5, 1.0))]
+    out += [("push", dq) for dq in ((0.5, 1.0) if quick else PUSH_SIZES)]
     if getattr(base, "paper_push_schedule", None):
         out.append(("paper_pushes", 0.0))
-    default = (0.8, 1.2) if quick else (0.8, 0.9, 1.1, 1.2)
+    default = (0.8, 1.2) if quick else MISMATCH_FACTORS
     for name in base.mismatch_parameters:
         own = base.mismatch_factors.get(name)
         if quick and own is None and name == "damping":
             continue
         factors = own or default
-        if quick and len(factors) > 2:
+        if quick and name in getattr(base, "mismatch_factors_quick", {}):
+            factors = base.mismatch_factors_quick[name]
+        elif quick and len(factors) > 2:
             factors = (factors[0], factors[-1])
         out += [(name, f - 1.0) for f in factors]
-    out += [("action_noise", std) for std in ((0.1,) if quick else (0.05, 0.1, 0.2))]
-    out += [("obs_noise", std) for std in ((0.02,) if quick else (0.01, 0.02, 0.05))]
+    out += [("action_noise", std) for std in ((0.1,) if quick else ACTION_NOISE_STDS)]
+    out += [("obs_noise", std) for std in ((0.02,) if quick else OBS_NOISE_STDS)]
     if not quick:
         out += [("delay", float(k)) for k in DELAY_STEPS]
         out += [("lag", tau) for tau in LAG_TAUS]
@@ -330,6 +353,9 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
     state, start = None, np.ones(1, dtype=bool)
     ret, tracking, control = 0.0, 0.0, 0.0
     ts, xs, us = [float(base.t)], [np.array(base.state, dtype=np.float64)], []
+    x_ref = getattr(base.task, "x_ref", None)  # a tracking task: the joint angle's error after each step
+    iq = base.coordinate_indices[0][0]
+    sq_err, n_steps = 0.0, 0
     done = False
     while not done:
         action, state = agent.predict(obs[None], state=state, episode_start=start, deterministic=True)
@@ -340,6 +366,9 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
         tracking += float(info.get("cost_tracking", np.nan))
         control += float(info.get("cost_control", np.nan))
         done = terminated or truncated
+        if x_ref is not None:
+            sq_err += (float(base.state[iq]) - float(np.asarray(x_ref(float(base.t))).reshape(-1)[iq])) ** 2
+            n_steps += 1
         if record:
             ts.append(float(base.t))
             xs.append(np.array(base.state, dtype=np.float64))
@@ -354,6 +383,8 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
         "failure": info.get("failure"),
         "reached": base.events_reached(success),
         "goal": base.n_goal_events,
+        # RMS of the true joint angle's error against the reference over the steps (tracking tasks; else nan)
+        "q_rms": float(np.sqrt(sq_err / n_steps)) if n_steps else float("nan"),
     }
     if record:
         out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us))
@@ -367,12 +398,14 @@ def make_agents(
     models_dir: Path | None = None,
     replan_every: int = 20,
     plans: dict[str, Any] | None = None,
+    model_paths: dict[str, Path] | None = None,
 ):
     """``{name: agent}`` for the requested names, and notes; a missing RL zip is reported and skipped.
 
     The OC agents share one plan of ``env`` (its nominal model); ``plans``: a cache of it, ``{"oc": agent}``,
     filled on the first call and reused by the next ones with the same dict (one plan per env and worker of
-    :mod:`baselines.benchmark`)."""
+    :mod:`baselines.benchmark`). ``model_paths``: the zip of an RL agent other than :func:`model_file`'s default
+    (the benchmark's per-training-seed models)."""
     from planners.agent import OCAgent
 
     agents: dict[str, Any] = {}
@@ -401,7 +434,7 @@ def make_agents(
         elif name in RL_AGENTS:
             import baselines
 
-            path = (Path(models_dir) if models_dir else baselines.MODELS_DIR) / f"{env_id.split('/')[-1]}_{name}.zip"
+            path = Path((model_paths or {}).get(name) or model_file(env_id, name, models_dir))
             if not path.exists():
                 notes.append(f"{env_id}: no {name} model at {path}, skipped")
                 continue
@@ -411,6 +444,45 @@ def make_agents(
         else:
             raise ValueError(f"unknown agent {name!r}; choose from {ALL_AGENTS}")
     return agents, notes
+
+
+def model_file(env_id: str, algo: str, models_dir: str | Path | None = None, seed: int | None = None) -> Path:
+    """The RL zip of ``algo`` on ``env_id`` in ``models_dir`` (default: the shipped ``baselines/models``): with a
+    training ``seed``, ``seeds/<EnvName>_<algo>_seed<seed>.zip`` where it exists, else (and without a seed) the
+    default model ``<EnvName>_<algo>.zip``."""
+    import baselines
+
+    root = Path(models_dir) if models_dir else baselines.MODELS_DIR
+    name = env_id.split("/")[-1]
+    if seed is not None:
+        per_seed = root / "seeds" / f"{name}_{algo}_seed{int(seed)}.zip"
+        if per_seed.exists():
+            return per_seed
+    return root / f"{name}_{algo}.zip"
+
+
+def episode_success(env: gym.Env, result: dict[str, Any]) -> bool:
+    """Whether a :func:`rollout` episode succeeded by the env's own definition (its ``success_criterion``):
+
+    * a tracking task (the pendulums: ``success_rms_bound``): the RMS error of the joint angle against the
+      reference over the episode (``result["q_rms"]``) below the env's bound, and no failure;
+    * a task with switches (the brachiators' grasps, the hopper's touchdowns and lift-offs): every goal event
+      reached (``reached == goal``: all bars grasped, all hops done), and no failure (a fall, a grasp too fast).
+    """
+    base = env.unwrapped
+    if result["failure"] is not None:
+        return False
+    bound = getattr(base, "success_rms_bound", None)
+    if bound is not None:
+        return bool(result["q_rms"] < bound)
+    return result["reached"] >= result["goal"]  # 0 >= 0 for a task without switches: no failure is success
+
+
+def success_criterion(env: gym.Env) -> str:
+    """The env's ``success_criterion`` (what :func:`episode_success` checks), in words."""
+    base = env.unwrapped
+    default = "all goal events reached, no failure" if base.n_goal_events else "no failure over the episode"
+    return str(getattr(base, "success_criterion", default))
 
 
 def success_rate(results: Sequence[dict[str, Any]]) -> float:
@@ -694,7 +766,8 @@ def _build_parser():
         epilog=FIGURES,
         prog="vsa-compare",
         out_default="outputs/compare",
-        fast_help="3 episodes and fewer perturbation sizes (alias --quick)",
+        fast_help="the benchmark config quick.toml: the pendulums, fewer perturbation sizes, 3 seeds x 3 episodes "
+    "(alias --quick)",
     )
     p.add_argument("--quick", dest="fast", action="store_true", help="same as --fast")
     p.add_argument(
@@ -709,7 +782,10 @@ def _build_parser():
         help=f"comma-separated, from {','.join(ALL_AGENTS)} (default: all; sac and ppo need the rl extra)",
     )
     p.add_argument("--episodes", type=int, default=None, help="episodes per condition (default 10, 3 with --fast)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the initial states and of the env resets")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the initial states and of the env resets (default 0; --quick: the config's seeds)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="--quick: local processes of the benchmark runner (default: all cores)")  # fmt: skip
     p.add_argument(
         "--models", default=None, metavar="DIR", help="folder of the RL zips (default: the shipped baselines/models)"
     )
@@ -725,6 +801,30 @@ def rl_available() -> bool:
     except ImportError:
         return False
     return True
+
+
+#: the benchmark config that ``--quick`` runs (``baselines/configs/quick.toml``)
+QUICK_CONFIG = "quick"
+
+
+def _quick(args: Any, names: Sequence[str], cmd: str) -> int:
+    """``--quick``: :data:`QUICK_CONFIG` through :func:`baselines.benchmark.run_and_report`, narrowed by the
+    command's ``--env``, ``--agents``, ``--episodes``, ``--seed`` and ``--models``."""
+    from baselines import benchmark
+
+    config = benchmark.load_config(QUICK_CONFIG)
+    changes: dict[str, Any] = {"agents": tuple(names)}
+    if args.env:
+        changes["envs"] = tuple(args.env)
+    if args.episodes:
+        changes["episodes"] = int(args.episodes)
+    if args.seed is not None:
+        changes["seeds"] = (int(args.seed),)
+    if args.models:
+        changes["models"] = str(args.models)
+    return benchmark.run_and_report(config.replace(**changes), Path(args.out), cmd, workers=args.workers,
+                                    show_progress=not args.no_progress, json_path=args.json,
+                                    figures=not args.no_figures)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -749,7 +849,9 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
     import vsa_envs  # noqa: F401  (registers the envs)
 
-    episodes = args.episodes or (3 if args.fast else 10)
+    if args.fast:
+        return _quick(args, names, cmd)
+    episodes = args.episodes or 10
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for n in pre_notes:
@@ -758,7 +860,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, all_notes, all_traces = [], list(pre_notes), {}
     for env_id in args.env or (QUICK_ENVS if args.fast else DEFAULT_ENVS):
         r, traces, notes = evaluate(
-            env_id, names, episodes, args.seed, args.fast, args.models, show_progress=not args.no_progress
+            env_id, names, episodes, args.seed or 0, False, args.models, show_progress=not args.no_progress
         )
         rows += r
         all_notes += notes

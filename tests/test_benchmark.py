@@ -1,6 +1,8 @@
-"""baselines.benchmark (vsa-benchmark) and baselines.stats: a tiny config runs to episodes.csv, report.md and a figure,
-the same with 1 and 2 worker processes (and on Ray: slow), resumes where it stopped; the IQM and the bootstrap
-intervals against hand-computed values and rliable."""
+"""baselines.benchmark (vsa-benchmark) and baselines.stats: a tiny config runs to episodes.csv, report.md and the
+figures, the same with 1 and 2 worker processes (and on Ray: slow), resumes where it stopped; the envs' success
+definitions on real rollouts, the normalised cost and the README's headline table on hand-made rows, the per-seed RL
+models and their content hash in the cells' keys; the IQM and the bootstrap intervals against hand-computed values
+and rliable."""
 
 from __future__ import annotations
 
@@ -63,12 +65,26 @@ def test_tiny_config_writes_the_episodes_the_report_and_a_figure(one_worker):
     assert j["zero", "nominal", "0", "0"] == j["zero", "nominal", "1", "0"]
     assert j["zero", "nominal", "0", "1"] != j["zero", "nominal", "1", "1"]  # seeded perturbed starts
     assert j["zero", "action noise 0.1", "0", "0"] != j["zero", "action noise 0.1", "1", "0"]  # seeded noise
+    # the env's success: the planned feedback law tracks within 0.05 rad RMS, doing nothing does not
+    ok = {(r["agent"], r["condition"]): r["success"] for r in rows}
+    assert {ok["oc_closed", c] for c in ("nominal", "push", "action_noise")} == {"1.0"}
+    assert {ok["zero", c] for c in ("nominal", "push", "action_noise")} == {"0.0"}
+    q_rms = {r["agent"]: float(r["q_rms"]) for r in rows if r["condition"] == "nominal" and r["episode"] == "0"}
+    assert q_rms["oc_closed"] < 0.01 and q_rms["zero"] > 0.5  # measured: 0.0004 and 0.72 rad
+    assert {r["model"] for r in rows} == {""}  # no RL agent here
     md = (one_worker / "report.md").read_text()
     assert "## PendulumVSA-v0" in md and "| condition | zero action | OC closed loop | overlapping CIs |" in md
     assert "each number: 2 seeds x 2 episodes = 4 episodes" in md and "interquartile mean [95 %" in md
+    assert "Success (the env's `success_criterion`): RMS tracking error of the joint angle" in md
     line = next(x for x in md.splitlines() if x.startswith("| push 1 rad/s |"))
     assert line.endswith("| none |")  # the planned feedback law is far below doing nothing
+    assert "(100 %) |" in line and "(0 %) |" in line  # OC closed loop, zero action: success fractions
+    # the sweep table: success fraction and J / J_ref; the reference agent's nominal normalised cost is 1
+    sweep = next(x for x in md.splitlines() if x.startswith("| nominal | - |"))
+    assert sweep.startswith("| nominal | - | 0 % · ") and "| 100 % · 1.00 [" in sweep
+    assert next(x for x in md.splitlines() if x.startswith("| push | 1 |")).startswith("| push | 1 | 0 % ·")
     assert (one_worker / "benchmark_PendulumVSA-v0.png").exists()
+    assert (one_worker / "benchmark_PendulumVSA-v0_summary.png").exists()
 
 
 def test_benchmark_cells_are_compares_episodes():
@@ -145,6 +161,20 @@ def test_shipped_configs():
             got = list(dict.fromkeys((s.condition, s.magnitude) for s in specs if s.env == env_id))
             assert sorted(got) == sorted(want), env_id  # vsa-compare's conditions (--quick's for quick.toml)
     assert full.kwargs_of("vsa_envs/HopperVSA-v0") == {"n_hops": 10}
+    assert full.seeds == (0, 1, 2, 3, 4) and full.episodes == 1  # the shipped training seeds; sized to ~1 h
+
+
+def test_full_sweeps_have_five_magnitudes_or_more():
+    from baselines.compare import DEFAULT_ENVS, ENV_KWARGS, condition_families, condition_sizes
+
+    for env_id in DEFAULT_ENVS:
+        env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
+        sizes = condition_sizes(env)
+        for family in condition_families(env):
+            n = sum(f == family for f, _ in sizes)
+            assert n == 1 if family in ("nominal", "paper_pushes") else n >= 5, (env_id, family, n)
+        factors = [1 + s for f, s in sizes if f in env.unwrapped.mismatch_parameters]
+        assert 0.5 <= min(factors) and max(factors) <= 2.5, env_id  # the MACCEPA's servos at 10 .. 50 1/s
 
 
 def test_config_errors(tmp_path):
@@ -197,8 +227,8 @@ def test_overlaps():
         for a, m, lo, hi in (("oc_closed", 1.0, 0.9, 1.2), ("sac", 1.1, 1.0, 1.3), ("zero", 9.0, 8.0, 10.0))
     ]  # fmt: skip
     md = bm.report(recs, ["oc_closed", "sac", "zero"])
-    assert "| nominal | 1.000 [0.9000, 1.200] | 1.100 [1.000, 1.300] | 9.000 [8.000, 10.00] | " \
-           "OC closed loop ~ SAC |" in md  # fmt: skip
+    assert "| nominal | 1.000 [0.9000, 1.200] (100 %) | 1.100 [1.000, 1.300] (100 %) | 9.000 [8.000, 10.00] (100 %) " \
+           "| OC closed loop ~ SAC |" in md  # fmt: skip
     assert "3 seeds x 3 episodes = 9 episodes" in md
 
 
@@ -213,3 +243,158 @@ def test_numpy_bootstrap_agrees_with_rliable():
     theirs = np.mean([stats.stratified_bootstrap_ci(x, reps=4000, seed=np.random.RandomState(s)) for s in range(10)], 0)
     mine = np.mean([stats.stratified_bootstrap_ci(x, reps=4000, seed=s) for s in range(10)], 0)
     assert mine == pytest.approx(theirs, abs=0.02)
+
+
+# -------------------------------------------------------------------------------------------- success definitions
+def _episode(env_id, agent_name, **kwargs):
+    from baselines.compare import episode_success, initial_states, make_agents, rollout
+
+    env = gym.make(env_id, **kwargs)
+    agents, _ = make_agents(env, env_id, [agent_name])
+    r = rollout(env, agents[agent_name], initial_states(env, 1, 0)[0], 0)
+    return r, episode_success(env, r)
+
+
+def test_success_of_the_brachiator_is_every_bar_grasped():
+    r, ok = _episode("vsa_envs/Brachiation-v0", "oc_closed")
+    assert ok and r["reached"] == r["goal"] >= 1 and r["failure"] is None  # the planned swing grasps the bar
+    r, ok = _episode("vsa_envs/Brachiation-v0", "zero")
+    assert not ok and r["reached"] < r["goal"]
+
+
+def test_success_of_the_hopper_is_every_hop():
+    from baselines.compare import episode_success
+
+    env = gym.make("vsa_envs/HopperVSA-v0", n_hops=2)
+    r, ok = _episode("vsa_envs/HopperVSA-v0", "zero", n_hops=2)
+    assert not ok and r["failure"] is not None  # the passive leg falls
+    assert r["goal"] == env.unwrapped.n_goal_events == 4  # 2 touchdowns and 2 lift-offs
+    done = {"failure": None, "goal": 4, "terminated": True, "q_rms": float("nan")}
+    assert episode_success(env, {**done, "reached": 4}) and not episode_success(env, {**done, "reached": 3})
+    assert "all n_hops hops" in env.unwrapped.success_criterion
+
+
+def test_tracking_success_needs_the_bound_and_no_failure():
+    from baselines.compare import episode_success
+
+    env = gym.make(ENV)
+    bound = env.unwrapped.success_rms_bound
+    assert bound == 0.05 and f"below {bound:g} rad" in env.unwrapped.success_criterion
+    r = {"failure": None, "goal": 0, "reached": 0, "terminated": False}
+    assert episode_success(env, {**r, "q_rms": 0.049}) and not episode_success(env, {**r, "q_rms": 0.051})
+    assert not episode_success(env, {**r, "q_rms": 0.0, "failure": "state_out_of_range"})
+
+
+# ------------------------------------------------------------------------------------ normalised cost, README table
+def _rows():
+    """Hand-made episode rows: 2 seeds x 1 episode of two agents under nominal and two pushes."""
+    j = {("oc_closed", "nominal", 0.0): (2.0, 2.0), ("oc_closed", "push", 0.5): (4.0, 6.0),
+         ("oc_closed", "push", 1.0): (8.0, 10.0), ("zero", "nominal", 0.0): (100.0, 100.0),
+         ("zero", "push", 0.5): (200.0, 200.0), ("zero", "push", 1.0): (300.0, 300.0)}  # fmt: skip
+    rows = []
+    for (agent, cond, mag), js in j.items():
+        for seed, value in enumerate(js):
+            rows.append({"env": ENV, "agent": agent, "condition": cond, "magnitude": mag, "label": f"{cond} {mag:g}",
+                         "seed": seed, "episode": 0, "J": value, "success": float(agent == "oc_closed" and value < 9),
+                         "reached": 0, "goal": 0, "model": ""})  # fmt: skip
+    return rows
+
+
+def test_normalised_cost_by_hand():
+    rows = _rows()
+    summary = bm.summarise(rows, reps=200)
+    ref = bm.reference_costs(summary)
+    assert ref == {ENV: 2.0}  # the OC closed loop's nominal IQM
+    sw = {(w["agent"], w["condition"]): w for w in bm.sweep_summary(rows, ref, reps=200)}
+    assert sw["oc_closed", "nominal"]["norm"] == 1.0
+    # push: J / 2 of (4, 6) and (8, 10) over 2 seeds x 2 magnitudes; the IQM of 4 drops one at each end
+    assert sw["oc_closed", "push"]["norm"] == pytest.approx((3.0 + 4.0) / 2)
+    assert sw["oc_closed", "push"]["success"] == 0.75 and sw["oc_closed", "push"]["magnitudes"] == (0.5, 1.0)
+    assert sw["zero", "push"]["norm"] == pytest.approx(125.0) and sw["zero", "push"]["success"] == 0.0
+    assert sw["zero", "nominal"]["norm_low"] == sw["zero", "nominal"]["norm_high"] == 50.0  # no spread over seeds
+    assert bm.sweep_summary(rows, {}, reps=10)[0]["norm"] != bm.sweep_summary(rows, {}, reps=10)[0]["norm"]  # nan
+    md = bm.report(summary, ["oc_closed", "zero"], sweeps=list(sw.values()), ref=ref)
+    assert "| push | 0.5, 1 | 75 % · 3.50 [" in md and "Here J_ref = 2.000." in md
+
+
+def test_readme_table_from_a_small_fake_report(tmp_path):
+    rows = _rows()
+    summary = bm.summarise(rows, reps=200)
+    ref = bm.reference_costs(summary)
+    cfg = bm.parse_config({**TINY, "name": "fake", "agents": ["oc_closed", "zero"], "seeds": [0, 1], "episodes": 1})
+    lines = bm.headline(rows, summary, cfg.agents, ref, reps=200)
+    block = bm.readme_table(lines, cfg, rows, "vsa-benchmark fake --readme README.md")
+    got = block.splitlines()
+    assert got[0] == "<!-- benchmark-table: fake (generated: vsa-benchmark fake --readme README.md) -->"
+    assert got[-1] == bm.README_END and tuple(got[3:5]) == bm.README_HEADER
+    assert "2 seeds x 1 episode per (agent, condition); `PendulumVSA-v0` 3 conditions" in got[1]
+    assert "[baselines/reports/fake.md](baselines/reports/fake.md)" in got[1]
+    # nominal IQM [CI]; success of all 6 episodes; IQM of J / 2 over all of them: (1, 1, 2, 3, 4, 5) -> mean of 2, 3
+    assert got[5] == "| PendulumVSA-v0 | OC closed loop | 2.000 [2.000, 2.000] | 83 % | 2.50 | - |"
+    assert got[6] == "| PendulumVSA-v0 | zero action | 100.0 [100.0, 100.0] | 0 % | 100 | - |"
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- benchmark-table: fake (old) -->\nold table\n<!-- /benchmark-table -->\nrest\n")
+    bm.write_readme(readme, block, "fake")
+    assert readme.read_text() == "intro\n" + block + "rest\n"
+    bm.write_readme(readme, block, "fake")  # again: the same file
+    assert readme.read_text() == "intro\n" + block + "rest\n"
+    with pytest.raises(ValueError, match="no '<!-- benchmark-table: quick"):
+        bm.write_readme(readme, block, "quick")
+
+
+# ---------------------------------------------------------------------------------------------- per-seed RL models
+def test_per_seed_models_and_their_hash_in_the_cell(tmp_path):
+    from baselines.compare import model_file
+
+    name = ENV.split("/")[-1]
+    (tmp_path / "seeds").mkdir()
+    (tmp_path / f"{name}_ppo.zip").write_bytes(b"default")
+    (tmp_path / "seeds" / f"{name}_ppo_seed1.zip").write_bytes(b"seed one")
+    assert model_file(ENV, "ppo", tmp_path, 1) == tmp_path / "seeds" / f"{name}_ppo_seed1.zip"
+    assert model_file(ENV, "ppo", tmp_path, 0) == model_file(ENV, "ppo", tmp_path) == tmp_path / f"{name}_ppo.zip"
+    cfg = bm.parse_config({**TINY, "agents": ["ppo", "zero"], "conditions": {"nominal": [0]}, "models": str(tmp_path)})
+    specs = {(s.agent, s.seed): s for s in bm.cells(cfg)[0]}
+    import hashlib
+
+    assert specs["ppo", 0].model == f"{name}_ppo.zip"
+    assert specs["ppo", 0].model_sha == hashlib.sha256(b"default").hexdigest()[:12]
+    assert specs["ppo", 1].model == f"seeds/{name}_ppo_seed1.zip"
+    assert (specs["zero", 0].model, specs["zero", 0].model_sha) == ("", "")
+    before = specs["ppo", 1].key()
+    (tmp_path / "seeds" / f"{name}_ppo_seed1.zip").write_bytes(b"seed one, retrained")
+    after = {(s.agent, s.seed): s for s in bm.cells(cfg)[0]}
+    assert after["ppo", 1].key() != before  # a changed model is another cell: recomputed
+    assert after["ppo", 0].key() == specs["ppo", 0].key() and after["zero", 1].key() == specs["zero", 1].key()
+    rows = [{"env": ENV, "agent": "ppo", "seed": s.seed, "model": s.model} for s in after.values() if s.agent == "ppo"]
+    assert bm.training_seeds(rows)[ENV, "ppo"].startswith("PPO: 1 per-seed models and the default model")
+    assert bm.training_seeds(rows[:1])[ENV, "ppo"] == f"PPO: 1 training seed (the default model {name}_ppo.zip) " \
+                                                      "under 1 evaluation seed"  # fmt: skip
+    both = [{**r, "seed": k, "model": f"seeds/{name}_ppo_seed{k}.zip"} for k, r in enumerate(rows + rows)]
+    want = "PPO: 4 training seeds (per-seed models seeds/) under 4 evaluation seeds"
+    assert bm.training_seeds(both)[ENV, "ppo"] == want
+
+
+def test_an_rl_cell_runs_the_per_seed_model(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import baselines
+
+    name = ENV.split("/")[-1]
+    shipped = baselines.MODELS_DIR / f"{name}_ppo.zip"
+    (tmp_path / "a" / "seeds").mkdir(parents=True)
+    (tmp_path / "b").mkdir()
+    shutil.copy(shipped, tmp_path / "a" / "seeds" / f"{name}_ppo_seed1.zip")  # a's per-seed model is b's default
+    shutil.copy(shipped, tmp_path / "b" / f"{name}_ppo.zip")
+    res = {}
+    for d in "ab":
+        cfg = bm.parse_config({**TINY, "agents": ["ppo"], "seeds": [1], "episodes": 1, "conditions": {"nominal": [0]},
+                               "models": str(tmp_path / d)})  # fmt: skip
+        (spec,), _ = bm.cells(cfg)
+        res[d] = bm.run_cell(spec)["episodes"][0]
+    assert res["a"]["model"] == f"seeds/{name}_ppo_seed1.zip" and res["b"]["model"] == f"{name}_ppo.zip"
+    assert res["a"]["model_sha"] == res["b"]["model_sha"] and res["a"]["J"] == res["b"]["J"]  # the same model
+    cfg = bm.parse_config({**TINY, "agents": ["ppo"], "seeds": [1], "episodes": 1, "conditions": {"nominal": [0]},
+                           "models": str(tmp_path / "a")})  # fmt: skip
+    shutil.rmtree(tmp_path / "a" / "seeds")  # no per-seed model, no default model in this folder: skipped with a note
+    (spec,), _ = bm.cells(cfg)
+    res = bm.run_cell(spec)
+    assert res["episodes"] == [] and "no ppo model" in res["notes"][0]

@@ -1,4 +1,5 @@
-"""baselines.compare (vsa-compare): a tiny run without torch writes the table, the CSV and the plots."""
+"""baselines.compare (vsa-compare): a tiny run without torch writes the table, the CSV and the plots; --quick runs
+the benchmark config quick.toml; the sweeps' sizes (the quick ones unchanged)."""
 
 from __future__ import annotations
 
@@ -16,16 +17,17 @@ pytestmark = pytest.mark.skipif(ENV not in gym.registry, reason=f"{ENV} not regi
 
 def test_compare_tiny_without_torch(tmp_path):
     pytest.importorskip("matplotlib")
-    argv = ["--fast", "--env", ENV, "--agents", "oc_open,oc_closed,zero", "--episodes", "1", "--out", str(tmp_path)]
+    argv = ["--env", ENV, "--agents", "oc_open,oc_closed,zero", "--episodes", "1", "--out", str(tmp_path)]
     res = run_cli("scripts.compare", *argv, "--no-progress", block=("torch", "stable_baselines3"))
     assert res.returncode == 0, res.stderr
     assert "| env | condition | OC open loop | OC closed loop | zero action |" in res.stdout
     md = (tmp_path / "results.md").read_text()
-    assert "OC closed loop" in md and "| PendulumTrack-v0 | nominal |" in md and "push 1 rad/s" in md
-    assert "scripts.compare --fast --env" in md  # the command line that ran
+    assert "OC closed loop" in md and "| PendulumTrack-v0 | nominal |" in md and "push 2 rad/s" in md
+    assert "scripts.compare --env" in md  # the command line that ran
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     families = {r["family"] for r in rows}
-    assert {"nominal", "push", "mass", "length", "action_noise", "obs_noise"} <= families
+    assert families == {"nominal", "push", "mass", "length", "damping", "action_noise", "obs_noise", "delay", "lag"}
+    assert len(rows) == 3 * 44  # agents x (1 + 5 pushes + 3 x 6 mismatches + 4 x 5 noise, delay, lag)
     nominal = {r["agent"]: float(r["J_mean"]) for r in rows if r["family"] == "nominal"}
     # the planned feedback law beats doing nothing on its own task
     assert nominal["oc_closed"] < nominal["zero"]
@@ -87,3 +89,36 @@ def test_hopper_conditions_include_the_papers_pushes():
     assert "push 1 m/s" in conds and {"mass +20 %", "length -5 %", "length +5 %"} <= set(conds)
     push = conds["push 1 m/s"].wrap(env)
     assert push.torque[0] * push.duration == pytest.approx(13.5)  # 1 m/s on the whole robot's 13.5 kg
+
+
+def test_quick_is_the_benchmark_config(tmp_path):
+    pytest.importorskip("matplotlib")
+    argv = ["--quick", "--env", ENV, "--agents", "oc_closed,zero", "--episodes", "1", "--seed", "0", "--workers", "1"]
+    res = run_cli("scripts.compare", *argv, "--out", str(tmp_path), "--no-progress", block=("torch",))
+    assert res.returncode == 0, res.stderr
+    md = (tmp_path / "report.md").read_text()
+    assert md.startswith("# Benchmark: quick")
+    assert "| condition | OC closed loop | zero action | overlapping CIs |" in md
+    rows = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    env = gym.make(ENV)
+    from baselines.compare import condition_sizes
+
+    want = {(f, round(m, 12)) for f, m in condition_sizes(env, quick=True)}
+    assert {(r["condition"], float(r["magnitude"])) for r in rows} == want and len(rows) == 2 * len(want)
+    assert {r["seed"] for r in rows} == {"0"}
+    assert (tmp_path / "benchmark_PendulumTrack-v0_summary.png").exists()
+
+
+def test_quick_sizes_are_unchanged():
+    from baselines.compare import condition_sizes
+
+    def sizes(env_id, **kw):
+        return [(f, round(s, 12)) for f, s in condition_sizes(gym.make(env_id, **kw), quick=True)]
+
+    assert sizes(ENV) == [("nominal", 0.0), ("push", 0.5), ("push", 1.0), ("mass", -0.2), ("mass", 0.2),
+                          ("length", -0.2), ("length", 0.2), ("action_noise", 0.1), ("obs_noise", 0.02)]  # fmt: skip
+    vsa = sizes("vsa_envs/BrachiationVSA-v0")
+    assert ("servo_bandwidth", 1.5) in vsa and [s for f, s in vsa if f == "servo_bandwidth"] == [1.5]
+    assert [s for f, s in vsa if f == "length"] == [-0.1, 0.1]
+    hop = sizes("vsa_envs/HopperVSA-v0", n_hops=10)
+    assert [s for f, s in hop if f == "length"] == [-0.05, 0.05] and ("paper_pushes", 0.0) in hop

@@ -1,10 +1,11 @@
-"""The README's code runs as written, and its comparison excerpt is what the command prints.
+"""The README's code runs as written, and its headline comparison table is what the benchmark command writes.
 
 * every ```python block is executed (in order, in one namespace, from the repository root);
 * every ```bash block carries a marker on the line before it: ``<!-- readme-test: run -->`` (run here,
   each line a command) or ``<!-- readme-test: skip (reason) -->`` (installs, trains or takes over 30 s);
-* the table between ``<!-- readme-excerpt: ... -->`` and ``<!-- /readme-excerpt -->`` has the header the
-  comparison prints, and (slow test) each of its rows is a line of ``vsa-compare --quick``'s output.
+* the headline table between ``<!-- benchmark-table: quick ... -->`` and ``<!-- /benchmark-table -->`` has the
+  layout ``vsa-benchmark quick --readme README.md`` writes, and (slow test) is what that command writes from a
+  fresh run of the quick config.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from _cli import ROOT
 README = (ROOT / "README.md").read_text()
 BLOCK = re.compile(r"(?:<!-- readme-test: (?P<marker>[^>]*?) -->\n)?```(?P<lang>\w+)\n(?P<code>.*?)```", re.S)
 BLOCKS = [(m["lang"], m["marker"], m["code"]) for m in BLOCK.finditer(README)]
-EXCERPT = re.search(r"<!-- readme-excerpt: [^>]*-->\n(.*?)<!-- /readme-excerpt -->", README, re.S)
+TABLE_RE = re.compile(r"<!-- benchmark-table: quick [^\n]*-->\n.*?<!-- /benchmark-table -->\n", re.S)
+TABLE = TABLE_RE.search(README)
 
 
 def test_python_blocks_run(monkeypatch):
@@ -61,31 +63,39 @@ def test_bash_blocks_marked_run(argv, tmp_path):
     assert res.returncode == 0, res.stderr
 
 
-def _excerpt_lines() -> list[str]:
-    assert EXCERPT, "README.md has no readme-excerpt"
-    return [line for line in EXCERPT.group(1).splitlines() if line.strip()]
+def _table() -> str:
+    assert TABLE, "README.md has no '<!-- benchmark-table: quick ... -->' block"
+    return TABLE.group(0)
 
 
-def test_excerpt_has_the_printed_layout():
-    from baselines.compare import ALL_AGENTS, README_CONDITIONS, table_header
+def test_headline_table_has_the_generated_layout():
+    from baselines.benchmark import README_BEGIN, README_END, README_HEADER, REPORT_COPY, load_config
+    from baselines.compare import AGENT_LABELS
 
-    lines = _excerpt_lines()
-    assert lines[:2] == table_header(ALL_AGENTS)
-    assert {line.split(" | ")[1] for line in lines[2:]} == set(README_CONDITIONS)
+    lines = _table().splitlines()
+    assert lines[0] == README_BEGIN.format(name="quick", command="vsa-benchmark quick --readme README.md")
+    assert lines[-1] == README_END and tuple(lines[3:5]) == README_HEADER
+    assert f"[{REPORT_COPY.format(name='quick')}]" in lines[1] and (ROOT / REPORT_COPY.format(name="quick")).exists()
+    config = load_config("quick")
+    want = [(e.split("/")[-1], AGENT_LABELS[a]) for e in config.envs for a in config.agents]
+    assert [tuple(line.split(" | ")[:2]) for line in lines[5:-1]] == [(f"| {e}", a) for e, a in want]
 
 
 @pytest.mark.slow
-def test_excerpt_is_what_the_command_prints(tmp_path):
+def test_headline_table_is_what_the_command_writes(tmp_path):
     pytest.importorskip("stable_baselines3")
+    readme = tmp_path / "README.md"
+    readme.write_text(README)
     res = subprocess.run(
-        [sys.executable, "-m", "scripts.compare", "--quick", "--out", str(tmp_path), "--no-figures", "--no-progress"],
+        [sys.executable, "-m", "baselines.benchmark", "quick", "--out", str(tmp_path / "run"), "--readme", str(readme),
+         "--no-figures", "--no-progress"],
         cwd=ROOT,
         env=dict(os.environ, MPLBACKEND="Agg"),
         capture_output=True,
         text=True,
-        timeout=600,
-    )
+        timeout=900,
+    )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    printed = set(res.stdout.splitlines())
-    missing = [line for line in _excerpt_lines() if line not in printed]
-    assert not missing, "README rows not in the output:\n" + "\n".join(missing) + "\n\noutput:\n" + res.stdout
+    fresh = TABLE_RE.search(readme.read_text())
+    assert fresh, res.stdout
+    assert fresh.group(0) == _table(), "README's table:\n" + _table() + "\nfresh run's:\n" + fresh.group(0)

@@ -79,7 +79,9 @@ class _BrachiationBase(HybridTaskEnv):
         "damping": ("arm.d1", "arm.d2"),
     }
     # +-20 % on the links moves the gripper's reach by 0.4 m against bars 1.2 m apart: no agent grasps
-    mismatch_factors = {"length": (0.9, 0.95, 1.05, 1.1)}
+    mismatch_factors = {"length": (0.9, 0.95, 0.98, 1.02, 1.05, 1.1)}
+    #: success of an episode (``baselines.compare.episode_success``)
+    success_criterion = "every bar grasped (all the task's grasps reached, each slow enough to hold), no failure"
 
     @property
     def push_inertia(self) -> float:
@@ -431,8 +433,10 @@ class BrachiationVSAEnv(_BrachiationBase):
         "damping": ("arm_sets.*.d1", "arm_sets.*.d2"),
         "servo_bandwidth": ("alpha",),
     }
-    # the plant's servos at 50 1/s, the model's at 20 (models.md §3.2's alternative bandwidth)
-    mismatch_factors = {"length": (0.9, 0.95, 1.05, 1.1), "servo_bandwidth": (2.5,)}
+    # the plant's servos at 10-50 1/s, the model's at 20 (x2.5: models.md §3.2's alternative bandwidth, 50 1/s)
+    mismatch_factors = {"length": (0.9, 0.95, 0.98, 1.02, 1.05, 1.1), "servo_bandwidth": (0.5, 0.75, 1.5, 2.0, 2.5)}
+    #: ``vsa-compare --quick``'s factors where they are not the extremes of ``mismatch_factors``
+    mismatch_factors_quick = {"servo_bandwidth": (2.5,)}
 
     @property
     def coordinate_indices(self) -> tuple[tuple[int, ...], tuple[int, ...]]:

@@ -195,7 +195,9 @@ class HopperVSAEnv(HybridTaskEnv):
     }
     # +-10 / 20 % on r0 (7.5 / 15 cm) starts the leg 7.5 cm off its rest length at the first touchdown (x0 keeps
     # the nominal r): smaller factors
-    mismatch_factors = {"length": (0.95, 0.98, 1.02, 1.05)}
+    mismatch_factors = {"length": (0.95, 0.98, 0.99, 1.01, 1.02, 1.05)}
+    #: success of an episode (``baselines.compare.episode_success``)
+    success_criterion = "all n_hops hops done (every touchdown and lift-off reached), no fall or other failure"
     push_units = "m/s"  # a push changes the hip's forward speed x'
     paper_push_schedule = PAPER2_PUSHES  # the comparison's "paper's push schedule" condition (paper 2 Fig. 7)
 

@@ -68,6 +68,15 @@ class PeriodicPendulumEnv(HybridTaskEnv):
     #: one period of the default reference: the registered TimeLimit (set per subclass)
     default_max_episode_steps: int | None = None
     mismatch_parameters = {"mass": ("mass",), "length": ("length",), "damping": ("damping",)}
+    #: success of an episode (``baselines.compare.episode_success``): the RMS of ``q - y`` over the episode's
+    #: steps below this bound (rad), without a failure. Measured at the nominal start (seed 0, 3 starts): the OC
+    #: closed loop 0.002-0.009 rad (PendulumTrack-v0) and 0.000-0.025 rad (PendulumVSA-v0); zero action 0.37 and
+    #: 0.71 rad (the references' amplitudes are 0.5 and 1.5 rad)
+    success_rms_bound: float = 0.05
+    success_criterion = (
+        "RMS tracking error of the joint angle, sqrt(mean_k (q_k - y(t_k))^2) over the episode's steps, below "
+        "0.05 rad, without a failure"
+    )
 
     def __init__(
         self,
