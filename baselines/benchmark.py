@@ -751,7 +751,10 @@ def _overlaps(recs: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
 
 def _fmt_estimate(r: Mapping[str, Any], per_cell_n: bool) -> str:
     s = f"{fmt_sig(r['iqm'], 4)} [{fmt_sig(r['ci_low'], 4)}, {fmt_sig(r['ci_high'], 4)}]"
-    s += f" ({100 * r['success']:.0f} %)"
+    if r["goal_events"]:  # tasks with switches: the switches (bars, touchdowns and lift-offs) reached too
+        s += f" ({100 * r['success']:.0f} %; {100 * r['events']:.0f} % of switches)"
+    else:
+        s += f" ({100 * r['success']:.0f} %)"
     if per_cell_n:
         s += f" (n = {r['seeds']}x{r['episodes'] // max(1, r['seeds'])})"
     return s
@@ -781,7 +784,8 @@ def _fmt_magnitudes(family: str, mags: Sequence[float]) -> str:
 NORMALISED_COST = (
     "Normalised cost = J / J_ref, J_ref = the IQM of J of the OC closed loop (the feedback law planned on the "
     "env's nominal model) under the nominal condition on the same env: 1 is the planned law's nominal cost, lower "
-    "is better, and the ratio compares envs whose costs differ by orders of magnitude."
+    "is better, and the ratio compares envs whose costs differ by orders of magnitude. An episode that fails early "
+    "(a fall) can cost less than one that finishes: read the cost with the success fraction."
 )
 
 
@@ -810,6 +814,7 @@ def report(
         heads = " | ".join(AGENT_LABELS.get(a, a) for a in names)
         ns = {(r["seeds"], r["episodes"]) for r in er}
         per_cell = len(ns) > 1
+        goals = any(r["goal_events"] for r in er)
         out += ["", f"## {env_id.split('/')[-1]}", ""]
         if criteria and env_id in criteria:
             out.append(f"Success (the env's `success_criterion`): {criteria[env_id]}.")
@@ -840,8 +845,9 @@ def report(
             what = f"each number: {n_seeds} seeds x {n_eps // n_seeds} episodes = {n_eps} episodes"
         out.append(
             f"Cost J = minus the return (lower is better): interquartile mean [{pct} stratified bootstrap CI over the "
-            f"seeds]; {what}; in brackets the fraction of the episodes that succeed. The last column lists the "
-            "agents whose intervals overlap (no clear order between them)."
+            f"seeds]; {what}; in brackets the fraction of the episodes that succeed"
+            + ("; for tasks with switches, then the fraction of the switches reached" if goals else "")
+            + ". The last column lists the agents whose intervals overlap (no clear order between them)."
         )
         out += ["", f"| condition | {heads} | overlapping CIs |", "|---" * (len(names) + 2) + "|"]
         for key in dict.fromkeys((r["condition"], r["magnitude"]) for r in er):
@@ -1066,7 +1072,7 @@ def _build_parser():
     p.add_argument("--readme", default=None, metavar="README",
                    help="write the headline table (per env and agent: nominal IQM J [CI], success, normalised cost) "
                         "between the README's '<!-- benchmark-table: CONFIG ... -->' and '<!-- /benchmark-table -->' "
-                        f"lines, and copy report.md to {REPORT_COPY} next to it")  # fmt: skip
+                        f"lines, and copy report.md to {REPORT_COPY.format(name='CONFIG')} next to it")  # fmt: skip
     return p
 
 

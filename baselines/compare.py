@@ -150,10 +150,10 @@ CONTROL_LABELS = {
     "u": "motor torque u (N m)",
     "kdot": "stiffness rate k' (N m/rad/s)",
 }  # other names (the MACCEPA servo commands u1, u2; the hopper's u1..u4) as the model calls them
-FIGURES = """files written to --out (default outputs/compare):
-  with --quick (the benchmark config quick.toml, vsa-benchmark's files; see vsa-benchmark --help):
+FIGURES = """files and figures written to --out (default outputs/compare), with --quick (the benchmark config
+quick.toml; vsa-benchmark --help describes them):
   cells/, episodes.csv, report.md, benchmark_<EnvName>.png, benchmark_<EnvName>_summary.png
-  without --quick:
+figures written to --out (default outputs/compare) without --quick:
   results.md                     the printed tables (with the command line that ran)
   results.csv                    one row per (env, agent, condition): J mean, std, terms, wall time
   trajectories_<EnvName>.png     reference, joint angle, controls (and stiffness) of every agent,

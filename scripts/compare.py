@@ -1,5 +1,8 @@
 """OC vs RL comparison: a thin wrapper of :mod:`baselines.compare` (the ``vsa-compare`` command).
 
+``--quick`` runs the benchmark config ``baselines/configs/quick.toml`` through :mod:`baselines.benchmark` (its
+report, episodes and figures in ``--out``); without it, the in-process comparison of every env under the full sweeps.
+
     python scripts/compare.py --quick       # or: python -m scripts.compare --quick, vsa-compare --quick
 """
 
