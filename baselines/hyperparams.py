@@ -151,8 +151,17 @@ _HOPPER: dict[str, dict[str, Any]] = {
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
     "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
-    # reward_scale 0.01 for SAC: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0)
-    "vsa_envs/PendulumVSA-v0": {"sac": {"reward_scale": 0.01}, "ppo": {}},
+    "vsa_envs/PendulumVSA-v0": {
+        # tuned: baselines/tuning/PendulumVSA-v0_sac.json, trial 7 of 8 (J 332 at 6k steps; hand-set 1781)
+        "sac": {"learning_rate": 0.0014469435164660568, "batch_size": 128, "gamma": 0.998, "tau": 0.005,
+                "train_freq": 4, "gradient_steps": 4, "learning_starts": 500, "net_arch": (256, 256),
+                "reward_scale": 0.1},
+        # tuned: baselines/tuning/PendulumVSA-v0_ppo.json, trial 1 of 10 (J 35.2 at 60k steps; hand-set 56.1);
+        # 300k steps per seed (the hand-set ran 500k): five training seeds fit the 2-core session that way
+        "ppo": {"learning_rate": 0.0006466422717414558, "n_steps": 256, "batch_size": 256, "gamma": 0.95,
+                "gae_lambda": 0.9, "n_epochs": 10, "clip_range": 0.2, "ent_coef": 0.0001, "net_arch": (256, 256),
+                "reward_scale": 0.001, "total_timesteps": 300_000},
+    },
     **{env_id: _BRACHIATION for env_id in (
         "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
     "vsa_envs/HopperVSA-v0": _HOPPER,

@@ -380,7 +380,34 @@ def update_manifest(out: str | os.PathLike, record: dict[str, Any]) -> Path:
     return path
 
 
+#: the training seeds each algorithm should ship per env (issue 12: at least 5 for PPO and 3 for SAC)
+SEED_TARGETS = {"ppo": 5, "sac": 3}
+
+
+def _seed_table(data: dict[str, Any]) -> list[str]:
+    """Per (env, algo): the training seeds shipped under seeds/ against :data:`SEED_TARGETS`."""
+    shipped: dict[tuple[str, str], list[int]] = {}
+    for r in data.values():
+        key = (r["env"], r["algo"])
+        shipped.setdefault(key, [])
+        if r["file"].startswith("seeds/"):
+            shipped[key].append(int(r["seed"]))
+    lines = [
+        "## Training seeds",
+        "",
+        "| env | algo | training seeds shipped | target | shortfall |",
+        "|---|---|---|---|---|",
+    ]
+    for (env, algo), seeds in sorted(shipped.items()):
+        target = SEED_TARGETS[algo]
+        got = ", ".join(map(str, sorted(seeds))) if seeds else "0 (the default model only)"
+        short = max(0, target - max(1, len(seeds)))
+        lines.append(f"| {env} | {algo} | {got} | {target} | {short or '-'} |")
+    return lines + [""]
+
+
 def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
+    budget = out / "BUDGET.md"  # the hand-written account of the budget and the shortfall, if any
     lines = [
         "# Shipped RL baselines",
         "",
@@ -391,14 +418,19 @@ def _write_manifest_md(out: Path, data: dict[str, Any]) -> None:
         "wall times include that contention. Commands with --timesteps ran a budget cut below "
         "baselines/hyperparams.py's to fit the session that trained them.",
         "",
-        "| file | env | algo | steps | wall time (s) | eval J | command |",
-        "|---|---|---|---|---|---|---|",
-    ]
+        *([f"The budget and the shortfall against {SEED_TARGETS}: [BUDGET.md](BUDGET.md).", ""]
+          if budget.exists() else []),
+        *_seed_table(data),
+        "## Models",
+        "",
+        "| file | env | algo | seed | steps | wall time (s) | eval J | command |",
+        "|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
     for r in data.values():
         j = f"{r['eval_cost_mean']:.4g} ± {r['eval_cost_std']:.2g}" if "eval_cost_mean" in r else "-"
         lines.append(
-            f"| {r['file']} | {r['env']} | {r['algo']} | {r['total_timesteps']} | {r['train_wall_time_s']} "
-            f"| {j} | `{r['command']}` |"
+            f"| {r['file']} | {r['env']} | {r['algo']} | {r['seed']} | {r['total_timesteps']} "
+            f"| {r['train_wall_time_s']} | {j} | `{r['command']}` |"
         )
     (out / "manifest.md").write_text("\n".join(lines) + "\n")
 
