@@ -40,6 +40,12 @@ What we change, and why:
   4 envs ~3000 steps/s; SAC 25k-30k steps (~6-8 min), PPO 500k steps (~2.5 min) per env.
 * ``net_arch``: SAC keeps [256, 256]; PPO [64, 64] (SB3 default).
 
+Tuned with Optuna (:mod:`baselines.tune`; the studies, search spaces and every trial in ``baselines/tuning/``,
+``summary.md`` there): the best trial of each study replaces the hand-set values above in :data:`OVERRIDES`
+(``tests/test_tune.py`` keeps them equal). A trial's budget is a fraction of the final one (PPO 60k of 300k steps,
+SAC 6k of 25k), so the search ranks early learning; the envs without a study keep the hand-set values, and
+``baselines/models/BUDGET.md`` says which and why.
+
 The brachiators (``Brachiation-v0``, ``BrachiationSwingUp-v0``, ``BrachiationVSA-v0``): the env's reward is
 minus paper 1's / 2's cost, whose large terms come only at the grasp (the gripper's miss, ``1e3``-``1e4`` per
 m^2) or, when no grasp comes, at the episode's end (the failure cost: the same miss measured where the arm
@@ -150,7 +156,14 @@ _HOPPER: dict[str, dict[str, Any]] = {
 #: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
-    "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
+    "vsa_envs/PendulumTrack-v0": {
+        "sac": {"total_timesteps": 30_000},
+        # tuned: baselines/tuning/PendulumTrack-v0_ppo.json, trial 1 of 6 (J 14.8 at 60k steps; hand-set 264): the
+        # same point as PendulumVSA-v0's best (the seeded sampler draws the same first points for both)
+        "ppo": {"learning_rate": 0.0006466422717414558, "n_steps": 256, "batch_size": 256, "gamma": 0.95,
+                "gae_lambda": 0.9, "n_epochs": 10, "clip_range": 0.2, "ent_coef": 0.0001, "net_arch": (256, 256),
+                "reward_scale": 0.001, "total_timesteps": 300_000},
+    },
     "vsa_envs/PendulumVSA-v0": {
         # tuned: baselines/tuning/PendulumVSA-v0_sac.json, trial 7 of 8 (J 332 at 6k steps; hand-set 1781)
         "sac": {"learning_rate": 0.0014469435164660568, "batch_size": 128, "gamma": 0.998, "tau": 0.005,
