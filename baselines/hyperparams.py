@@ -157,7 +157,9 @@ _HOPPER: dict[str, dict[str, Any]] = {
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
     "vsa_envs/PendulumTrack-v0": {
-        "sac": {"total_timesteps": 30_000},
+        # not tuned (baselines/models/BUDGET.md); 20k steps per seed (the single seed of before ran 30k): three
+        # training seeds fit the 2-core session that way
+        "sac": {"total_timesteps": 20_000},
         # tuned: baselines/tuning/PendulumTrack-v0_ppo.json, trial 1 of 6 (J 14.8 at 60k steps; hand-set 264): the
         # same point as PendulumVSA-v0's best (the seeded sampler draws the same first points for both)
         "ppo": {"learning_rate": 0.0006466422717414558, "n_steps": 256, "batch_size": 256, "gamma": 0.95,

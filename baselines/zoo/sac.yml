@@ -125,7 +125,7 @@ vsa_envs/LinearSwitching-v0:
       scale: 1.0
 
 vsa_envs/PendulumTrack-v0:
-  n_timesteps: 30000
+  n_timesteps: 20000
   policy: MlpPolicy
   n_envs: 1
   learning_rate: 0.001
