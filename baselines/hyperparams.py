@@ -40,11 +40,15 @@ What we change, and why:
   4 envs ~3000 steps/s; SAC 25k-30k steps (~6-8 min), PPO 500k steps (~2.5 min) per env.
 * ``net_arch``: SAC keeps [256, 256]; PPO [64, 64] (SB3 default).
 
-Tuned with Optuna (:mod:`baselines.tune`; the studies, search spaces and every trial in ``baselines/tuning/``,
-``summary.md`` there): the best trial of each study replaces the hand-set values above in :data:`OVERRIDES`
-(``tests/test_tune.py`` keeps them equal). A trial's budget is a fraction of the final one (PPO 60k of 300k steps,
-SAC 6k of 25k), so the search ranks early learning; the envs without a study keep the hand-set values, and
-``baselines/models/BUDGET.md`` says which and why.
+Searched with Optuna (:mod:`baselines.tune`; the studies, search spaces and every trial in ``baselines/tuning/``,
+``summary.md`` there): PPO on both pendulums (10 and 6 trials of 60k steps), SAC on ``PendulumVSA-v0`` (8 trials
+of 6k steps). A trial's budget is a fraction of the final one, so each study's best trial was then trained at the
+final budget, and it lost there every time: PPO's best (gamma 0.95, [256, 256], reward scale 0.001) gave eval J
+9.8 / 44.2 / 19.4 on ``PendulumVSA-v0`` (training seeds 0-2, 300k steps) and 21.1 on ``PendulumTrack-v0``
+against the hand-set 5.84 and 11.6 (500k steps, a quarter of the CPU time with its [64, 64] net); SAC's best gave
+268 against the hand-set 66.4 (25k steps each). So the hand-set values above stay (each study's JSON records
+the choice and the evidence; ``tests/test_tune.py`` keeps this file equal to it). The brachiators and the hopper
+were not searched: ``baselines/models/BUDGET.md`` says why.
 
 The brachiators (``Brachiation-v0``, ``BrachiationSwingUp-v0``, ``BrachiationVSA-v0``): the env's reward is
 minus paper 1's / 2's cost, whose large terms come only at the grasp (the gripper's miss, ``1e3``-``1e4`` per
@@ -155,27 +159,15 @@ _HOPPER: dict[str, dict[str, Any]] = {
 
 #: per-env overrides of the defaults above: ``{env_id: {algo: {field: value}}}``
 OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
-    # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes
-    "vsa_envs/PendulumTrack-v0": {
-        # not tuned (baselines/models/BUDGET.md); 20k steps per seed (the single seed of before ran 30k): three
-        # training seeds fit the 2-core session that way
-        "sac": {"total_timesteps": 20_000},
-        # tuned: baselines/tuning/PendulumTrack-v0_ppo.json, trial 1 of 6 (J 14.8 at 60k steps; hand-set 264): the
-        # same point as PendulumVSA-v0's best (the seeded sampler draws the same first points for both)
-        "ppo": {"learning_rate": 0.0006466422717414558, "n_steps": 256, "batch_size": 256, "gamma": 0.95,
-                "gae_lambda": 0.9, "n_epochs": 10, "clip_range": 0.2, "ent_coef": 0.0001, "net_arch": (256, 256),
-                "reward_scale": 0.001, "total_timesteps": 300_000},
-    },
+    # 628-step episodes (one period at omega = 1): 30k SAC steps are 48 episodes. PPO searched
+    # (baselines/tuning/PendulumTrack-v0_ppo.json): its best trial did worse at the final budget, kept hand-set
+    "vsa_envs/PendulumTrack-v0": {"sac": {"total_timesteps": 30_000}, "ppo": {}},
     "vsa_envs/PendulumVSA-v0": {
-        # tuned: baselines/tuning/PendulumVSA-v0_sac.json, trial 7 of 8 (J 332 at 6k steps; hand-set 1781)
-        "sac": {"learning_rate": 0.0014469435164660568, "batch_size": 128, "gamma": 0.998, "tau": 0.005,
-                "train_freq": 4, "gradient_steps": 4, "learning_starts": 500, "net_arch": (256, 256),
-                "reward_scale": 0.1},
-        # tuned: baselines/tuning/PendulumVSA-v0_ppo.json, trial 1 of 10 (J 35.2 at 60k steps; hand-set 56.1);
-        # 300k steps per seed (the hand-set ran 500k): five training seeds fit the 2-core session that way
-        "ppo": {"learning_rate": 0.0006466422717414558, "n_steps": 256, "batch_size": 256, "gamma": 0.95,
-                "gae_lambda": 0.9, "n_epochs": 10, "clip_range": 0.2, "ent_coef": 0.0001, "net_arch": (256, 256),
-                "reward_scale": 0.001, "total_timesteps": 300_000},
+        # reward_scale 0.01: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0). Searched
+        # (baselines/tuning/PendulumVSA-v0_sac.json): its best trial did worse at the final budget, kept hand-set
+        "sac": {"reward_scale": 0.01},
+        # searched (baselines/tuning/PendulumVSA-v0_ppo.json): its best trial did worse at the final budget, kept
+        "ppo": {},
     },
     **{env_id: _BRACHIATION for env_id in (
         "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},

@@ -17,8 +17,11 @@ search beat it at the same budget. The study lives in an SQLite file (``--storag
 
 Written to ``--out`` (default ``baselines/tuning/``, tracked): ``<EnvName>_<algo>.json`` (the command, the
 budget, the search space, the best trial, every trial with its parameters, state, value, intermediate values and
-time) and ``summary.md`` (one row per study in the folder). The chosen parameters are copied by hand into
-:data:`baselines.hyperparams.OVERRIDES` with a pointer to the study (a test checks that they agree).
+time) and ``summary.md`` (one row per study in the folder). A trial's budget is a fraction of the final one, so
+the best trial is validated: trained at the final budget, it is adopted only if it beats the hand-set
+configuration there (:func:`select` records the choice and the evidence in the study's JSON). The adopted
+parameters are copied by hand into :data:`baselines.hyperparams.OVERRIDES` with a pointer to the study
+(``tests/test_tune.py`` checks that they agree).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from typing import Any
 
 from baselines.hyperparams import ALGOS, config_for
 
-__all__ = ["SEARCH_SPACES", "TUNE_EVAL_SEED", "main", "sample", "to_overrides", "tune"]
+__all__ = ["SEARCH_SPACES", "TUNE_EVAL_SEED", "adopted_overrides", "main", "sample", "select", "to_overrides", "tune"]
 
 #: the evaluation seed of tuning (the final evaluation uses 1000, the learning curves 3000)
 TUNE_EVAL_SEED = 2000
@@ -240,6 +243,31 @@ def study_record(study: Any, env_id: str, algo: str, budget: dict[str, Any]) -> 
     }  # fmt: skip
 
 
+def select(path: str | os.PathLike, adopted: str, reason: str, validation: list[dict[str, Any]]) -> dict[str, Any]:
+    """Record in a study's JSON which configuration :mod:`baselines.hyperparams` adopts, ``"best"`` (the best
+    trial) or ``"hand_set"`` (trial 0), with the evidence: ``validation``, trainings at the final budget (their
+    manifest records: seed, steps, eval J). A trial's budget is a fraction of the final one, so the best trial is
+    adopted only if it also wins there."""
+    if adopted not in ("best", "hand_set"):
+        raise ValueError(f"adopted must be 'best' or 'hand_set', got {adopted!r}")
+    path = Path(path)
+    record = json.loads(path.read_text())
+    record["selection"] = {"adopted": adopted, "reason": reason, "validation": validation}
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    write_summary(path.parent)
+    return record
+
+
+def adopted_overrides(record: dict[str, Any]) -> dict[str, Any]:
+    """The config_for keywords of the configuration a study record adopts (the best trial's without a
+    selection)."""
+    choice = record.get("selection", {}).get("adopted", "best")
+    if choice == "best":
+        return record["best"]["overrides"]
+    hand = next(t for t in record["trials"] if t.get("hand_set"))
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in to_overrides(record["algo"], hand["params"]).items()}
+
+
 def write_summary(out: Path) -> Path:
     """``<out>/summary.md``: one row per study record in ``out``."""
     rows = [
@@ -251,8 +279,8 @@ def write_summary(out: Path) -> Path:
         "baselines/hyperparams.py.",
         "",
         "| study | trials (complete / pruned / failed) | steps per trial | eval episodes | hand-set J | best J "
-        "(trial) | wall (s) | command |",
-        "|---|---|---|---|---|---|---|---|",
+        "(trial) | adopted | wall (s) | command |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for path in sorted(out.glob("*.json")):
         r = json.loads(path.read_text())
@@ -261,10 +289,23 @@ def write_summary(out: Path) -> Path:
         b = r["budget"]
         hand = "-" if r["hand_set_value"] is None else f"{r['hand_set_value']:.4g}"
         best = "-" if r["best"] is None else f"{r['best']['value']:.4g} ({r['best']['number']})"
+        sel = r.get("selection")
+        adopted = "best trial (no validation)" if sel is None else sel["adopted"].replace("_", "-")
         rows.append(
             f"| {path.stem} | {n[0]} / {n[1]} / {n[2]} | {b['timesteps']} | {b['eval_episodes']} | {hand} | {best} "
-            f"| {b['wall_s']} | `{b['command']}` |"
+            f"| {adopted} | {b['wall_s']} | `{b['command']}` |"
         )
+    sels = [(p.stem, json.loads(p.read_text()).get("selection")) for p in sorted(out.glob("*.json"))]
+    if any(s for _, s in sels):
+        rows += ["", "## Validation at the final budget", ""]
+        for stem, sel in sels:
+            if sel:
+                runs = "; ".join(
+                    f"seed {v['seed']}, {v['total_timesteps']} steps: J {v['eval_cost_mean']:.4g} "
+                    f"± {v['eval_cost_std']:.2g}" for v in sel["validation"]
+                )
+                rows.append(f"- **{stem}**: adopted {sel['adopted'].replace('_', '-')}. {sel['reason']} Best trial's "
+                            f"config at the final budget: {runs}.")  # fmt: skip
     path = out / "summary.md"
     path.write_text("\n".join(rows) + "\n")
     return path
@@ -314,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1",
     }  # fmt: skip
     record = study_record(study, args.env, args.algo, budget)
+    if "selection" in old:  # the validation at the final budget (:func:`select`) stays with the study
+        record["selection"] = old["selection"]
     path.write_text(json.dumps(record, indent=2) + "\n")
     write_summary(out)
     best = record["best"]

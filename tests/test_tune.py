@@ -68,13 +68,40 @@ def test_study_runs_resumes_and_records(tmp_path):
 
 
 @pytest.mark.parametrize("path", sorted(TUNING.glob("*.json")), ids=lambda p: p.stem)
-def test_shipped_configs_use_their_studies_best_trial(path):
-    """baselines/hyperparams.py carries each study's best parameters (copied by hand: this keeps them equal)."""
+def test_shipped_configs_use_their_studies_adopted_config(path):
+    """baselines/hyperparams.py carries the configuration each study adopts (its best trial, or the hand-set
+    trial 0 where the best lost at the final budget; copied by hand: this keeps them equal)."""
+    from baselines.tune import adopted_overrides
+
     rec = json.loads(path.read_text())
     cfg = config_for(rec["env"], rec["algo"])
-    for name, value in rec["best"]["overrides"].items():
+    for name, value in adopted_overrides(rec).items():
         got = getattr(cfg, name)
         assert (list(got) if isinstance(got, tuple) else got) == value, name
+    sel = rec.get("selection")
+    if sel:  # the evidence: trainings of the best trial's config at the final budget
+        assert sel["adopted"] in ("best", "hand_set") and sel["validation"]
+        assert all(v["hyperparams"][k] == rec["best"]["overrides"][k] for v in sel["validation"]
+                   for k in rec["best"]["overrides"])  # fmt: skip
+
+
+def test_select_records_the_choice(tmp_path):
+    from baselines.tune import adopted_overrides, select
+
+    rec = {"env": ENV, "algo": "ppo", "budget": {"timesteps": 1, "eval_episodes": 1, "wall_s": 0, "command": "c"},
+           "hand_set_value": 2.0, "best": {"number": 1, "value": 1.0, "overrides": {"gamma": 0.95}},
+           "trials": [{"number": 0, "state": "COMPLETE", "value": 2.0, "hand_set": True, "params": {"gamma": 0.98}},
+                      {"number": 1, "state": "COMPLETE", "value": 1.0, "params": {"gamma": 0.95}}]}  # fmt: skip
+    path = tmp_path / "PendulumVSA-v0_ppo.json"
+    path.write_text(json.dumps(rec))
+    assert adopted_overrides(rec) == {"gamma": 0.95}
+    val = [{"seed": 0, "total_timesteps": 9, "eval_cost_mean": 3.0, "eval_cost_std": 0.5}]
+    out = select(path, "hand_set", "lost.", val)
+    assert adopted_overrides(out) == {"gamma": 0.98} and json.loads(path.read_text())["selection"]["validation"] == val
+    text = (tmp_path / "summary.md").read_text()
+    assert "| hand-set |" in text and "seed 0, 9 steps: J 3 ± 0.5" in text
+    with pytest.raises(ValueError):
+        select(path, "other", "", val)
 
 
 def test_per_seed_training_writes_model_and_learning_curve(tmp_path):

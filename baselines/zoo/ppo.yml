@@ -125,45 +125,45 @@ vsa_envs/LinearSwitching-v0:
       scale: 0.01
 
 vsa_envs/PendulumTrack-v0:
-  n_timesteps: 300000
+  n_timesteps: 500000
   policy: MlpPolicy
   n_envs: 4
-  n_steps: 256
+  n_steps: 1024
   batch_size: 256
-  gae_lambda: 0.9
-  gamma: 0.95
+  gae_lambda: 0.95
+  gamma: 0.98
   n_epochs: 10
-  ent_coef: 0.0001
-  learning_rate: 0.0006466422717414558
+  ent_coef: 0.0
+  learning_rate: 0.0003
   clip_range: 0.2
   use_sde: false
   sde_sample_freq: 4
-  policy_kwargs: dict(net_arch=[256, 256])
+  policy_kwargs: dict(net_arch=[64, 64])
   env_wrapper:
   - baselines.train.PerturbInitialState:
       q_std: 0.1
       qdot_std: 0.2
   - baselines.train.ScaleReward:
-      scale: 0.001
+      scale: 0.01
 
 vsa_envs/PendulumVSA-v0:
-  n_timesteps: 300000
+  n_timesteps: 500000
   policy: MlpPolicy
   n_envs: 4
-  n_steps: 256
+  n_steps: 1024
   batch_size: 256
-  gae_lambda: 0.9
-  gamma: 0.95
+  gae_lambda: 0.95
+  gamma: 0.98
   n_epochs: 10
-  ent_coef: 0.0001
-  learning_rate: 0.0006466422717414558
+  ent_coef: 0.0
+  learning_rate: 0.0003
   clip_range: 0.2
   use_sde: false
   sde_sample_freq: 4
-  policy_kwargs: dict(net_arch=[256, 256])
+  policy_kwargs: dict(net_arch=[64, 64])
   env_wrapper:
   - baselines.train.PerturbInitialState:
       q_std: 0.1
       qdot_std: 0.2
   - baselines.train.ScaleReward:
-      scale: 0.001
+      scale: 0.01

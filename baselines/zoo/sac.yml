@@ -125,7 +125,7 @@ vsa_envs/LinearSwitching-v0:
       scale: 1.0
 
 vsa_envs/PendulumTrack-v0:
-  n_timesteps: 20000
+  n_timesteps: 30000
   policy: MlpPolicy
   n_envs: 1
   learning_rate: 0.001
@@ -150,14 +150,14 @@ vsa_envs/PendulumVSA-v0:
   n_timesteps: 25000
   policy: MlpPolicy
   n_envs: 1
-  learning_rate: 0.0014469435164660568
+  learning_rate: 0.001
   buffer_size: 200000
-  batch_size: 128
-  gamma: 0.998
+  batch_size: 256
+  gamma: 0.98
   tau: 0.005
-  learning_starts: 500
-  train_freq: 4
-  gradient_steps: 4
+  learning_starts: 1000
+  train_freq: 1
+  gradient_steps: 1
   ent_coef: auto
   use_sde: false
   policy_kwargs: dict(net_arch=[256, 256])
@@ -166,4 +166,4 @@ vsa_envs/PendulumVSA-v0:
       q_std: 0.1
       qdot_std: 0.2
   - baselines.train.ScaleReward:
-      scale: 0.1
+      scale: 0.01
