@@ -716,9 +716,11 @@ def training_seeds(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], s
     from baselines.compare import AGENT_LABELS
 
     by: dict[tuple[str, str], dict[int, str]] = {}
+    shas: dict[tuple[str, str], set[str]] = {}
     for r in rows:
         if r.get("model"):
             by.setdefault((r["env"], r["agent"]), {})[r["seed"]] = r["model"]
+            shas.setdefault((r["env"], r["agent"]), set()).add(r.get("model_sha") or r["model"])
     out = {}
     for (env, agent), seed_model in by.items():
         n_eval = len(seed_model)
@@ -726,7 +728,12 @@ def training_seeds(rows: Sequence[Mapping[str, Any]]) -> dict[tuple[str, str], s
         per_seed = sorted({m for m in seed_model.values() if m.startswith("seeds/")})
         default = sorted({m for m in seed_model.values() if not m.startswith("seeds/")})
         name = AGENT_LABELS.get(agent, agent)
-        if not per_seed:
+        if per_seed and default and len(shas[env, agent]) == len(per_seed):  # the default is one of the seeds
+            missing = sorted(s for s, m in seed_model.items() if not m.startswith("seeds/"))
+            out[env, agent] = (f"{name}: {len(per_seed)} training seeds (per-seed models seeds/; evaluation seed(s) "
+                               f"{', '.join(map(str, missing))} run the default model {default[0]}, the same file as "
+                               f"one of them) under {ev}")  # fmt: skip
+        elif not per_seed:
             out[env, agent] = f"{name}: 1 training seed (the default model {default[0]}) under {ev}"
         elif not default:
             n = len(per_seed)
@@ -892,7 +899,7 @@ def headline(
             if not rs or not nominal:
                 continue
             models = {r["seed"]: r.get("model", "") for r in rs}
-            n_train = len({m for m in models.values() if m})
+            n_train = len({r.get("model_sha") or r.get("model") for r in rs if r.get("model")})  # distinct trainings
             out.append({"env": env_id, "agent": agent, "nominal": nominal[0],
                         "training_seeds": n_train, "per_seed": any(m.startswith("seeds/") for m in models.values()),
                         **_pooled(rs, ref.get(env_id), reps, confidence, seed, "numpy")})  # fmt: skip

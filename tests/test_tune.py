@@ -139,3 +139,19 @@ def test_seeds_cli_writes_each_seed_and_seed_zero_as_default(tmp_path):
         f"--seeds 1 --timesteps 128 --curve-points 1 --out {tmp_path}"
     )
     assert manifest["PendulumVSA-v0_ppo.zip"]["seed"] == 0
+
+
+def test_manifest_records_match_the_shipped_files_and_configs():
+    """Every record of the shipped manifest names a file that exists; a per-seed model's hyperparameters are
+    config_for's (less the budget, which a command may cut): the seeds of one (env, algo) are one config."""
+    import baselines
+
+    manifest = json.loads((baselines.MODELS_DIR / "manifest.json").read_text())
+    for name, rec in manifest.items():
+        assert (baselines.MODELS_DIR / name).exists(), name
+        if name.startswith("seeds/"):
+            assert name == f"seeds/{rec['env'].split('/')[-1]}_{rec['algo']}_seed{rec['seed']}.zip"
+            want = {k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in vars(config_for(rec["env"], rec["algo"])).items() if k != "total_timesteps"}
+            got = {k: v for k, v in rec["hyperparams"].items() if k in want}
+            assert got == {k: v for k, v in want.items() if k in rec["hyperparams"]}, name  # fmt: skip
