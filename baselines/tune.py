@@ -91,9 +91,8 @@ def to_overrides(algo: str, params: dict[str, Any]) -> dict[str, Any]:
 
 
 def _defaults_as_params(env_id: str, algo: str) -> dict[str, Any]:
-    """The hand-set configuration as a point of the search space (trial 0); fields off the space's grid are
-    kept as they are (Optuna accepts an enqueued value outside a categorical's choices only if it is one of
-    them, so those are left to the sampler)."""
+    """The hand-set configuration as a point of the search space (trial 0). A field off the space's grid is
+    left out, so the sampler would draw it; every shipped config lies on the grid (``tests/test_tune.py``)."""
     cfg = config_for(env_id, algo)
     point: dict[str, Any] = {}
     for name, spec in SEARCH_SPACES[algo].items():
