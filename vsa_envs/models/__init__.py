@@ -11,10 +11,11 @@ from vsa_envs.models.brachiation import (
     maccepa_arm_set_a_flipped,
     paper1_arm,
 )
+from vsa_envs.models.constants import GRAVITY
 from vsa_envs.models.hopper import HopperParams, PassiveGait, VSAHopper, passive_gait, run_strides
 from vsa_envs.models.hybrid import Array, HybridModel, KernelModel, ModelKernels, Transition, runs_kernels
 from vsa_envs.models.linear_switching import LinearSwitchingParams, LinearSwitchingSystem
-from vsa_envs.models.pendulum import GRAVITY, Pendulum, PendulumParams, VSAPendulum
+from vsa_envs.models.pendulum import Pendulum, PendulumParams, VSAPendulum
 
 __all__ = [
     "GRAVITY",

@@ -65,8 +65,8 @@ from typing import Any
 
 import numpy as np
 
+from vsa_envs.models.constants import GRAVITY
 from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, Transition, _out_shape, kernel_helper
-from vsa_envs.models.pendulum import GRAVITY
 
 __all__ = [
     "MACCEPABrachiator",

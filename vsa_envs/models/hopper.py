@@ -62,6 +62,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vsa_envs.models.constants import GRAVITY
 from vsa_envs.models.hybrid import (
     Array,
     KernelModel,
@@ -71,7 +72,6 @@ from vsa_envs.models.hybrid import (
     component_first,
     kernel_helper,
 )
-from vsa_envs.models.pendulum import GRAVITY
 
 __all__ = ["FLIGHT", "HOPPER_KERNELS", "LIFTOFF", "STANCE", "TOUCHDOWN", "HopperParams", "PassiveGait", "VSAHopper",
            "passive_gait", "run_strides"]  # fmt: skip

@@ -23,12 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsa_envs.models.constants import GRAVITY
 from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, kernel_helper
 
-__all__ = ["GRAVITY", "Pendulum", "PendulumParams", "VSAPendulum"]
-
-#: gravitational acceleration used throughout the papers (m/s^2)
-GRAVITY = 9.80665
+__all__ = ["Pendulum", "PendulumParams", "VSAPendulum"]
 
 
 @dataclass(frozen=True)
