@@ -21,6 +21,7 @@ from planners.temporal import (
     TemporalResult,
     beta_gradient,
     optimize_frequency,
+    optimize_scale,
     optimize_times,
 )
 
@@ -39,6 +40,7 @@ __all__ = [
     "evaluate_policy",
     "optimize_constant_stiffness",
     "optimize_frequency",
+    "optimize_scale",
     "optimize_times",
     "solve",
     "solve_stiffness",

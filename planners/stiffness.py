@@ -20,7 +20,7 @@ import numpy as np
 
 from planners.ilqr import ILQROptions, ILQRResult, solve
 from planners.problem import HybridProblem, tracking_problem
-from planners.temporal import TemporalOptions, _descend
+from planners.temporal import TemporalOptions, optimize_scale
 from vsa_envs.models.hybrid import Array
 from vsa_envs.models.pendulum import Pendulum, PendulumParams, VSAPendulum
 from vsa_envs.tasks import PeriodicTrackingTask
@@ -107,7 +107,7 @@ def optimize_constant_stiffness(
         model = Pendulum(replace(params, stiffness=float(k0 * scale[0])))
         return tracking_problem(model, task, integrator=integrator)
 
-    res = _descend(make_problem, np.ones(1), replace(opt, time_weights=0.0, optimize=None), None, None)
+    res = optimize_scale(make_problem, np.ones(1), replace(opt, time_weights=0.0, optimize=None))
     k = float(k0 * res.scale[0])
     return ConstantStiffnessResult(
         k=k,

@@ -49,6 +49,7 @@ __all__ = [
     "TemporalResult",
     "beta_gradient",
     "optimize_frequency",
+    "optimize_scale",
     "optimize_times",
     "time_cost",
 ]
@@ -180,14 +181,30 @@ def beta_gradient(
     return g, solves
 
 
-def _descend(
+def optimize_scale(
     make_problem: Callable[[Array], HybridProblem],
     scale0: Array,
-    opt: TemporalOptions,
-    u_init: Array | ILQRResult | None,
-    callback: Callable[[int, Array, float], None] | None,
+    options: TemporalOptions | None = None,
+    u_init: Array | ILQRResult | None = None,
+    callback: Callable[[int, Array, float], None] | None = None,
 ) -> TemporalResult:
-    """The outer loop of paper 2 Algorithm 1 over the scale vector (see the module docstring)."""
+    """The outer loop of paper 2 Algorithm 1 on any scale vector: gradient descent on ``scale`` for the
+    family of problems ``make_problem(scale)``, the iLQR inside (see the module docstring).
+
+    :func:`optimize_times` runs it on the per-phase time scalings (``problem.with_time_scaling``),
+    :func:`optimize_frequency` on the frequency ratio, and
+    :func:`planners.stiffness.optimize_constant_stiffness` on ``k / k0``.
+
+    Args:
+        make_problem: the problem at a scale vector.
+        scale0: the starting scale vector, one entry per phase of ``make_problem(scale0)`` (the size of
+            ``options.optimize`` and of the gradient).
+        options: outer-loop settings (``options.ilqr`` for the inner solves; ``time_weights`` adds the
+            time cost of :func:`time_cost`).
+        u_init: initial controls or a previous result (warm start) of the first solve.
+        callback: called as ``callback(iteration, scale, cost)`` after each accepted step.
+    """
+    opt = options if options is not None else TemporalOptions()
     t_start = time.perf_counter()
     scale = np.asarray(scale0, dtype=np.float64).copy()
     problem = make_problem(scale)
@@ -292,7 +309,7 @@ def optimize_times(
         callback: called as ``callback(iteration, scale, cost)`` after each accepted step.
     """
     opt = options if options is not None else TemporalOptions()
-    return _descend(problem.with_time_scaling, np.ones(problem.n_phases), opt, u_init, callback)
+    return optimize_scale(problem.with_time_scaling, np.ones(problem.n_phases), opt, u_init, callback)
 
 
 @dataclass(frozen=True, eq=False)
@@ -341,7 +358,7 @@ def optimize_frequency(
         t = task.with_frequency(omega0 * float(scale[0]), keep_steps=True)
         return tracking_problem(model, t, t.initial_state(x0_extra), integrator, u_min, u_max)
 
-    res = _descend(make_problem, np.ones(1), opt, u_init, callback)
+    res = optimize_scale(make_problem, np.ones(1), opt, u_init, callback)
     omegas = omega0 * res.scale_history[:, 0]
     return FrequencyResult(
         **{f: getattr(res, f) for f in TemporalResult.__dataclass_fields__},
