@@ -55,7 +55,6 @@ from baselines.reporting import (
     progress,
     pyplot,
     require,
-    say_if_compiling,
     write_json,
 )
 
@@ -414,7 +413,6 @@ def make_agents(
     for name in names:
         if name.startswith("oc_"):
             if oc is None:
-                say_if_compiling()
                 t0 = time.perf_counter()
                 oc = OCAgent.from_env(env, mode="closed_loop", u_init=_oc_initial_guess(env))
                 notes.append(

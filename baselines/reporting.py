@@ -32,7 +32,6 @@ __all__ = [
     "figure_dir",
     "figures_or_note",
     "fmt_sig",
-    "numba_compile_pending",
     "parser",
     "print_table",
     "progress",
@@ -40,7 +39,6 @@ __all__ = [
     "record",
     "rel_diff",
     "require",
-    "say_if_compiling",
     "write_json",
 ]
 
@@ -224,7 +222,6 @@ def reproduction_main(
     ``(records, data)``, the table (``title``, or ``title(data)``), ``--json`` and the figures
     ``figures(data, out)``."""
     args = parser(doc.splitlines()[0], epilog=figures_help, fast_help=fast_help).parse_args(argv)
-    say_if_compiling()
     recs, data = run(args.fast)
     print_table(recs, title(data) if callable(title) else title)
     write_json(recs, args.json)
@@ -311,26 +308,3 @@ class _Silent(_PlainProgress):
 
     def update(self, n: int = 1) -> None:
         self.n += n
-
-
-def numba_compile_pending() -> bool:
-    """True when the planner's numba kernels are not in numba's on-disk cache yet (or are stale), so the
-    first solve of this process compiles them; False with the cache filled or without numba."""
-    try:
-        from planners import _kernels
-    except ImportError:
-        return False
-    if not getattr(_kernels, "HAVE_NUMBA", False):
-        return False
-    dispatchers = [v for v in vars(_kernels).values() if hasattr(v, "py_func") and hasattr(v, "_cache")]
-    try:
-        return any(not d._cache._cache_file._load_index() for d in dispatchers)  # numba's own cache check
-    except Exception:  # noqa: BLE001 - a private numba API: if it moved, say nothing
-        return False
-
-
-def say_if_compiling(seconds: str = "~10-20 s on 2 cores") -> bool:
-    """Whether the planner kernels will compile on their first call (:func:`numba_compile_pending`). The planners
-    say so themselves on stderr when they start compiling (``planners._kernels``' one-line warning), so this only
-    reports it; ``seconds`` is kept for callers of the old signature."""
-    return numba_compile_pending()

@@ -29,7 +29,6 @@ from baselines.reporting import (
     progress,
     pyplot,
     record,
-    say_if_compiling,
     write_json,
 )
 from planners import ILQRResult, solve, tracking_problem
@@ -274,7 +273,6 @@ def main(argv=None) -> int:
     )
     p.add_argument("--euler", action="store_true", help="explicit Euler instead of the RK4 map")
     args = p.parse_args(argv)
-    say_if_compiling()
     recs, data = run(fast=args.fast, integrator="euler" if args.euler else "rk4")
     print_table(recs, "Paper 1, Sec. III-A: single pendulum (temporal and stiffness optimisation)")
     write_json(recs, args.json)
