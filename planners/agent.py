@@ -690,14 +690,10 @@ def _control_box(offset: Array, gain: Array) -> tuple[Array, Array]:
 
 
 def _nominal_initial_state(base: Any) -> Array | None:
-    """The env's nominal initial state (on the reference at t = 0), if it tells."""
-    for name in ("nominal_initial_state", "initial_state"):
-        v = getattr(base, name, None)
-        if v is None:
-            continue
-        v = v() if callable(v) else v
-        return np.asarray(v, dtype=np.float64)
-    return None
+    """The env's nominal initial state (:attr:`vsa_envs.envs.HybridTaskEnv.initial_state`, on the reference
+    at t = 0), or None for an env without one."""
+    v = getattr(base, "initial_state", None)
+    return None if v is None else np.asarray(v, dtype=np.float64)
 
 
 def _params_dict(model: Any) -> dict[str, float]:
