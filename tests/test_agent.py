@@ -173,12 +173,17 @@ def _episode_cost(env, agent, x0=None, seed=0):
     return -ret
 
 
+#: |J_env - J_plan| / J_plan of the closed loop from the plan's start, 10x what is measured: 8.3e-9 (Track) and
+#: 2.1e-6 (VSA: the float32 observations of the stiffness k ~ 20-30 N m/rad feed the feedback law)
+CLOSED_LOOP_REL = {"vsa_envs/PendulumTrack-v0": 1e-7, "vsa_envs/PendulumVSA-v0": 2e-5}
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_closed_loop_env_cost_matches_planned_cost(env_id):
     env = _make(env_id)
     agent = _agent_for(env_id, env)
     j_env = _episode_cost(env, agent, x0=agent.plan.x[0])
-    assert j_env == pytest.approx(agent.plan.cost, rel=0.03)
+    assert j_env == pytest.approx(agent.plan.cost, rel=CLOSED_LOOP_REL[env_id])
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -236,7 +241,8 @@ def test_frequency_optimised_agent_tracks_on_an_env_at_its_omega():
     agent = OCAgent.from_env(env, optimize_frequency=True)
     assert agent.omega == pytest.approx(3.083, rel=0.02)
     at_omega = gym.make(ENV_IDS[0], omega=agent.omega)
-    assert _episode_cost(at_omega, agent, x0=agent.plan.x[0]) == pytest.approx(agent.plan.cost, rel=0.03)
+    # measured |J_env - J_plan| / J_plan = 8.1e-8
+    assert _episode_cost(at_omega, agent, x0=agent.plan.x[0]) == pytest.approx(agent.plan.cost, rel=1e-6)
     assert agent.plan.cost < 0.01 * _AGENTS.get(ENV_IDS[0], OCAgent.from_env(env)).plan.cost
 
 
