@@ -70,7 +70,7 @@ def test_tiny_config_writes_the_episodes_the_report_and_a_figure(one_worker):
     assert {ok["oc_closed", c] for c in ("nominal", "push", "action_noise")} == {"1.0"}
     assert {ok["zero", c] for c in ("nominal", "push", "action_noise")} == {"0.0"}
     q_rms = {r["agent"]: float(r["q_rms"]) for r in rows if r["condition"] == "nominal" and r["episode"] == "0"}
-    assert q_rms["oc_closed"] < 0.01 and q_rms["zero"] > 0.5  # measured: 0.0004 and 0.72 rad
+    assert q_rms["oc_closed"] < 1.3e-4 and q_rms["zero"] > 0.7  # measured: 1.18e-4 and 0.719 rad
     assert {r["model"] for r in rows} == {""}  # no RL agent here
     md = (one_worker / "report.md").read_text()
     assert "## PendulumVSA-v0" in md and "| condition | zero action | OC closed loop | overlapping CIs |" in md
