@@ -475,7 +475,8 @@ def test_add_your_own_robot_example_runs() -> None:
     assert "event onto_sand" in out.stdout and "success = True" in out.stdout
     planned, env_j = (float(v) for v in (out.stdout.split("planned J = ")[1].split(",")[0],
                                          out.stdout.split("env J = ")[1].split(",")[0]))  # fmt: skip
-    assert env_j == pytest.approx(planned, rel=0.01)
+    # measured 3.1e-4 (the event fires at 1.0002 s, planned at 1.00 s); J is printed to 4 decimals (2.6e-4 a digit)
+    assert env_j == pytest.approx(planned, rel=6e-4)
 
 
 def test_control_offset_maps_the_action_box_onto_any_control_box() -> None:
