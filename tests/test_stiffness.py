@@ -23,7 +23,7 @@ def test_augmented_problem_starts_on_reference_with_k0() -> None:
 
 
 def test_time_varying_stiffness_beats_constant_k20() -> None:
-    """Sec. III-A-2: k rises from 20 towards omega^2 - g (29.7; higher at amplitude 1.5), J drops ~100x."""
+    """Sec. III-A-2: k rises from 20 towards omega^2 - g (29.7; higher at amplitude 1.5), J drops ~118x."""
     aug, plain = stiffness_tasks()
     vsa = solve_stiffness(VSAPendulum(), aug, 20.0)
     k20 = solve(tracking_problem(Pendulum(PendulumParams(stiffness=20.0)), plain))
@@ -31,7 +31,7 @@ def test_time_varying_stiffness_beats_constant_k20() -> None:
     k = vsa.x[:, 2]
     assert k[0] == 20.0
     assert 29.0 < k[-1] < 33.5 and 29.0 < k[50:].mean() < 33.5
-    assert k20.cost / vsa.cost > 50
+    assert k20.cost / vsa.cost > 115  # measured 16.72 / 0.1419 = 117.9
 
 
 def test_constant_stiffness_gradient_matches_finite_difference() -> None:
