@@ -1,4 +1,4 @@
-"""baselines.curves and scripts/plot_learning_curves.py on synthetic learning-curve CSVs."""
+"""baselines.curves on synthetic learning-curve CSVs, and scripts/plot_learning_curves.py run as a subprocess."""
 
 from __future__ import annotations
 
@@ -6,8 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli import run_cli
 
 from baselines.curves import aggregate, final_table, plot_learning_curves, read_curve, read_curves
+
+SCRIPT = "scripts/plot_learning_curves.py"
 
 
 def _write(folder: Path, name: str, rows: list[tuple[float, float]]) -> Path:
@@ -112,14 +115,13 @@ def test_plot_learning_curves(models, tmp_path):
         plot_learning_curves(tmp_path / "empty", tmp_path / "x.png")
 
 
-def test_script_prints_table_and_writes_figure(models, tmp_path, capsys):
+def test_script_prints_table_and_writes_figure(models, tmp_path):
+    """The script run as a user runs it (a subprocess: tests never import ``scripts``)."""
     pytest.importorskip("matplotlib")
-    from scripts.plot_learning_curves import main
-
-    assert main(["--models", str(models), "--out", str(tmp_path / "figs"), "--json", str(tmp_path / "r.json")]) == 0
-    text = capsys.readouterr().out
-    line = next(s for s in text.splitlines() if s.startswith("PendulumVSA-v0") and " sac " in s)
+    res = run_cli(SCRIPT, "--models", str(models), "--out", str(tmp_path / "figs"), "--json", str(tmp_path / "r.json"))
+    assert res.returncode == 0, res.stderr
+    line = next(s for s in res.stdout.splitlines() if s.startswith("PendulumVSA-v0") and " sac " in s)
     assert line.split() == ["PendulumVSA-v0", "sac", "3", "2000", "20.00", "10.00", "30.00"]
     assert (tmp_path / "figs" / "learning_curves.png").is_file()
     assert (tmp_path / "r.json").is_file()
-    assert main(["--models", str(tmp_path / "none"), "--no-figures"]) == 1
+    assert run_cli(SCRIPT, "--models", str(tmp_path / "none"), "--no-figures").returncode == 1
