@@ -356,7 +356,8 @@ def test_per_phase_time_weights_and_final_transition_are_backward_compatible() -
 
 
 # ---------------------------------------------------------------------------------------------- paper 1's tasks
-def test_hanging_posture_is_models_md_start() -> None:
+def test_hanging_posture_between_two_bars() -> None:
+    """models.md §2.3: the natural start, q0 = (-arcsin 0.6, -(pi - 2 arcsin 0.6))."""
     arm = TorqueArm()
     x0 = hanging_between_bars(arm, 1.2)
     np.testing.assert_allclose(x0, [-0.6435, -1.8546, 0.0, 0.0], atol=1e-4)  # models.md §2.3

@@ -67,7 +67,8 @@ def test_paper1_arm_puts_3kg_at_the_elbow() -> None:
     assert TorqueBrachiator().params.arm == paper1_arm() == TwoLinkParams()
 
 
-def test_maccepa_link_sets_are_models_md_3_2() -> None:
+def test_maccepa_link_set_a_and_its_flipped_set() -> None:
+    """models.md §3.2: link set A (C1) and the flipped set of the other hand's hold (``lc``, ``I`` exchanged)."""
     a, b = maccepa_arm_set_a(), maccepa_arm_set_a_flipped()
     assert (a.m1, a.m2, a.l1, a.l2, a.lc1, a.d1, a.d2) == (0.420, 0.230, 0.25, 0.25, 0.135, 0.01, 0.01)
     assert a.lc2 == pytest.approx(0.098348, abs=1e-6)
@@ -280,7 +281,8 @@ def test_disturbance_field_is_a_generalised_force_on_q(name: str) -> None:
 # ------------------------------------------------------------------------------------------------
 # models.md §5, two-link (paper 1's arm), items 1-4
 # ------------------------------------------------------------------------------------------------
-def test_item1_mass_matrix_spd_and_skew_symmetry() -> None:
+def test_mass_matrix_is_spd_and_mdot_minus_2c_is_skew() -> None:
+    """models.md §5 item 1."""
     rng = np.random.default_rng(6)
     for params in (paper1_arm(), maccepa_arm_set_a(), maccepa_arm_set_a_flipped()):
         arm = TwoLinkArm(params)
@@ -303,7 +305,8 @@ def _linear_frequencies(model: HybridModel, mode: int, x: np.ndarray, u: np.ndar
     return np.sort(np.abs(ev.imag))[::2]
 
 
-def test_item2_small_oscillation_frequencies() -> None:
+def test_small_oscillation_frequencies_about_hanging() -> None:
+    """models.md §5 item 2: 2.557 and 4.429 rad/s; sqrt(5 g / 7) with the elbow rigid."""
     model = TorqueBrachiator(TorqueBrachiatorParams(arm=paper1_arm(damping=0.0)))
     w = _linear_frequencies(model, 0, np.zeros(4), np.zeros(1))
     np.testing.assert_allclose(w, [2.557, 4.429], atol=5e-4)
@@ -321,7 +324,8 @@ def _energy_drift(model: HybridModel, mode: int, x0, u, t_end: float) -> float:
     return float(np.abs(model.energy(mode, sol.y.T) - model.energy(mode, np.asarray(x0, float))).max())
 
 
-def test_item3_energy_is_conserved_without_damping_and_input() -> None:
+def test_energy_is_conserved_without_damping_and_input() -> None:
+    """models.md §5 item 3 (and with damping it only decreases)."""
     model = TorqueBrachiator(TorqueBrachiatorParams(arm=paper1_arm(damping=0.0)))
     x0 = np.concatenate([Q_START, [0.5, -1.0]])
     # over 3 s (models.md: a drift of about 1e-11 J with tight RK45; here about 2e-10 of |E| ~ 40 J)
@@ -335,7 +339,8 @@ def test_item3_energy_is_conserved_without_damping_and_input() -> None:
     assert np.all(np.diff(e) <= 1e-12) and e[-1] < e[0]
 
 
-def test_item4_and_mirrored_grasp_posture() -> None:
+def test_tip_at_the_start_and_mirrored_grasp_posture() -> None:
+    """models.md §5 item 4: the tip at q = (-+0.6435, -+1.8546) is (-+1.2, 0); the grasp there re-bases (§2.3)."""
     model = TorqueBrachiator()
     arm = model.arm(0)
     np.testing.assert_allclose(arm.gripper_position(Q_START), [-1.2, 0.0], atol=1e-15)
@@ -373,7 +378,8 @@ def test_magnitudes_for_orientation() -> None:
     assert m.spring_length(0, _x8()) == pytest.approx(0.095)  # rest length C - B
 
 
-def test_item5_torque_zero_at_equilibrium_and_odd() -> None:
+def test_maccepa_torque_is_zero_at_equilibrium_and_odd() -> None:
+    """models.md §5 item 5."""
     m = MACCEPABrachiator()
     rng = np.random.default_rng(7)
     for _ in range(10):
@@ -385,7 +391,8 @@ def test_item5_torque_zero_at_equilibrium_and_odd() -> None:
         assert np.sign(t_plus) == np.sign(np.sin(a))  # pulls q2 towards qm1
 
 
-def test_item6_stiffness() -> None:
+def test_maccepa_stiffness_at_equilibrium_and_off_it() -> None:
+    """models.md §5 item 6: 0.30434 q_m2 at equilibrium; 0.74302 = -d tau / d q2 off it."""
     m = MACCEPABrachiator()
     for qm2 in (0.0, 0.5, 1.0, math.pi / 2):
         assert m.stiffness(0, _x8(0.2, 0.2, qm2)) == pytest.approx(0.30434 * qm2, abs=1e-5)
@@ -397,7 +404,8 @@ def test_item6_stiffness() -> None:
 
 
 @pytest.mark.parametrize("mode", [0, 1])
-def test_item7_energy_with_spring_is_conserved_with_servos_held(mode: int) -> None:
+def test_energy_with_spring_is_conserved_with_servos_held(mode: int) -> None:
+    """models.md §5 item 7: E = arm energy + F^2 / (2 kappa)."""
     p = MACCEPABrachiatorParams(arm_sets=tuple(_no_damping(a) for a in MACCEPABrachiatorParams().arm_sets))
     m = MACCEPABrachiator(p)
     x0 = _x8(q1=0.4, q2=-0.9, qm1=0.3, qm2=1.0)
@@ -410,7 +418,8 @@ def test_item7_energy_with_spring_is_conserved_with_servos_held(mode: int) -> No
     )
 
 
-def test_item8_linearised_frequencies() -> None:
+def test_maccepa_linearised_frequencies_with_servos_locked() -> None:
+    """models.md §5 item 8."""
     p = MACCEPABrachiatorParams(arm_sets=tuple(_no_damping(a) for a in MACCEPABrachiatorParams().arm_sets))
     m = MACCEPABrachiator(p)
     w0 = _linear_frequencies(m, 0, _x8(), np.zeros(2))
@@ -420,7 +429,8 @@ def test_item8_linearised_frequencies() -> None:
 
 
 @pytest.mark.parametrize("alpha", [20.0, 50.0])
-def test_item9_servo_step_response(alpha: float) -> None:
+def test_servo_step_response_has_no_overshoot_and_keeps_the_spring_taut(alpha: float) -> None:
+    """models.md §5 item 9."""
     m = MACCEPABrachiator(MACCEPABrachiatorParams(alpha=(alpha, alpha)))
     u = np.array([0.7, 1.2])
     x, h, qm = np.zeros(8), 2.5e-4, []
@@ -442,7 +452,8 @@ def test_item9_servo_step_response(alpha: float) -> None:
             assert x[5] >= 0.0 and m.spring_force(0, x) >= 0.0
 
 
-def test_item10_start_state_and_switch_map() -> None:
+def test_maccepa_start_state_and_switch_map() -> None:
+    """models.md §5 item 10, and §3.4's equal-length grasp postures."""
     m = MACCEPABrachiator()
     x = _x8(q1=-0.6435, q2=-1.8546)
     np.testing.assert_allclose(m.gripper(0, x)[:2], [-0.300, 0.0], atol=1e-4)

@@ -47,7 +47,8 @@ def recipe_gait():
 # ------------------------------------------------------------------------------------------------
 # parameters
 # ------------------------------------------------------------------------------------------------
-def test_defaults_are_models_md_4_7() -> None:
+def test_default_parameters_and_modes() -> None:
+    """models.md §4.7."""
     p = HopperParams()
     assert (p.M, p.J, p.m, p.I, p.d, p.r0, p.g) == (12.0, 0.5, 1.5, 0.1, 0.0, 0.75, GRAVITY)
     assert p.k_hip == pytest.approx(13.682, abs=1e-3) and p.k_leg == pytest.approx(22061.2, abs=0.1)
@@ -182,7 +183,8 @@ def test_batched_equals_pointwise(mode) -> None:
 # models.md §5 items 11-13, 16
 # ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", MODELS)
-def test_item11_flight_com_is_ballistic_and_angular_momentum_constant(name) -> None:
+def test_flight_com_is_ballistic_and_angular_momentum_constant(name) -> None:
+    """models.md §5 item 11."""
     model = MODELS[name]()
     p = model.params
     k = p.m * p.d / (p.M + p.m)
@@ -203,7 +205,8 @@ def _integrate(model, mode, x0, u, T):
 
 
 @pytest.mark.parametrize("name", MODELS)
-def test_item12_energy_conserved_and_foot_fixed(name) -> None:
+def test_energy_conserved_and_foot_fixed(name) -> None:
+    """models.md §5 item 12."""
     model = MODELS[name]()
     u = np.array([0.0, 0.0, 20.0, 3e4])
     x = np.zeros(10)
@@ -227,7 +230,8 @@ def test_item12_energy_conserved_and_foot_fixed(name) -> None:
 
 
 @pytest.mark.parametrize("name", MODELS)
-def test_item13_impact_invariants(name) -> None:
+def test_impact_invariants(name) -> None:
+    """models.md §5 item 13 (the map of §4.4)."""
     model = MODELS[name]()
     p = model.params
     rng = np.random.default_rng(13)
@@ -253,7 +257,8 @@ def test_item13_impact_invariants(name) -> None:
     np.testing.assert_allclose(model.jump(TOUCHDOWN, x)[5:9], x[5:9], atol=1e-15)
 
 
-def test_item13_sigma_and_the_d012_loss() -> None:
+def test_impact_sigma_and_the_energy_loss_with_a_hip_offset() -> None:
+    """models.md §5 item 13: sigma = 5.6991; with d = 0.12 and mu- = 2.492, Delta E = 0.6711 J."""
     assert VSAHopper().impact_sigma() == pytest.approx(5.6991, abs=1e-4)
     assert VSAHopper().impact_sigma() == pytest.approx(1 / 13.5 + 0.75**2 / 0.1, rel=1e-15)
     model = VSAHopper(HopperParams(d=0.12))
@@ -267,7 +272,8 @@ def test_item13_sigma_and_the_d012_loss() -> None:
 
 
 @pytest.mark.parametrize("name", MODELS)
-def test_item13_liftoff_keeps_energy_and_the_hip_velocity(name) -> None:
+def test_liftoff_keeps_energy_and_the_hip_velocity(name) -> None:
+    """models.md §5 item 13 (the stance energy at lift-off is the flight energy after it), §4.5."""
     model = MODELS[name]()
     rng = np.random.default_rng(17)
     for _ in range(4):
@@ -297,7 +303,8 @@ def test_ground_reaction_and_push() -> None:
     np.testing.assert_allclose(grf, 13.5 * (acc[5:7] + [0, GRAVITY]) - [80.0, 0.0], rtol=1e-12)
 
 
-def test_item16_natural_frequencies(gait) -> None:
+def test_natural_frequencies_of_leg_bounce_and_hip(gait) -> None:
+    """models.md §5 item 16: 40.4 rad/s (leg bounce), 12.81 rad/s (flight hip counter-oscillation)."""
     p = gait.params
     model = VSAHopper(p)
     assert math.sqrt(p.k_leg / p.M_total) == pytest.approx(40.4, abs=0.05)
@@ -314,7 +321,8 @@ def test_item16_natural_frequencies(gait) -> None:
 # ------------------------------------------------------------------------------------------------
 # the passive gait (models.md §4.8, §5 items 14-15)
 # ------------------------------------------------------------------------------------------------
-def test_item14_passive_gait_values(gait, recipe_gait) -> None:
+def test_passive_gait_values(gait, recipe_gait) -> None:
+    """models.md §4.8 and §5 item 14."""
     for g in (recipe_gait, gait):
         y0, th0, ph0, xd0, yd0, thd0, phd0 = g.x0[[1, 2, 3, 5, 6, 7, 8]]
         assert (g.x0[0], g.x0[4], g.x0[9], xd0) == (0.0, 0.75, 0.0, 2.0)
@@ -335,14 +343,16 @@ def test_item14_passive_gait_values(gait, recipe_gait) -> None:
     assert VSAHopper().mu(gait.x0) == pytest.approx(0.0, abs=1e-14)
 
 
-def test_item15_return_map_multipliers(gait) -> None:
+def test_passive_gait_return_map_is_unstable(gait) -> None:
+    """models.md §5 item 15: the return map's multipliers (one outside the unit circle)."""
     mods = np.abs(gait.multipliers)
     np.testing.assert_allclose(mods, [1.190, 1.043, 1.043, 1.0, 0.434, 0.0], atol=1e-3)
     assert abs(gait.multipliers[1].imag) > 0.5 and gait.multipliers[1] == np.conj(gait.multipliers[2])
     assert abs(gait.multipliers[3] - 1.0) < 1e-6  # the gait family
 
 
-def test_item15_perturbed_gait_fails(recipe_gait) -> None:
+def test_perturbed_passive_gait_fails_after_about_30_strides(recipe_gait) -> None:
+    """models.md §5 item 15."""
     x = recipe_gait.x0.copy()  # the recipe's start (steps 1-5), as models.md §5 item 15
     x[6] += 1e-3
     n, why = run_strides(recipe_gait.params, x, max_strides=100)
@@ -352,7 +362,8 @@ def test_item15_perturbed_gait_fails(recipe_gait) -> None:
 
 
 @pytest.mark.slow
-def test_item15_more_perturbations(recipe_gait) -> None:
+def test_smaller_and_negative_perturbations_fail_later(recipe_gait) -> None:
+    """models.md §5 item 15: 1e-4 m/s after about 47 strides."""
     counts = {}
     for dy in (-1e-3, 1e-4):
         x = recipe_gait.x0.copy()
