@@ -13,12 +13,14 @@ armed transitions) in one call for the vector envs.
 How the functions are made. The functions below, from :data:`TEMPLATE`, call the robot's kernels by the
 global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_gradient``, ``model_jump`` and
 ``model_control_jump``. :func:`compile_kernels` makes a copy of each of them whose globals bind those names
-to one robot's kernels (compiled with ``numba.njit``), named after the robot and a hash of its kernels'
-source, and compiles it with numba's disk cache (``cache=True``): the first process that steps a robot pays
-the compilation (5-50 s of CPU time on these 2-core machines, announced once on stderr and logged at INFO level
-by the ``vsa_envs`` logger),
-later processes load it from the cache in well under a second. A change of the kernels' source files changes
-the hash and so compiles afresh.
+to one robot's kernels (compiled with ``numba.njit``), named after the robot and a hash of the code that is
+compiled (its tag, :func:`_source_hash`), and compiles it with numba's disk cache (``cache=True``): the first
+process that steps a robot pays the compilation (5-50 s of CPU time on these 2-core machines, announced once on
+stderr and logged at INFO level by the ``vsa_envs`` logger), later processes load it from the cache in well under
+a second. The tag hashes the code of the template's functions and of the robot's kernels with the helpers,
+constants and arrays they use (found through their globals, recursively), without docstrings, comments or layout:
+a change there compiles afresh, an edit elsewhere in their files keeps the cache (numba's cache index is stamped
+with the tag, not with a hash of the whole file: :class:`_TaggedLocator`). ``ModelKernels.source`` is not read.
 
 Numba is optional: without it (or with ``VSA_ENVS_NO_NUMBA=1`` in the environment) the envs step with the
 numpy simulator, the twin the tests compare this one with.
@@ -30,13 +32,17 @@ the same event times.
 
 from __future__ import annotations
 
+import ast
+import functools
 import hashlib
+import inspect
+import linecache
 import logging
 import math
 import os
 import sys
+import textwrap
 import types
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -486,21 +492,204 @@ _INLINED = (_field, _rk4)
 _COMPILED: dict[tuple[Any, ...], types.SimpleNamespace] = {}
 
 
+#: the kernel slots of :class:`~vsa_envs.models.hybrid.ModelKernels` the template binds, in order
+_KERNEL_SLOTS = ("f", "disturbance", "guard", "guard_gradient", "jump", "control_jump", "jacobians")
+#: top-level modules whose functions are not hashed into a tag (numba compiles its own implementations of them;
+#: numba's cache index holds its version): numba, numpy, scipy and the standard library
+_LIBRARY_ROOTS = frozenset({"numba", "numpy", "scipy", "llvmlite"}) | frozenset(sys.stdlib_module_names)
+_PLAIN = (int, float, complex, bool, str, bytes, type(None))
+
+
+def _is_library(module_name: str | None) -> bool:
+    return (module_name or "").split(".")[0] in _LIBRARY_ROOTS
+
+
+def _code_text(code: types.CodeType) -> str:
+    """What a code object computes, without its docstring and line numbers (for functions without source)."""
+    consts = [(_code_text(c) if isinstance(c, types.CodeType) else repr(c)) for c in code.co_consts]
+    if consts and code.co_flags & inspect.CO_NEWLOCALS and isinstance(code.co_consts[0], str):
+        consts = consts[1:]  # a function's docstring (its first constant)
+    return repr((code.co_code, consts, code.co_names, code.co_varnames, code.co_freevars, code.co_argcount,
+                 code.co_kwonlyargcount))
+
+
+def _function_text(fn: types.FunctionType) -> str:
+    """``fn``'s code without docstrings, comments and layout: the dump of its syntax tree (its bytecode where its
+    source cannot be read)."""
+    code = fn.__code__
+    linecache.checkcache(code.co_filename)
+    lines = linecache.getlines(code.co_filename)  # (inspect.getsource, less its search of the module)
+    try:
+        tree = ast.parse(textwrap.dedent("".join(inspect.getblock(lines[code.co_firstlineno - 1 :]))))
+    except (IndexError, SyntaxError, TypeError, ValueError):  # (IndentationError is a SyntaxError)
+        tree = None
+    if tree is None or not tree.body or not isinstance(tree.body[0], (ast.FunctionDef, ast.AsyncFunctionDef)):
+        return _code_text(code)  # no source: the bytecode
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):  # fmt: skip
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, include_attributes=False)
+
+
+def _all_names(code: types.CodeType) -> set[str]:
+    """The global and attribute names ``code`` (and the code nested in it) refers to."""
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if isinstance(c, types.CodeType):
+            names |= _all_names(c)
+    return names
+
+
+class _Digest:
+    """A hash of what compiled code computes: functions (their code, recursively the functions, constants and
+    arrays of their globals and closures they use, as numba freezes them) and values."""
+
+    def __init__(self, label: str) -> None:
+        self.h = hashlib.sha256(label.encode())
+        self.seen: set[int] = set()
+
+    def text(self, *parts: str) -> None:
+        for part in parts:
+            self.h.update(part.encode())
+            self.h.update(b"\0")
+
+    def function(self, fn: Any) -> None:
+        fn = getattr(fn, "py_func", fn)  # a numba dispatcher: the Python function it compiles
+        if id(fn) in self.seen:
+            self.text("seen", getattr(fn, "__qualname__", "?"))
+            return
+        self.seen.add(id(fn))
+        self.text("fn", fn.__qualname__, _function_text(fn))
+        code = fn.__code__
+        for name, value in zip(code.co_freevars, (cell.cell_contents for cell in fn.__closure__ or ()),
+                               strict=False):  # fmt: skip
+            self.text("closure", name)
+            self.value(value)
+        self.text("defaults")
+        self.value(fn.__defaults__)
+        names = _all_names(code)
+        for name in sorted(names):
+            if name not in fn.__globals__:
+                continue  # a builtin, an attribute, or a name compile_kernels binds
+            value = fn.__globals__[name]
+            if isinstance(value, types.ModuleType):
+                if _is_library(value.__name__):
+                    continue
+                for attr in sorted(names):  # module.attr: the module's functions the code may call
+                    sub = getattr(value, attr, None)
+                    if isinstance(getattr(sub, "py_func", sub), types.FunctionType):
+                        self.text("attr", name, attr)
+                        self.value(sub)
+                continue
+            self.text("global", name)
+            self.value(value)
+
+    def value(self, v: Any) -> None:
+        if isinstance(v, _PLAIN):
+            self.text(type(v).__name__, repr(v))
+        elif isinstance(v, (tuple, list, frozenset)):
+            self.text(type(v).__name__, str(len(v)))
+            for item in sorted(v, key=repr) if isinstance(v, frozenset) else v:
+                self.value(item)
+        elif isinstance(v, np.ndarray):
+            self.text("array", v.dtype.str, repr(v.shape))
+            self.h.update(np.ascontiguousarray(v).tobytes())
+        elif isinstance(v, np.generic):
+            self.text(type(v).__name__, repr(v))
+        elif isinstance(getattr(v, "py_func", v), types.FunctionType):
+            if _is_library(getattr(getattr(v, "py_func", v), "__module__", None)):
+                self.text("library", getattr(v, "__module__", "") or "", getattr(v, "__qualname__", "?"))
+            else:
+                self.function(v)
+        else:  # a class, a dict, ...: numba cannot freeze it; its type is what matters to the typing
+            self.text("object", type(v).__module__, type(v).__qualname__)
+
+    def hexdigest(self) -> str:
+        return self.h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _template_hash() -> str:
+    """The hash of :data:`TEMPLATE`'s code and :func:`compile_kernels`' (how the template is compiled)."""
+    d = _Digest("vsa_envs.compiled.template")
+    for fn in (*TEMPLATE, compile_kernels):
+        d.text("template", fn.__name__, "inline" if fn in _INLINED else "")
+        d.function(fn)
+    return d.hexdigest()
+
+
 def _source_hash(kernels: ModelKernels) -> str:
-    h = hashlib.sha1(kernels.name.encode())
-    for path in (*kernels.source, __file__, hybrid_module.__file__):  # the kernels, this template, kernel_helper
-        try:
-            h.update(Path(path).read_bytes())
-        except OSError:  # pragma: no cover - a source that cannot be read: hash its name only
-            h.update(str(path).encode())
-    return h.hexdigest()[:10]
+    """10 hex digits of the hash of what a robot's compiled template computes: the code of the template's
+    functions, of :func:`compile_kernels` (how they are compiled) and of the robot's kernels with the helpers,
+    constants and arrays they use (through their globals and closures, recursively), without docstrings, comments
+    or layout. Not whole files: an edit elsewhere in a kernel's module, or of a docstring, keeps the tag (and
+    numba's cache, whose stamp is this tag: :class:`_TaggedLocator`)."""
+    d = _Digest(f"vsa_envs.compiled/1/{kernels.name}")
+    d.text("template", _template_hash())
+    for slot in _KERNEL_SLOTS:
+        fn = getattr(kernels, slot)
+        d.text("slot", slot)
+        if fn is None:
+            d.text("none")
+        else:
+            d.function(fn)
+    return d.hexdigest()[:10]
+
+
+#: the attribute of compile_kernels' copies that holds numba's cache stamp for them (their tag)
+_STAMP_ATTR = "_vsa_envs_cache_stamp"
+
+if HAVE_NUMBA:
+    try:
+        from numba.core import caching as _caching
+
+        class _TaggedLocator(_caching._CacheLocator):
+            """numba's disk-cache locator for :func:`compile_kernels`' copies: the cache folder numba would pick
+            (the locator after this one that takes the function), with the copy's tag as the source stamp and no
+            line number in the file names, so that an edit of this file or a kernel's module that leaves the tag
+            as it was keeps the cache (numba's own stamp is a hash of the whole file)."""
+
+            def __init__(self, inner: Any, stamp: str) -> None:
+                self._inner, self._stamp = inner, stamp
+
+            def ensure_cache_path(self) -> None:
+                self._inner.ensure_cache_path()
+
+            def get_cache_path(self) -> str:
+                return self._inner.get_cache_path()
+
+            def get_source_stamp(self) -> str:
+                return self._stamp
+
+            def get_disambiguator(self) -> str:
+                return "tag"
+
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                stamp = getattr(py_func, _STAMP_ATTR, None)
+                if stamp is None:
+                    return None
+                for other in _caching.CacheImpl._locator_classes:
+                    if other is not cls:
+                        inner = other.from_function(py_func, py_file)
+                        if inner is not None:
+                            return cls(inner, stamp)
+                return None
+
+        if not any(c.__name__ == "_TaggedLocator" for c in _caching.CacheImpl._locator_classes):
+            _caching.CacheImpl._locator_classes.insert(0, _TaggedLocator)
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - numba internals changed: file stamps
+        pass
 
 
 def _cached_on_disk(fn: Any) -> bool:
-    """Whether numba's disk cache holds an index for ``fn`` (a ``numba`` dispatcher with ``cache=True``)."""
+    """Whether numba's disk cache holds a fresh index for ``fn`` (a ``numba`` dispatcher with ``cache=True``)."""
     try:
-        return Path(fn._cache._cache_file._index_path).exists()
-    except AttributeError:  # pragma: no cover - numba internals changed: assume not cached
+        return bool(fn._cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001 - numba internals changed: assume not cached  # pragma: no cover
         return False
 
 
@@ -536,6 +725,7 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
         copy.__qualname__ = name
         copy.__module__ = __name__
         copy.__doc__ = fn.__doc__
+        setattr(copy, _STAMP_ATTR, tag)
         ns[fn.__name__] = compiled = (inline if fn in _INLINED else njit)(copy)
         setattr(out, fn.__name__, compiled)
     _COMPILED[key] = out
