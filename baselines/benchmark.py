@@ -62,11 +62,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import json
 import os
 import sys
 import time
+import types
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,6 +82,7 @@ __all__ = [
     "CONFIG_DIR",
     "BenchmarkConfig",
     "CellSpec",
+    "code_fingerprint",
     "RunSummary",
     "cells",
     "episode_seeds",
@@ -94,8 +97,13 @@ __all__ = [
 
 #: the shipped configs (``vsa-benchmark quick`` is ``baselines/configs/quick.toml``)
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-#: part of every cell's hash: bump it when what a cell computes changes, so that stored cells are not reused
+#: part of every cell's hash: bump it when what a cell stores changes, so that stored cells are not reused (a change
+#: of the code is in every cell's hash without it: :func:`code_fingerprint`)
 CELL_VERSION = 2  # 2: the env's success per episode, q_rms, the RL model file and its hash in the spec
+#: the packages whose code decides a cell's result: their ``.py`` files are hashed into every cell
+#: (:func:`code_fingerprint`)
+CODE_PACKAGES = ("vsa_envs", "planners", "baselines")
+_ROOT = Path(__file__).resolve().parents[1]
 #: the columns of ``episodes.csv``, in order (``success``: 0 or 1 by the env's ``success_criterion``,
 #: :func:`baselines.compare.episode_success`; ``q_rms``: a tracking task's RMS joint-angle error, rad; ``model``,
 #: ``model_sha``: an RL agent's zip, relative to the models folder, and its SHA-256's first 12 hex digits)
@@ -143,6 +151,8 @@ class CellSpec:
     #: and the first 12 hex digits of its SHA-256: a changed model file is another cell
     model: str = ""
     model_sha: str = ""
+    #: :func:`code_fingerprint` when the cells were listed: a change of the code is another cell
+    code: str = ""
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -206,6 +216,40 @@ class RunSummary:
 
 
 # ----------------------------------------------------------------------------------------------------------- config
+def _const_text(c: Any) -> str:
+    if isinstance(c, types.CodeType):
+        return _code_text(c)
+    if isinstance(c, frozenset):  # (a set literal's constant: its order depends on the hash seed)
+        return "frozenset(" + ",".join(sorted(_const_text(x) for x in c)) + ")"
+    if isinstance(c, tuple):
+        return "(" + ",".join(_const_text(x) for x in c) + ")"
+    return repr(c)
+
+
+def _code_text(code: types.CodeType) -> str:
+    return repr((code.co_code.hex(), code.co_exceptiontable.hex(), code.co_names, code.co_varnames,
+                 code.co_freevars, code.co_cellvars, [_const_text(c) for c in code.co_consts]))  # fmt: skip
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """16 hex digits of a SHA-256 of the code of :data:`CODE_PACKAGES`: each ``.py`` file's path and its bytecode
+    compiled without docstrings (``optimize=2``), without line numbers, so that comments, docstrings and layout do
+    not count and any other change does (files outside the packages, such as the docs, neither). Computed once per
+    process; part of every cell listed by :func:`cells`, so that stored cells of other code are not reused."""
+    h = hashlib.sha256(f"python {sys.version_info[0]}.{sys.version_info[1]}".encode())
+    for pkg in CODE_PACKAGES:
+        for path in sorted((_ROOT / pkg).rglob("*.py")):
+            rel = path.relative_to(_ROOT).as_posix()
+            h.update(rel.encode() + b"\0")
+            try:
+                text = _code_text(compile(path.read_bytes(), rel, "exec", dont_inherit=True, optimize=2))
+            except (SyntaxError, ValueError):  # pragma: no cover - a broken file: its bytes
+                text = path.read_bytes().hex()
+            h.update(text.encode() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def _freeze_kwargs(d: Mapping[str, Any]) -> tuple[tuple[str, Any], ...]:
     def freeze(v: Any) -> Any:
         if isinstance(v, Mapping):
@@ -348,6 +392,7 @@ def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
     from baselines.compare import RL_AGENTS, condition_families
 
     out, notes = [], []
+    code = code_fingerprint()
     for env_id in config.envs:
         kwargs = config.kwargs_of(env_id)
         env = gym.make(env_id, **kwargs)
@@ -377,6 +422,7 @@ def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
                             config.models,
                             config.replan_every,
                             *models[seed],
+                            code,
                         )  # fmt: skip
                     )
     return out, notes
