@@ -74,7 +74,7 @@ from baselines.reporting import (
 )
 from planners import ILQROptions, multiphase_problem, solve
 from planners.individual import phase_problem
-from planners.initial_guess import pumping_controls
+from planners.initial_guess import pumping_controls, resample_controls
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.brachiation import MACCEPABrachiator, MACCEPABrachiatorParams
 from vsa_envs.tasks import maccepa_brachiation_task
@@ -137,7 +137,7 @@ def sequential_individual(model, times, dt, opt, coarse_dt=None):
                 res_c = solve(prob_c, u_init=pumping_controls(prob_c.times()[:-1], **PUMP, u_min=lo, u_max=hi),
                               options=opt)  # fmt: skip
                 n_it += res_c.iterations
-                u0 = resample(res_c.u, [0, prob_c.n_steps], [0, prob.n_steps])
+                u0 = resample_controls(res_c.u, [0, prob_c.n_steps], [0, prob.n_steps])
         else:
             u0 = np.tile([0.0, PUMP["pretension"]], (prob.n_steps, 1))
         res = solve(prob, u_init=u0, options=opt)
@@ -158,19 +158,6 @@ def complete_problem(model, times, dt, steps=None):
     return multiphase_problem(model, task, integrator="rk4", u_min=lo, u_max=hi, steps_per_phase=steps), task
 
 
-def resample(u: np.ndarray, starts_from, starts_to) -> np.ndarray:
-    """Controls ``u`` of a plan with phase starts ``starts_from`` on another step count per phase
-    (piecewise-linear in the phase's normalised time)."""
-    out = []
-    for j in range(len(starts_to) - 1):
-        seg = u[starts_from[j] : starts_from[j + 1]]
-        n_to = int(starts_to[j + 1] - starts_to[j])
-        s_from = (np.arange(len(seg)) + 0.5) / len(seg)
-        s_to = (np.arange(n_to) + 0.5) / n_to
-        out.append(np.stack([np.interp(s_to, s_from, seg[:, i]) for i in range(u.shape[1])], -1))
-    return np.concatenate(out)
-
-
 def run_env(times, u_plan, starts_plan, dt, switching, substeps, opt):
     """The OC agent on BrachiationVSA-v0 at ``times`` (on the env's grid), its plan warm-started from ``u_plan``
     (phase starts ``starts_plan``). Returns a dict of the episode (and the agent's plan controls, ``"u"``)."""
@@ -182,7 +169,7 @@ def run_env(times, u_plan, starts_plan, dt, switching, substeps, opt):
     env = gym.make("vsa_envs/BrachiationVSA-v0", times=tuple(times), dt=dt, switching=switching, substeps=substeps)
     base = env.unwrapped
     starts = np.concatenate([[0], np.cumsum(base.task.phase_steps)])
-    agent = OCAgent.from_env(env, u_init=resample(u_plan, starts_plan, starts), solver_options=opt)
+    agent = OCAgent.from_env(env, u_init=resample_controls(u_plan, starts_plan, starts), solver_options=opt)
     obs, _ = env.reset(seed=0)
     J, done, grasps, info = 0.0, False, [], {}
     while not done:

@@ -71,6 +71,7 @@ from baselines.reporting import (
 from planners import ILQROptions, solve, task_problem
 from planners.agent import OCAgent, Plan
 from planners.individual import solve_individually
+from planners.initial_guess import resample_controls
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.hopper import VSAHopper, run_strides
 from vsa_envs.tasks import PAPER2_HOPPER_TIMES, hopper_gait, hopper_task
@@ -103,19 +104,6 @@ def cycle_problem(model, times):
     task = hopper_task(model, times=times).first_cycle()
     lo, hi = _box(model)
     return task_problem(model, task, u_min=lo, u_max=hi), task
-
-
-def resample(u: np.ndarray, starts_from, starts_to) -> np.ndarray:
-    """Controls ``u`` of a plan with phase starts ``starts_from`` on another step count per phase
-    (piecewise-linear in the phase's normalised time)."""
-    out = []
-    for j in range(len(starts_to) - 1):
-        seg = u[starts_from[j] : starts_from[j + 1]]
-        n_to = int(starts_to[j + 1] - starts_to[j])
-        s_from = (np.arange(len(seg)) + 0.5) / len(seg)
-        s_to = (np.arange(n_to) + 0.5) / n_to
-        out.append(np.stack([np.interp(s_to, s_from, seg[:, i]) for i in range(u.shape[1])], -1))
-    return np.concatenate(out)
 
 
 def individual_plan(ind) -> Plan:
@@ -252,7 +240,7 @@ def run(fast: bool = False):
     # the complete optimisation at the individual's times: the same cost, only the phases coupled
     prob_e, task_e = cycle_problem(model, T_ind)
     starts_e = np.concatenate([[0], np.cumsum(task_e.phase_steps)])
-    r_e = solve(prob_e, u_init=resample(tr.result.u, tr.result.phase_starts, starts_e), options=opt)
+    r_e = solve(prob_e, u_init=resample_controls(tr.result.u, tr.result.phase_starts, starts_e), options=opt)
     recs.append(record("complete, at the individual's times", "J", None, r_e.cost,
                        f"{base}; from the time-opt solution; {r_e.iterations} it, {r_e.status}"))  # fmt: skip
     recs.append(record("ratio", "J individual / J complete, same times", None, ind.cost / r_e.cost,
