@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.ilqr import ILQRResult, solve
+from planners.ilqr import ILQROptions, ILQRResult, solve
 from planners.problem import HybridProblem, Phase
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.hybrid import Array, HybridModel
@@ -77,6 +77,7 @@ def solve_individually(
     u_min: Array | None = None,
     u_max: Array | None = None,
     u_init: Sequence[Array | None] | None = None,
+    options: ILQROptions | None = None,
 ) -> IndividualResult:
     """Optimise the phases of ``task`` one after the other (paper 2 eqs. 13-14); with ``temporal``, each
     phase's duration is optimised too (paper 2 Algorithm 1 on the one-phase problem, Table I row 2).
@@ -84,8 +85,13 @@ def solve_individually(
     ``u_init``: an initial control sequence ``(N_j, m)`` (or ``None``) per phase, e.g. a pumping start for a
     swing-up whose ``u = 0`` is a stationary point; default zeros everywhere.
 
+    ``options``: the iLQR settings of each phase's solve (default :class:`ILQROptions`); with ``temporal``
+    they are ``temporal.ilqr`` instead, and giving both is an error.
+
     The state passed on is ``Delta_j(x(T_j^-))``, the jump of the phase's end state (eq. 2).
     """
+    if temporal is not None and options is not None:
+        raise ValueError("with temporal, give the iLQR settings as temporal.ilqr, not options")
     P = task.n_phases
     steps = [None] * P if steps_per_phase is None else list(np.broadcast_to(np.asarray(steps_per_phase), (P,)))
     x0, t0, J = task.initial_state(), 0.0, 0.0
@@ -94,7 +100,7 @@ def solve_individually(
         prob = phase_problem(model, task, j, x0, t0, steps[j], integrator, u_min, u_max)
         guess = None if u_init is None else u_init[j]
         if temporal is None:
-            res = solve(prob, u_init=guess)
+            res = solve(prob, u_init=guess, options=options)
         else:
             out = optimize_times(prob, u_init=guess, options=temporal)
             res, prob = out.result, out.problem

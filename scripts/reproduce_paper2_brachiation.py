@@ -10,7 +10,7 @@ Cases (the paper's two, plus what separates them):
 
 * *sequential individual, fixed times* (paper: J = 94.65 at T = 2.0, 2.6, 3.1, 3.75 s): each swing optimised
   alone from where the previous one ended, with only its own via-point (or terminal) cost (paper 2 eqs. 13-14,
-  :func:`planners.individual.phase_problem`); J = the sum plus ``w_T T_1``;
+  :func:`planners.individual.solve_individually`); J = the sum plus ``w_T T_1``;
 * *complete, fixed times*: one hybrid iLQR over the four swings at the same times;
 * *complete, time opt* (paper: T = 2.073, 2.852, 3.463, 4.230 s, J = 33.10): paper 2 Algorithm 1
   (:func:`planners.temporal.optimize_times`, gradient descent on the per-phase time scalings with the time cost
@@ -73,7 +73,7 @@ from baselines.reporting import (
     save_figure,
 )
 from planners import ILQROptions, multiphase_problem, solve
-from planners.individual import phase_problem
+from planners.individual import phase_problem, solve_individually
 from planners.initial_guess import pumping_controls, resample_controls
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.brachiation import MACCEPABrachiator, MACCEPABrachiatorParams
@@ -120,36 +120,30 @@ def grasp_misses(model, task, xs) -> list[tuple[float, float]]:
 
 
 def sequential_individual(model, times, dt, opt, coarse_dt=None):
-    """Paper 2 eqs. 13-14 with the pumping start on the first swing (solved at ``coarse_dt`` first, if given).
-    Returns ``(J incl. w_T T_1, results, task, iterations, wall times)``."""
+    """Paper 2 eqs. 13-14 (:func:`planners.individual.solve_individually`) from the pumping start on the first
+    swing (solved at ``coarse_dt`` first, if given, and resampled onto ``dt``) and ``u = (0, pi/2)`` on the others.
+    Returns ``(J incl. w_T T_1, results, task, iterations, wall times)`` (the first swing's incl. the coarse solve)."""
     task = maccepa_brachiation_task(model, times=times, dt=dt)
     lo, hi = _bounds(model)
-    x0, t0, J, results, its, walls = task.initial_state(), 0.0, 0.0, [], [], []
-    for j in range(task.n_phases):
-        tic = time.perf_counter()
-        prob = phase_problem(model, task, j, x0, t0, None, "rk4", lo, hi)
-        n_it = 0
-        if j == 0:
-            u0 = pumping_controls(prob.times()[:-1], **PUMP, u_min=lo, u_max=hi)
-            if coarse_dt is not None:
-                task_c = maccepa_brachiation_task(model, times=times, dt=coarse_dt)
-                prob_c = phase_problem(model, task_c, 0, x0, t0, None, "rk4", lo, hi)
-                res_c = solve(prob_c, u_init=pumping_controls(prob_c.times()[:-1], **PUMP, u_min=lo, u_max=hi),
-                              options=opt)  # fmt: skip
-                n_it += res_c.iterations
-                u0 = resample_controls(res_c.u, [0, prob_c.n_steps], [0, prob.n_steps])
-        else:
-            u0 = np.tile([0.0, PUMP["pretension"]], (prob.n_steps, 1))
-        res = solve(prob, u_init=u0, options=opt)
-        results.append(res)
-        its.append(n_it + res.iterations)
-        walls.append(time.perf_counter() - tic)
-        J += float(res.cost)
-        t0 = float(res.t_final)
-        if j < task.n_phases - 1:
-            x0 = np.asarray(model.jump(task.phases[j].transition, res.x[-1]), dtype=np.float64)
-    J += task.time_cost(task.durations)
-    return J, results, task, its, walls
+    x0 = task.initial_state()
+    tic = time.perf_counter()
+    first = phase_problem(model, task, 0, x0, 0.0, None, "rk4", lo, hi)
+    u0, n_coarse = pumping_controls(first.times()[:-1], **PUMP, u_min=lo, u_max=hi), 0
+    if coarse_dt is not None:
+        task_c = maccepa_brachiation_task(model, times=times, dt=coarse_dt)
+        prob_c = phase_problem(model, task_c, 0, x0, 0.0, None, "rk4", lo, hi)
+        res_c = solve(prob_c, u_init=pumping_controls(prob_c.times()[:-1], **PUMP, u_min=lo, u_max=hi),
+                      options=opt)  # fmt: skip
+        n_coarse = res_c.iterations
+        u0 = resample_controls(res_c.u, [0, prob_c.n_steps], [0, first.n_steps])
+    coarse_wall = time.perf_counter() - tic
+    later = [np.tile([0.0, PUMP["pretension"]], (n, 1)) for n in task.phase_steps[1:]]
+    ind = solve_individually(model, task, integrator="rk4", u_min=lo, u_max=hi, u_init=[u0, *later], options=opt)
+    its = [r.iterations for r in ind.results]
+    walls = [r.solve_time for r in ind.results]
+    its[0] += n_coarse
+    walls[0] += coarse_wall
+    return ind.cost + task.time_cost(task.durations), list(ind.results), task, its, walls
 
 
 def complete_problem(model, times, dt, steps=None):

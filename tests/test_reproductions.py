@@ -85,3 +85,20 @@ def test_individual_optimisation_takes_an_initial_guess() -> None:
     assert warm.cost == pytest.approx(cold.cost, rel=1e-10)
     with pytest.raises(ValueError, match="reshape"):  # a guess of the wrong length for its phase
         solve_individually(model, task, steps_per_phase=20, u_init=[np.zeros((3, 1)), None, None])
+
+
+def test_individual_optimisation_takes_the_ilqr_options(monkeypatch) -> None:
+    """``options`` reaches every phase's solve; with ``temporal`` the settings are ``temporal.ilqr``."""
+    import planners.individual
+    from planners import ILQROptions
+
+    seen, solve_ = [], planners.individual.solve
+    monkeypatch.setattr(planners.individual, "solve", lambda *a, **k: seen.append(k["options"]) or solve_(*a, **k))
+    model, task = LinearSwitchingSystem(), linear_switching_task((1.0, 2.0, 3.0))
+    opt = ILQROptions(max_iter=7)
+    assert solve_individually(model, task, steps_per_phase=20, options=opt).cost == pytest.approx(
+        solve_individually(model, task, steps_per_phase=20).cost, rel=1e-12
+    )
+    assert seen[:3] == [opt] * 3 and seen[3:] == [None] * 3
+    with pytest.raises(ValueError, match="temporal.ilqr"):
+        solve_individually(model, task, steps_per_phase=20, temporal=EARLY, options=opt)
