@@ -93,6 +93,7 @@ __all__ = [
     "run_benchmark",
     "run_cell",
     "summarise",
+    "warm_up",
 ]
 
 #: the shipped configs (``vsa-benchmark quick`` is ``baselines/configs/quick.toml``)
@@ -509,14 +510,68 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------------------------- executors
+def warm_up(specs: Sequence[CellSpec]) -> float:
+    """Compile in this process (or load from numba's disk cache) the compiled code the cells run, before worker
+    processes start, so that each worker loads it from the cache instead of compiling it again and saying so
+    (one compile, and one "compiling" line, per run): per env of the cells, one step of the env (the robot's
+    compiled step) and, where an OC agent runs on it, a plan of one iLQR iteration and one action of each OC
+    agent (the planners' kernels, the compiled linearisation). Returns the CPU seconds it took; a failure is
+    left to the cells to report."""
+    try:
+        from vsa_envs.sim.compiled import compiled_available
+    except ImportError:  # pragma: no cover
+        return 0.0
+    if not compiled_available():
+        return 0.0
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401  (registers the envs)
+    from baselines.compare import _oc_initial_guess, _replan_options
+
+    t0 = time.process_time()
+    envs: dict[tuple[Any, ...], set[str]] = {}
+    for s in specs:
+        envs.setdefault((s.env, s.env_kwargs, s.replan_every), set()).add(s.agent)
+    for (env_id, env_kwargs, replan_every), agents in envs.items():
+        try:
+            env = gym.make(env_id, **json.loads(json.dumps(dict(env_kwargs))))
+            obs, _ = env.reset(seed=0)
+            env.step(np.zeros(env.action_space.shape))
+            oc = sorted(a for a in agents if a.startswith("oc_"))
+            if oc:
+                from planners.agent import OCAgent
+                from planners.ilqr import ILQROptions
+
+                plan = OCAgent.from_env(env, mode="closed_loop", u_init=_oc_initial_guess(env),
+                                        solver_options=ILQROptions(max_iter=1))  # fmt: skip
+                modes = {"oc_open": "open_loop", "oc_closed": "closed_loop", "oc_rh": "receding_horizon"}
+                for name in oc:
+                    rh = modes.get(name) == "receding_horizon"
+                    if name not in modes or (rh and not hasattr(plan.task, "reference")):
+                        continue
+                    agent = plan.with_mode(modes[name], replan_every=replan_every if rh else None,
+                                           replan_options=_replan_options() if rh else None)  # fmt: skip
+                    obs, _ = env.reset(seed=0)
+                    action, _ = agent.predict(obs[None], state=None, episode_start=np.ones(1, dtype=bool),
+                                              deterministic=True)  # fmt: skip
+                    env.step(np.asarray(action).reshape(env.action_space.shape))
+            env.close()
+        except Exception:  # noqa: BLE001 - the cells say what is wrong
+            continue
+    return time.process_time() - t0
+
+
 def _local(specs: Sequence[CellSpec], workers: int) -> Iterable[dict[str, Any]]:
-    """The cells' results as they finish: in this process with one worker, else a spawn process pool."""
+    """The cells' results as they finish: in this process with one worker, else a spawn process pool (after
+    :func:`warm_up`, so that the workers load the compiled code from numba's disk cache)."""
     if workers <= 1 or len(specs) <= 1:
         for s in specs:
             yield run_cell(s)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    warm_up(specs)
 
     # spawn, not fork: torch and numba threads do not survive a fork
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
@@ -535,6 +590,8 @@ def _ray(specs: Sequence[CellSpec], address: str, workers: int | None) -> Iterab
     ``workers`` CPUs; ``auto``: the running one); an already initialised Ray is used as it is."""
     ray = require("ray", "--ray")
     started = not ray.is_initialized()
+    if address == "local":  # workers on this machine: they share its numba cache
+        warm_up(specs)
     if started:
         local = address == "local"
         ray.init(address=None if local else address, num_cpus=workers if local else None, include_dashboard=False,

@@ -1,5 +1,6 @@
 """The planners say when numba compiling is what the user waits for (issue 11, part 3): one line on stderr
-before the first compile of a process, none once the kernels are compiled or cached."""
+before the first compile of a process, none once the kernels are compiled or cached; a benchmark run with worker
+processes compiles once, in the parent, and says so once (issue 18)."""
 
 from __future__ import annotations
 
@@ -56,3 +57,27 @@ def test_the_numpy_backend_is_never_announced(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
     assert out.stderr.strip() == ""
+
+
+_BENCHMARK = """
+import sys
+from baselines import benchmark as bm
+
+if __name__ == "__main__":
+    cfg = bm.parse_config({"name": "two", "envs": ["vsa_envs/PendulumVSA-v0"], "agents": ["zero"], "seeds": [0, 1],
+                           "episodes": 1, "conditions": {"nominal": [0]}})
+    summary, rows = bm.run_benchmark(cfg, sys.argv[1], workers=2, show_progress=False, log=lambda m: None)
+    print(len(rows))
+"""
+
+
+def test_a_benchmark_run_compiles_once_and_says_so_once(tmp_path):
+    # issue 18: the parent compiles (warm_up) before the worker processes start, and they load from the cache
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    script = tmp_path / "run.py"
+    script.write_text(_BENCHMARK)
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=600, check=True)  # fmt: skip
+    assert out.stdout.split()[-1] == "2"  # two cells, one episode each, one per worker
+    lines = [line for line in out.stderr.splitlines() if "compiling" in line]
+    assert len(lines) == 1 and lines[0].startswith("vsa_envs: compiling the vsa_pendulum step"), out.stderr
