@@ -117,9 +117,9 @@ class NativeVecEnv(VecEnv):
         venv: the native vector env.
 
     ``step`` returns ``obs (num_envs, d)`` float32, ``rewards (num_envs,)`` float32, ``dones (num_envs,)`` bool and
-    ``num_envs`` info dicts. The adapter restarts ended sub-envs through the native env's own autoreset hook
-    (``_autoreset``, the generator draws of a ``NEXT_STEP`` reset, one step earlier); its tests check it equal to
-    ``DummyVecEnv`` step by step.
+    ``num_envs`` info dicts. The adapter restarts ended sub-envs through the native env's own autoreset
+    (:meth:`~vsa_envs.envs.vector.HybridTaskVectorEnv.restart`, the generator draws of a ``NEXT_STEP`` reset, one
+    step earlier); its tests check it equal to ``DummyVecEnv`` step by step.
     """
 
     def __init__(
@@ -281,16 +281,9 @@ class NativeVecEnv(VecEnv):
 
     def _restart(self, done: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """Start the next episodes of the sub-envs ``done (num_envs,)`` (indices ``idx``) now: their first
-        observations ``(len(idx), d)``."""
-        venv, tpl = self.venv, self.venv.template
-        venv._autoreset(done)  # the native NEXT_STEP reset (parameter draws, zero disturbance), one step early
-        venv._prev_done[done] = False  # ... so the next step does not reset them again
-        if self._initial_state is not None:
-            for b in idx.tolist():
-                x = np.asarray(self._initial_state(venv.initial_state, venv.np_randoms[b]), dtype=np.float64)
-                tpl._check_state(x, "the drawn initial state")
-                venv._x[b] = x
-        return tpl._observe(venv.state[idx], venv.mode[idx], 0, venv.phase[idx], 0.0)
+        observations ``(len(idx), d)`` (the native env's :meth:`~vsa_envs.envs.vector.HybridTaskVectorEnv.restart`,
+        its ``NEXT_STEP`` reset one step early)."""
+        return self.venv.restart(done, self._initial_state)
 
     def _split_info(self, info: dict[str, Any]) -> list[dict[str, Any]]:
         """The native ``info`` (arrays ``(num_envs,)`` with ``"_key"`` masks) as one dict per sub-env."""

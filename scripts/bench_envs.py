@@ -36,6 +36,7 @@ import numpy as np
 
 import vsa_envs  # (registers the envs)
 from baselines.reporting import figure_dir, figures_or_note, parser, progress, pyplot, write_json
+from vsa_envs.tasks import MultiPhaseTask
 
 OUR_IDS = vsa_envs.ENV_IDS
 SINGLE_BASELINE = "Pendulum-v1"
@@ -134,21 +135,18 @@ def bench_vector(env_id: str, num_envs: int, calls: int, repeat: int) -> dict:
 
 
 def breakdown(env_id: str, steps: int, repeat: int) -> dict:
-    """Microseconds per single-env step: the compiled step, the compiled call inside it alone (the same arguments
-    as a step from the start state passes), and the numpy twin's step, timed in turn in each repeat (so that other
+    """Microseconds per single-env step: the compiled step, the physics inside it alone (the compiled call with its
+    array handling, from the start state), and the numpy twin's step, timed in turn in each repeat (so that other
     load on the machine hits all three alike), best of ``repeat``."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
     a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
-    st = env._stepper
-    if st is None:
+    phys, rows = env.physics, env.rows
+    if phys.stepper is None:
         return {"env": env_id, "compiled": False}
-    a64 = a.astype(np.float64)
-    Q, R, _ = env._ck_costs[0]
-    x_ref = env._x_ref_table[0] if not env._multiphase else env._ck_no_ref
-    armed = env._ck_armed[0] if env._multiphase else st.no_armed
-    x0, w = env.state, st.no_w if not env.disturbance.size else env.disturbance
-    x_out, u_out, c = np.empty(st.n), np.empty(st.m), env.model.constants
+    A = a.astype(np.float64)[None]
+    t0 = np.zeros(1)
+    x_ref = None if isinstance(env.task, MultiPhaseTask) else env.reference_row(rows.step)
 
     def run_step() -> None:
         env.reset()
@@ -156,10 +154,9 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
             if any(env.step(a)[2:4]):
                 env.reset()
 
-    def run_call() -> None:
+    def run_call() -> None:  # the physics of one row (the compiled call and its array handling), same start
         for _ in range(steps):
-            st.fns.env_step(x0, a64, w, c, Q, R, x_ref, env._ck_act, env._ck_lim, st.fcfg, st.icfg, armed, st.ws,
-                            x_out, u_out, st.ev)
+            phys.step(rows, A, t0, rows.disturbance, x_ref)
 
     def run_numpy() -> None:
         env.compiled = False

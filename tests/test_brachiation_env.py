@@ -114,15 +114,16 @@ def test_ladder_of_bars_rebases_on_each_grasp() -> None:
 
 
 def test_ladder_with_event_grasps_arms_one_bar_at_a_time() -> None:
-    """Every grasp_j guard of the ladder is the same test in the same mode; the task arms them in order, so the
-    events are grasp_1, grasp_2, grasp_3 (not grasp_1 three times), in the single and the native vector env."""
+    """Every grasp_j guard of the ladder is the same test in the same mode; each swing ignores the grasps of the
+    other bars (``TaskPhase.ignored``), so the events are grasp_1, grasp_2, grasp_3 (not grasp_1 three times), in the
+    single and the native vector env."""
     env = gym.make("vsa_envs/Brachiation-v0", n_bars=3)
     agent = OCAgent.from_env(env)
     _, infos = _episode(env, lambda obs: agent.predict(obs)[0])
     names = [e.name for i in infos for e in i["events"]]
     assert names == ["grasp_1", "grasp_2", "grasp_3"] and infos[-1]["success"]
     vec = gym.make_vec("vsa_envs/Brachiation-v0", num_envs=2, vectorization_mode="vector_entry_point", n_bars=3)
-    assert vec.unwrapped.template._needs_arming
+    assert [ph.ignored for ph in vec.unwrapped.task.phases] == [(1, 2), (0, 2), (0, 1)]
     obs, _ = vec.reset(seed=0)
     seen = []
     for _ in range(len(infos)):

@@ -495,7 +495,7 @@ def test_a_robot_can_reject_an_expected_event(ls_agent: OCAgent) -> None:
     from vsa_envs.envs.linear_switching import LinearSwitchingEnv
 
     class Fragile(LinearSwitchingEnv):  # a switch faster than 1 m/s breaks the robot
-        def _event_failure(self, event):
+        def _event_failure(self, event, phase_start, model):
             return "too_fast" if abs(event.state_before[1]) > 1.0 else None
 
     env = Fragile()

@@ -166,7 +166,7 @@ def _applied_controls(env, actions):
     out = []
     for a in actions:
         env.step(a)
-        out.append(env.unwrapped._last_control.copy())
+        out.append(env.unwrapped.last_control.copy())
     return np.array(out)
 
 

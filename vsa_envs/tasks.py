@@ -114,6 +114,22 @@ class PeriodicTrackingTask:
         """The reference as a full state (zeros in untracked components), shape (..., n)."""
         return self.reference.x_ref(t) @ self._sel
 
+    def features(self, t: Array | float) -> Array:
+        """The reference's observation features ``[sin phi, cos phi, y, y']`` at times ``t``: ``(..., 4)`` (the
+        phase ``phi`` of the oscillator, paper 1 eq. 5, and the reference, eq. 6)."""
+        phase = self.reference.phase(t)
+        return np.concatenate([np.stack([np.sin(phase), np.cos(phase)], axis=-1), self.x_ref(t)], axis=-1)
+
+    def feature_bounds(self) -> tuple[Array, Array]:
+        """Exact bounds of :meth:`features`: ``|y|`` and ``|y'|`` of the Fourier primitive (paper 1 eqs. 2-4)."""
+        ref = self.reference
+        theta = np.abs(np.asarray(ref.theta))
+        k = np.arange(1, ref.n_harmonics + 1)
+        harmonics = theta[1 : ref.n_harmonics + 1] + theta[ref.n_harmonics + 1 :]
+        y_max = abs(ref.offset) + abs(ref.amplitude) * float(theta.sum())
+        ydot_max = abs(ref.amplitude) * ref.omega * float(k @ harmonics)
+        return np.array([-1.0, -1.0, -y_max, -ydot_max]), np.array([1.0, 1.0, y_max, ydot_max])
+
     def initial_state(self, extra: Array | None = None) -> Array:
         """``x0 = x_ref(0)`` in the tracked components, ``extra`` (default :attr:`initial_extra`, else 0)
         in the others."""
@@ -161,6 +177,13 @@ class TaskPhase:
         via_cost: ``psi_j``, charged on ``x(T_{j+1}^-)`` when the phase ends at a switch (paper 2 eq. 12);
             on the last phase it is charged on the final state.
         transition: index into ``model.transitions`` leading into the next phase; ``None`` for the last.
+        ignored: transitions leaving ``mode`` whose guards an event-based env does not watch in this phase,
+            because they do not describe it (a ladder's grasps of the bars that are not the next one: the guard
+            of ``grasp_k`` tests the gripper against bar ``k`` relative to the current handhold). Every other
+            transition leaving ``mode`` is watched, and one the phase does not expect ends the episode
+            (``"unexpected_event"``) unless it is ``allowed``.
+        allowed: transitions that may fire during this phase without ending it (reported in
+            ``info["events"]``, the phase goes on).
     """
 
     mode: int
@@ -168,12 +191,20 @@ class TaskPhase:
     running_cost: QuadraticRunningCost
     via_cost: QuadraticStateCost | None = None
     transition: int | None = None
+    ignored: tuple[int, ...] = ()
+    allowed: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"TaskPhase.duration must be positive and finite, got {self.duration!r}")
         object.__setattr__(self, "duration", float(self.duration))
         object.__setattr__(self, "mode", int(self.mode))
+        for name in ("ignored", "allowed"):
+            ks = tuple(int(k) for k in getattr(self, name))
+            if any(k < 0 for k in ks) or (self.transition is not None and int(self.transition) in ks):
+                raise ValueError(f"TaskPhase.{name} must be transition indices other than the phase's own, "
+                                 f"got {getattr(self, name)!r}")
+            object.__setattr__(self, name, ks)
 
 
 @dataclass(frozen=True, eq=False)
@@ -528,10 +559,13 @@ def _swing_task(model: Any, durations: Sequence[float], modes: Sequence[int], gr
     is the via-point cost charged at the grasp ``T_j^-`` (transition ``grasps[j]``), and for the last swing the
     terminal cost at ``T_f``; the last grasp is the task's ``final_transition``."""
     K = len(durations)
+    trs = model.transitions
+    # the grasps of the other bars leaving the swing's mode are not watched: their guards test other bars
+    others = [tuple(k for k in range(len(trs)) if k != grasps[j] and trs[k].source == modes[j]) for j in range(K)]
     phases = tuple(
         TaskPhase(modes[j], durations[j], running[j],
                   via_cost=gripper_cost(model, modes[j], bars[j], W) if j < K - 1 else None,
-                  transition=grasps[j] if j < K - 1 else None)
+                  transition=grasps[j] if j < K - 1 else None, ignored=others[j])
         for j in range(K)
     )
     terminal = gripper_cost(model, modes[-1], bars[-1], W)

@@ -127,9 +127,9 @@ class _BrachiationBase(HybridTaskEnv):
         tr = self._phases[phase].transition
         return self.task.final_transition if tr is None else tr
 
-    def _event_failure(self, event: Event) -> str | None:
-        speed = float(self.model.gripper_speed(event.mode_before, event.state_before))
-        return "grasp_too_fast" if speed > self.model.params.max_grasp_speed else None
+    def _event_failure(self, event: Event, phase_start: float, model: Any) -> str | None:
+        speed = float(model.gripper_speed(event.mode_before, event.state_before))
+        return "grasp_too_fast" if speed > model.params.max_grasp_speed else None
 
     def _handhold(self, phase: int) -> float:
         """World x of the current handhold (m): the bars passed so far."""
@@ -158,7 +158,7 @@ class _BrachiationBase(HybridTaskEnv):
             f_max = model.params.kappa * (2 * model.params.B + model.params.r_d * model.params.u_high[1])
             spring = min(1.0, float(model.spring_force(mode, x)) / f_max)
         return self._renderer.render(
-            origin=self._handhold(self._phase),
+            origin=self._handhold(self.phase),
             q=(float(x[0]), float(x[1])),
             lengths=(arm.l1, arm.l2),
             bars=bars,

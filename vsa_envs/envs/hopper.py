@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, _info_array, make_params, positive
+from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, make_params, positive
+from vsa_envs.envs.rows import PhysicsStep, Rows
 from vsa_envs.models.hopper import FLIGHT, STANCE, HopperParams, PassiveGait, VSAHopper
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.simulator import Event
@@ -238,9 +239,6 @@ class HopperVSAEnv(HybridTaskEnv):
         task = hopper_task(model, n_hops=self.n_hops, times=times, dt=positive(dt, "dt"), Q_T1=Q_T1, Q_Tf=Q_Tf,
                            R=R, x0=self.gait.x0)  # fmt: skip
         lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)
-        self._in_step = False  # in step(): the normal-force rule reads the step's control and push
-        self._phase_before = 0
-        self._event_starts: dict[int, float] | None = None
         super().__init__(
             model, task, control_scale=(hi - lo) / 2, control_offset=(hi + lo) / 2, substeps=substeps,
             switching=switching, render_mode=render_mode, max_episode_steps=max_episode_steps,
@@ -261,7 +259,7 @@ class HopperVSAEnv(HybridTaskEnv):
     @property
     def hops(self) -> int:
         """Lift-offs completed so far (``phase // 2``, ``n_hops`` after a success)."""
-        return self.n_hops if self._success else self._phase // 2
+        return self.n_hops if bool(self._rows.success[0]) else self.phase // 2
 
     @property
     def push_inertia(self) -> float:
@@ -293,48 +291,60 @@ class HopperVSAEnv(HybridTaskEnv):
         out[..., 5] = x[..., 5] * c + x[..., 6] * s + self.nominal_model.params.r0 * x[..., 7]
         return out
 
-    # --- failures -------------------------------------------------------------------------------
-    def _fall(self, x: Array) -> str | None:
-        """A fall of state ``x (10,)``: a reason, or ``None`` (the constructor's thresholds: a reset option
-        ``"params"`` changes the plant, not the rules)."""
+    # --- the robot's rules (batched: hooks of the base) ---------------------------------------
+    def _falls(self, x: Array) -> np.ndarray:
+        """The fall of each state ``x (B, 10)``: a reason or ``None``, object ``(B,)`` (the constructor's thresholds:
+        a reset option ``"params"`` changes the plant, not the rules)."""
         p = self.nominal_model.params
-        if not x[1] > p.min_hip_height:
-            return "hip_too_low"
-        if not abs(x[2]) < p.max_leg_angle:
-            return "leg_angle_out_of_range"
-        if not abs(x[3]) < self.max_body_angle:
-            return "body_angle_out_of_range"
-        return None
+        out = np.full(x.shape[0], None, dtype=object)
+        out[~(np.abs(x[:, 3]) < self.max_body_angle)] = "body_angle_out_of_range"
+        out[~(np.abs(x[:, 2]) < p.max_leg_angle)] = "leg_angle_out_of_range"
+        out[~(x[:, 1] > p.min_hip_height)] = "hip_too_low"  # the first rule that fails names the fall
+        return out
 
-    def _pulls(self, model: VSAHopper, x: Array, u: Array, w: Array | None) -> Array:
-        """Whether the ground would have to pull on the foot in stance states ``x (..., 10)``: ``(...)``."""
-        return model.ground_reaction(x, u, w)[..., 1] < -self.normal_force_tol
+    def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray, failure: np.ndarray) -> None:
+        """A fall (:meth:`_falls`), else, after a step spent wholly in stance (no event), the ground having to pull
+        on the foot (normal force below ``-normal_force_tol``, with the row's model, control and push)."""
+        falls = self._falls(step.x)
+        fell = which & (falls != None)  # noqa: E711 (elementwise on an object array)
+        failure[fell] = falls[fell]
+        stance = which & ~fell & (step.mode == STANCE) & np.array([not e for e in step.events], dtype=bool)
+        for b in np.flatnonzero(stance):
+            wb = w[b] if w[b].any() else None
+            if rows.models[b].ground_reaction(step.x[b], step.u[b], wb)[..., 1] < -self.normal_force_tol:
+                failure[b] = "negative_normal_force"
 
-    def _failure(self, x: Array, mode: int, phase: int, t: float) -> str | None:
-        reason = self._fall(x)
-        if reason is None and mode == STANCE and self._in_step and phase == self._phase_before:
-            w = self._disturbance if self._disturbance.any() else None
-            if self._pulls(self.model, x, self._step_control, w):
-                return "negative_normal_force"
-        return reason
-
-    def _phase_events(
-        self, phase: int, t0: float, events: Sequence[Event]
-    ) -> tuple[int, float, float, str | None, bool]:
-        # each event's phase started at the previous event of the step (or at t0): what _event_failure needs
-        self._event_starts = {id(ev): (t0 if i == 0 else float(events[i - 1].time)) for i, ev in enumerate(events)}
-        try:
-            return super()._phase_events(phase, t0, events)
-        finally:
-            self._event_starts = None
-
-    def _event_failure(self, event: Event) -> str | None:
-        start = None if self._event_starts is None else self._event_starts.get(id(event))
-        if start is not None and float(event.time) - start < self.nominal_model.params.min_phase:
+    def _event_failure(self, event: Event, phase_start: float, model: Any) -> str | None:
+        if float(event.time) - phase_start < self.nominal_model.params.min_phase:
             return "short_phase"
         if event.mode_before == FLIGHT and not event.state_after[9] < 0.0:
             return "degenerate_touchdown"
         return None
+
+    def _step_disturbance(self, rows: Rows, t: Array) -> Array:
+        """The rows' disturbance plus the scheduled push (:meth:`push_at`) on the hip's ``x``."""
+        if not self.push_schedule:
+            return rows.disturbance
+        push = self.push_at(t)
+        return rows.disturbance + push[:, None] if push.any() else rows.disturbance
+
+    def _robot_failure_cost(self, phase: np.ndarray) -> Array:
+        """``miss_cost`` per hop not completed."""
+        return self.miss_cost * (self.n_hops - phase // 2)
+
+    _robot_info_keys = ("hops", "mu")
+
+    def _robot_info(self, rows: Rows, events: np.ndarray, success: np.ndarray) -> dict[str, tuple[Array, Array]]:
+        """``hops`` (lift-offs completed, ``n_hops`` after a success) on every row, ``mu`` (paper 2 eq. 45's foot
+        placement at the step's last touchdown) where one happened."""
+        B = rows.size
+        hops = np.where(success, self.n_hops, rows.phase // 2).astype(int)
+        mu, mask = [None] * B, np.zeros(B, dtype=bool)
+        for b in range(B):
+            td = [e for e in events[b] if e.mode_before == FLIGHT]
+            if td:
+                mu[b], mask[b] = float(rows.models[b].mu(td[-1].state_before)), True
+        return {"hops": (hops, np.ones(B, dtype=bool)), "mu": (np.array(mu, dtype=object), mask)}
 
     # --- pushes ---------------------------------------------------------------------------------
     def push_at(self, t: Any) -> Array:
@@ -347,37 +357,6 @@ class HopperVSAEnv(HybridTaskEnv):
             overlap = np.minimum(t + dt, t0 + d) - np.maximum(t, t0)
             out = out + f * np.maximum(overlap, 0.0) / dt
         return out
-
-    # --- stepping -------------------------------------------------------------------------------
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if self._needs_reset:
-            return super().step(action)  # raises ResetNeeded
-        d0 = self._disturbance
-        push = float(self.push_at(self.t)) if self.push_schedule else 0.0
-        if push:
-            self._disturbance = d0 + push
-        self._in_step = True
-        self._phase_before = self._phase
-        try:
-            obs, reward, terminated, truncated, info = super().step(action)
-        finally:
-            self._disturbance, self._in_step = d0, False
-        self._success = bool(info.get("success", False))
-        hops = self.n_hops if self._success else self._phase // 2
-        info["hops"] = hops
-        mu = [e for e in info["events"] if e.mode_before == FLIGHT]
-        if mu:
-            info["mu"] = float(self.model.mu(mu[-1].state_before))
-        if "failure" in info and self.miss_cost:
-            extra = self.miss_cost * (self.n_hops - hops)
-            reward -= extra
-            info["cost"] += extra
-            info["cost_events"] += extra
-        return obs, reward, terminated, truncated, info
-
-    def _start(self, x: Array) -> None:
-        super()._start(x)
-        self._success = False
 
     # --- drawing --------------------------------------------------------------------------------
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
@@ -398,60 +377,7 @@ class HopperVSAEnv(HybridTaskEnv):
 
 
 class HopperVSAVectorEnv(HybridTaskVectorEnv):
-    """Native vector env of :class:`HopperVSAEnv`; see :class:`~vsa_envs.envs.base.HybridTaskVectorEnv`. It adds the
-    single env's pushes, failure rules, miss cost and ``info`` keys (``hops``, ``mu``) batched as ``SyncVectorEnv``
-    batches them."""
+    """Native vector env of :class:`HopperVSAEnv`; see :class:`~vsa_envs.envs.vector.HybridTaskVectorEnv` (the same
+    rules, pushes, miss cost and ``info`` keys as the single env: its rows)."""
 
     env_class = HopperVSAEnv
-
-    def _check_physics(self, u: Array, x: Array, modes: np.ndarray, events: np.ndarray, failure: np.ndarray) -> None:
-        tpl = self.template
-        # the normal-force rule of a step spent wholly in stance (no event), where no fall already fails it (the
-        # single env's order); the base's state-range rule comes first there too
-        cand = [b for b in range(self.num_envs)
-                if failure[b] is None and not events[b] and modes[b] == STANCE and np.isfinite(x[b]).all()
-                and float(x[b] @ x[b]) < tpl._state_bound_sq]  # fmt: skip
-        if cand:
-            w_all = self._disturbance if self._disturbance.any() else None
-            for b in cand:
-                model = self._models[int(self._model_id[b])][0]
-                w = None if w_all is None or not w_all[b].any() else w_all[b]
-                if tpl._fall(x[b]) is None and tpl._pulls(model, x[b], u[b], w):
-                    failure[b] = "negative_normal_force"
-
-    def step(self, actions: Any) -> tuple[np.ndarray, Array, np.ndarray, np.ndarray, dict[str, Any]]:
-        if self._needs_reset:
-            return super().step(actions)  # raises ResetNeeded
-        tpl = self.template
-        d0, resetting = self._disturbance, self._prev_done.copy()
-        push = tpl.push_at(self._steps * self.dt) if tpl.push_schedule else None
-        if push is not None and push.any():
-            self._disturbance = d0 + push[:, None]
-        try:
-            obs, reward, terminated, truncated, info = super().step(actions)
-        finally:
-            if resetting.any():
-                d0[resetting] = 0.0
-            self._disturbance = d0
-        if not info:
-            return obs, reward, terminated, truncated, info
-        stepped = info["_cost"]
-        B = self.num_envs
-        success = info["success"] & info["_success"] if "success" in info else np.zeros(B, dtype=bool)
-        hops = np.where(success, tpl.n_hops, self._phase // 2)
-        info["hops"] = np.where(stepped, hops, 0).astype(int)
-        info["_hops"] = stepped.copy()
-        mus, mask = [None] * B, np.zeros(B, dtype=bool)
-        for b in np.flatnonzero(stepped):
-            td = [e for e in info["events"][b] if e.mode_before == FLIGHT]
-            if td:
-                mus[b], mask[b] = float(self._models[int(self._model_id[b])][0].mu(td[-1].state_before)), True
-        if mask.any():
-            info["mu"], info["_mu"] = _info_array(mus, mask), mask
-        if "failure" in info and tpl.miss_cost:
-            failed = info["_failure"]
-            extra = np.where(failed, tpl.miss_cost * (tpl.n_hops - hops), 0.0)
-            reward = reward - extra
-            info["cost"] = info["cost"] + extra
-            info["cost_events"] = info["cost_events"] + extra
-        return obs, reward, terminated, truncated, info

@@ -170,7 +170,7 @@ class LinearSwitchingEnv(HybridTaskEnv):
             n_modes=self.model.n_modes,
             control=float(control[0] / self.control_scale[0]),
             targets=vias + ([] if final is None else [final]),
-            reached=self._phase,
+            reached=self.phase,
         )
 
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, _reference_bounds, make_params, positive
+from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, make_params, positive
 from vsa_envs.models.hybrid import Array
 from vsa_envs.models.pendulum import Pendulum, PendulumParams, VSAPendulum
 from vsa_envs.primitives import PeriodicPrimitive
@@ -101,7 +101,7 @@ class PeriodicPendulumEnv(HybridTaskEnv):
         )
         if task.running_cost.m != model.control_dim:
             raise ValueError(f"R must be a scalar, ({model.control_dim},) or square for {model.control_dim} inputs")
-        y_max, ydot_max = _reference_bounds(reference)
+        _, (_, _, y_max, ydot_max) = task.feature_bounds()
         q_max, qdot_max = max(2 * np.pi, 2 * y_max), max(4 * np.pi, 2 * ydot_max)
         obs_low, obs_high = [-q_max, -qdot_max], [q_max, qdot_max]
         state_low = state_high = None

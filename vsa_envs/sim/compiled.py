@@ -49,7 +49,7 @@ import numpy as np
 
 from vsa_envs.models import hybrid as hybrid_module
 from vsa_envs.models.hybrid import Array, HybridModel, ModelKernels
-from vsa_envs.sim.simulator import Event
+from vsa_envs.sim.simulator import Event, armed_table
 
 __all__ = ["HAVE_NUMBA", "CompiledStepper", "compile_kernels", "compiled_available"]
 
@@ -246,28 +246,24 @@ def _first_event(x0, x1, mode, u, w, has_w, c, h, watch, tr_direction, event_tol
     return best_tau, best_k
 
 
-def _watch_list(mode, use_armed, armed, ai, tr_source, watch_mask, out):
-    """The transitions watched in ``mode`` into ``out`` (-1 terminated): ``armed[ai]`` if it leaves ``mode``
-    (``use_armed``), else every watched transition leaving ``mode``."""
+def _watch_list(mode, row, tr_source, out):
+    """The transitions leaving ``mode`` that the phase-table row ``row (K,)`` watches (``row[k] >= 0``) into
+    ``out`` (-1 terminated)."""
     m = 0
-    if use_armed:
-        if ai < armed.shape[0] and armed[ai] >= 0 and tr_source[armed[ai]] == mode:
-            out[m] = armed[ai]
+    for k in range(tr_source.shape[0]):
+        if tr_source[k] == mode and row[k] >= 0:
+            out[m] = k
             m += 1
-    else:
-        for k in range(tr_source.shape[0]):
-            if tr_source[k] == mode and watch_mask[k]:
-                out[m] = k
-                m += 1
     if m < out.shape[0]:
         out[m] = -1
 
 
-def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
+def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
     """One control step of one system (:meth:`HybridSimulator.step`, event-based).
 
-    ``fcfg = [t, dt, event_tol]``; ``icfg = [mode, substeps, max_events, has_w, use_armed, K, source (K),
-    target (K), direction (K), watch (K)]``; ``armed``: transitions (-1 padded); ``ws``: scratch ``(16, n)``.
+    ``fcfg = [t, dt, event_tol, bound]``; ``icfg = [mode, substeps, max_events, has_w, phase, K, source (K),
+    target (K), direction (K), unused (K), has_ref]``; ``table (P, K)``: the phase table
+    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch ``(16, n)``.
     The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
     ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
     ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
@@ -275,11 +271,10 @@ def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
     n = x.shape[0]
     m = u_in.shape[0]
     t, dt, event_tol = fcfg[0], fcfg[1], fcfg[2]
-    mode, substeps, max_events, has_w, use_armed, K = icfg[0], icfg[1], icfg[2], icfg[3] != 0, icfg[4] != 0, icfg[5]
+    mode, substeps, max_events, has_w, phase, K = icfg[0], icfg[1], icfg[2], icfg[3] != 0, icfg[4], icfg[5]
     tr_source = icfg[6 : 6 + K]
     tr_target = icfg[6 + K : 6 + 2 * K]
     tr_direction = icfg[6 + 2 * K : 6 + 3 * K]
-    watch_mask = icfg[6 + 3 * K : 6 + 4 * K]
     xa, x1, xm = ws[10], ws[11], ws[12]
     u, u2, ext = ws[13, :m], ws[14, :m], ws[15, :2]
     watch = np.empty(K + 1, dtype=np.int64)
@@ -289,7 +284,6 @@ def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
         xa[i] = x[i]
     h = dt / substeps
     n_ev = 0
-    ai = 0
     status = OK
     for s in range(substeps):
         ts = t + s * h
@@ -298,7 +292,7 @@ def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
             _rk4(mode, xa, u, w, has_w, c, remaining, x1, ws)
             k = -1
             if K > 0:
-                _watch_list(mode, use_armed, armed, ai, tr_source, watch_mask, watch)
+                _watch_list(mode, table[phase], tr_source, watch)
                 if watch[0] >= 0:
                     tau, k = _first_event(xa, x1, mode, u, w, has_w, c, remaining, watch, tr_direction, event_tol,
                                           ws[:6], ws[6:10], ext)
@@ -323,8 +317,7 @@ def step_one(x, u_in, w, c, fcfg, icfg, armed, ws, x_out, ev):
             for i in range(n):
                 ev[n_ev, 2 + n + i] = xa[i]
             n_ev += 1
-            if use_armed:
-                ai += 1
+            phase = table[phase, k]
             mode = tr_target[k]
             model_control_jump(k, u, u2)  # noqa: F821 - the rest of the step holds the re-based command
             for i in range(m):
@@ -359,7 +352,7 @@ def quadratic_terms(x, x_ref, has_ref, u, Q, R):
     return tracking, control
 
 
-def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_out, ev):
+def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_out, ev):
     """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
     (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
     ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
@@ -382,7 +375,7 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_
         u_out[i] = ai * act[0, i] + act[1, i]
     K = icfg[5]
     tracking, control = quadratic_terms(x, x_ref, icfg[6 + 4 * K] != 0, u_out, Q, R)
-    mode, n_ev, status = step_one(x, u_out, w, c, fcfg, icfg, armed, ws, x_out, ev)
+    mode, n_ev, status = step_one(x, u_out, w, c, fcfg, icfg, table, ws, x_out, ev)
     if status == OK:
         sq = 0.0
         finite = True
@@ -403,11 +396,11 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, armed, ws, x_out, u_
     return mode, n_ev, status, tracking, control
 
 
-def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, icfg, modes, armed, ws, X_out, U_out,
+def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, icfg, modes, table, ws, X_out, U_out,
                ev, out_i, out_f):
     """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``, the
     running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[b]``, time ``T[b]``, mode
-    ``modes[b]``, armed transitions ``armed[phase[b]]``; the events into ``ev[b]`` (``(B, E, 2 + 2 n)``),
+    ``modes[b]``, the phase table ``table`` from row ``phase[b]``; the events into ``ev[b]`` (``(B, E, 2 + 2 n)``),
     ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking, control)`` into ``out_f[b]``."""
     fc = fcfg.copy()
     ic = icfg.copy()
@@ -415,8 +408,9 @@ def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, ic
         fc[0] = T[b]
         ic[0] = modes[b]
         j = phase[b]
+        ic[4] = j
         mode, ne, st, tr, co = env_step(X[b], A[b], W[b], C[model_id[b]], Qs[j], Rs[j], X_ref[b], act, lim, fc, ic,
-                                        armed[j], ws, X_out[b], U_out[b], ev[b])
+                                        table, ws, X_out[b], U_out[b], ev[b])
         out_i[b, 0] = mode
         out_i[b, 1] = ne
         out_i[b, 2] = st
@@ -757,7 +751,7 @@ class CompiledStepper:
             (``model.constants`` for the nominal model, those of another parameter set of the same robot
             otherwise).
         dt, substeps, event_tol, max_events_per_step: as :class:`~vsa_envs.sim.HybridSimulator`.
-        watch: the transitions watched when no armed sequence is given (default: all).
+        watch: the transitions watched when a step is given no phase table (default: all).
 
     The first stepper of a robot in a process compiles the robot's template (or loads it from numba's disk
     cache); a compile is announced once on stderr. Attributes for direct calls of ``fns.env_step`` /
@@ -776,11 +770,12 @@ class CompiledStepper:
         self.max_events = int(max_events_per_step)
         trs = model.transitions
         K = len(trs)
-        mask = [1] * K if watch is None else [int(k in watch) for k in range(K)]
         self.K = K
+        #: the phase table without a task (:attr:`HybridSimulator.default_table`): one row watching ``watch``
+        self.default_table = np.array([[0 if watch is None or k in watch else -1 for k in range(K)]], dtype=np.int64)
         self.icfg = np.array(
             [0, self.substeps, self.max_events, 0, 0, K, *(tr.source for tr in trs), *(tr.target for tr in trs),
-             *(tr.direction for tr in trs), *mask, 0], dtype=np.int64,
+             *(tr.direction for tr in trs), *([0] * K), 0], dtype=np.int64,
         )  # fmt: skip
         self.fcfg = np.array([0.0, self.dt, self.event_tol, np.inf])
         self.fns = self._compile(model.kernels)
@@ -790,7 +785,6 @@ class CompiledStepper:
         self.ws = np.empty((16, max(n, m, 2)))
         self.ev = np.empty((self.max_events + 1, 2 + 2 * n))
         self.no_w = np.zeros(self.n_w)
-        self.no_armed = np.full(1, -1, dtype=np.int64)
 
     @classmethod
     def _compile(cls, kernels: ModelKernels) -> types.SimpleNamespace:
@@ -812,14 +806,19 @@ class CompiledStepper:
         return e[:, 0].copy(), e[:, 1].astype(np.int64), e[:, 2 : 2 + n].copy(), e[:, 2 + n :].copy()
 
     def step(self, x: Array, mode: int, u: Array, t: float = 0.0, w: Array | None = None,
-             armed: Any = None, c: Array | None = None) -> tuple[Array, int, tuple, bool]:
-        """One step of one system (:meth:`HybridSimulator.step` with ``armed`` a sequence of transitions or
-        ``None``): ``(x_next (n,), mode_next, events (see :meth:`events`), zeno)``; ``c``: constants (default the
-        model's)."""
+             armed: Any = None, c: Array | None = None, table: Array | None = None,
+             phase: int = 0) -> tuple[Array, int, tuple, bool]:
+        """One step of one system (:meth:`HybridSimulator.step` with ``armed`` a sequence of transitions, or a phase
+        ``table`` from row ``phase``, or neither): ``(x_next (n,), mode_next, events (see :meth:`events`), zeno)``;
+        ``c``: constants (default the model's)."""
+        if armed is not None:
+            if table is not None:
+                raise ValueError("give a phase table or an armed sequence, not both")
+            table, phase = armed_table(armed, self.K), 0
+        arm = self.default_table if table is None else np.ascontiguousarray(table, dtype=np.int64)
         icfg, fcfg = self.icfg.copy(), self.fcfg.copy()
-        icfg[0], icfg[3], icfg[4] = int(mode), w is not None, armed is not None
+        icfg[0], icfg[3], icfg[4] = int(mode), w is not None, int(phase)
         fcfg[0] = t
-        arm = self.no_armed if armed is None else np.array([*armed, -1], dtype=np.int64)
         x_out = np.empty(self.n)
         mode, ne, st = self.fns.step_one(
             np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),

@@ -52,7 +52,19 @@ import numpy as np
 from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim.integrators import field, rk4
 
-__all__ = ["Event", "HybridSimulator", "ScheduleResult", "ZenoError", "simulate_schedule"]
+__all__ = ["Event", "HybridSimulator", "ScheduleResult", "ZenoError", "armed_table", "simulate_schedule"]
+
+
+def armed_table(armed: Sequence[int], n_transitions: int) -> np.ndarray:
+    """The phase table (:meth:`HybridSimulator.step`'s ``table``) of a known sequence of transitions ``armed``:
+    row ``p`` watches ``armed[p]`` only and moves on to row ``p + 1`` when it fires; the last row watches
+    nothing. Shape ``(len(armed) + 1, n_transitions)``, int64."""
+    table = np.full((len(armed) + 1, n_transitions), -1, dtype=np.int64)
+    for p, k in enumerate(armed):
+        if not 0 <= int(k) < n_transitions:
+            raise ValueError(f"armed: transition {k} out of range")
+        table[p, int(k)] = p + 1
+    return table
 
 
 @dataclass(frozen=True)
@@ -169,8 +181,15 @@ class HybridSimulator:
         substeps: RK4 sub-steps per control step.
         event_tol: tolerance of the event time (s).
         max_events_per_step: a step with more events raises :class:`ZenoError`.
-        watch: the transitions whose guards this simulator watches (default: all); e.g. the one transition a
-            task expects next (a batched vector env keeps one such simulator per task phase).
+        watch: the transitions whose guards this simulator watches when a step is given no phase table
+            (default: all).
+
+    Phase tables. Which guards are watched can depend on a task's phase: ``table (P, K)`` (int) gives, for the
+    row ``p`` the step is in and each transition ``k``, the row after ``k`` fires, or -1 where ``k``'s guard is
+    not watched in row ``p`` (only transitions leaving the current mode are ever watched). An env builds it from
+    its task (the expected switch moves on to the next phase, a transition the task does not expect moves to a
+    row that watches nothing, since the episode fails there); :func:`armed_table` builds the table of a known
+    sequence of transitions. The compiled step (:mod:`vsa_envs.sim.compiled`) reads the same table.
     """
 
     def __init__(
@@ -196,14 +215,15 @@ class HybridSimulator:
         self.h = self.dt / self.substeps
         self.event_tol = float(event_tol)
         self.max_events_per_step = int(max_events_per_step)
+        K = len(model.transitions)
         if watch is not None:
             watch = tuple(int(k) for k in watch)
-            if any(not 0 <= k < len(model.transitions) for k in watch):
+            if any(not 0 <= k < K for k in watch):
                 raise ValueError(f"watch: transitions out of range, got {watch}")
         self.watch = watch
-        self._leaving = tuple(
-            tuple(k for k in model.transitions_from(i) if watch is None or k in watch) for i in range(model.n_modes)
-        )
+        #: the phase table without a task: one row watching ``watch`` (every transition by default), staying there
+        self.default_table = np.array([[0 if watch is None or k in watch else -1 for k in range(K)]], dtype=np.int64)
+        self._from = tuple(model.transitions_from(i) for i in range(model.n_modes))
 
     def _check_w(self, w: Array | None, shape: tuple[int, ...]) -> Array | None:
         """``w`` as a float array of ``shape``, or ``None`` if it is ``None`` or all zeros."""
@@ -230,6 +250,8 @@ class HybridSimulator:
         w: Array | None = None,
         schedule: Sequence[tuple[float, int]] | None = None,
         armed: Sequence[int] | None = None,
+        table: Array | None = None,
+        phase: int = 0,
     ) -> tuple[Array, int, list[Event]]:
         """Advance one control step from ``(t, x, mode)`` with input ``u`` held constant.
 
@@ -246,11 +268,10 @@ class HybridSimulator:
                 continue in the target mode), in time order; the step's end state is post-jump for
                 a time at ``t + dt``. The guards are ignored. A transition whose source is not the
                 mode at that time raises ``ValueError``.
-            armed: event-based switching through a known sequence of transitions (a task's phases):
-                only ``armed[0]``'s guard is watched, and after it fires ``armed[1]``'s, and so on; the
-                other transitions of the model are not armed. ``None``: every transition leaving the
-                current mode is watched. (A ladder of identical bars needs this: every ``grasp_j`` guard
-                of the same mode is the same test, the task says which bar is next.)
+            armed: event-based switching through a known sequence of transitions: only ``armed[0]``'s guard is
+                watched, and after it fires ``armed[1]``'s, and so on (the phase table :func:`armed_table`).
+            table, phase: the phase table (class docstring) and the row the step starts in; ``None``: the
+                simulator's :attr:`default_table` (``watch``). Not with ``armed``.
 
         Returns:
             ``(x_next (n,), mode_next, events)``.
@@ -265,10 +286,15 @@ class HybridSimulator:
         if schedule is not None:
             x, mode = self._scheduled_step(x, int(mode), u, float(t), w, schedule, events)
             return x, mode, events
-        queue = None if armed is None else [int(k) for k in armed]
+        if armed is not None:
+            if table is not None:
+                raise ValueError("give a phase table or an armed sequence, not both")
+            table, phase = armed_table(armed, len(self.model.transitions)), 0
+        table = self.default_table if table is None else table
+        p = int(phase)
         for s in range(self.substeps):
             n_events = len(events)
-            x, mode = self._substep(x, mode, u, t + s * self.h, self.h, events, w, armed=queue)
+            x, mode, p = self._substep(x, mode, u, t + s * self.h, self.h, events, w, table=table, phase=p)
             for ev in events[n_events:]:  # the command held on, in the new mode's coordinates
                 u = np.asarray(self.model.control_jump(ev.transition, u), dtype=np.float64)
         return x, mode, events
@@ -290,21 +316,19 @@ class HybridSimulator:
         events: list[Event],
         w: Array | None = None,
         index: int | None = None,
-        armed: list[int] | None = None,
-    ) -> tuple[Array, int]:
-        """Integrate ``h`` seconds from ``(t, x)``, firing every event on the way (only ``armed[0]``, popped
-        when it fires, if ``armed`` is given)."""
+        table: Array | None = None,
+        phase: int = 0,
+    ) -> tuple[Array, int, int]:
+        """Integrate ``h`` seconds from ``(t, x)``, firing every event on the way, the guards watched by row
+        ``phase`` of the phase ``table`` (default :attr:`default_table`): ``(x, mode, phase)`` at the end."""
+        table = self.default_table if table is None else table
         remaining = h
         while True:
             x1 = rk4(self.model, mode, x, u, remaining, w)
-            if armed is None:
-                hit = self._first_event(x, x1, mode, u, remaining, w)
-            elif armed and self.model.transitions[armed[0]].source == mode:
-                hit = self._first_event(x, x1, mode, u, remaining, w, leaving=(armed[0],))
-            else:
-                hit = None
+            leaving = self._watched(mode, table, phase)
+            hit = self._first_event(x, x1, mode, u, remaining, w, leaving=leaving) if leaving else None
             if hit is None:
-                return x1, mode
+                return x1, mode, phase
             tau, k, x_minus = hit
             if len(events) >= self.max_events_per_step:
                 raise self._zeno(events, t + tau, x_minus, mode, index)
@@ -312,25 +336,27 @@ class HybridSimulator:
             x_plus = np.asarray(self.model.jump(k, x_minus), dtype=np.float64)
             t = t + tau
             events.append(Event(float(t), k, tr.name, x_minus, x_plus, int(mode), int(tr.target)))
-            if armed is not None:
-                armed.pop(0)
+            phase = int(table[phase, k])
             x, mode = x_plus, tr.target
             u = np.asarray(self.model.control_jump(k, u), dtype=np.float64)  # the rest of the sub-step
             remaining = remaining - tau
             if remaining <= self.event_tol:
-                return x, mode
+                return x, mode, phase
+
+    def _watched(self, mode: int, table: Array, phase: int) -> tuple[int, ...]:
+        """The transitions leaving ``mode`` that row ``phase`` of ``table`` watches."""
+        row = table[phase]
+        return tuple(k for k in self._from[mode] if row[k] >= 0)
 
     def _first_event(
         self, x0: Array, x1: Array, mode: int, u: Array, h: float, w: Array | None = None,
-        leaving: tuple[int, ...] | None = None,
+        leaving: tuple[int, ...] = (),
     ) -> tuple[float, int, Array] | None:
-        """The earliest transition whose guard crosses on ``(0, h]``: ``(tau, k, x(tau))``.
+        """The earliest of the transitions ``leaving`` whose guard crosses on ``(0, h]``: ``(tau, k, x(tau))``.
 
         Candidates: the interior extrema of the cubic Hermite model of each guard, then ``h``
         (module docstring, "Grazing").
         """
-        if leaving is None:
-            leaving = self._leaving[mode]
         if not leaving:
             return None
         model = self.model
@@ -410,7 +436,8 @@ class HybridSimulator:
 
     # --- batch of independent systems ----------------------------------------------------------
     def step_batch(
-        self, x: Array, modes: Array, u: Array, t: Array | float = 0.0, w: Array | None = None
+        self, x: Array, modes: Array, u: Array, t: Array | float = 0.0, w: Array | None = None,
+        table: Array | None = None, phases: Array | None = None,
     ) -> tuple[Array, Array, list[list[Event]]]:
         """Advance ``B`` independent systems one control step (event-based switching).
 
@@ -425,6 +452,8 @@ class HybridSimulator:
             u: inputs, shape (B, m).
             t: current times, shape (B,) or a float.
             w: external generalised forces, shape (B, n_w), or ``None``.
+            table, phases: the phase table (class docstring) and each row's phase in it, shape (B,) (default
+                :attr:`default_table`, row 0).
 
         Returns:
             ``(x_next (B, n), modes_next (B,), events)`` where ``events[b]`` lists system b's events.
@@ -439,24 +468,27 @@ class HybridSimulator:
         w = self._check_w(w, (x.shape[0], self.model.disturbance_dim))
         events: list[list[Event]] = [[] for _ in range(x.shape[0])]
         model = self.model
-        single_mode = model.n_modes == 1
+        table = self.default_table if table is None else np.asarray(table, dtype=np.int64)
+        phases = np.zeros(modes.shape, dtype=np.int64) if phases is None else np.array(phases, dtype=np.int64)
+        n_rows = table.shape[0]
         for s in range(self.substeps):
-            if single_mode and not self._leaving[0]:
+            if model.n_modes == 1 and not self._from[0]:
                 x = rk4(model, 0, x, u, self.h, w)
                 continue
             x_new = np.empty_like(x)
-            modes_start = modes.copy()  # group by the mode at the start of the sub-step
-            for mode in np.unique(modes_start):
-                mode = int(mode)
-                idx = np.flatnonzero(modes_start == mode)
+            key = modes * n_rows + phases  # group by the mode and the phase-table row at the start of the sub-step
+            for kk in np.unique(key):
+                mode, row = divmod(int(kk), n_rows)
+                leaving = self._watched(mode, table, row)
+                idx = np.flatnonzero(key == kk)
                 x0, ui = x[idx], u[idx]
                 wi = None if w is None else w[idx]
                 x1 = rk4(model, mode, x0, ui, self.h, wi)
                 check = np.zeros(idx.shape, dtype=bool)
-                if self._leaving[mode]:
+                if leaving:
                     f0 = field(model, mode, x0, ui, wi)
                     f1 = field(model, mode, x1, ui, wi)
-                for k in self._leaving[mode]:
+                for k in leaving:
                     g0, g1 = model.guard(k, x0), model.guard(k, x1)
                     check |= _crossed(model.transitions[k].direction, g0, g1)
                     d0 = np.sum(model.guard_gradient(k, x0) * f0, axis=-1)
@@ -467,11 +499,12 @@ class HybridSimulator:
                     b = int(idx[j])
                     wb = None if wi is None or not np.any(wi[j]) else wi[j]
                     n_events = len(events[b])
-                    xb, mb = self._substep(
-                        x0[j], mode, ui[j], float(t[b]) + s * self.h, self.h, events[b], wb, index=b
+                    xb, mb, pb = self._substep(
+                        x0[j], mode, ui[j], float(t[b]) + s * self.h, self.h, events[b], wb, index=b,
+                        table=table, phase=row,
                     )
                     x_new[b] = xb
-                    modes[b] = mb
+                    modes[b], phases[b] = mb, pb
                     for ev in events[b][n_events:]:  # the command held on, in the new mode's coordinates
                         u[b] = model.control_jump(ev.transition, u[b])
             x = x_new

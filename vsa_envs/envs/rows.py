@@ -1,0 +1,285 @@
+"""The batched episode state of the hybrid envs and the physics of one control step of all its rows.
+
+A single env is one row of the same batch a native vector env steps (:class:`Rows`): one set of arrays, one
+step (:class:`RowPhysics`), called with ``B = 1`` or ``B = num_envs``. Each row carries its own model (its
+parameters: a reset option or a randomised draw), its constants for the compiled step, its mode, phase and
+clock.
+
+The physics of a step (:meth:`RowPhysics.step`) is the action map, the running cost at the start (left-point
+rule, paper 1 eq. 8, paper 2 eq. 19), the event-located RK4 step with the guards the task's phase watches
+(:func:`phase_table`), the state limits and the state bound: in one compiled call for every row where numba and
+the model's kernels are there (:mod:`vsa_envs.sim.compiled`), else with the numpy simulator (one batched call per
+distinct model). Time-based switching (``switching="time"``) steps each row through its task schedule with the
+numpy simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vsa_envs.costs import QuadraticRunningCost
+from vsa_envs.models.hybrid import Array, HybridModel
+from vsa_envs.sim import compiled as _compiled
+from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
+
+__all__ = ["PhysicsStep", "RowPhysics", "Rows", "phase_table"]
+
+
+@dataclass
+class Rows:
+    """The state of ``B`` episodes (a single env: ``B = 1``), one row each.
+
+    Attributes:
+        x: plant states, ``(B, n)``.
+        mode: modes, ``(B,)`` int.
+        step: control steps since the episode started, ``(B,)`` int.
+        phase: task phases, ``(B,)`` int.
+        phase_t0: the instants the phases started (s), ``(B,)``.
+        x_start: each episode's first state, ``(B, n)`` (the periodicity cost, paper 1 eq. 9, compares with it).
+        disturbance: external generalised forces held over the next step, ``(B, n_w)``.
+        last_control: the control of the last step, ``(B, m)`` (rendering).
+        done: the episode ended at the last step, ``(B,)`` bool.
+        success: the episode ended in success, ``(B,)`` bool.
+        models: the model of each row (its parameters), length ``B``; rows with equal parameters share one.
+        sims: each row's numpy simulator (of its model), length ``B``.
+        constants: each row's kernel constants for the compiled step, ``(B, n_c)``, or ``None`` (numpy path).
+    """
+
+    x: Array
+    mode: np.ndarray
+    step: np.ndarray
+    phase: np.ndarray
+    phase_t0: Array
+    x_start: Array
+    disturbance: Array
+    last_control: Array
+    done: np.ndarray
+    success: np.ndarray
+    models: list[HybridModel]
+    sims: list[HybridSimulator]
+    constants: Array | None
+
+    @property
+    def size(self) -> int:
+        return int(self.x.shape[0])
+
+
+@dataclass
+class PhysicsStep:
+    """What the physics of one step gives for every row.
+
+    Attributes:
+        u: the controls applied, ``(B, m)``.
+        tracking, control: the running-cost terms at the start of the step, ``(B,)`` (per second).
+        x: the states at the end, ``(B, n)`` (the state at the start where the step failed on the state bound).
+        mode: the modes at the end, ``(B,)``.
+        events: each row's events, an object array of lists of :class:`~vsa_envs.sim.Event`, ``(B,)``.
+        failure: the simulator's failure reason of each row or ``None`` (``"zeno"``, ``"state_out_of_range"``,
+            ``"non_finite_state"``), object ``(B,)``.
+    """
+
+    u: Array
+    tracking: Array
+    control: Array
+    x: Array
+    mode: np.ndarray
+    events: np.ndarray
+    failure: np.ndarray
+
+
+def phase_table(phases: Any, model: HybridModel, final_transition: int | None, multiphase: bool) -> np.ndarray:
+    """The phase table of a task (:class:`~vsa_envs.sim.HybridSimulator`): which guards an event-based env watches
+    in each phase and where each event leads, ``(P + 1, K)`` int.
+
+    A multi-phase task watches, in phase ``j``, every transition leaving the phase's mode but those the phase
+    ``ignored``: its own transition moves on to phase ``j + 1`` (the last phase's ``final_transition`` to row
+    ``P``), an ``allowed`` one stays in ``j``, any other moves to row ``P``, which watches nothing (the episode
+    fails there: an unexpected event). A periodic task (one phase, no sequence) watches every transition and
+    only reports its events (row 0 stays row 0)."""
+    K, P = len(model.transitions), len(phases)
+    table = np.full((P + 1, K), -1, dtype=np.int64)
+    if not multiphase:
+        table[0, :] = 0
+        return table
+    for j, ph in enumerate(phases):
+        expected = ph.transition if ph.transition is not None else final_transition
+        for k in model.transitions_from(ph.mode):
+            if k in ph.ignored:
+                continue
+            table[j, k] = j + 1 if k == expected and j < P - 1 else (P if k == expected else (j if k in ph.allowed
+                                                                                            else P))
+    return table
+
+
+class RowPhysics:
+    """The physics of a control step of :class:`Rows` (module docstring) for an env's task and action map.
+
+    Args:
+        model: the nominal model (its transitions and kernels decide the compiled step).
+        phases: the task's phases (running cost of each).
+        table: the phase table (:func:`phase_table`).
+        dt, substeps: control step (s) and RK4 sub-steps.
+        control_scale, control_offset: the action map ``u = offset + clip(a, -1, 1) scale``, ``(m,)`` each.
+        state_low, state_high: the state limits ``(n,)`` (clamped after each step).
+        state_bound_sq: the squared state bound (a step beyond it fails, keeping the state).
+        compiled: use the compiled step (the caller checked that it is available).
+    """
+
+    def __init__(self, model: HybridModel, phases: Any, table: np.ndarray, dt: float, substeps: int,
+                 control_scale: Array, control_offset: Array, state_low: Array, state_high: Array,
+                 state_bound_sq: float, compiled: bool) -> None:
+        self.model, self.phases, self.table = model, tuple(phases), np.ascontiguousarray(table)
+        self.dt, self.substeps = float(dt), int(substeps)
+        self.scale, self.offset = control_scale, control_offset
+        self.low, self.high = state_low, state_high
+        self._limited = np.flatnonzero(np.isfinite(state_low) | np.isfinite(state_high))
+        self.bound_sq = float(state_bound_sq)
+        n, m = model.state_dim, model.control_dim
+        self.quadratic = tuple(isinstance(ph.running_cost, QuadraticRunningCost) for ph in self.phases)
+        self.stepper: _compiled.CompiledStepper | None = None
+        if compiled:
+            st = _compiled.CompiledStepper(model, self.dt, self.substeps)
+            st.fcfg[3] = self.bound_sq
+            self._icfg = st.icfg.copy()
+            self._act = np.stack([control_scale, control_offset])
+            self._lim = np.stack([state_low, state_high])
+            zq, zr = np.zeros((n, n)), np.zeros((m, m))
+            self._Qs = np.ascontiguousarray(np.stack([ph.running_cost.Q if q else zq
+                                                      for ph, q in zip(self.phases, self.quadratic, strict=True)]))
+            self._Rs = np.ascontiguousarray(np.stack([ph.running_cost.R if q else zr
+                                                      for ph, q in zip(self.phases, self.quadratic, strict=True)]))
+            self._ws = np.empty((16, max(n, m, 2)))
+            self.stepper = st
+        self._no_ref = np.zeros((1, n))
+
+    def compiles(self, rows: Rows) -> bool:
+        """Whether ``rows`` step compiled: a compiled step, and every row's model has the nominal's transitions."""
+        return self.stepper is not None and rows.constants is not None
+
+    def constants_of(self, models: list[HybridModel]) -> Array | None:
+        """The compiled step's constants of ``models`` ``(B, n_c)``, or ``None`` where it cannot step them all."""
+        if self.stepper is None:
+            return None
+        trs = self.model.transitions
+        if any(mdl.transitions != trs for mdl in models):
+            return None
+        cs = [mdl.constants for mdl in models]
+        if len({c.shape for c in cs}) != 1:
+            return None
+        return np.ascontiguousarray(np.stack(cs))
+
+    # --- the step -----------------------------------------------------------------------------------------
+    def step(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None,
+             schedules: list[list[tuple[float, int]]] | None = None) -> PhysicsStep:
+        """One control step of every row: actions ``A (B, m)`` (finite, checked by the caller), times ``t (B,)``,
+        disturbances ``W (B, n_w)``, the running cost's reference ``x_ref (B, n)`` (``None``: none), and for
+        time-based switching each row's switches still ahead (``schedules``)."""
+        if schedules is None and self.compiles(rows):
+            return self._compiled(rows, A, t, W, x_ref)
+        return self._numpy(rows, A, t, W, x_ref, schedules)
+
+    def _compiled(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None) -> PhysicsStep:
+        st = self.stepper
+        B = rows.size
+        n, m = st.n, st.m
+        icfg = self._icfg
+        if x_ref is not None:
+            icfg[-1] = 1
+            X_ref = np.ascontiguousarray(x_ref)
+        else:
+            icfg[-1] = 0
+            X_ref = np.broadcast_to(self._no_ref, (B, n)) if B == 1 else np.zeros((B, n))
+        Wc = W if W.shape[1] else np.zeros((B, 1))
+        X_out, U_out = np.empty((B, n)), np.empty((B, m))
+        out_i, out_f = np.empty((B, 3), dtype=np.int64), np.empty((B, 2))
+        ev = np.empty((B, st.max_events + 1, 2 + 2 * n))
+        ids = np.arange(B)
+        st.fns.step_batch(rows.x, A, Wc, rows.constants, ids, self._Qs, self._Rs, rows.phase, X_ref, self._act,
+                          self._lim, st.fcfg, t, icfg, rows.mode, self.table, self._ws, X_out, U_out, ev, out_i, out_f)
+        tracking, control = out_f[:, 0].copy(), out_f[:, 1].copy()
+        if not all(self.quadratic):
+            self._other_costs(rows, U_out, t, tracking, control)
+        modes = out_i[:, 0].copy()
+        events = np.empty(B, dtype=object)
+        failure = np.full(B, None, dtype=object)
+        n_ev, status = out_i[:, 1], out_i[:, 2]
+        trs = self.model.transitions
+        for b in range(B):
+            events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs) if n_ev[b] else []
+        bad = status != _compiled.OK
+        if bad.any():
+            for b in np.flatnonzero(bad):
+                failure[b] = _compiled.FAILURES[int(status[b])]
+                X_out[b], modes[b] = rows.x[b], rows.mode[b]
+        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure)
+
+    def _other_costs(self, rows: Rows, u: Array, t: Array, tracking: Array, control: Array) -> None:
+        """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, in place."""
+        for j in np.unique(rows.phase):
+            if not self.quadratic[int(j)]:
+                idx = np.flatnonzero(rows.phase == j)
+                terms = self.phases[int(j)].running_cost.terms(rows.x[idx], u[idx], t[idx])
+                tracking[idx], control[idx] = terms["tracking"], terms["control"]
+
+    def _numpy(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None,
+               schedules: list[list[tuple[float, int]]] | None) -> PhysicsStep:
+        B = rows.size
+        u = np.minimum(np.maximum(A, -1.0), 1.0) * self.scale + self.offset
+        tracking, control = np.empty(B), np.empty(B)
+        for j in np.unique(rows.phase):
+            idx = np.flatnonzero(rows.phase == j) if B > 1 else np.arange(1)
+            ref = None if x_ref is None else x_ref[idx]
+            terms = self.phases[int(j)].running_cost.terms(rows.x[idx], u[idx], t[idx], ref)
+            tracking[idx], control[idx] = terms["tracking"], terms["control"]
+        events = np.empty(B, dtype=object)
+        failure = np.full(B, None, dtype=object)
+        x, modes = np.empty_like(rows.x), rows.mode.copy()
+        disturbed = W.shape[1] > 0 and bool(W.any())
+        if schedules is not None:  # time-based switching: each row through its own schedule
+            for b in range(B):
+                w = W[b] if disturbed and W[b].any() else None
+                try:
+                    x[b], modes[b], events[b] = rows.sims[b].step(rows.x[b], int(rows.mode[b]), u[b], float(t[b]),
+                                                                  w=w, schedule=schedules[b])
+                except ZenoError as e:
+                    x[b], events[b], failure[b] = rows.x[b], list(e.events), "zeno"
+        else:  # one batched call per distinct model
+            groups: dict[int, list[int]] = {}
+            for b, sim in enumerate(rows.sims):
+                groups.setdefault(id(sim), []).append(b)
+            for members in groups.values():
+                idx = np.array(members)
+                sim = rows.sims[members[0]]
+                wi = W[idx] if disturbed else None
+                try:
+                    xn, mn, ev = sim.step_batch(rows.x[idx], rows.mode[idx], u[idx], t[idx], w=wi, table=self.table,
+                                                phases=rows.phase[idx])
+                    x[idx], modes[idx] = xn, mn
+                    for b, e in zip(members, ev, strict=True):
+                        events[b] = e
+                except ZenoError:  # find the Zeno rows one by one
+                    for b in members:
+                        w = W[b] if disturbed and W[b].any() else None
+                        try:
+                            x[b], modes[b], events[b] = sim.step(rows.x[b], int(rows.mode[b]), u[b], float(t[b]), w=w,
+                                                                 table=self.table, phase=int(rows.phase[b]))
+                        except ZenoError as e:
+                            x[b], events[b], failure[b] = rows.x[b], list(e.events), "zeno"
+        for i in self._limited:
+            np.clip(x[:, i], self.low[i], self.high[i], out=x[:, i])
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad = ~(np.einsum("bi,bi->b", x, x) < self.bound_sq)
+        bad &= failure == None  # noqa: E711 (elementwise on an object array)
+        if bad.any():
+            for b in np.flatnonzero(bad):
+                failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
+                x[b], modes[b] = rows.x[b], rows.mode[b]
+        return PhysicsStep(u, tracking, control, x, modes, events, failure)
+
+
+def event_phase_starts(t0: float, events: list[Event]) -> list[float]:
+    """The instant each event's phase started: ``t0`` for the first, the previous event's time for the others."""
+    return [t0] + [float(e.time) for e in events[:-1]]

@@ -1,0 +1,264 @@
+"""The native vector face of the hybrid envs: ``num_envs`` rows of the same batch the single env steps.
+
+:class:`HybridTaskVectorEnv` makes one single env of :attr:`~HybridTaskVectorEnv.env_class` (its ``template``: the
+model, task, spaces, hooks) and a batch of ``num_envs`` rows of it (:class:`~vsa_envs.envs.rows.Rows`); its
+``step`` is the template's :meth:`~vsa_envs.envs.base.HybridTaskEnv._step_rows` on that batch, so the rules are
+the single env's own. What is added here is the vector API: autoreset, seeding and the ``info`` layout of
+``gymnasium.vector.SyncVectorEnv``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from vsa_envs.envs.observation import info_array
+from vsa_envs.models.hybrid import Array, HybridModel
+from vsa_envs.sim.simulator import HybridSimulator
+
+if TYPE_CHECKING:
+    from vsa_envs.envs.base import HybridTaskEnv
+
+__all__ = ["HybridTaskVectorEnv"]
+
+
+def _from_template(name: str) -> property:
+    """A read-only attribute of the vector env that is its template single env's ``name``."""
+    return property(lambda self: getattr(self.template, name), doc=f"The single env's ``{name}``.")
+
+
+class HybridTaskVectorEnv(VectorEnv):
+    """``num_envs`` copies of a :class:`~vsa_envs.envs.base.HybridTaskEnv` stepped as one batch.
+
+    It behaves as ``SyncVectorEnv`` over single envs made with the same arguments does, on the same seeds, actions
+    and options (the transitions are the single env's: the same rules on more rows):
+
+    * autoreset ``NEXT_STEP``: the step after an episode ends resets that sub-env (its action is
+      ignored, reward 0, ``terminated = truncated = False``, no ``info`` entries for it) to the default
+      initial state with the constructor's parameters (reset options apply to ``reset`` only), with
+      randomised parameters drawn from the sub-env's generator;
+    * ``reset(seed=s)`` seeds sub-env ``i``'s generator ``np_randoms[i]`` with ``s + i``; a list of seeds
+      (``None`` entries allowed) gives one per sub-env;
+    * ``info`` holds the single env's keys batched as ``VectorEnv._add_info`` batches them (arrays of
+      shape ``(num_envs,)`` with a ``"_key"`` mask; ``info["events"]`` an object array of lists).
+
+    Reset options: ``"state"`` of shape ``(n,)`` or ``(num_envs, n)``, ``"params"`` for every sub-env.
+    Attributes: ``template``, ``model`` (the first sub-env's), ``task``, ``dt``, ``control_scale``,
+    ``action_to_control``, ``control_to_action``, ``initial_state``, ``observation_layout``,
+    ``max_episode_steps`` as in the single env; ``state (B, n)``, ``step_index (B,)``, ``t (B,)``,
+    ``mode (B,)``, ``phase (B,)`` (copies), ``models`` (each sub-env's) and ``disturbance (B, n_w)`` (assign
+    ``(n_w,)`` or ``(B, n_w)``; zeros after reset).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    #: the single env class, set by subclasses
+    env_class: type[HybridTaskEnv]
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"the vector env renders 'rgb_array' frames only, got render_mode={render_mode!r}")
+        max_steps = kwargs.pop("max_episode_steps", None)
+        self.template = tpl = self.env_class(render_mode=render_mode, **kwargs)
+        # make_vec fills max_episode_steps with the registered default; a task whose horizon is not the
+        # default (other kwargs) keeps its own horizon, as the single env does
+        if max_steps is not None and max_steps == tpl.default_max_episode_steps and not tpl._multiphase:
+            max_steps = tpl.task.n_steps
+        self._limit = int(max_steps) if max_steps is not None else (0 if tpl._multiphase else tpl.task.n_steps)
+        self.num_envs = B = int(num_envs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": tpl.metadata["render_fps"]}
+        self.single_observation_space = tpl.observation_space
+        self.single_action_space = tpl.action_space
+        self.observation_space = batch_space(self.single_observation_space, B)
+        self.action_space = batch_space(self.single_action_space, B)
+        self._env_seeds: list[int | None] | None = None
+        self._np_randoms: tuple[np.random.Generator, ...] | None = None
+        self._needs_reset = True
+        self._rows = tpl._new_rows(B)
+
+    # --- attributes -----------------------------------------------------------------------------
+    task = _from_template("task")
+    dt = _from_template("dt")
+    control_scale = _from_template("control_scale")
+    initial_state = _from_template("initial_state")
+    action_to_control = _from_template("action_to_control")
+    control_to_action = _from_template("control_to_action")
+    observation_layout = _from_template("observation_layout")
+    nominal_model = _from_template("nominal_model")
+    switching = _from_template("switching")
+
+    @property
+    def model(self) -> HybridModel:
+        """The model of the sub-envs (the first one's, if they differ)."""
+        return self._rows.models[0]
+
+    @property
+    def models(self) -> tuple[HybridModel, ...]:
+        """Each sub-env's model (its episode's parameters)."""
+        return tuple(self._rows.models)
+
+    @property
+    def simulator(self) -> HybridSimulator:
+        return self._rows.sims[0]
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Steps after which a sub-env truncates (0: never)."""
+        return self._limit
+
+    @property
+    def state(self) -> Array:
+        return self._rows.x.copy()
+
+    @property
+    def step_index(self) -> np.ndarray:
+        return self._rows.step.copy()
+
+    @property
+    def t(self) -> Array:
+        return self._rows.step * self.dt
+
+    @property
+    def mode(self) -> np.ndarray:
+        return self._rows.mode.copy()
+
+    @property
+    def phase(self) -> np.ndarray:
+        return self._rows.phase.copy()
+
+    @property
+    def disturbance(self) -> Array:
+        return self._rows.disturbance
+
+    @disturbance.setter
+    def disturbance(self, value: Any) -> None:
+        shape = self._rows.disturbance.shape
+        try:
+            d = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), shape))
+        except ValueError as e:
+            raise ValueError(f"disturbance must broadcast to {shape}") from e
+        if not np.isfinite(d).all():
+            raise ValueError("disturbance must be finite")
+        self._rows.disturbance[...] = d
+
+    @property
+    def np_randoms(self) -> tuple[np.random.Generator, ...]:
+        """One generator per sub-env, seeded ``seed + i`` by ``reset(seed=seed)`` (made on first use)."""
+        if self._np_randoms is None:
+            seeds = self._env_seeds or [None] * self.num_envs
+            self._np_randoms = tuple(seeding.np_random(s)[0] for s in seeds)
+        return self._np_randoms
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the batch steps with the compiled step (the template's; assign to switch, as on the single env)."""
+        return self.template.compiled
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        self.template.compiled = value
+        self._rows.constants = self.template._physics.constants_of(self._rows.models)
+
+    # --- Gymnasium vector API -------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        B, tpl = self.num_envs, self.template
+        if seed is not None:
+            seeds = [int(seed) + i for i in range(B)] if np.ndim(seed) == 0 else [
+                None if s is None else int(s) for s in seed
+            ]
+            if len(seeds) != B:
+                raise ValueError(f"need one seed per sub-env ({B}), got {len(seeds)}")
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+            self._env_seeds, self._np_randoms = seeds, None
+        x0 = tpl.initial_state
+        state, params = tpl._parse_options(options, ((x0.size,), (B, x0.size)))
+        draws = [tpl._episode_params(params, self.np_randoms[b]) for b in range(B)] if (params or tpl._param_ranges) \
+            else [None] * B
+        x = np.array(np.broadcast_to(x0 if state is None else state, (B, x0.size)))
+        tpl._reset_rows(self._rows, np.arange(B), x, draws)
+        self._needs_reset = False
+        return tpl._observe_rows(self._rows), {}
+
+    def step(self, actions: Any) -> tuple[np.ndarray, Array, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("Cannot call step() before calling reset()")
+        tpl, rows, B = self.template, self._rows, self.num_envs
+        resetting = rows.done.copy()  # NEXT_STEP autoreset of the sub-envs whose episode ended at the last step
+        out = tpl._step_rows(rows, actions)
+        truncated = (rows.step >= self._limit) if self._limit else np.zeros(B, dtype=bool)
+        terminated = out.terminated.copy()
+        cost = out.cost.copy()
+        if resetting.any():
+            self.restart(resetting)
+            cost[resetting] = 0.0
+            terminated[resetting] = truncated[resetting] = False
+        rows.done = terminated | truncated
+        stepped = ~resetting
+        info: dict[str, Any] = {}
+        if stepped.any():
+            events = out.events.copy()
+            events[resetting] = None
+            info = {
+                "cost": cost,
+                "cost_tracking": np.where(stepped, out.cost_tracking, 0.0),
+                "cost_control": np.where(stepped, out.cost_control, 0.0),
+                "time": np.where(stepped, out.time, 0.0),
+                "events": events,
+            }
+            if tpl._hybrid:
+                info.update({
+                    "cost_events": np.where(stepped, out.cost_events, 0.0),
+                    "mode": np.where(stepped, rows.mode, 0),
+                    "phase": np.where(stepped, rows.phase, 0),
+                })  # fmt: skip
+            for key in list(info):
+                info["_" + key] = stepped.copy()
+            for key, (values, mask) in out.extra.items():
+                m = mask & stepped
+                if m.any():
+                    info[key], info["_" + key] = info_array(list(values), m), m
+            ended = terminated & stepped
+            if ended.any():
+                info["success"], info["_success"] = out.success & ended, ended.copy()
+                failed = ended & ~out.success
+                if failed.any():
+                    info["failure"], info["_failure"] = info_array(list(out.failure), failed), failed
+        return tpl._observe_rows(rows), -cost, terminated, truncated, info
+
+    def restart(self, which: Array, initial_state: Callable[[Array, np.random.Generator], Array] | None = None
+                ) -> np.ndarray:
+        """Start the next episodes of the sub-envs ``which`` (bool ``(num_envs,)``) now, as the ``NEXT_STEP``
+        autoreset does (parameters drawn from each sub-env's generator, zero disturbance; the default start, or
+        ``initial_state(x0, rng)`` drawn from the sub-env's generator after its parameters): their first
+        observations ``(R, d)``. The next step then steps them (an SB3 adapter resets a finished episode at once)."""
+        tpl, rows = self.template, self._rows
+        idx = np.flatnonzero(which)
+        draws = [tpl._episode_params(None, self.np_randoms[b]) for b in idx]
+        x = np.tile(tpl.initial_state, (idx.size, 1))
+        if initial_state is not None:
+            for i, b in enumerate(idx):
+                x[i] = np.asarray(initial_state(tpl.initial_state, self.np_randoms[b]), dtype=np.float64)
+                tpl._check_state(x[i], "the drawn initial state")
+        tpl._reset_rows(rows, idx, x, draws)
+        return tpl._observe(rows.x[idx], rows.mode[idx], rows.step[idx], rows.phase[idx], np.zeros(idx.size))
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("You are calling render without a render_mode: make the env with render_mode='rgb_array'.")
+            return None
+        tpl, r = self.template, self._rows
+        return tuple(tpl._draw(r.x[b], int(r.mode[b]), int(r.step[b]), r.last_control[b]) for b in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.template.close()
