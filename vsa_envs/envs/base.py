@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -76,6 +77,7 @@ SWITCHING = ("event", "time")
 _info_array = info_array  # the name robot env files imported
 
 
+@dataclass(slots=True)
 class StepRows:
     """The outcome of one step of every row (:meth:`HybridTaskEnv._step_rows`), arrays ``(B,)``.
 
@@ -88,12 +90,16 @@ class StepRows:
         extra: the robot's ``info`` keys (:meth:`HybridTaskEnv._robot_info`): ``{key: (values (B,), mask (B,))}``.
     """
 
-    __slots__ = ("cost", "cost_tracking", "cost_control", "cost_events", "terminated", "success", "failure",
-                 "events", "time", "extra")
-
-    def __init__(self, **kw: Any) -> None:
-        for k, v in kw.items():
-            setattr(self, k, v)
+    cost: Array
+    cost_tracking: Array
+    cost_control: Array
+    cost_events: Array
+    terminated: np.ndarray
+    success: np.ndarray
+    failure: np.ndarray
+    events: np.ndarray
+    time: Array
+    extra: dict[str, tuple[Array, Array]]
 
 
 # ---------------------------------------------------------------------------------------------- single env
@@ -221,7 +227,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.state_low.shape != (n,) or self.state_high.shape != (n,) or np.any(self.state_low >= self.state_high):
             raise ValueError(f"state_low / state_high must be (n,) = ({n},) with low < high")
         self._state_bound_sq = positive(state_bound, "state_bound") ** 2
-        self._param_ranges = check_param_ranges(model.params, param_ranges)
+        self._param_ranges = check_param_ranges(model.params, param_ranges) if param_ranges else {}
         self._x0 = np.asarray(task.initial_state(), dtype=np.float64)
         self._check_state(self._x0, "the task's initial state")
         self._check_model(model)
@@ -237,6 +243,16 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"the task's horizon is {task.horizon} s, shorter than one step of {self.dt} s")
         self.max_episode_steps = max_episode_steps if max_episode_steps is not None else horizon
         self._n_steps = horizon
+        # the time rules of each phase (s since it started): the last phase's duration ran (success, where time
+        # ends it), a phase's timeout ran (a missed switch), and the earlier of the two
+        P = len(self._phases)
+        self._finish_after = np.array([ph.duration - 0.5 * self.dt if self._multiphase and self._ends_by_time(j)
+                                       else np.inf
+                                       for j, ph in enumerate(self._phases)])
+        self._timeout_after = np.array([task.timeout_factor * ph.duration if self._multiphase else np.inf
+                                        for ph in self._phases])
+        self._late_after = np.minimum(self._finish_after, np.nextafter(self._timeout_after, np.inf))
+        assert self._late_after.shape == (P,)
         self._final_cost_on = not self._multiphase and bool(np.any(task.P_T))
         self._own_limit: int | None = None  # resolved at the first reset (needs self.spec)
 
@@ -271,6 +287,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer: Any = None
         self._needs_reset = True
         self._physics: RowPhysics | None = None
+        self._robot_rules = type(self)._robot_failures is not HybridTaskEnv._robot_failures
         self.compiled = self.compiled_available  # builds the physics
         self._rows = self._new_rows(1)
 
@@ -353,7 +370,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """``actions`` as float64 of exactly ``shape`` (``(m,)`` or ``(B, m)``), finite and real, as ``(B, m)``; a
         ``ValueError`` otherwise."""
         a = actions
-        if not (type(a) is np.ndarray and a.dtype == np.float64):
+        if not (type(a) is np.ndarray and a.dtype.kind == "f"):
             if np.iscomplexobj(a):
                 raise ValueError(f"action must be real, got {actions!r}")
             try:
@@ -364,7 +381,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"action must have shape {shape}, got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {actions!r}")
-        return np.ascontiguousarray(a).reshape(-1, self.action_space.shape[0])
+        return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, self.action_space.shape[0])
 
     def _step_rows(self, rows: Rows, actions: Any) -> StepRows:
         """One control step of every row of ``rows`` (in place): the physics, the task's phase bookkeeping, the
@@ -382,36 +399,40 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.switching == "time" and self._hybrid:
             schedules = [self._schedule_from(int(rows.phase[b]), float(t[b])) for b in range(B)]
         ph = self._physics.step(rows, A, t, W, x_ref, schedules)
-        failure, events = ph.failure, ph.events
+        failure, events, failed = ph.failure, ph.events, ph.failed
         k1 = rows.step + 1
         t1 = k1 * dt
         extra = np.zeros(B)
         success = np.zeros(B, dtype=bool)
         tracking, control = ph.tracking, ph.control
-        phase, phase_t0 = rows.phase.copy(), rows.phase_t0.copy()
+        phase, phase_t0 = rows.phase, rows.phase_t0  # updated in place below
         if self._multiphase:
             for b in range(B):
                 if events[b] and failure[b] is None:
                     phase[b], phase_t0[b], extra[b], failure[b], success[b] = self._phase_events(
                         int(phase[b]), float(phase_t0[b]), events[b], rows.models[b])
+                    failed[b] = failure[b] is not None
                     if success[b]:  # the final event ends the movement inside the step: its running cost stops there
                         frac = min(max((phase_t0[b] - t[b]) / dt, 0.0), 1.0)
                         tracking[b], control[b] = tracking[b] * frac, control[b] * frac
-        open_ = (failure == None) & ~success  # noqa: E711 (elementwise on an object array)
-        if open_.any():
+        open_ = ~(failed | success)
+        if self._robot_rules and open_.any():
             self._robot_failures(rows, ph, W, open_, failure)
-            open_ &= failure == None  # noqa: E711
+            failed = np.fromiter((f is not None for f in failure), dtype=bool, count=B)
+            open_ &= ~failed
         if self._multiphase:
-            task, last = self.task, len(self._phases) - 1
+            task = self.task
             elapsed = t1 - phase_t0
-            dur = np.array([p.duration for p in self._phases])[phase]
-            finished = open_ & (phase == last) & self._ends_by_time(last) & (elapsed >= dur - 0.5 * dt)
-            missed = open_ & ~finished & (elapsed > task.timeout_factor * dur)
-            for b in np.flatnonzero(finished):
-                extra[b] += task.final_cost(ph.x[b], float(t1[b])) + task.phase_time_cost(last, float(elapsed[b]))
-            failure[missed] = "missed_switch"
-            success |= finished
-            failed = failure != None  # noqa: E711
+            late = open_ & (elapsed >= self._late_after[phase])  # the phase's duration ran, or its timeout
+            if late.any():
+                for b in np.flatnonzero(late):
+                    j, e = int(phase[b]), float(elapsed[b])
+                    if e >= self._finish_after[j]:  # the last phase's duration ran: success
+                        success[b] = True
+                        extra[b] += task.final_cost(ph.x[b], float(t1[b])) + task.phase_time_cost(j, e)
+                    elif e > self._timeout_after[j]:
+                        failure[b], failed[b] = "missed_switch", True
+                open_ &= ~late
             if failed.any():
                 for b in np.flatnonzero(failed):
                     j = int(phase[b])
@@ -419,17 +440,14 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         elif self._final_cost_on:
             for b in np.flatnonzero(open_ & (k1 == self._n_steps)):
                 extra[b] += self.task.final_cost(ph.x[b], float(t1[b]), rows.x_start[b])
-        failed = failure != None  # noqa: E711
         if failed.any():
             extra[failed] += self._robot_failure_cost(phase[failed])
         terminated = success | failed
         rows.x, rows.mode, rows.step, rows.last_control = ph.x, ph.mode, k1, ph.u
-        rows.phase, rows.phase_t0 = phase, phase_t0
         rows.done, rows.success = terminated, success
         extra_info = self._robot_info(rows, events, success) if self._robot_info_keys else {}
-        cost_tracking, cost_control = tracking * dt, control * dt
-        return StepRows(cost=(tracking + control) * dt + extra, cost_tracking=cost_tracking,
-                        cost_control=cost_control, cost_events=extra, terminated=terminated, success=success,
+        return StepRows(cost=(tracking + control) * dt + extra, cost_tracking=tracking * dt,
+                        cost_control=control * dt, cost_events=extra, terminated=terminated, success=success,
                         failure=failure, events=events, time=t1, extra=extra_info)
 
     def _phase_events(
@@ -527,11 +545,13 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``), in phases ``phase`` (int or
         ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``)."""
         if self._multiphase:
-            return np.stack(np.broadcast_arrays(np.asarray(phase, dtype=np.float64),
-                                                np.asarray(phase_time, dtype=np.float64),
-                                                np.asarray(step) * self.dt), axis=-1)
-        if np.max(step) >= len(self._ref_table):  # past the end of the table (a longer episode): extend it
-            self._tabulate_reference(2 * int(np.max(step)) + 2)
+            out = np.empty(np.shape(phase_time) + (3,))
+            out[..., 0], out[..., 1], out[..., 2] = phase, phase_time, step
+            out[..., 2] *= self.dt
+            return out
+        top = int(step.max()) if isinstance(step, np.ndarray) else int(step)
+        if top >= len(self._ref_table):  # past the end of the table (a longer episode): extend it
+            self._tabulate_reference(2 * top + 2)
         return self._ref_table[step]
 
     def _tabulate_reference(self, rows: int) -> None:
@@ -543,8 +563,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _x_ref_row(self, k: Any) -> Array:
         """The reference state at step(s) ``k`` (int or ``(B,)``) from the table (extended as needed)."""
-        if np.max(k) >= len(self._x_ref_table):
-            self._tabulate_reference(2 * int(np.max(k)) + 2)
+        top = int(k.max()) if isinstance(k, np.ndarray) else int(k)
+        if top >= len(self._x_ref_table):
+            self._tabulate_reference(2 * top + 2)
         return self._x_ref_table[k]
 
     def _make_layout(self, n: int) -> ObservationLayout:
@@ -831,6 +852,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             onehot[...] = 0.0
             if np.ndim(mode) == 0:
                 onehot[..., int(mode)] = 1.0
+            elif len(mode) == 1:
+                onehot[0, mode[0]] = 1.0
             else:
                 onehot[np.arange(len(mode)), mode] = 1.0
             k += self._n_modes_obs

@@ -100,12 +100,13 @@ class _BrachiationBase(HybridTaskEnv):
                 np.array([ph.mode for ph in self._phases]),
                 np.array([model.bar_position(self._grasp_of(j)) for j in range(len(self._phases))]),
             )
-        if x.ndim == 1:  # one state (the single env's step): the same numbers without batched numpy calls
-            j = int(phase)
-            q1, q2 = float(x[0]), float(x[1])
+        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one state (the single env's row): the same numbers on floats
+            j = int(np.reshape(phase, -1)[0])
+            q1, q2 = float(x.flat[0]), float(x.flat[1])
             rx, ry = model.gripper_xy(int(tables[0][j]), q1, q2)
             bar = tables[1][j]
-            return np.array([math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), rx - bar[0], ry - bar[1]])
+            out = np.array([math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2), rx - bar[0], ry - bar[1]])
+            return out if x.ndim == 1 else out[None]
         q1, q2 = x[..., 0], x[..., 1]
         out = np.empty(x.shape[:-1] + (6,))
         out[..., 0], out[..., 1], out[..., 2], out[..., 3] = np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2)

@@ -279,10 +279,12 @@ class HopperVSAEnv(HybridTaskEnv):
         return np.array([-1.0, -1.0, -1.0, -1.0, -b, -v]), np.array([1.0, 1.0, 1.0, 1.0, b, v])
 
     def _state_features(self, x: Array, phase: Any) -> Array:
-        if x.ndim == 1:  # one state (the single env's step): the same numbers on floats
-            th, ph, c0 = float(x[2]), float(x[3]), self.nominal_model.params.r0
+        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one state (the single env's row): the same numbers on floats
+            v = x.reshape(-1)
+            th, ph, c0 = float(v[2]), float(v[3]), self.nominal_model.params.r0
             s, c = math.sin(th), math.cos(th)
-            return np.array([s, c, math.sin(ph), math.cos(ph), x[1] - x[4] * c, x[5] * c + x[6] * s + c0 * x[7]])
+            out = np.array([s, c, math.sin(ph), math.cos(ph), v[1] - v[4] * c, v[5] * c + v[6] * s + c0 * v[7]])
+            return out if x.ndim == 1 else out[None]
         th, ph = x[..., 2], x[..., 3]
         out = np.empty(x.shape[:-1] + (6,))
         s, c = np.sin(th), np.cos(th)
@@ -296,20 +298,28 @@ class HopperVSAEnv(HybridTaskEnv):
         """The fall of each state ``x (B, 10)``: a reason or ``None``, object ``(B,)`` (the constructor's thresholds:
         a reset option ``"params"`` changes the plant, not the rules)."""
         p = self.nominal_model.params
-        out = np.full(x.shape[0], None, dtype=object)
-        out[~(np.abs(x[:, 3]) < self.max_body_angle)] = "body_angle_out_of_range"
-        out[~(np.abs(x[:, 2]) < p.max_leg_angle)] = "leg_angle_out_of_range"
-        out[~(x[:, 1] > p.min_hip_height)] = "hip_too_low"  # the first rule that fails names the fall
+        out = np.empty(x.shape[0], dtype=object)  # None everywhere
+        hip, leg, body = x[:, 1] > p.min_hip_height, np.abs(x[:, 2]) < p.max_leg_angle, np.abs(x[:, 3]) < \
+            self.max_body_angle
+        ok = hip & leg & body
+        if not ok.all():  # the first rule that fails names the fall
+            for b in np.flatnonzero(~ok):
+                out[b] = ("hip_too_low" if not hip[b] else "leg_angle_out_of_range" if not leg[b]
+                          else "body_angle_out_of_range")
         return out
 
     def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray, failure: np.ndarray) -> None:
         """A fall (:meth:`_falls`), else, after a step spent wholly in stance (no event), the ground having to pull
         on the foot (normal force below ``-normal_force_tol``, with the row's model, control and push)."""
         falls = self._falls(step.x)
-        fell = which & (falls != None)  # noqa: E711 (elementwise on an object array)
-        failure[fell] = falls[fell]
-        stance = which & ~fell & (step.mode == STANCE) & np.array([not e for e in step.events], dtype=bool)
-        for b in np.flatnonzero(stance):
+        stance = which & (step.mode == STANCE)
+        for b in np.flatnonzero(which):
+            if falls[b] is not None:
+                failure[b] = falls[b]
+                stance[b] = False
+            elif step.events[b]:
+                stance[b] = False
+        for b in np.flatnonzero(stance) if stance.any() else ():
             wb = w[b] if w[b].any() else None
             if rows.models[b].ground_reaction(step.x[b], step.u[b], wb)[..., 1] < -self.normal_force_tol:
                 failure[b] = "negative_normal_force"
@@ -338,13 +348,16 @@ class HopperVSAEnv(HybridTaskEnv):
         """``hops`` (lift-offs completed, ``n_hops`` after a success) on every row, ``mu`` (paper 2 eq. 45's foot
         placement at the step's last touchdown) where one happened."""
         B = rows.size
-        hops = np.where(success, self.n_hops, rows.phase // 2).astype(int)
-        mu, mask = [None] * B, np.zeros(B, dtype=bool)
+        hops = rows.phase // 2
+        if success.any():
+            hops[success] = self.n_hops
+        mu, mask = np.empty(B, dtype=object), np.zeros(B, dtype=bool)
         for b in range(B):
-            td = [e for e in events[b] if e.mode_before == FLIGHT]
-            if td:
-                mu[b], mask[b] = float(rows.models[b].mu(td[-1].state_before)), True
-        return {"hops": (hops, np.ones(B, dtype=bool)), "mu": (np.array(mu, dtype=object), mask)}
+            if events[b]:
+                td = [e for e in events[b] if e.mode_before == FLIGHT]
+                if td:
+                    mu[b], mask[b] = float(rows.models[b].mu(td[-1].state_before)), True
+        return {"hops": (hops, np.ones(B, dtype=bool)), "mu": (mu, mask)}
 
     # --- pushes ---------------------------------------------------------------------------------
     def push_at(self, t: Any) -> Array:

@@ -210,10 +210,11 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
 
     ## Episode End
 
-    There is no failure state: ``terminated`` is always ``False``. The episode is truncated after
-    ``N = round(n_periods * 2 pi / (omega dt))`` steps (628 by default), one period of the reference.
-    The env keeps its own time limit: it is registered without a ``TimeLimit`` wrapper
-    (``max_episode_steps=None``), and ``env.unwrapped.max_episode_steps`` is ``N``.
+    The episode is truncated after ``N = round(n_periods * 2 pi / (omega dt))`` steps (628 by default), one
+    period of the reference: the id is registered with ``max_episode_steps = 628`` (``gym.make``'s ``TimeLimit``;
+    ``env.unwrapped.max_episode_steps`` is ``N``; an env made directly, or with another horizon, truncates by
+    itself). It terminates only on a failure (``info["failure"]``): a state beyond ``state_bound``
+    (``"state_out_of_range"``) or not finite.
 
     ## Arguments
 
@@ -352,9 +353,9 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
 
     ## Episode End
 
-    ``terminated`` is always ``False`` (no failure state). Truncated after
-    ``N = round(n_periods * 2 pi / (omega dt))`` steps, 100 by default (one period, 1 s). The env keeps
-    its own time limit (registered with ``max_episode_steps=None``).
+    Truncated after ``N = round(n_periods * 2 pi / (omega dt))`` steps, 100 by default (one period, 1 s; the id is
+    registered with ``max_episode_steps = 100``, as :class:`PendulumTrackEnv`). It terminates only on a failure
+    (``info["failure"]``: a state beyond ``state_bound``, or not finite).
 
     ## Arguments
 

@@ -67,7 +67,7 @@ class Rows:
         return int(self.x.shape[0])
 
 
-@dataclass
+@dataclass(slots=True)
 class PhysicsStep:
     """What the physics of one step gives for every row.
 
@@ -79,6 +79,7 @@ class PhysicsStep:
         events: each row's events, an object array of lists of :class:`~vsa_envs.sim.Event`, ``(B,)``.
         failure: the simulator's failure reason of each row or ``None`` (``"zeno"``, ``"state_out_of_range"``,
             ``"non_finite_state"``), object ``(B,)``.
+        failed: where ``failure`` is set, bool ``(B,)``.
     """
 
     u: Array
@@ -88,6 +89,7 @@ class PhysicsStep:
     mode: np.ndarray
     events: np.ndarray
     failure: np.ndarray
+    failed: np.ndarray
 
 
 def phase_table(phases: Any, model: HybridModel, final_transition: int | None, multiphase: bool) -> np.ndarray:
@@ -154,6 +156,7 @@ class RowPhysics:
             self._ws = np.empty((16, max(n, m, 2)))
             self.stepper = st
         self._no_ref = np.zeros((1, n))
+        self._scratch: dict[int, tuple] = {}
 
     def compiles(self, rows: Rows) -> bool:
         """Whether ``rows`` step compiled: a compiled step, and every row's model has the nominal's transitions."""
@@ -186,35 +189,35 @@ class RowPhysics:
         B = rows.size
         n, m = st.n, st.m
         icfg = self._icfg
-        if x_ref is not None:
-            icfg[-1] = 1
-            X_ref = np.ascontiguousarray(x_ref)
-        else:
-            icfg[-1] = 0
-            X_ref = np.broadcast_to(self._no_ref, (B, n)) if B == 1 else np.zeros((B, n))
-        Wc = W if W.shape[1] else np.zeros((B, 1))
-        X_out, U_out = np.empty((B, n)), np.empty((B, m))
-        out_i, out_f = np.empty((B, 3), dtype=np.int64), np.empty((B, 2))
-        ev = np.empty((B, st.max_events + 1, 2 + 2 * n))
-        ids = np.arange(B)
+        icfg[-1] = x_ref is not None
+        scratch = self._scratch.get(B)
+        if scratch is None:  # per batch size: read-only inputs, the event rows (converted to Event objects below)
+            scratch = self._scratch[B] = (np.zeros((B, 1)), np.zeros((B, n)), np.empty((B, 3), dtype=np.int64),
+                                          np.empty((B, st.max_events + 1, 2 + 2 * n)), np.arange(B))
+        no_w, no_ref, out_i, ev, ids = scratch
+        Wc = W if W.shape[1] else no_w
+        X_out, U_out, out_f = np.empty((B, n)), np.empty((B, m)), np.empty((B, 2))
+        X_ref = no_ref if x_ref is None else np.ascontiguousarray(x_ref)
         st.fns.step_batch(rows.x, A, Wc, rows.constants, ids, self._Qs, self._Rs, rows.phase, X_ref, self._act,
                           self._lim, st.fcfg, t, icfg, rows.mode, self.table, self._ws, X_out, U_out, ev, out_i, out_f)
-        tracking, control = out_f[:, 0].copy(), out_f[:, 1].copy()
+        tracking, control = out_f[:, 0], out_f[:, 1]
         if not all(self.quadratic):
             self._other_costs(rows, U_out, t, tracking, control)
         modes = out_i[:, 0].copy()
         events = np.empty(B, dtype=object)
-        failure = np.full(B, None, dtype=object)
-        n_ev, status = out_i[:, 1], out_i[:, 2]
+        failure = np.empty(B, dtype=object)  # None everywhere
+        n_ev, status = out_i[:, 1], out_i[:, 2].copy()
         trs = self.model.transitions
         for b in range(B):
-            events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs) if n_ev[b] else []
+            events[b] = []
+        for b in np.flatnonzero(n_ev):
+            events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
         bad = status != _compiled.OK
         if bad.any():
             for b in np.flatnonzero(bad):
                 failure[b] = _compiled.FAILURES[int(status[b])]
                 X_out[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure)
+        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure, bad)
 
     def _other_costs(self, rows: Rows, u: Array, t: Array, tracking: Array, control: Array) -> None:
         """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, in place."""
@@ -277,7 +280,8 @@ class RowPhysics:
             for b in np.flatnonzero(bad):
                 failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
                 x[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(u, tracking, control, x, modes, events, failure)
+        return PhysicsStep(u, tracking, control, x, modes, events, failure,
+                           np.array([f is not None for f in failure], dtype=bool))
 
 
 def event_phase_starts(t0: float, events: list[Event]) -> list[float]:
