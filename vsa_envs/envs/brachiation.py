@@ -100,7 +100,7 @@ class _BrachiationBase(HybridTaskEnv):
                 np.array([ph.mode for ph in self._phases]),
                 np.array([model.bar_position(self._grasp_of(j)) for j in range(len(self._phases))]),
             )
-        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one state (the single env's row): the same numbers on floats
+        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one row: the same numbers on floats
             j = int(np.reshape(phase, -1)[0])
             q1, q2 = float(x.flat[0]), float(x.flat[1])
             rx, ry = model.gripper_xy(int(tables[0][j]), q1, q2)

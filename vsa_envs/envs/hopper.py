@@ -279,7 +279,7 @@ class HopperVSAEnv(HybridTaskEnv):
         return np.array([-1.0, -1.0, -1.0, -1.0, -b, -v]), np.array([1.0, 1.0, 1.0, 1.0, b, v])
 
     def _state_features(self, x: Array, phase: Any) -> Array:
-        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one state (the single env's row): the same numbers on floats
+        if x.ndim == 1 or (x.ndim == 2 and x.shape[0] == 1):  # one row: the same numbers on floats
             v = x.reshape(-1)
             th, ph, c0 = float(v[2]), float(v[3]), self.nominal_model.params.r0
             s, c = math.sin(th), math.cos(th)
