@@ -407,8 +407,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         tracking, control = ph.tracking, ph.control
         phase, phase_t0 = rows.phase, rows.phase_t0  # updated in place below
         if self._multiphase:
-            for b in range(B):
-                if events[b] and failure[b] is None:
+            for b in np.flatnonzero(ph.n_events) if ph.n_events.any() else ():
+                if failure[b] is None:
                     phase[b], phase_t0[b], extra[b], failure[b], success[b] = self._phase_events(
                         int(phase[b]), float(phase_t0[b]), events[b], rows.models[b])
                     failed[b] = failure[b] is not None
@@ -417,9 +417,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                         tracking[b], control[b] = tracking[b] * frac, control[b] * frac
         open_ = ~(failed | success)
         if self._robot_rules and open_.any():
-            self._robot_failures(rows, ph, W, open_, failure)
-            failed = np.fromiter((f is not None for f in failure), dtype=bool, count=B)
-            open_ &= ~failed
+            fell = self._robot_failures(rows, ph, W, open_, failure)
+            if fell is not None and fell.any():
+                failed = failed | fell
+                open_ &= ~fell
         if self._multiphase:
             task = self.task
             elapsed = t1 - phase_t0
@@ -445,7 +446,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = success | failed
         rows.x, rows.mode, rows.step, rows.last_control = ph.x, ph.mode, k1, ph.u
         rows.done, rows.success = terminated, success
-        extra_info = self._robot_info(rows, events, success) if self._robot_info_keys else {}
+        extra_info = self._robot_info(rows, events, ph.n_events, success) if self._robot_info_keys else {}
         return StepRows(cost=(tracking + control) * dt + extra, cost_tracking=tracking * dt,
                         cost_control=control * dt, cost_events=extra, terminated=terminated, success=success,
                         failure=failure, events=events, time=t1, extra=extra_info)
@@ -488,11 +489,14 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         """The model of parameter dataclass ``params`` (default: the nominal model's class)."""
         return type(self._nominal)(params)
 
-    def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray, failure: np.ndarray) -> None:
+    def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray,
+                        failure: np.ndarray) -> np.ndarray | None:
         """The robot's own failure predicate on the step's new states (a fall, a miss), batched: set ``failure[b]``
-        (object ``(B,)``) to a reason for the rows ``which (B,)`` (bool: not failed nor succeeded so far) that fail.
-        ``step`` holds the controls applied, the new states and modes and the events; ``w (B, n_w)`` the
-        generalised forces of the step; ``rows`` the rows before the step (their models in ``rows.models``)."""
+        (object ``(B,)``) to a reason for the rows ``which (B,)`` (bool: not failed nor succeeded so far) that fail,
+        and return where it did (bool ``(B,)``, or ``None`` for none). ``step`` holds the controls applied, the new
+        states and modes, the events; ``w (B, n_w)`` the generalised forces of the step; ``rows`` the rows with their
+        phases already advanced past the step's events (their models in ``rows.models``)."""
+        return None
 
     def _event_failure(self, event: Event, phase_start: float, model: HybridModel) -> str | None:
         """The robot's verdict on an expected event (e.g. a grasp too fast to hold): a reason, or ``None``.
@@ -511,8 +515,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     #: the keys :meth:`_robot_info` adds to ``info`` (none by default)
     _robot_info_keys: tuple[str, ...] = ()
 
-    def _robot_info(self, rows: Rows, events: np.ndarray, success: np.ndarray) -> dict[str, tuple[Array, Array]]:
-        """The robot's ``info`` keys after a step (``rows`` updated): ``{key: (values (B,), mask (B,))}``."""
+    def _robot_info(self, rows: Rows, events: np.ndarray, n_events: np.ndarray,
+                    success: np.ndarray) -> dict[str, tuple[Array, Array]]:
+        """The robot's ``info`` keys after a step (``rows`` updated; ``events``, ``n_events``, ``success`` of the step,
+        ``(B,)``): ``{key: (values (B,), mask (B,))}``."""
         return {}
 
     #: names of the robot's features of the state, after the raw state in the observation (e.g. ``sin q``)

@@ -294,35 +294,42 @@ class HopperVSAEnv(HybridTaskEnv):
         return out
 
     # --- the robot's rules (batched: hooks of the base) ---------------------------------------
-    def _falls(self, x: Array) -> np.ndarray:
-        """The fall of each state ``x (B, 10)``: a reason or ``None``, object ``(B,)`` (the constructor's thresholds:
-        a reset option ``"params"`` changes the plant, not the rules)."""
+    def _falls(self, x: Array) -> tuple[np.ndarray, np.ndarray]:
+        """The falls of states ``x (B, 10)``: ``(fell (B,) bool, reason)``, the reason of each fallen row (object
+        ``(B,)``, ``None`` elsewhere; the constructor's thresholds: a reset option ``"params"`` changes the plant, not
+        the rules)."""
         p = self.nominal_model.params
-        out = np.empty(x.shape[0], dtype=object)  # None everywhere
-        hip, leg, body = x[:, 1] > p.min_hip_height, np.abs(x[:, 2]) < p.max_leg_angle, np.abs(x[:, 3]) < \
-            self.max_body_angle
-        ok = hip & leg & body
-        if not ok.all():  # the first rule that fails names the fall
-            for b in np.flatnonzero(~ok):
-                out[b] = ("hip_too_low" if not hip[b] else "leg_angle_out_of_range" if not leg[b]
-                          else "body_angle_out_of_range")
-        return out
+        hip, leg = x[:, 1] > p.min_hip_height, np.abs(x[:, 2]) < p.max_leg_angle
+        body = np.abs(x[:, 3]) < self.max_body_angle
+        fell = ~(hip & leg & body)
+        reason = np.empty(x.shape[0], dtype=object)  # None everywhere
+        for b in np.flatnonzero(fell) if fell.any() else ():  # the first rule that fails names the fall
+            reason[b] = ("hip_too_low" if not hip[b] else "leg_angle_out_of_range" if not leg[b]
+                         else "body_angle_out_of_range")
+        return fell, reason
 
-    def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray, failure: np.ndarray) -> None:
+    def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray,
+                        failure: np.ndarray) -> np.ndarray:
         """A fall (:meth:`_falls`), else, after a step spent wholly in stance (no event), the ground having to pull
         on the foot (normal force below ``-normal_force_tol``, with the row's model, control and push)."""
-        falls = self._falls(step.x)
-        stance = which & (step.mode == STANCE)
-        for b in np.flatnonzero(which):
-            if falls[b] is not None:
-                failure[b] = falls[b]
-                stance[b] = False
-            elif step.events[b]:
-                stance[b] = False
-        for b in np.flatnonzero(stance) if stance.any() else ():
-            wb = w[b] if w[b].any() else None
-            if rows.models[b].ground_reaction(step.x[b], step.u[b], wb)[..., 1] < -self.normal_force_tol:
-                failure[b] = "negative_normal_force"
+        fell, reason = self._falls(step.x)
+        fell &= which
+        if fell.any():
+            failure[fell] = reason[fell]
+        stance = which & ~fell & (step.mode == STANCE) & (step.n_events == 0)
+        if stance.any():
+            pushed = (w != 0.0).any(axis=1) if w.shape[1] else np.zeros(rows.size, dtype=bool)
+            groups: dict[tuple[int, bool], list[int]] = {}
+            for b in np.flatnonzero(stance):
+                groups.setdefault((id(rows.models[b]), bool(pushed[b])), []).append(int(b))
+            for (_, has_w), members in groups.items():
+                idx = np.array(members)
+                fz = rows.models[members[0]].ground_reaction(step.x[idx], step.u[idx], w[idx] if has_w else None)[..., 1]
+                pulls = fz < -self.normal_force_tol
+                if pulls.any():
+                    failure[idx[pulls]] = "negative_normal_force"
+                    fell[idx[pulls]] = True
+        return fell
 
     def _event_failure(self, event: Event, phase_start: float, model: Any) -> str | None:
         if float(event.time) - phase_start < self.nominal_model.params.min_phase:
@@ -344,7 +351,8 @@ class HopperVSAEnv(HybridTaskEnv):
 
     _robot_info_keys = ("hops", "mu")
 
-    def _robot_info(self, rows: Rows, events: np.ndarray, success: np.ndarray) -> dict[str, tuple[Array, Array]]:
+    def _robot_info(self, rows: Rows, events: np.ndarray, n_events: np.ndarray,
+                    success: np.ndarray) -> dict[str, tuple[Array, Array]]:
         """``hops`` (lift-offs completed, ``n_hops`` after a success) on every row, ``mu`` (paper 2 eq. 45's foot
         placement at the step's last touchdown) where one happened."""
         B = rows.size
@@ -352,11 +360,10 @@ class HopperVSAEnv(HybridTaskEnv):
         if success.any():
             hops[success] = self.n_hops
         mu, mask = np.empty(B, dtype=object), np.zeros(B, dtype=bool)
-        for b in range(B):
-            if events[b]:
-                td = [e for e in events[b] if e.mode_before == FLIGHT]
-                if td:
-                    mu[b], mask[b] = float(rows.models[b].mu(td[-1].state_before)), True
+        for b in np.flatnonzero(n_events) if n_events.any() else ():
+            td = [e for e in events[b] if e.mode_before == FLIGHT]
+            if td:
+                mu[b], mask[b] = float(rows.models[b].mu(td[-1].state_before)), True
         return {"hops": (hops, np.ones(B, dtype=bool)), "mu": (mu, mask)}
 
     # --- pushes ---------------------------------------------------------------------------------
@@ -374,8 +381,6 @@ class HopperVSAEnv(HybridTaskEnv):
     # --- drawing --------------------------------------------------------------------------------
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
         if self._renderer is None:
-            from vsa_envs.envs.rendering import HopperRenderer
-
             render_mode = "rgb_array" if self.render_mode is None else self.render_mode
             self._renderer = HopperRenderer(render_mode, fps=self.metadata["render_fps"])
         p = self.model.params
@@ -394,3 +399,92 @@ class HopperVSAVectorEnv(HybridTaskVectorEnv):
     rules, pushes, miss cost and ``info`` keys as the single env: its rows)."""
 
     env_class = HopperVSAEnv
+
+
+# ---------------------------------------------------------------------------------------------- drawing
+class HopperRenderer:
+    """Draws the one-legged hopper side on, the camera following the hip forward: the ground (with a tick every
+    0.5 m, so the travel shows), the leg from the hip to the foot (its spring as a zigzag, compressed in stance,
+    more orange when stiffer), the body as a bar through the hip at its angle, the foot (filled on the ground), two
+    gauges on the right for the hip and leg stiffness commands as fractions of their ranges, and the hip torque
+    command as a bar at the bottom."""
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        from vsa_envs.envs.rendering import Canvas  # pygame is imported here, when a renderer is made
+
+        self.canvas = Canvas(render_mode, fps, size, caption="vsa_envs hopper")
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        self.canvas.close()
+
+    def render(
+        self,
+        hip: tuple[float, float],
+        theta: float,
+        phi: float,
+        r: float,
+        r0: float,
+        stance: bool,
+        hip_stiffness: float = 0.0,
+        leg_stiffness: float = 0.0,
+        control: float = 0.0,
+    ) -> np.ndarray | None:
+        """Draw one frame: the hip ``(x, y)`` (m), the leg and body angles from the downward vertical (rad, CCW
+        positive), the leg length ``r`` and rest length ``r0`` (m), whether the foot is on the ground, the
+        stiffness commands as fractions of their ranges, the hip torque command in [-1, 1]."""
+        from vsa_envs.envs.rendering import CONTROL, GHOST, PIVOT, ROD, SOFT, STIFF, WHITE, control_bar
+
+        pg, s = self.canvas.pg, self.canvas.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        span = 2.2 * r0  # metres across the frame
+        scale = s / span
+        cx = float(hip[0])  # the camera follows the hip
+        ground = round(0.8 * s)
+
+        def px(x: float, y: float) -> tuple[int, int]:
+            return round(0.5 * s + (x - cx) * scale), round(ground - y * scale)
+
+        pg.draw.line(surf, PIVOT, (0, ground), (s, ground), 2)
+        first = math.floor((cx - span) / 0.5)
+        for i in range(first, first + int(4 * span) + 3):  # ticks every 0.5 m
+            tx = px(0.5 * i, 0.0)[0]
+            if 0 <= tx < s:
+                pg.draw.line(surf, GHOST, (tx, ground), (tx, ground + s // 40), 1)
+        hx, hy = float(hip[0]), float(hip[1])
+        sn, cs = math.sin(theta), math.cos(theta)
+        foot = (hx + r * sn, hy - r * cs)
+        # the leg: a rigid upper part, then the spring (a zigzag) to the foot
+        upper = 0.35 * r0
+        knee = (hx + upper * sn, hy - upper * cs)
+        frac_l = min(max(float(leg_stiffness), 0.0), 1.0)
+        colour = tuple(round(a + (b - a) * frac_l) for a, b in zip(SOFT, STIFF, strict=True))
+        pg.draw.line(surf, ROD, px(hx, hy), px(*knee), max(3, s // 70))
+        n, amp = 10, 0.04 * r0
+        pts = []
+        for i in range(n + 1):
+            f = i / n
+            off = 0.0 if i in (0, n) else (amp if i % 2 else -amp)
+            pts.append(px(knee[0] + (foot[0] - knee[0]) * f + off * cs, knee[1] + (foot[1] - knee[1]) * f + off * sn))
+        pg.draw.lines(surf, colour, False, pts, 1 + round(3 * frac_l))
+        pg.draw.circle(surf, PIVOT, px(*foot), max(3, s // 80), 0 if stance else 1)
+        # the body: a bar through the hip, perpendicular to its down-axis
+        half = 0.3 * r0
+        a = (hx - half * math.cos(phi), hy - half * math.sin(phi))
+        b = (hx + half * math.cos(phi), hy + half * math.sin(phi))
+        pg.draw.line(surf, CONTROL, px(*a), px(*b), max(5, s // 40))
+        frac_h = min(max(float(hip_stiffness), 0.0), 1.0)
+        hip_colour = tuple(round(a_ + (b_ - a_) * frac_h) for a_, b_ in zip(SOFT, STIFF, strict=True))
+        pg.draw.circle(surf, hip_colour, px(hx, hy), max(4, s // 45), 1 + round(4 * frac_h))
+        pg.draw.circle(surf, PIVOT, px(hx, hy), max(3, s // 90))
+        # the stiffness gauges (hip, leg)
+        for k, (frac, col) in enumerate(((frac_h, hip_colour), (frac_l, colour))):
+            gauge = pg.Rect(round((0.88 + 0.05 * k) * s), round(0.08 * s), round(0.03 * s), round(0.4 * s))
+            filled = gauge.copy()
+            filled.height = round(gauge.height * frac)
+            filled.bottom = gauge.bottom
+            pg.draw.rect(surf, col, filled)
+            pg.draw.rect(surf, PIVOT, gauge, 1)
+        control_bar(pg, surf, control)
+        return self.canvas.show(surf)

@@ -43,14 +43,17 @@ class ObservationLayout:
         return np.argmax(obs[..., list(self.mode)], axis=-1).astype(np.int64)
 
 
-def info_array(values: Sequence[Any], mask: Array) -> Array:
-    """Batch one ``info`` key as ``SyncVectorEnv`` does (``VectorEnv._add_info``): ``values[b]`` where ``mask[b]``."""
-    first = next(v for v, m in zip(values, mask, strict=True) if m)
-    if type(first) in (int, float, bool) or isinstance(first, np.number):
-        out = np.zeros(len(values), dtype=type(first))
+def info_array(values: Sequence[Any] | np.ndarray, mask: Array) -> Array:
+    """Batch one ``info`` key as ``SyncVectorEnv`` does (``VectorEnv._add_info``): ``values[b]`` where ``mask[b]``
+    (an array of the first masked value's type, zeros / ``None`` elsewhere)."""
+    mask = np.asarray(mask, dtype=bool)
+    idx = np.flatnonzero(mask)
+    first = values[idx[0]]
+    numeric = type(first) in (int, float, bool) or isinstance(first, np.number)
+    out = np.zeros(len(mask), dtype=type(first)) if numeric else np.full(len(mask), None, dtype=object)
+    if isinstance(values, np.ndarray) and (values.dtype != object or not numeric):
+        out[idx] = values[idx]
     else:
-        out = np.full(len(values), None, dtype=object)
-    for i, (v, m) in enumerate(zip(values, mask, strict=True)):
-        if m:
-            out[i] = v
+        for i in idx:
+            out[i] = values[i]
     return out

@@ -80,6 +80,7 @@ class PhysicsStep:
         failure: the simulator's failure reason of each row or ``None`` (``"zeno"``, ``"state_out_of_range"``,
             ``"non_finite_state"``), object ``(B,)``.
         failed: where ``failure`` is set, bool ``(B,)``.
+        n_events: the number of events of each row, ``(B,)`` int.
     """
 
     u: Array
@@ -90,6 +91,7 @@ class PhysicsStep:
     events: np.ndarray
     failure: np.ndarray
     failed: np.ndarray
+    n_events: np.ndarray
 
 
 def phase_table(phases: Any, model: HybridModel, final_transition: int | None, multiphase: bool) -> np.ndarray:
@@ -206,10 +208,9 @@ class RowPhysics:
         modes = out_i[:, 0].copy()
         events = np.empty(B, dtype=object)
         failure = np.empty(B, dtype=object)  # None everywhere
-        n_ev, status = out_i[:, 1], out_i[:, 2].copy()
+        n_ev, status = out_i[:, 1].copy(), out_i[:, 2].copy()
         trs = self.model.transitions
-        for b in range(B):
-            events[b] = []
+        events[:] = [[] for _ in range(B)]
         for b in np.flatnonzero(n_ev):
             events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
         bad = status != _compiled.OK
@@ -217,7 +218,7 @@ class RowPhysics:
             for b in np.flatnonzero(bad):
                 failure[b] = _compiled.FAILURES[int(status[b])]
                 X_out[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure, bad)
+        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure, bad, n_ev)
 
     def _other_costs(self, rows: Rows, u: Array, t: Array, tracking: Array, control: Array) -> None:
         """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, in place."""
@@ -280,8 +281,8 @@ class RowPhysics:
             for b in np.flatnonzero(bad):
                 failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
                 x[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(u, tracking, control, x, modes, events, failure,
-                           np.array([f is not None for f in failure], dtype=bool))
+        return PhysicsStep(u, tracking, control, x, modes, events, failure, np.not_equal(failure, None),
+                           np.array([len(e) for e in events], dtype=np.int64))
 
 
 def event_phase_starts(t0: float, events: list[Event]) -> list[float]:
