@@ -324,7 +324,8 @@ class HopperVSAEnv(HybridTaskEnv):
                 groups.setdefault((id(rows.models[b]), bool(pushed[b])), []).append(int(b))
             for (_, has_w), members in groups.items():
                 idx = np.array(members)
-                fz = rows.models[members[0]].ground_reaction(step.x[idx], step.u[idx], w[idx] if has_w else None)[..., 1]
+                model = rows.models[members[0]]
+                fz = model.ground_reaction(step.x[idx], step.u[idx], w[idx] if has_w else None)[..., 1]
                 pulls = fz < -self.normal_force_tol
                 if pulls.any():
                     failure[idx[pulls]] = "negative_normal_force"
