@@ -147,8 +147,6 @@ class _BrachiationBase(HybridTaskEnv):
 
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
         if self._renderer is None:
-            from vsa_envs.envs.rendering import BrachiationRenderer
-
             render_mode = "rgb_array" if self.render_mode is None else self.render_mode
             self._renderer = BrachiationRenderer(render_mode, fps=self.metadata["render_fps"])
         model = self.model
@@ -461,3 +459,62 @@ class BrachiationVSAVectorEnv(HybridTaskVectorEnv):
     """Native vector env of :class:`BrachiationVSAEnv`."""
 
     env_class = BrachiationVSAEnv
+
+
+# ---------------------------------------------------------------------------------------------- drawing
+class BrachiationRenderer:
+    """Draws a two-link brachiator under a row of bars: the bars (circles on a ceiling line), link 1 from the
+    handhold, link 2 to the free gripper, the elbow spring (MACCEPA: thicker and more orange with more tension),
+    and the elbow command as a bar at the bottom. World units (m) are scaled to fit the bars."""
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        from vsa_envs.envs.rendering import Canvas  # pygame is imported here, when a renderer is made
+
+        self.canvas = Canvas(render_mode, fps, size, caption="vsa_envs brachiation")
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        self.canvas.close()
+
+    def render(
+        self,
+        origin: float,
+        q: tuple[float, float],
+        lengths: tuple[float, float],
+        bars: Any,
+        control: float = 0.0,
+        spring: float | None = None,
+    ) -> np.ndarray | None:
+        """Draw one frame: handhold at world x ``origin`` (m, height 0), angles ``q`` (rad, from the downward
+        vertical, the second relative), link ``lengths`` (m), bar positions ``bars`` (m), the first command in
+        [-1, 1], the spring tension as a fraction of its maximum (``None``: no spring)."""
+        from vsa_envs.envs.rendering import CONTROL, GHOST, PIVOT, ROD, SOFT, STIFF, WHITE, control_bar
+
+        pg, s = self.canvas.pg, self.canvas.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        bars = np.asarray(bars, dtype=float)
+        reach = lengths[0] + lengths[1]
+        lo, hi = min(bars.min(), origin - reach) - 0.1 * reach, max(bars.max(), origin + reach) + 0.1 * reach
+        scale = 0.9 * s / (hi - lo)
+        top = round(0.15 * s)
+
+        def px(x: float, y: float) -> tuple[int, int]:
+            return round(0.05 * s + (x - lo) * scale), round(top - y * scale)
+
+        pg.draw.line(surf, GHOST, px(lo, 0.0), px(hi, 0.0), 1)
+        for b in bars:
+            pg.draw.circle(surf, PIVOT, px(float(b), 0.0), max(3, s // 80))
+        elbow = (origin + lengths[0] * math.sin(q[0]), -lengths[0] * math.cos(q[0]))
+        tip = (elbow[0] + lengths[1] * math.sin(q[0] + q[1]), elbow[1] - lengths[1] * math.cos(q[0] + q[1]))
+        width = max(3, s // 60)
+        pg.draw.line(surf, ROD, px(origin, 0.0), px(*elbow), width)
+        pg.draw.line(surf, CONTROL, px(*elbow), px(*tip), width)
+        if spring is not None:
+            frac = min(max(float(spring), 0.0), 1.0)
+            colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+            pg.draw.circle(surf, colour, px(*elbow), max(4, s // 40), 1 + round(5 * frac))
+        for p in (px(origin, 0.0), px(*elbow), px(*tip)):
+            pg.draw.circle(surf, PIVOT, p, max(3, s // 90))
+        control_bar(pg, surf, control)
+        return self.canvas.show(surf)

@@ -158,8 +158,6 @@ class LinearSwitchingEnv(HybridTaskEnv):
 
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
         if self._renderer is None:
-            from vsa_envs.envs.rendering import LinearSwitchingRenderer
-
             render_mode = "rgb_array" if self.render_mode is None else self.render_mode
             self._renderer = LinearSwitchingRenderer(render_mode, fps=self.metadata["render_fps"])
         vias = [float(ph.via_cost.target[0]) for ph in self.task.phases if ph.via_cost is not None]
@@ -179,3 +177,52 @@ class LinearSwitchingVectorEnv(HybridTaskVectorEnv):
     arguments plus ``num_envs``. See :class:`~vsa_envs.envs.base.HybridTaskVectorEnv`."""
 
     env_class = LinearSwitchingEnv
+
+
+# ---------------------------------------------------------------------------------------------- drawing
+class LinearSwitchingRenderer:
+    """Draws the linear switching system: a block on a horizontal track, tied to a wall by a spring
+    whose coils tighten with the mode's stiffness, the targets as ticks (reached ones filled), the force
+    as a bar at the bottom."""
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        from vsa_envs.envs.rendering import Canvas  # pygame is imported here, when a renderer is made
+
+        self.canvas = Canvas(render_mode, fps, size, caption="vsa_envs linear switching")
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        self.canvas.close()
+
+    def render(
+        self, x1: float, mode: int, n_modes: int, control: float, targets: list[float], reached: int
+    ) -> np.ndarray | None:
+        """Draw one frame: position ``x1`` (m), ``mode`` of ``n_modes``, ``control`` in [-1, 1], the target
+        positions in order, ``reached`` of them passed."""
+        from vsa_envs.envs.rendering import GHOST, PIVOT, ROD, SOFT, STIFF, WHITE, control_bar
+
+        pg, s = self.canvas.pg, self.canvas.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        span = 7.0  # metres shown each side of 0
+
+        def px(v: float) -> int:
+            return round(s / 2 + (min(max(v, -span), span) / span) * 0.45 * s)
+
+        y = round(0.5 * s)
+        pg.draw.line(surf, PIVOT, (px(-span), y + s // 25), (px(span), y + s // 25), 2)
+        for i, tgt in enumerate(targets):
+            colour = SOFT if i < reached else GHOST
+            pg.draw.circle(surf, colour, (px(tgt), y + s // 25), s // 60, 0 if i < reached else 2)
+        wall = px(-span)
+        pg.draw.line(surf, PIVOT, (wall, y - s // 10), (wall, y + s // 25), 4)
+        coils = 4 + 4 * int(mode)
+        frac = mode / max(1, n_modes - 1)
+        colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+        x_end = px(x1) - s // 30
+        pts = [(wall + (x_end - wall) * i / (2 * coils), y - (s // 40 if i % 2 else -s // 40) * (0 < i < 2 * coils))
+               for i in range(2 * coils + 1)]
+        pg.draw.lines(surf, colour, False, pts, 2)
+        pg.draw.rect(surf, ROD, pg.Rect(px(x1) - s // 30, y - s // 30, s // 15, s // 15))
+        control_bar(pg, surf, control)
+        return self.canvas.show(surf)

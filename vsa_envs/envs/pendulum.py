@@ -129,8 +129,6 @@ class PeriodicPendulumEnv(HybridTaskEnv):
 
     def _draw(self, x: Array, mode: int, step: int, control: Array) -> np.ndarray | None:
         if self._renderer is None:
-            from vsa_envs.envs.rendering import PendulumRenderer
-
             render_mode = "rgb_array" if self.render_mode is None else self.render_mode
             self._renderer = PendulumRenderer(render_mode, fps=self.metadata["render_fps"])
         return self._renderer.render(
@@ -455,3 +453,83 @@ class PendulumVSAVectorEnv(HybridTaskVectorEnv):
     arguments plus ``num_envs``. See :class:`~vsa_envs.envs.base.HybridTaskVectorEnv`."""
 
     env_class = PendulumVSAEnv
+
+
+# ---------------------------------------------------------------------------------------------- drawing
+class PendulumRenderer:
+    """Draws a pendulum hanging from the centre of a square canvas.
+
+    Angles are measured from the downward vertical, counter-clockwise positive (the papers' ``q``).
+    The frame shows the rod at ``q``, a grey ghost rod at the reference angle, a horizontal bar at the
+    bottom for the normalised control (right = positive), and, when a stiffness is given, a spiral
+    spring around the pivot (thicker and more orange when stiffer) with a gauge on the right.
+
+    Args:
+        render_mode: ``"rgb_array"`` (``render`` returns a ``uint8 (H, W, 3)`` array) or ``"human"``
+            (``render`` shows the frame in a window, paced at ``fps``, and returns ``None``).
+        fps: frames per second of a ``"human"`` window.
+        size: side of the square frame (pixels).
+    """
+
+    def __init__(self, render_mode: str, fps: float, size: int = 500) -> None:
+        from vsa_envs.envs.rendering import Canvas  # pygame is imported here, when a renderer is made
+
+        self.canvas = Canvas(render_mode, fps, size, caption="vsa_envs pendulum")
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        self.canvas.close()
+
+    def render(
+        self, q: float, q_ref: float, control: float = 0.0, stiffness: float | None = None
+    ) -> np.ndarray | None:
+        """Draw one frame.
+
+        Args:
+            q: pendulum angle (rad).
+            q_ref: reference angle (rad), drawn as a ghost.
+            control: first control component in action units, [-1, 1].
+            stiffness: stiffness as a fraction of its range, [0, 1]; ``None`` draws no spring.
+        """
+        return self.canvas.show(self._draw(float(q), float(q_ref), float(control), stiffness))
+
+    # ------------------------------------------------------------------------------------------
+    def _draw(self, q: float, q_ref: float, control: float, stiffness: float | None) -> Any:
+        from vsa_envs.envs.rendering import GHOST, PIVOT, ROD, SOFT, STIFF, WHITE, control_bar
+
+        pg, s = self.canvas.pg, self.canvas.size
+        surf = pg.Surface((s, s))
+        surf.fill(WHITE)
+        c = (s // 2, s // 2)
+        rod = 0.34 * s
+
+        def tip(angle: float) -> tuple[int, int]:
+            return round(c[0] + rod * math.sin(angle)), round(c[1] + rod * math.cos(angle))
+
+        # the reference, a ghost
+        pg.draw.line(surf, GHOST, c, tip(q_ref), max(2, s // 60))
+        pg.draw.circle(surf, GHOST, tip(q_ref), s // 22, max(2, s // 120))
+        # the spring of a variable stiffness actuator
+        if stiffness is not None:
+            frac = min(max(float(stiffness), 0.0), 1.0)
+            colour = tuple(round(a + (b - a) * frac) for a, b in zip(SOFT, STIFF, strict=True))
+            turns, r_max = 3.0, 0.09 * s
+            pts = [
+                (c[0] + r * math.cos(a), c[1] + r * math.sin(a))
+                for a, r in ((2 * math.pi * turns * i / 90, r_max * (0.15 + 0.85 * i / 90)) for i in range(91))
+            ]
+            pg.draw.lines(surf, colour, False, pts, 1 + round(5 * frac))
+            gauge = pg.Rect(round(0.92 * s), round(0.1 * s), round(0.03 * s), round(0.6 * s))
+            filled = gauge.copy()
+            filled.height = round(gauge.height * frac)
+            filled.bottom = gauge.bottom
+            pg.draw.rect(surf, colour, filled)
+            pg.draw.rect(surf, PIVOT, gauge, 1)
+        # the pendulum
+        pg.draw.line(surf, ROD, c, tip(q), max(3, s // 40))
+        pg.draw.circle(surf, ROD, tip(q), s // 22)
+        pg.draw.circle(surf, PIVOT, c, max(3, s // 70))
+        # the control, a bar from the centre of the bottom edge
+        control_bar(pg, surf, control)
+        pg.draw.line(surf, PIVOT, (c[0], round(0.92 * s)), (c[0], round(0.97 * s)), 1)
+        return surf
