@@ -235,3 +235,30 @@ def test_ladder_phases_ignore_the_other_bars_grasps() -> None:
     for j, ph in enumerate(env.task.phases):
         assert set(ph.ignored) == {0, 1, 2} - {j}
     assert vsa_envs  # registered ids imported
+
+
+def test_several_events_in_one_step_in_the_single_and_the_vector_env() -> None:
+    """A ball dropped from 1 cm with restitution 0.5 and a 0.1 s control step bounces twice within the first step:
+    the planned impact ends phase 0, the second (not planned) ends the episode as ``unexpected_event``; with the
+    last phase allowing impacts both are reported and the episode goes on; the single and the vector env agree."""
+    effort = QuadraticRunningCost(np.zeros((2, 2)), 0.01)
+    for allowed, failure in (((), "unexpected_event"), ((0,), None)):
+        phases = (TaskPhase(0, 0.1, effort, transition=0), TaskPhase(0, 0.5, effort, allowed=allowed))
+        task = MultiPhaseTask(phases, x0=[0.01, 0.0], dt=0.1)
+        env = HybridTaskEnv(BouncingBall(BallParams(restitution=0.5)), task, control_scale=(1.0,), substeps=4)
+
+        class Vec(HybridTaskVectorEnv):
+            env_class = type("OneBall", (HybridTaskEnv,), {"__init__": lambda self, render_mode=None, _t=task: (
+                HybridTaskEnv.__init__(self, BouncingBall(BallParams(restitution=0.5)), _t, control_scale=(1.0,),
+                                       substeps=4))})
+
+        vec = Vec(num_envs=2)
+        env.reset(seed=0)
+        vec.reset(seed=0)
+        _, r, terminated, _, info = env.step(np.zeros(1))
+        _, rv, term_v, _, info_v = vec.step(np.zeros((2, 1)))
+        names = [e.name for e in info["events"]]
+        assert names[:2] == ["impact", "impact"] and len(names) >= 2
+        assert info.get("failure") == failure and terminated == (failure is not None)
+        assert [e.time for e in info_v["events"][0]] == [e.time for e in info["events"]]
+        assert rv[0] == r and term_v[0] == terminated

@@ -51,6 +51,7 @@ Episode end (both switching modes):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -346,8 +347,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             else:
                 model = next((mdl for mdl in rows.models if mdl.params == p), None)
                 if model is None:
-                    model = self._make_model(p)
-                    self._check_model(model)
+                    model = self._model_of(p)
                 sim = next((s for s in rows.sims if s.model is model), None) or HybridSimulator(model, self.dt,
                                                                                               self._substeps)
             if model is not rows.models[b]:
@@ -488,6 +488,18 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     def _make_model(self, params: Any) -> HybridModel:
         """The model of parameter dataclass ``params`` (default: the nominal model's class)."""
         return type(self._nominal)(params)
+
+    def _model_of(self, params: Any) -> HybridModel:
+        """:meth:`_make_model` checked: finite dynamics at the start, and a ``ValueError`` naming the changed fields
+        where the model's derived quantities overflow on them."""
+        try:
+            model = self._make_model(params)
+        except ArithmeticError as e:
+            nominal = self._nominal.params
+            changed = [f.name for f in dataclasses.fields(params) if getattr(params, f.name) != getattr(nominal, f.name)]
+            raise ValueError(f"params {changed} out of range for {type(self._nominal).__name__} ({e})") from e
+        self._check_model(model)
+        return model
 
     def _robot_failures(self, rows: Rows, step: PhysicsStep, w: Array, which: np.ndarray,
                         failure: np.ndarray) -> np.ndarray | None:

@@ -62,7 +62,10 @@ def make_params(default: Any, params: Any, name: str = "params") -> Any:
                 values[k] = _json_value(v)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"{name}[{k!r}] must be a number or a list of numbers, got {v!r}") from e
-    return dataclasses.replace(default, **values)  # the dataclass validates the values
+    try:
+        return dataclasses.replace(default, **values)  # the dataclass validates the values
+    except ArithmeticError as e:  # a value the dataclass's derived quantities overflow on (e.g. a length of 1e300)
+        raise ValueError(f"{name}: {sorted(values)} out of range for {type(default).__name__} ({e})") from e
 
 
 def check_param_ranges(default: Any, ranges: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, float]]:
