@@ -202,3 +202,12 @@ def test_actuator_lag_is_a_first_order_step_response():
     plain = _applied_controls(gym.make("vsa_envs/PendulumVSA-v0"), actions)
     np.testing.assert_array_equal(_applied_controls(ActuatorLag(gym.make("vsa_envs/PendulumVSA-v0"), 0.0), actions),
                                   plain)
+
+
+@pytest.mark.parametrize("std", [float("nan"), float("inf"), -0.1, "wide"])
+def test_noise_wrappers_reject_a_bad_std(std) -> None:
+    """NaN noise once gave NaN observations silently and inf a raw math error: both are ValueErrors now."""
+    env = gym.make("vsa_envs/PendulumTrack-v0")
+    for wrapper in (ActionNoise, ObservationNoise):
+        with pytest.raises(ValueError, match="std"):
+            wrapper(env, std=std)

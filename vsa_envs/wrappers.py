@@ -234,6 +234,17 @@ class ParameterMismatch(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
+def _noise_std(std: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """A noise wrapper's ``std`` as a float array of ``shape``: finite and non-negative, else a ``ValueError``."""
+    try:
+        out = np.broadcast_to(np.asarray(std, dtype=np.float64), shape).copy()
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"std must be a non-negative finite number or an array of shape {shape}, got {std!r}") from e
+    if not (np.isfinite(out).all() and (out >= 0).all()):
+        raise ValueError(f"std must be non-negative and finite, got {std!r}")
+    return out
+
+
 class ActionNoise(_SeededWrapper):
     """Gaussian noise on the normalised action: ``a + std * N(0, I)``, clipped to the action space.
 
@@ -251,9 +262,7 @@ class ActionNoise(_SeededWrapper):
         super().__init__(env)
         if not isinstance(env.action_space, gym.spaces.Box):
             raise TypeError("ActionNoise needs a Box action space")
-        self.std = np.broadcast_to(np.asarray(std, dtype=np.float64), env.action_space.shape).copy()
-        if np.any(self.std < 0):
-            raise ValueError("std must be non-negative")
+        self.std = _noise_std(std, env.action_space.shape)
         self.clip = bool(clip)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -297,9 +306,7 @@ class ObservationNoise(_SeededWrapper):
             size = model.state_dim if model is not None else int(np.prod(env.observation_space.shape))
             indices = np.arange(size)
         self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
-        self.std = np.broadcast_to(np.asarray(std, dtype=np.float64), self.indices.shape).copy()
-        if np.any(self.std < 0):
-            raise ValueError("std must be non-negative")
+        self.std = _noise_std(std, self.indices.shape)
 
     def _noisy(self, obs):
         noise = self.std * self.rng.standard_normal(self.std.shape)
