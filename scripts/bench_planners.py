@@ -73,9 +73,10 @@ from baselines.reporting import figure_dir, figures_or_note, parser, print_table
 from planners import ILQROptions, _kernels, multiphase_problem, solve, tracking_problem
 from planners import core as ilqr_core
 from planners._kernels import HAVE_NUMBA
+from vsa_envs.envs.linear_switching import linear_switching_task
 from vsa_envs.models import LinearSwitchingSystem, Pendulum, PendulumParams
 from vsa_envs.primitives import PeriodicPrimitive
-from vsa_envs.tasks import PeriodicTrackingTask, linear_switching_task
+from vsa_envs.tasks import PeriodicTrackingTask
 
 NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
 RH_GOAL_PENDULUM, RH_GOAL_OTHER = 10.0, 1.0  # issue 11: receding-horizon real-time factors

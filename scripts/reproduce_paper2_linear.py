@@ -30,8 +30,8 @@ from baselines.reporting import (
 from planners import HybridProblem, multiphase_problem, solve
 from planners.individual import solve_individually
 from planners.temporal import TemporalOptions, optimize_times
+from vsa_envs.envs.linear_switching import linear_switching_task
 from vsa_envs.models import LinearSwitchingSystem
-from vsa_envs.tasks import linear_switching_task
 
 PAPER = {
     "ind": {"J": 41.7, "times": (1.0, 2.0, 3.0)},

@@ -13,6 +13,7 @@ from _fd import fd_jacobian
 from planners import multiphase_problem
 from planners.core import check_convexity, quadratize, rollout, trajectory_cost
 from vsa_envs.costs import QuadraticRunningCost, SpringForceRunningCost, TaskSpaceStateCost
+from vsa_envs.envs.linear_switching import linear_switching_task
 from vsa_envs.models.hybrid import HybridModel, Transition
 from vsa_envs.tasks import (
     PAPER2_BAR_DISTANCES,
@@ -22,7 +23,6 @@ from vsa_envs.tasks import (
     brachiation_task,
     gripper_cost,
     hanging_between_bars,
-    linear_switching_task,
     maccepa_brachiation_task,
 )
 

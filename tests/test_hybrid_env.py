@@ -21,10 +21,11 @@ import vsa_envs
 from planners import multiphase_problem, solve
 from planners.agent import OCAgent
 from vsa_envs.envs.base import HybridTaskEnv
+from vsa_envs.envs.linear_switching import linear_switching_task
 from vsa_envs.models import LinearSwitchingSystem
 from vsa_envs.models.hybrid import HybridModel, Transition
 from vsa_envs.primitives import PeriodicPrimitive
-from vsa_envs.tasks import PeriodicTrackingTask, linear_switching_task
+from vsa_envs.tasks import PeriodicTrackingTask
 
 ENV_IDS = list(vsa_envs.ENV_IDS)
 LS = "vsa_envs/LinearSwitching-v0"

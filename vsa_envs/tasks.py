@@ -36,7 +36,6 @@ __all__ = [
     "hanging_between_bars",
     "hopper_gait",
     "hopper_task",
-    "linear_switching_task",
     "maccepa_brachiation_task",
     "pendulum_stiffness_tasks",
     "pendulum_temporal_task",
@@ -391,32 +390,6 @@ class MultiPhaseTask:
         reaching the targets from where it ended)."""
         c = sum(float(ph.via_cost.cost(x)) for ph in self.phases[phase:-1] if ph.via_cost is not None)
         return c + self.final_cost(x, t)
-
-
-def linear_switching_task(
-    times: Any = (1.0, 2.0, 3.0),
-    dt: float = 0.01,
-    via_x1: tuple[float, float] = (2.0, 5.0),
-    x_final: tuple[float, float] = (-5.0, 0.0),
-    via_weight: float = 500.0,
-    final_weight: tuple[float, float] = (500.0, 500.0),
-    R: float = 0.1,
-    x0: tuple[float, float] = (0.0, 0.0),
-) -> MultiPhaseTask:
-    """Paper 2 Sec. IV-A, eq. (33): three phases in modes 0, 1, 2 of the linear switching system,
-    via-points ``x1(T_1^-) = 2`` and ``x1(T_2^-) = 5`` (velocity free), target ``x(T_f) = (-5, 0)``,
-    ``Q_Tj = 500``, ``Q_Tf = diag(500, 500)``, ``R = 0.1``, ``x0 = 0``; ``times = (T_1, T_2, T_f)``
-    (Table I starts from ``(1, 2, 3)``)."""
-    running = QuadraticRunningCost(np.zeros((2, 2)), R)  # R u^2 (eq. 33)
-    vias = tuple(QuadraticStateCost(np.diag([via_weight, 0.0]), np.array([v, 0.0])) for v in via_x1)  # Q_Tj
-    d = np.diff(np.r_[0.0, np.asarray(times, dtype=np.float64)])
-    phases = (
-        TaskPhase(0, d[0], running, vias[0], 0),
-        TaskPhase(1, d[1], running, vias[1], 1),
-        TaskPhase(2, d[2], running),
-    )
-    terminal = QuadraticStateCost(np.diag(np.asarray(final_weight, dtype=np.float64)), np.asarray(x_final))  # Q_Tf
-    return MultiPhaseTask(phases, np.asarray(x0, dtype=np.float64), dt, terminal_cost=terminal)
 
 
 # ---------------------------------------------------------------------------------------------- paper 1's tasks

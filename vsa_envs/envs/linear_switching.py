@@ -10,25 +10,61 @@ The smallest hybrid task of the package, and its exact test case: the planner's 
 ``env.unwrapped.task`` (:func:`planners.task_problem`) is what the env scores with ``switching="time"``
 to round-off, and with the default ``switching="event"`` the switches happen where the model's guards
 fire, inside a control step. :class:`LinearSwitchingVectorEnv` is the native vector env.
+
+The robot is in two places: its model, :mod:`vsa_envs.models.linear_switching`, and this file, which holds
+everything else of it: the task builder :func:`linear_switching_task` (eq. 33; generic task classes in
+:mod:`vsa_envs.tasks`), the env, its vector twin and :class:`LinearSwitchingRenderer`. A planner reads the task
+from ``env.unwrapped.task``; code that wants it without an env imports :func:`linear_switching_task` from here.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost
 from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, make_params, positive
 from vsa_envs.models.hybrid import Array
 from vsa_envs.models.linear_switching import LinearSwitchingParams, LinearSwitchingSystem
-from vsa_envs.tasks import linear_switching_task
+from vsa_envs.tasks import MultiPhaseTask, TaskPhase
 
-__all__ = ["TABLE_I_TIMES", "LinearSwitchingEnv", "LinearSwitchingVectorEnv"]
+__all__ = ["TABLE_I_TIMES", "LinearSwitchingEnv", "LinearSwitchingRenderer", "LinearSwitchingVectorEnv",
+           "linear_switching_task"]
 
 #: paper 2 Table I, row 4 (complete movement with temporal optimisation): ``(T_1, T_2, T_f)`` (s)
 TABLE_I_TIMES = (1.43, 2.65, 4.05)
 
 
+# ---------------------------------------------------------------------------------------------- the task
+def linear_switching_task(
+    times: Any = (1.0, 2.0, 3.0),
+    dt: float = 0.01,
+    via_x1: tuple[float, float] = (2.0, 5.0),
+    x_final: tuple[float, float] = (-5.0, 0.0),
+    via_weight: float = 500.0,
+    final_weight: tuple[float, float] = (500.0, 500.0),
+    R: float = 0.1,
+    x0: tuple[float, float] = (0.0, 0.0),
+) -> MultiPhaseTask:
+    """Paper 2 Sec. IV-A, eq. (33): three phases in modes 0, 1, 2 of the linear switching system,
+    via-points ``x1(T_1^-) = 2`` and ``x1(T_2^-) = 5`` (velocity free), target ``x(T_f) = (-5, 0)``,
+    ``Q_Tj = 500``, ``Q_Tf = diag(500, 500)``, ``R = 0.1``, ``x0 = 0``; ``times = (T_1, T_2, T_f)``
+    (Table I starts from ``(1, 2, 3)``)."""
+    running = QuadraticRunningCost(np.zeros((2, 2)), R)  # R u^2 (eq. 33)
+    vias = tuple(QuadraticStateCost(np.diag([via_weight, 0.0]), np.array([v, 0.0])) for v in via_x1)  # Q_Tj
+    d = np.diff(np.r_[0.0, np.asarray(times, dtype=np.float64)])
+    phases = (
+        TaskPhase(0, d[0], running, vias[0], 0),
+        TaskPhase(1, d[1], running, vias[1], 1),
+        TaskPhase(2, d[2], running),
+    )
+    terminal = QuadraticStateCost(np.diag(np.asarray(final_weight, dtype=np.float64)), np.asarray(x_final))  # Q_Tf
+    return MultiPhaseTask(phases, np.asarray(x0, dtype=np.float64), dt, terminal_cost=terminal)
+
+
+# ---------------------------------------------------------------------------------------------- the env
 class LinearSwitchingEnv(HybridTaskEnv):
     r"""Drive paper 2's linear switching system through two via-points to a target (paper 2, Sec. IV-A).
 
