@@ -34,8 +34,8 @@ from baselines.reporting import (
 from planners import ILQRResult, solve, tracking_problem
 from planners.stiffness import optimize_constant_stiffness, solve_stiffness
 from planners.temporal import TemporalOptions, optimize_frequency
+from vsa_envs.envs.pendulum import PAPER1_KBAR, pendulum_stiffness_tasks, pendulum_temporal_task
 from vsa_envs.models import Pendulum, PendulumParams, VSAPendulum
-from vsa_envs.tasks import PAPER1_KBAR, pendulum_stiffness_tasks, pendulum_temporal_task
 
 PAPER = {
     "omega_opt": 3.083,

@@ -16,8 +16,8 @@ from planners import multiphase_problem, solve
 from planners.individual import solve_individually
 from planners.temporal import TemporalOptions, optimize_frequency, optimize_times
 from vsa_envs.envs.linear_switching import linear_switching_task
+from vsa_envs.envs.pendulum import pendulum_temporal_task
 from vsa_envs.models import LinearSwitchingSystem, Pendulum
-from vsa_envs.tasks import pendulum_temporal_task
 
 #: paper 2 Table I: J and (T_1, T_2, T_f)
 TABLE_I = {

@@ -10,9 +10,9 @@ import pytest
 from planners import evaluate_policy, solve, tracking_problem
 from planners.stiffness import optimize_constant_stiffness, solve_stiffness, stiffness_problem
 from planners.temporal import TemporalOptions
+from vsa_envs.envs.pendulum import PAPER1_KBAR as KBAR
+from vsa_envs.envs.pendulum import pendulum_stiffness_tasks as stiffness_tasks
 from vsa_envs.models import Pendulum, PendulumParams, VSAPendulum
-from vsa_envs.tasks import PAPER1_KBAR as KBAR
-from vsa_envs.tasks import pendulum_stiffness_tasks as stiffness_tasks
 
 
 def test_augmented_problem_starts_on_reference_with_k0() -> None:

@@ -9,8 +9,8 @@ import pytest
 from planners import multiphase_problem, solve
 from planners.temporal import TemporalOptions, beta_gradient, optimize_frequency, optimize_times, time_cost
 from vsa_envs.envs.linear_switching import linear_switching_task
+from vsa_envs.envs.pendulum import pendulum_temporal_task as temporal_task
 from vsa_envs.models import LinearSwitchingSystem, Pendulum
-from vsa_envs.tasks import pendulum_temporal_task as temporal_task
 
 
 def complete_problem(times, steps: int):

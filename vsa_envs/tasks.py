@@ -20,7 +20,6 @@ from vsa_envs.primitives import PeriodicPrimitive
 __all__ = [
     "PAPER1_BAR_DISTANCE",
     "PAPER1_BRACHIATION_P_T",
-    "PAPER1_KBAR",
     "PAPER2_BAR_DISTANCES",
     "PAPER2_BRACHIATION_Q",
     "PAPER2_HOPPER_Q_T1",
@@ -37,8 +36,6 @@ __all__ = [
     "hopper_gait",
     "hopper_task",
     "maccepa_brachiation_task",
-    "pendulum_stiffness_tasks",
-    "pendulum_temporal_task",
 ]
 
 
@@ -390,35 +387,6 @@ class MultiPhaseTask:
         reaching the targets from where it ended)."""
         c = sum(float(ph.via_cost.cost(x)) for ph in self.phases[phase:-1] if ph.via_cost is not None)
         return c + self.final_cost(x, t)
-
-
-# ---------------------------------------------------------------------------------------------- paper 1's tasks
-#: cubic spring ``kbar`` of paper 1 eq. (33) (N m/rad^3), not given in the paper. Chosen so that the spring
-#: matters at the task's amplitude without making the problem degenerate: at q = 1.5 rad, kbar q^2 = 22.5 N m/rad
-#: is of the order of omega^2 = 39.5 and of g = 9.8, so the stiffness the plant needs,
-#: omega^2 - g sin(q)/q - kbar q^2, swings between about 11 and 30 N m/rad over a period (strongly time-varying,
-#: but positive, so a VSA can realise it); with kbar = 20 it would have to turn negative.
-PAPER1_KBAR = 10.0
-
-_PAPER1_Q = ((1000.0, 0.0), (0.0, 1000.0))
-
-
-def pendulum_temporal_task(n_steps: int) -> PeriodicTrackingTask:
-    """Paper 1 Sec. III-A-1 at omega = 1: ``y = 0.5 sin(t)``, ``Q = diag(1000, 1000)``, ``R = 0.1``, ``P_T = 0``,
-    one period in ``n_steps`` steps (the count is kept when omega changes, eq. 19)."""
-    ref = PeriodicPrimitive.sine(0.5, 1.0)
-    return PeriodicTrackingTask(
-        ref, Q=np.array(_PAPER1_Q), R=np.array([[0.1]]), state_dim=2, dt=2 * np.pi / n_steps, P_T=np.zeros(2)
-    )
-
-
-def pendulum_stiffness_tasks(dt: float = 0.01) -> tuple[PeriodicTrackingTask, PeriodicTrackingTask]:
-    """Paper 1 Sec. III-A-2/3: ``y = 1.5 sin(2 pi t)``, one period; the augmented task (R on ``[u, k']``,
-    for the VSA pendulum's state ``[q, q', k]``) and the plain one (R on ``u``, a fixed spring)."""
-    ref = PeriodicPrimitive.sine(1.5, 2 * np.pi)
-    aug = PeriodicTrackingTask(ref, Q=np.array(_PAPER1_Q), R=np.diag([0.1, 1e-4]), state_dim=3, dt=dt)
-    plain = PeriodicTrackingTask(ref, Q=np.array(_PAPER1_Q), R=np.array([[0.1]]), state_dim=2, dt=dt)
-    return aug, plain
 
 
 # ---------------------------------------------------------------------------------------------- brachiation

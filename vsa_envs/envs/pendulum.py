@@ -17,6 +17,12 @@ observation bounds, the actuator limits, and the drawing. :class:`PendulumTrackV
 The dynamics are :class:`~vsa_envs.models.Pendulum` / :class:`~vsa_envs.models.VSAPendulum`, the reward is
 minus the running cost of :class:`~vsa_envs.tasks.PeriodicTrackingTask`. A planner that builds its problem
 from ``env.unwrapped.model`` and ``env.unwrapped.task`` optimises exactly what the env scores.
+
+The robot is in two places: its models, :mod:`vsa_envs.models.pendulum`, and this file, which holds everything else
+of it: the envs, their vector twins, :class:`PendulumRenderer`, and paper 1's pendulum tasks that the reproductions
+and tests plan without an env (:func:`pendulum_temporal_task`, :func:`pendulum_stiffness_tasks`, the cubic spring
+:data:`PAPER1_KBAR`). The generic task classes are in :mod:`vsa_envs.tasks`, the Fourier primitive (shared with the
+planners) in :mod:`vsa_envs.primitives`.
 """
 
 from __future__ import annotations
@@ -34,11 +40,15 @@ from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
 
 __all__ = [
+    "PAPER1_KBAR",
+    "PendulumRenderer",
     "PendulumTrackEnv",
     "PendulumTrackVectorEnv",
     "PendulumVSAEnv",
     "PendulumVSAVectorEnv",
     "PeriodicPendulumEnv",
+    "pendulum_stiffness_tasks",
+    "pendulum_temporal_task",
 ]
 
 _positive = positive
@@ -50,6 +60,35 @@ def _pendulum_params(params: PendulumParams | dict | None, **fields: float | Non
     p = make_params(PendulumParams(), params)
     given = {k: float(v) for k, v in fields.items() if v is not None}
     return make_params(p, given) if given else p
+
+
+# ---------------------------------------------------------------------------------------------- paper 1's tasks
+#: cubic spring ``kbar`` of paper 1 eq. (33) (N m/rad^3), not given in the paper. Chosen so that the spring
+#: matters at the task's amplitude without making the problem degenerate: at q = 1.5 rad, kbar q^2 = 22.5 N m/rad
+#: is of the order of omega^2 = 39.5 and of g = 9.8, so the stiffness the plant needs,
+#: omega^2 - g sin(q)/q - kbar q^2, swings between about 11 and 30 N m/rad over a period (strongly time-varying,
+#: but positive, so a VSA can realise it); with kbar = 20 it would have to turn negative.
+PAPER1_KBAR = 10.0
+
+_PAPER1_Q = ((1000.0, 0.0), (0.0, 1000.0))
+
+
+def pendulum_temporal_task(n_steps: int) -> PeriodicTrackingTask:
+    """Paper 1 Sec. III-A-1 at omega = 1: ``y = 0.5 sin(t)``, ``Q = diag(1000, 1000)``, ``R = 0.1``, ``P_T = 0``,
+    one period in ``n_steps`` steps (the count is kept when omega changes, eq. 19)."""
+    ref = PeriodicPrimitive.sine(0.5, 1.0)
+    return PeriodicTrackingTask(
+        ref, Q=np.array(_PAPER1_Q), R=np.array([[0.1]]), state_dim=2, dt=2 * np.pi / n_steps, P_T=np.zeros(2)
+    )
+
+
+def pendulum_stiffness_tasks(dt: float = 0.01) -> tuple[PeriodicTrackingTask, PeriodicTrackingTask]:
+    """Paper 1 Sec. III-A-2/3: ``y = 1.5 sin(2 pi t)``, one period; the augmented task (R on ``[u, k']``,
+    for the VSA pendulum's state ``[q, q', k]``) and the plain one (R on ``u``, a fixed spring)."""
+    ref = PeriodicPrimitive.sine(1.5, 2 * np.pi)
+    aug = PeriodicTrackingTask(ref, Q=np.array(_PAPER1_Q), R=np.diag([0.1, 1e-4]), state_dim=3, dt=dt)
+    plain = PeriodicTrackingTask(ref, Q=np.array(_PAPER1_Q), R=np.array([[0.1]]), state_dim=2, dt=dt)
+    return aug, plain
 
 
 # ---------------------------------------------------------------------------------------------- single env
