@@ -47,8 +47,8 @@ from baselines.reporting import (
 from planners import ILQRResult, task_problem
 from planners.sweeps import cost_slope, duration_sweep
 from planners.temporal import TemporalOptions, TemporalResult, optimize_times
+from vsa_envs.envs.brachiation import PAPER1_BRACHIATION_P_T, brachiation_swingup_task, brachiation_task
 from vsa_envs.models.brachiation import TorqueBrachiator, TorqueBrachiatorParams
-from vsa_envs.tasks import PAPER1_BRACHIATION_P_T, brachiation_swingup_task, brachiation_task
 
 PAPER = {
     "J_1.3": 50.44,

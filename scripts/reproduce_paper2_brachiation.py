@@ -76,8 +76,8 @@ from planners import ILQROptions, multiphase_problem, solve
 from planners.individual import phase_problem, solve_individually
 from planners.initial_guess import pumping_controls, resample_controls
 from planners.temporal import TemporalOptions, optimize_times
+from vsa_envs.envs.brachiation import maccepa_brachiation_task
 from vsa_envs.models.brachiation import MACCEPABrachiator, MACCEPABrachiatorParams
-from vsa_envs.tasks import maccepa_brachiation_task
 
 PAPER = {
     "complete_time": {"J": 33.10, "times": (2.073, 2.852, 3.463, 4.230)},

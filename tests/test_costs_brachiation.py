@@ -13,18 +13,17 @@ from _fd import fd_jacobian
 from planners import multiphase_problem
 from planners.core import check_convexity, quadratize, rollout, trajectory_cost
 from vsa_envs.costs import QuadraticRunningCost, SpringForceRunningCost, TaskSpaceStateCost
-from vsa_envs.envs.linear_switching import linear_switching_task
-from vsa_envs.models.hybrid import HybridModel, Transition
-from vsa_envs.tasks import (
+from vsa_envs.envs.brachiation import (
     PAPER2_BAR_DISTANCES,
-    MultiPhaseTask,
-    TaskPhase,
     brachiation_swingup_task,
     brachiation_task,
     gripper_cost,
     hanging_between_bars,
     maccepa_brachiation_task,
 )
+from vsa_envs.envs.linear_switching import linear_switching_task
+from vsa_envs.models.hybrid import HybridModel, Transition
+from vsa_envs.tasks import MultiPhaseTask, TaskPhase
 
 # MACCEPA constants of models.md §3.2 (C1)
 KAPPA, B, C, RD = 771.0, 0.03, 0.125, 0.01

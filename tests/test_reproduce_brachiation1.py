@@ -17,8 +17,8 @@ from _cli import run_cli
 
 from planners import solve, task_problem
 from planners.sweeps import cost_slope, duration_sweep
+from vsa_envs.envs.brachiation import brachiation_task
 from vsa_envs.models.brachiation import TorqueBrachiator, TorqueBrachiatorParams
-from vsa_envs.tasks import brachiation_task
 
 SCRIPT = "scripts/reproduce_paper1_brachiation.py"
 MODEL = TorqueBrachiator(TorqueBrachiatorParams(bars=(1.2,)))

@@ -7,21 +7,16 @@ from ``env.unwrapped.model`` and this object, so both optimise and score the sam
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
 
-from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, SpringForceRunningCost, TaskSpaceStateCost
+from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, TaskSpaceStateCost
 from vsa_envs.models.hybrid import Array
 from vsa_envs.primitives import PeriodicPrimitive
 
 __all__ = [
-    "PAPER1_BAR_DISTANCE",
-    "PAPER1_BRACHIATION_P_T",
-    "PAPER2_BAR_DISTANCES",
-    "PAPER2_BRACHIATION_Q",
     "PAPER2_HOPPER_Q_T1",
     "PAPER2_HOPPER_Q_TF",
     "PAPER2_HOPPER_R",
@@ -29,13 +24,9 @@ __all__ = [
     "MultiPhaseTask",
     "PeriodicTrackingTask",
     "TaskPhase",
-    "brachiation_swingup_task",
-    "brachiation_task",
-    "gripper_cost",
-    "hanging_between_bars",
+    "check_against_model",
     "hopper_gait",
     "hopper_task",
-    "maccepa_brachiation_task",
 ]
 
 
@@ -389,96 +380,7 @@ class MultiPhaseTask:
         return c + self.final_cost(x, t)
 
 
-# ---------------------------------------------------------------------------------------------- brachiation
-#: paper 1's bar spacing (m), models.md §2.3 (S1)
-PAPER1_BAR_DISTANCE = 1.2
-#: paper 1's gripper weight ``P_T`` on ``[r, r']`` (not in the paper; models.md §2.3's checked choice, A)
-PAPER1_BRACHIATION_P_T = (1e3, 1e3, 1e2, 1e2)
-#: paper 2's bar distances ``d_1..d_4`` (m): swing-up, then three locomotion swings (models.md §3.4, S2)
-PAPER2_BAR_DISTANCES = (0.45, 0.40, 0.42, 0.44)
-#: paper 2's via-point and terminal weights ``Q_Tj = Q_Tf`` on ``[r, r']`` (not in the paper; models.md §3.4, A)
-PAPER2_BRACHIATION_Q = (1e4, 1e4, 1e2, 1e2)
-
-
-def _grasps(model: Any, n: int | None) -> tuple[int, ...]:
-    """Indices of ``grasp_1..grasp_n`` in ``model.transitions`` (``n = None``: every ``grasp_j`` in order)."""
-    names = {tr.name for tr in model.transitions}
-    if n is None:
-        n = 0
-        while f"grasp_{n + 1}" in names:
-            n += 1
-    if int(n) != n or n < 1:
-        raise ValueError(f"need at least one bar, got n_bars = {n!r}")
-    missing = [f"grasp_{j}" for j in range(1, int(n) + 1) if f"grasp_{j}" not in names]
-    if missing:
-        raise ValueError(f"{type(model).__name__} has no transitions {missing} (it has {sorted(names)})")
-    return tuple(model.transition_index(f"grasp_{j}") for j in range(1, int(n) + 1))
-
-
-def _bar_targets(model: Any, grasps: Sequence[int], distances: Any, default: Sequence[float]) -> Array:
-    """Bar positions ``(d_j, h_j)`` (m) of the grasps, shape (K, 2): the model's own ``bar_position`` where it
-    has one (``distances``, if given, must agree with it), else ``distances`` (default ``default``) at h = 0."""
-    K = len(grasps)
-    given = None
-    if distances is not None:
-        given = np.asarray(distances, dtype=np.float64).reshape(-1)
-        if given.shape != (K,) or not np.all(np.isfinite(given)) or np.any(given <= 0):
-            raise ValueError(f"distances must be {K} positive numbers (m), got {distances!r}")
-    if hasattr(model, "bar_position"):
-        bars = np.array([np.asarray(model.bar_position(k), dtype=np.float64).reshape(2) for k in grasps])
-        if given is not None and not np.allclose(bars[:, 0], given, rtol=0, atol=1e-12):
-            raise ValueError(f"distances {tuple(given)} differ from the model's bars {tuple(bars[:, 0])}")
-        return bars
-    d = np.asarray(default, dtype=np.float64).reshape(-1) if given is None else given
-    if d.size == 1:
-        d = np.repeat(d, K)
-    if d.shape != (K,):
-        raise ValueError(f"need {K} bar distances, got {d.shape}")
-    return np.stack([d, np.zeros(K)], axis=-1)
-
-
-def gripper_cost(model: Any, mode: int, bar: Any, W: Any) -> TaskSpaceStateCost:
-    """The gripper cost ``(y(x) - y*)^T W (y(x) - y*)`` on ``y = [r, r'] = model.gripper(mode, x)`` with the
-    target ``y* = [d, h, 0, 0]``: the free gripper on the bar ``bar = (d, h)`` (or ``d`` alone, ``h = 0``), at
-    rest (paper 1's terminal cost, paper 2 eq. 39's ``Q_Tj`` terms). ``W``: (4, 4), a diagonal or a scalar."""
-    b = np.asarray(bar, dtype=np.float64).reshape(-1)
-    b = np.r_[b, 0.0] if b.size == 1 else b
-    if b.shape != (2,):
-        raise ValueError(f"bar must be d or (d, h), got {bar!r}")
-    return TaskSpaceStateCost(
-        functools.partial(model.gripper, int(mode)),
-        functools.partial(model.gripper_jacobian, int(mode)),
-        W,
-        np.r_[b, 0.0, 0.0],
-    )
-
-
-def hanging_between_bars(model: Any, distance: float, mode: int = 0, n_iter: int = 50) -> Array:
-    """The state at rest with the robot hanging from the current bar (origin) and its free gripper on the
-    previous bar at ``(-distance, 0)``: ``x = [q1, q2, 0, ...]``, shape (n,), elbow ``q2 < 0`` (models.md §2.3:
-    ``q0 = (-arcsin(d / 2l), -(pi - 2 arcsin(d / 2l)))`` for equal links, ``(-0.6435, -1.8546)`` at d = 1.2 m,
-    l = 1 m). Solved by Newton's method on ``model.gripper``'s position (any link lengths), from the
-    equal-link posture with ``l1 + l2 = |r|`` hanging straight down."""
-    n = model.state_dim
-    x = np.zeros(n)
-    reach = -float(model.gripper(mode, x)[1])
-    s = float(distance) / reach
-    if not 0 < s < 1:
-        raise ValueError(f"the previous bar at {distance} m is out of reach ({reach} m)")
-    target = np.array([-float(distance), 0.0])
-    x[0], x[1] = -np.arcsin(s), -(np.pi - 2.0 * np.arcsin(s))
-    for _ in range(n_iter):
-        res = model.gripper(mode, x)[:2] - target
-        if np.abs(res).max() < 1e-14:
-            break
-        jac = model.gripper_jacobian(mode, x)[:2, :2]
-        x[:2] -= np.linalg.solve(jac, res)
-    if not np.abs(model.gripper(mode, x)[:2] - target).max() < 1e-10 or not x[1] < 0:
-        raise ValueError(f"no hanging posture with the free gripper at {tuple(target)} (reach {reach} m)")
-    return x
-
-
-def _check_against_model(model: Any, task: MultiPhaseTask) -> MultiPhaseTask:
+def check_against_model(model: Any, task: MultiPhaseTask) -> MultiPhaseTask:
     """The task's modes and transitions must be the model's (as :class:`planners.HybridProblem` checks)."""
     if task.state_dim != model.state_dim:
         raise ValueError(f"x0 has {task.state_dim} entries, the model's state {model.state_dim}")
@@ -492,173 +394,6 @@ def _check_against_model(model: Any, task: MultiPhaseTask) -> MultiPhaseTask:
     if task.final_transition is not None and model.transitions[task.final_transition].source != task.phases[-1].mode:
         raise ValueError("the final transition must leave the last phase's mode")
     return task
-
-
-def _swing_task(model: Any, durations: Sequence[float], modes: Sequence[int], grasps: Sequence[int],
-                bars: Array, running: Sequence[Any], W: Any, x0: Array, dt: float, **kw: Any) -> MultiPhaseTask:
-    """One phase per swing ``j`` (mode ``modes[j]``, running cost ``running[j]``): the gripper cost on bar ``j``
-    is the via-point cost charged at the grasp ``T_j^-`` (transition ``grasps[j]``), and for the last swing the
-    terminal cost at ``T_f``; the last grasp is the task's ``final_transition``."""
-    K = len(durations)
-    trs = model.transitions
-    # the grasps of the other bars leaving the swing's mode are not watched: their guards test other bars
-    others = [tuple(k for k in range(len(trs)) if k != grasps[j] and trs[k].source == modes[j]) for j in range(K)]
-    phases = tuple(
-        TaskPhase(modes[j], durations[j], running[j],
-                  via_cost=gripper_cost(model, modes[j], bars[j], W) if j < K - 1 else None,
-                  transition=grasps[j] if j < K - 1 else None, ignored=others[j])
-        for j in range(K)
-    )
-    terminal = gripper_cost(model, modes[-1], bars[-1], W)
-    task = MultiPhaseTask(phases, x0, dt, terminal_cost=terminal, final_transition=grasps[-1], **kw)
-    return _check_against_model(model, task)
-
-
-def brachiation_task(
-    model: Any,
-    T: float = 1.421,
-    dt: float = 0.01,
-    P_T: Any = PAPER1_BRACHIATION_P_T,
-    R: float = 0.1,
-    n_bars: int | None = None,
-    x0: Array | None = None,
-    distances: Any = None,
-) -> MultiPhaseTask:
-    """Paper 1 Sec. III-B, locomotion (models.md §2.3): swing to the next bar in ``T`` seconds,
-    ``J = (y(T) - y*)^T P_T (y(T) - y*) + int_0^T R u^2 dt`` with ``y = [r, r']`` the free gripper
-    (``model.gripper(0, x)``) and ``y* = [d, 0, 0, 0]``.
-
-    One phase per bar, all in mode 0: phase ``j`` runs ``T`` s with the running cost ``R u^2``
-    (:class:`~vsa_envs.costs.QuadraticRunningCost` with ``Q = 0``) and ends at ``grasp_{j+1}``, with the gripper
-    cost on bar ``j+1`` as its via-point cost. The last swing's grasp ends the task: its phase has no
-    ``transition`` (nothing follows), the gripper cost is the task's ``terminal_cost`` (charged at ``T_f``, as in
-    the paper's fixed-``T`` problem and as :func:`planners.individual.phase_problem` expects), and the grasp is
-    the task's ``final_transition`` (an event-based env ends the episode there). A one-bar task (the paper's) is
-    thus ``phases = (TaskPhase(0, T, R u^2),)``, ``terminal_cost = gripper cost``, ``final_transition = grasp_1``.
-
-    Weights: ``T = 1.421`` s is paper 1's optimum (S1); ``R = 0.1`` and ``P_T = diag(1e3, 1e3, 1e2, 1e2)`` are
-    **not in the paper**: models.md §2.3's values (A, checked to reproduce S1's J(T) to a few per cent).
-
-    Args:
-        model: a brachiator with ``gripper(mode, x) (..., 4)``, ``gripper_jacobian(mode, x) (..., 4, n)`` and
-            transitions ``grasp_1..grasp_K`` (e.g. :class:`vsa_envs.models.brachiation.TorqueBrachiator`).
-        T: duration of each swing (s).
-        dt: control step (s).
-        P_T: gripper weight (4, 4), a diagonal or a scalar.
-        R: torque weight (1/(N m)^2 s).
-        n_bars: swings (grasps) in the task; ``None``: one per ``grasp_j`` of the model.
-        x0: start; default at rest hanging from the bar at the origin with the free gripper on the previous bar,
-            the first spacing ``d_1`` behind (models.md §2.3: ``(-0.6435, -1.8546, 0, 0)`` at 1.2 m), computed by
-            :func:`hanging_between_bars` from the model's gripper.
-        distances: bar spacings (m); default: the model's ``bar_position`` (one definition of the ladder; if
-            given, they must agree with it), or 1.2 m (S1) for a model without bar positions.
-    """
-    grasps = _grasps(model, n_bars)
-    K = len(grasps)
-    bars = _bar_targets(model, grasps, distances, (PAPER1_BAR_DISTANCE,))
-    x0 = hanging_between_bars(model, float(bars[0, 0])) if x0 is None else np.asarray(x0, dtype=np.float64)
-    n = model.state_dim
-    running = QuadraticRunningCost(np.zeros((n, n)), R)  # R u^2 (paper 1 eq. 8 with Q = 0)
-    return _swing_task(model, [T] * K, [0] * K, grasps, bars, [running] * K, P_T, x0, dt)
-
-
-def brachiation_swingup_task(
-    model: Any,
-    T: float = 4.437,
-    w_T: float = 10.0,
-    dt: float = 0.01,
-    P_T: Any = PAPER1_BRACHIATION_P_T,
-    R: float = 0.1,
-    x0: Array | None = None,
-    distance: float | None = None,
-) -> MultiPhaseTask:
-    """Paper 1 Sec. III-B, swing-up (models.md §2.3): from rest hanging from one bar (``q = 0``), reach the next
-    bar, ``J = (y(T) - y*)^T P_T (y(T) - y*) + int_0^T R u^2 dt + w_T T``.
-
-    One phase in mode 0 of ``T`` s (the one-bar form of :func:`brachiation_task`: terminal gripper cost,
-    ``final_transition = grasp_1``), the time cost ``w_T T`` as the task's ``time_weight`` (charged on ``T_f = T``).
-
-    Weights: ``w_T = 10`` and ``T = 4.437`` s (the optimum) are paper 1's (S1); ``R = 0.1`` and
-    ``P_T = diag(1e3, 1e3, 1e2, 1e2)`` are models.md's (A, not in the paper); the bar at 1.2 m (as in locomotion) is
-    **assumed** (models.md: S1 does not state it); default ``distance``: the model's first bar, else 1.2 m.
-    """
-    grasps = _grasps(model, 1)
-    bars = _bar_targets(model, grasps, None if distance is None else (distance,), (PAPER1_BAR_DISTANCE,))
-    x0 = np.zeros(model.state_dim) if x0 is None else np.asarray(x0, dtype=np.float64)
-    n = model.state_dim
-    running = QuadraticRunningCost(np.zeros((n, n)), R)  # R u^2
-    return _swing_task(model, [T], [0], grasps, bars, [running], P_T, x0, dt, time_weight=float(w_T))
-
-
-def maccepa_brachiation_task(
-    model: Any,
-    times: Any = (2.073, 2.852, 3.463, 4.230),
-    dt: float = 0.01,
-    Q: Any = PAPER2_BRACHIATION_Q,
-    R1: Any = 1e-4,
-    R2: float = 1e-3,
-    w_T: float = 10.0,
-    x0: Array | None = None,
-    distances: Any = None,
-) -> MultiPhaseTask:
-    """Paper 2 Sec. IV-B, eq. (39) (models.md §3.4): the MACCEPA brachiator swings up to a bar ``d_1 = 0.45`` m
-    away, then swings on to bars 0.40, 0.42 and 0.44 m further::
-
-        J = (y(T_f) - y_f*)^T Q_Tf (y(T_f) - y_f*) + sum_{j=1}^{3} (y(T_j^-) - y_j*)^T Q_Tj (y(T_j^-) - y_j*)
-            + int_0^{T_f} (u^T R1 u + R2 F^2) dt + w_T T_1
-
-    Phases ``j = 0..K-1`` (``K = len(times)``, 4 by default) in modes 0, 1, 0, 1 (``set_1`` / ``set_2``, the
-    link set flips at each grasp), ending at ``grasp_1..grasp_{K-1}``; running cost
-    :class:`~vsa_envs.costs.SpringForceRunningCost` on ``model.spring_force(mode, x)``; via-point costs
-    :func:`gripper_cost` on ``y = model.gripper(mode, x)`` with ``y_j* = (d_j, 0, 0, 0)`` at each grasp, and the
-    terminal cost on the last bar at ``T_f`` (the last grasp, ``grasp_K``, is ``final_transition``).
-
-    The time cost is ``w_T T_1``, the swing-up's duration only (paper 2 eq. 39), not ``w_T T_f``: it is the task's
-    ``phase_time_weights = (w_T, 0, ..., 0)`` (``time_weight = 0``); the env charges
-    :meth:`MultiPhaseTask.phase_time_cost` when phase 0 ends, a planner passes ``task.time_weights``.
-
-    Weights: ``times`` are paper 2's optimised ``T_1, T_2, T_3, T_f`` (S2); the distances are S2's (bars at one
-    height: A); ``Q_Tj = Q_Tf = diag(1e4, 1e4, 1e2, 1e2)``, ``R1 = 1e-4 I``, ``R2 = 1e-3`` and ``w_T = 10`` are
-    **not in the paper**: models.md §3.4's assumptions (``w_T = 10`` is paper 1's swing-up value); the start
-    ``x0 = 0`` (hanging at rest, servos at 0) is assumed too (A). The gripper weights are Bryson's rule for a
-    1 cm miss and a 0.1 m/s arrival (each costs 1): kept (assumed), because a *converged* swing-up reaches the
-    bar with them (0.1 cm off, 0.006 m/s, effort 1.4 at ``T_1 = 2`` s, dt 0.05 s): a 1 cm miss costs about
-    as much as the whole swing-up's effort, far more than it saves. A plan that ends centimetres off the bar
-    is an iLQR stopped by its iteration limit (the swing-up needs ~250 iterations), not this optimum.
-
-    Args:
-        model: a MACCEPA brachiator with ``gripper``, ``gripper_jacobian``, ``spring_force(mode, x) (...)``,
-            ``spring_force_gradient(mode, x) (..., n)`` and transitions ``grasp_j`` from mode ``(j-1) % 2`` to
-            ``j % 2`` (e.g. :class:`vsa_envs.models.brachiation.MACCEPABrachiator`).
-        times: ``(T_1, ..., T_f)`` (s), increasing.
-        dt: control step (s).
-        Q: gripper weight (4, 4), a diagonal or a scalar, at every grasp.
-        R1: servo command weight, (m, m) or a scalar (times ``I_m``).
-        R2: spring force weight (1/N^2).
-        w_T: weight of the swing-up time ``T_1``.
-        x0: start, shape (n,); default 0.
-        distances: the bars ``d_j`` (m); default: the model's ``bar_position`` (if given, they must agree with it),
-            or :data:`PAPER2_BAR_DISTANCES` for a model without bar positions.
-    """
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    d = np.diff(np.r_[0.0, t])
-    if t.size < 1 or np.any(d <= 0) or not np.all(np.isfinite(d)):
-        raise ValueError(f"times must be finite and increasing from 0, got {times!r}")
-    K = t.size
-    grasps = _grasps(model, K)
-    bars = _bar_targets(model, grasps, distances, PAPER2_BAR_DISTANCES[:K])
-    m, n = model.control_dim, model.state_dim
-    r1 = np.asarray(R1, dtype=np.float64)
-    r1 = r1 * np.eye(m) if r1.ndim == 0 else r1
-    modes = [j % 2 for j in range(K)]
-    running = {
-        i: SpringForceRunningCost(r1, R2, functools.partial(model.spring_force, i),
-                                  functools.partial(model.spring_force_gradient, i), n=n)  # eq. (39)
-        for i in set(modes)
-    }
-    x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=np.float64)
-    w = (float(w_T),) + (0.0,) * (K - 1)  # w_T T_1 (eq. 39)
-    return _swing_task(model, d, modes, grasps, bars, [running[i] for i in modes], Q, x0, dt, phase_time_weights=w)
 
 
 #: paper 2 Sec. IV-C's optimised flight time ``T_1`` and cycle ``T_f`` (s)
@@ -742,4 +477,4 @@ def hopper_task(
         phases.append(TaskPhase(1, stance, running, via_cost=None if last else periodic,
                                 transition=None if last else lo))  # fmt: skip
     task = MultiPhaseTask(tuple(phases), x0, dt, terminal_cost=periodic, final_transition=lo, cycle=2)
-    return _check_against_model(model, task)
+    return check_against_model(model, task)
