@@ -53,7 +53,7 @@ EXTRAS = {
     "matplotlib": "render",
     "pygame": "render",
     "moviepy": "render",
-    "numba": "fast",
+    "yaml": "rl",
     "tensorboard": "tensorboard",
     "ray": "ray",
     "optuna": "zoo",
@@ -99,17 +99,19 @@ def parser(
     prog: str | None = None,
     out_default: str | Path = "outputs",
     fast_help: str = "coarser settings for a quick run (same quantities)",
+    out_help: str = "folder for the figures",
 ) -> argparse.ArgumentParser:
     """The common options ``--fast``, ``--json PATH``, ``--out DIR``, ``--no-figures``.
 
-    ``epilog`` is printed after the options in ``--help`` (the index of the figures a script writes).
+    ``epilog`` is printed after the options in ``--help`` (the index of the figures a script writes); ``out_help``
+    says what ``--out`` receives.
     """
     p = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog, formatter_class=_HelpFormatter)
     p.add_argument("--fast", action="store_true", help=fast_help)
     p.add_argument(
         "--json", type=Path, default=None, metavar="PATH", help="also write the results as JSON records to PATH"
     )
-    p.add_argument("--out", type=Path, default=Path(out_default), metavar="DIR", help="folder for the figures")
+    p.add_argument("--out", type=Path, default=Path(out_default), metavar="DIR", help=out_help)
     p.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
     return p
 

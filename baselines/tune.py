@@ -4,7 +4,7 @@ pruning on intermediate evaluations, a stated trial budget; the search space and
 Usage::
 
     python -m baselines.tune --env vsa_envs/PendulumVSA-v0 --algo sac --trials 10 --timesteps 8000 \
-        [--evaluations 4] [--eval-episodes 5] [--timeout S] [--seed 0] [--out baselines/tuning] [--storage URL]
+        [--evaluations 4] [--eval-episodes 5] [--timeout S] [--seed 0] [--out outputs/tuning] [--storage URL]
 
 A trial trains ``algo`` on ``env`` for ``--timesteps`` steps with :func:`baselines.hyperparams.config_for`'s
 settings updated by the trial's sample (:data:`SEARCH_SPACES`), evaluates the true cost ``J = -return`` of
@@ -15,7 +15,8 @@ minimise). Trial 0 is the hand-set configuration of :mod:`baselines.hyperparams`
 search beat it at the same budget. The study lives in an SQLite file (``--storage``, default
 ``outputs/tuning/<EnvName>_<algo>.db``, untracked): rerunning the command adds trials up to ``--trials`` in all.
 
-Written to ``--out`` (default ``baselines/tuning/``, tracked): ``<EnvName>_<algo>.json`` (the command, the
+Written to ``--out`` (default ``outputs/tuning/``, untracked; the shipped studies are in :data:`SHIPPED`,
+``baselines/tuning/``, which ``--out baselines/tuning`` updates): ``<EnvName>_<algo>.json`` (the command, the
 budget, the search space, the best trial, every trial with its parameters, state, value, intermediate values and
 time) and ``summary.md`` (one row per study in the folder). A trial's budget is a fraction of the final one, so
 the best trial is validated: trained at the final budget, it is adopted only if it beats the hand-set
@@ -42,8 +43,11 @@ __all__ = ["SEARCH_SPACES", "TUNE_EVAL_SEED", "adopted_overrides", "main", "samp
 
 #: the evaluation seed of tuning (the final evaluation uses 1000, the learning curves 3000)
 TUNE_EVAL_SEED = 2000
-DEFAULT_OUT = Path(__file__).resolve().parent / "tuning"
+#: the shipped studies (tracked): written only when asked for, ``--out baselines/tuning``
+SHIPPED = Path(__file__).resolve().parent / "tuning"
 DEFAULT_STORAGE_DIR = Path("outputs/tuning")
+#: where a run writes its study record and summary by default (untracked, beside the SQLite study)
+DEFAULT_OUT = DEFAULT_STORAGE_DIR
 
 #: the search space of each algorithm: ``{name: ("categorical", choices) | ("log", low, high)}``. Names are
 #: :class:`baselines.hyperparams.SACConfig` / ``PPOConfig`` fields, except ``net_arch`` (``"small"`` = (64, 64),
@@ -317,6 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = common_parser(
         __doc__.split("\n")[0], prog="python -m baselines.tune", out_default=DEFAULT_OUT,
         fast_help="a smoke run: 2 trials of 500 steps, 2 evaluations of 1 episode",
+        out_help=f"folder of the study's JSON record and summary.md (default {DEFAULT_OUT}; the shipped studies: "
+                 "baselines/tuning)",
     )  # fmt: skip
     parser.set_defaults(out=DEFAULT_OUT)
     parser.add_argument("--env", required=True, metavar="ID", help="registered id, e.g. vsa_envs/PendulumVSA-v0")

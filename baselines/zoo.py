@@ -138,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         "--check", action="store_true", help="write nothing; exit 1 if the files in --out are not up to date"
     )
     args = parser.parse_args(argv)
+    from baselines.reporting import require
+
+    require("yaml", "the zoo files")  # PyYAML: in the rl extra
     if args.check:
         stale = stale_zoo_files(args.out)
         for path in stale:

@@ -104,4 +104,7 @@ def main() -> dict[str, float]:
 
 
 if __name__ == "__main__":
+    import argparse
+
+    argparse.ArgumentParser(description=__doc__.split("\n")[0], prog="python scripts/example_own_robot.py").parse_args()
     main()

@@ -107,3 +107,13 @@ def test_scripts_is_not_an_installed_package():
         check=True,
     )
     assert out.stdout.strip() == "None"
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "scripts").glob("*.py") if p.name != "__init__.py"))
+def test_help_never_runs_a_job(script: str) -> None:
+    """``--help`` of every script prints its usage and exits 0 at once (``example_own_robot.py --help`` once ran the
+    example)."""
+    p = subprocess.run([sys.executable, f"scripts/{script}", "--help"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("usage:") and "planned J" not in p.stdout
