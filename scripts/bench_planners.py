@@ -159,8 +159,8 @@ def brachiation_problem():
 
 def hopper_problem():
     """Paper 2's one hopping cycle at the paper's times and the passive gait's command."""
+    from vsa_envs.envs.hopper import hopper_task
     from vsa_envs.models import VSAHopper
-    from vsa_envs.tasks import hopper_task
 
     model = VSAHopper()
     p = model.params

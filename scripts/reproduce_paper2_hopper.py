@@ -73,8 +73,8 @@ from planners.agent import OCAgent, Plan
 from planners.individual import solve_individually
 from planners.initial_guess import resample_controls
 from planners.temporal import TemporalOptions, optimize_times
+from vsa_envs.envs.hopper import PAPER2_HOPPER_TIMES, hopper_gait, hopper_task
 from vsa_envs.models.hopper import VSAHopper, run_strides
-from vsa_envs.tasks import PAPER2_HOPPER_TIMES, hopper_gait, hopper_task
 
 PAPER = {
     "complete": {"T1": 0.410, "Tf": 0.487, "J": 1.624},

@@ -262,8 +262,8 @@ def _hopper_cycle_agent(layout_phase: bool = True, n_hops: int = 3) -> OCAgent:
     on the hopper task of ``n_hops`` hops (``cycle = 2``); observation ``[x (10), mode one-hot (2), phase,
     phase_time, time]`` (without the phase feature if not ``layout_phase``)."""
     from vsa_envs.envs.base import ObservationLayout
+    from vsa_envs.envs.hopper import hopper_task
     from vsa_envs.models.hopper import VSAHopper
-    from vsa_envs.tasks import hopper_task
 
     model = VSAHopper()
     task = hopper_task(model, n_hops=n_hops, x0=np.r_[0.0, 0.75, np.zeros(8)])
@@ -336,8 +336,8 @@ class _CyclicEnv:
 
     def __init__(self):
         from vsa_envs.envs.base import ObservationLayout
+        from vsa_envs.envs.hopper import hopper_task
         from vsa_envs.models.hopper import VSAHopper
-        from vsa_envs.tasks import hopper_task
 
         self.unwrapped = self
         self.model = VSAHopper()

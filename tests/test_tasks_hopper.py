@@ -7,8 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vsa_envs.envs.hopper import PAPER2_HOPPER_Q_T1, hopper_gait, hopper_task
 from vsa_envs.models import VSAHopper
-from vsa_envs.tasks import PAPER2_HOPPER_Q_T1, MultiPhaseTask, hopper_gait, hopper_task
+from vsa_envs.tasks import MultiPhaseTask
 
 
 @pytest.fixture(scope="module")

@@ -2,31 +2,32 @@
 
 An env exposes its task as ``env.unwrapped.task``; a planner builds its optimal-control problem
 from ``env.unwrapped.model`` and this object, so both optimise and score the same cost.
+
+Only what is generic is here: :class:`PeriodicTrackingTask`, :class:`TaskPhase`, :class:`MultiPhaseTask` and
+:func:`check_against_model`. Each robot's task builders and constants are beside the robot, in its env module:
+:func:`~vsa_envs.envs.pendulum.pendulum_temporal_task` / :func:`~vsa_envs.envs.pendulum.pendulum_stiffness_tasks`
+(:mod:`vsa_envs.envs.pendulum`), :func:`~vsa_envs.envs.linear_switching.linear_switching_task`,
+:func:`~vsa_envs.envs.brachiation.brachiation_task` and its kin (:mod:`vsa_envs.envs.brachiation`),
+:func:`~vsa_envs.envs.hopper.hopper_task` (:mod:`vsa_envs.envs.hopper`). The planners need none of them (they take
+``env.unwrapped.task``, or a task a script builds), so nothing here imports an env.
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
 
-from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, TaskSpaceStateCost
+from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost
 from vsa_envs.models.hybrid import Array
 from vsa_envs.primitives import PeriodicPrimitive
 
 __all__ = [
-    "PAPER2_HOPPER_Q_T1",
-    "PAPER2_HOPPER_Q_TF",
-    "PAPER2_HOPPER_R",
-    "PAPER2_HOPPER_TIMES",
     "MultiPhaseTask",
     "PeriodicTrackingTask",
     "TaskPhase",
     "check_against_model",
-    "hopper_gait",
-    "hopper_task",
 ]
 
 
@@ -381,7 +382,8 @@ class MultiPhaseTask:
 
 
 def check_against_model(model: Any, task: MultiPhaseTask) -> MultiPhaseTask:
-    """The task's modes and transitions must be the model's (as :class:`planners.HybridProblem` checks)."""
+    """``task``, after checking that its modes and transitions are ``model``'s (as :class:`planners.HybridProblem`
+    checks): a ``ValueError`` otherwise. What every robot's task builder ends with."""
     if task.state_dim != model.state_dim:
         raise ValueError(f"x0 has {task.state_dim} entries, the model's state {model.state_dim}")
     for j, ph in enumerate(task.phases):
@@ -394,87 +396,3 @@ def check_against_model(model: Any, task: MultiPhaseTask) -> MultiPhaseTask:
     if task.final_transition is not None and model.transitions[task.final_transition].source != task.phases[-1].mode:
         raise ValueError("the final transition must leave the last phase's mode")
     return task
-
-
-#: paper 2 Sec. IV-C's optimised flight time ``T_1`` and cycle ``T_f`` (s)
-PAPER2_HOPPER_TIMES = (0.410, 0.487)
-#: ``Q_Tf`` on ``[x, y, theta, phi, r, x', y', theta', phi', r']`` (A, models.md §4.7): ``x`` advances a stride
-#: and ``r, r'`` are reset at lift-off, so they get no weight
-PAPER2_HOPPER_Q_TF = (0.0, 100.0, 100.0, 100.0, 0.0, 10.0, 10.0, 10.0, 10.0, 0.0)
-#: ``(Q_T1,1, Q_T1,2)``: foot height and ``mu^2`` at touchdown (A, models.md §4.7)
-PAPER2_HOPPER_Q_T1 = (1e4, 10.0)
-#: ``R`` on ``[u1, u2, u3, u4]`` (A, models.md §4.7: "small weights on u3, u4")
-PAPER2_HOPPER_R = (1e-2, 1e-5, 1e-4, 1e-10)
-
-
-@functools.lru_cache(maxsize=8)
-def hopper_gait(params: Any) -> Any:
-    """The passive gait of ``params`` (:func:`vsa_envs.models.hopper.passive_gait`, variant B, polished),
-    cached per parameter set (a pure function of the frozen params; ~3 s to compute)."""
-    from vsa_envs.models.hopper import passive_gait
-
-    return passive_gait(params, multipliers=False)
-
-
-def hopper_task(
-    model: Any,
-    n_hops: int = 1,
-    times: Any = PAPER2_HOPPER_TIMES,
-    dt: float = 0.001,
-    Q_T1: Any = PAPER2_HOPPER_Q_T1,
-    Q_Tf: Any = PAPER2_HOPPER_Q_TF,
-    R: Any = PAPER2_HOPPER_R,
-    x0: Array | None = None,
-) -> MultiPhaseTask:
-    """Paper 2 Sec. IV-C, eqs. (44)-(45): ``n_hops`` hopping cycles from the lift-off state ``x0``::
-
-        J = (x(T_f) - x0)^T Q_Tf (x(T_f) - x0) + Psi(x(T_1^-)) + int_0^{T_f} u^T R u dt       (44)
-        Psi(x) = Q_T1,1 y_foot(x)^2 + Q_T1,2 mu(x)^2                                           (45)
-
-    One cycle is a flight phase (mode 0, ``T_1``, ending at ``touchdown`` with ``Psi`` as its via-point cost)
-    and a stance phase (mode 1, ``T_f - T_1``, ending at ``liftoff``). With ``n_hops > 1`` the cycle repeats
-    (the multi-hop run of Sec. IV-C-3): each lift-off but the last charges the periodicity term as a via-point
-    cost, the last lift-off (``final_transition``) the same term as the terminal cost; ``cycle = 2``, so a planner
-    optimises :meth:`MultiPhaseTask.first_cycle` (paper 2's problem, the same as ``n_hops = 1``) and an agent
-    runs it hop after hop.
-
-    Weights and start: ``times`` are paper 2's optimised ``T_1 = 0.410``, ``T_f = 0.487`` s; ``Q_T1``, ``Q_Tf``
-    and ``R`` are **not in the paper** (models.md §4.7's assumptions: :data:`PAPER2_HOPPER_Q_T1`,
-    :data:`PAPER2_HOPPER_Q_TF`, :data:`PAPER2_HOPPER_R`); ``x0`` defaults to the lift-off state of the passive
-    gait at ``x0' = 2`` m/s, ``theta0 = -6 deg`` (paper 2; models.md §4.8, :func:`hopper_gait`). ``x`` gets no
-    periodicity weight, so every hop has the same target.
-
-    Args:
-        model: a hopper with ``touchdown_outputs``, ``touchdown_outputs_jacobian`` and transitions
-            ``touchdown`` (0 -> 1), ``liftoff`` (1 -> 0) (:class:`vsa_envs.models.hopper.VSAHopper`).
-        n_hops: cycles, >= 1.
-        times: ``(T_1, T_f)`` (s) of one cycle, increasing.
-        dt: control / cost step (s).
-        Q_T1: ``(Q_T1,1, Q_T1,2)``.
-        Q_Tf: periodicity weight, (10,) diagonal or (10, 10).
-        R: control weight, (4,) diagonal or (4, 4).
-        x0: lift-off start, shape (10,), in flight form (``r = r0``, ``r' = 0``).
-    """
-    if int(n_hops) != n_hops or n_hops < 1:
-        raise ValueError(f"n_hops must be a positive integer, got {n_hops!r}")
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    if t.shape != (2,) or not (0 < t[0] < t[1]) or not np.all(np.isfinite(t)):
-        raise ValueError(f"times must be (T_1, T_f) with 0 < T_1 < T_f, got {times!r}")
-    n = model.state_dim
-    td, lo = model.transition_index("touchdown"), model.transition_index("liftoff")
-    x0 = np.asarray(hopper_gait(model.params).x0 if x0 is None else x0, dtype=np.float64)
-    r = np.asarray(R, dtype=np.float64)
-    running = QuadraticRunningCost(np.zeros((n, n)), np.diag(r) if r.ndim == 1 else r)  # u^T R u (eq. 44)
-    touchdown = TaskSpaceStateCost(model.touchdown_outputs, model.touchdown_outputs_jacobian,
-                                   np.diag(np.asarray(Q_T1, dtype=np.float64)), np.zeros(2))  # Psi (eq. 45)
-    q = np.asarray(Q_Tf, dtype=np.float64)
-    periodic = QuadraticStateCost(np.diag(q) if q.ndim == 1 else q, x0)  # (x(T_f) - x0)^T Q_Tf (...) (eq. 44)
-    flight, stance = float(t[0]), float(t[1] - t[0])
-    phases: list[TaskPhase] = []
-    for k in range(int(n_hops)):
-        last = k == n_hops - 1
-        phases.append(TaskPhase(0, flight, running, via_cost=touchdown, transition=td))
-        phases.append(TaskPhase(1, stance, running, via_cost=None if last else periodic,
-                                transition=None if last else lo))  # fmt: skip
-    task = MultiPhaseTask(tuple(phases), x0, dt, terminal_cost=periodic, final_transition=lo, cycle=2)
-    return check_against_model(model, task)

@@ -7,33 +7,46 @@
 =====================================  ==========================================================================
 
 The model is :class:`vsa_envs.models.hopper.VSAHopper` (``models.md`` §4), the task
-:func:`vsa_envs.tasks.hopper_task` (paper 2 eqs. 44-45, repeated hop after hop), the start the lift-off state of
-the passive gait :func:`vsa_envs.tasks.hopper_gait`. :class:`HopperVSAVectorEnv` is the native vector env.
+:func:`hopper_task` (paper 2 eqs. 44-45, repeated hop after hop), the start the lift-off state of
+the passive gait :func:`hopper_gait`. :class:`HopperVSAVectorEnv` is the native vector env.
+
+The robot is in two places: its model, :mod:`vsa_envs.models.hopper` (with the passive gait search,
+:func:`~vsa_envs.models.hopper.passive_gait`), and this file, which holds everything else of it: the task builder
+:func:`hopper_task` with its weights (``PAPER2_HOPPER_*``) and the cached gait :func:`hopper_gait`, the pushes, the
+env, its vector twin and :class:`HopperRenderer`. The generic task classes are in :mod:`vsa_envs.tasks`. A planner
+reads the task from ``env.unwrapped.task``; the reproductions and tests that plan without an env import
+:func:`hopper_task` from here.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, TaskSpaceStateCost
 from vsa_envs.envs.base import HybridTaskEnv, HybridTaskVectorEnv, make_params, positive
 from vsa_envs.envs.rows import PhysicsStep, Rows
 from vsa_envs.models.hopper import FLIGHT, STANCE, HopperParams, PassiveGait, VSAHopper
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.simulator import Event
-from vsa_envs.tasks import (
-    PAPER2_HOPPER_Q_T1,
-    PAPER2_HOPPER_Q_TF,
-    PAPER2_HOPPER_R,
-    PAPER2_HOPPER_TIMES,
-    hopper_gait,
-    hopper_task,
-)
+from vsa_envs.tasks import MultiPhaseTask, TaskPhase, check_against_model
 
-__all__ = ["PAPER2_PUSHES", "HopperVSAEnv", "HopperVSAVectorEnv"]
+__all__ = [
+    "PAPER2_HOPPER_Q_T1",
+    "PAPER2_HOPPER_Q_TF",
+    "PAPER2_HOPPER_R",
+    "PAPER2_HOPPER_TIMES",
+    "PAPER2_PUSHES",
+    "HopperRenderer",
+    "HopperVSAEnv",
+    "HopperVSAVectorEnv",
+    "hopper_gait",
+    "hopper_task",
+]
 
 #: paper 2 Sec. IV-C-3b's pushes as ``(start (s), F_push (N), duration (s))``: +150 N at 1 s, -250 N at 2 s, 0.05 s
 #: each (models.md §4.6; horizontal at the hip, assumed)
@@ -58,6 +71,92 @@ def _pushes(schedule: Any) -> tuple[tuple[float, float, float], ...]:
     return tuple(out)
 
 
+# ---------------------------------------------------------------------------------------------- the task
+#: paper 2 Sec. IV-C's optimised flight time ``T_1`` and cycle ``T_f`` (s)
+PAPER2_HOPPER_TIMES = (0.410, 0.487)
+#: ``Q_Tf`` on ``[x, y, theta, phi, r, x', y', theta', phi', r']`` (A, models.md §4.7): ``x`` advances a stride
+#: and ``r, r'`` are reset at lift-off, so they get no weight
+PAPER2_HOPPER_Q_TF = (0.0, 100.0, 100.0, 100.0, 0.0, 10.0, 10.0, 10.0, 10.0, 0.0)
+#: ``(Q_T1,1, Q_T1,2)``: foot height and ``mu^2`` at touchdown (A, models.md §4.7)
+PAPER2_HOPPER_Q_T1 = (1e4, 10.0)
+#: ``R`` on ``[u1, u2, u3, u4]`` (A, models.md §4.7: "small weights on u3, u4")
+PAPER2_HOPPER_R = (1e-2, 1e-5, 1e-4, 1e-10)
+
+
+@functools.lru_cache(maxsize=8)
+def hopper_gait(params: Any) -> Any:
+    """The passive gait of ``params`` (:func:`vsa_envs.models.hopper.passive_gait`, variant B, polished),
+    cached per parameter set (a pure function of the frozen params; ~3 s to compute)."""
+    from vsa_envs.models.hopper import passive_gait
+
+    return passive_gait(params, multipliers=False)
+
+
+def hopper_task(
+    model: Any,
+    n_hops: int = 1,
+    times: Any = PAPER2_HOPPER_TIMES,
+    dt: float = 0.001,
+    Q_T1: Any = PAPER2_HOPPER_Q_T1,
+    Q_Tf: Any = PAPER2_HOPPER_Q_TF,
+    R: Any = PAPER2_HOPPER_R,
+    x0: Array | None = None,
+) -> MultiPhaseTask:
+    """Paper 2 Sec. IV-C, eqs. (44)-(45): ``n_hops`` hopping cycles from the lift-off state ``x0``::
+
+        J = (x(T_f) - x0)^T Q_Tf (x(T_f) - x0) + Psi(x(T_1^-)) + int_0^{T_f} u^T R u dt       (44)
+        Psi(x) = Q_T1,1 y_foot(x)^2 + Q_T1,2 mu(x)^2                                           (45)
+
+    One cycle is a flight phase (mode 0, ``T_1``, ending at ``touchdown`` with ``Psi`` as its via-point cost)
+    and a stance phase (mode 1, ``T_f - T_1``, ending at ``liftoff``). With ``n_hops > 1`` the cycle repeats
+    (the multi-hop run of Sec. IV-C-3): each lift-off but the last charges the periodicity term as a via-point
+    cost, the last lift-off (``final_transition``) the same term as the terminal cost; ``cycle = 2``, so a planner
+    optimises :meth:`MultiPhaseTask.first_cycle` (paper 2's problem, the same as ``n_hops = 1``) and an agent
+    runs it hop after hop.
+
+    Weights and start: ``times`` are paper 2's optimised ``T_1 = 0.410``, ``T_f = 0.487`` s; ``Q_T1``, ``Q_Tf``
+    and ``R`` are **not in the paper** (models.md §4.7's assumptions: :data:`PAPER2_HOPPER_Q_T1`,
+    :data:`PAPER2_HOPPER_Q_TF`, :data:`PAPER2_HOPPER_R`); ``x0`` defaults to the lift-off state of the passive
+    gait at ``x0' = 2`` m/s, ``theta0 = -6 deg`` (paper 2; models.md §4.8, :func:`hopper_gait`). ``x`` gets no
+    periodicity weight, so every hop has the same target.
+
+    Args:
+        model: a hopper with ``touchdown_outputs``, ``touchdown_outputs_jacobian`` and transitions
+            ``touchdown`` (0 -> 1), ``liftoff`` (1 -> 0) (:class:`vsa_envs.models.hopper.VSAHopper`).
+        n_hops: cycles, >= 1.
+        times: ``(T_1, T_f)`` (s) of one cycle, increasing.
+        dt: control / cost step (s).
+        Q_T1: ``(Q_T1,1, Q_T1,2)``.
+        Q_Tf: periodicity weight, (10,) diagonal or (10, 10).
+        R: control weight, (4,) diagonal or (4, 4).
+        x0: lift-off start, shape (10,), in flight form (``r = r0``, ``r' = 0``).
+    """
+    if int(n_hops) != n_hops or n_hops < 1:
+        raise ValueError(f"n_hops must be a positive integer, got {n_hops!r}")
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.shape != (2,) or not (0 < t[0] < t[1]) or not np.all(np.isfinite(t)):
+        raise ValueError(f"times must be (T_1, T_f) with 0 < T_1 < T_f, got {times!r}")
+    n = model.state_dim
+    td, lo = model.transition_index("touchdown"), model.transition_index("liftoff")
+    x0 = np.asarray(hopper_gait(model.params).x0 if x0 is None else x0, dtype=np.float64)
+    r = np.asarray(R, dtype=np.float64)
+    running = QuadraticRunningCost(np.zeros((n, n)), np.diag(r) if r.ndim == 1 else r)  # u^T R u (eq. 44)
+    touchdown = TaskSpaceStateCost(model.touchdown_outputs, model.touchdown_outputs_jacobian,
+                                   np.diag(np.asarray(Q_T1, dtype=np.float64)), np.zeros(2))  # Psi (eq. 45)
+    q = np.asarray(Q_Tf, dtype=np.float64)
+    periodic = QuadraticStateCost(np.diag(q) if q.ndim == 1 else q, x0)  # (x(T_f) - x0)^T Q_Tf (...) (eq. 44)
+    flight, stance = float(t[0]), float(t[1] - t[0])
+    phases: list[TaskPhase] = []
+    for k in range(int(n_hops)):
+        last = k == n_hops - 1
+        phases.append(TaskPhase(0, flight, running, via_cost=touchdown, transition=td))
+        phases.append(TaskPhase(1, stance, running, via_cost=None if last else periodic,
+                                transition=None if last else lo))  # fmt: skip
+    task = MultiPhaseTask(tuple(phases), x0, dt, terminal_cost=periodic, final_transition=lo, cycle=2)
+    return check_against_model(model, task)
+
+
+# ---------------------------------------------------------------------------------------------- the env
 class HopperVSAEnv(HybridTaskEnv):
     r"""Hop ``n_hops`` times with paper 2's VSA one-legged hopper (Sec. IV-C, eqs. 40-46).
 
@@ -71,7 +170,7 @@ class HopperVSAEnv(HybridTaskEnv):
     foot height ``y - r0 cos(theta)`` falls through 0 (the rigid impact map, models.md §4.4: ``mu+ = 0``, energy
     ``mu-^2 / (2 sigma)`` lost), **lift-off** when ``r - r0`` rises through 0 (models.md §4.5); both are located
     inside the control step by the simulator (event-based switching, default). Each hop is a flight phase and a
-    stance phase of :func:`vsa_envs.tasks.hopper_task`; the episode succeeds at the ``n_hops``-th lift-off.
+    stance phase of :func:`hopper_task`; the episode succeeds at the ``n_hops``-th lift-off.
     Parameters, limits and thresholds are :class:`vsa_envs.models.hopper.HopperParams` (models.md §4.7, all
     **assumed**: the Ahmadi-Buehler table was not retrieved), chosen so that an exact passive gait exists at paper
     2's lift-off condition (``x' = 2`` m/s, ``theta = -6 deg``, flight 0.410 s, stance 0.080 s; models.md §4.8).
@@ -123,7 +222,7 @@ class HopperVSAEnv(HybridTaskEnv):
 
     ## Starting State
 
-    The lift-off state of the polished passive gait (:func:`vsa_envs.tasks.hopper_gait`, models.md §4.8):
+    The lift-off state of the polished passive gait (:func:`hopper_gait`, models.md §4.8):
     ``x0 = [0, 0.745891, -0.104720, 0.020948, 0.75, 2, 2.010363, -2.371871, 0.474356, 0]`` for the defaults, in
     flight, foot on the ground. :attr:`gait` holds that gait.
 
