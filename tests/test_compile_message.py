@@ -10,24 +10,20 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 from _cli import ROOT
 
 from planners import _kernels
 
-pytestmark = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="numba is not installed")
-
 _CODE = """
-from planners._kernels import compile_pending, get_backend
+from planners._kernels import announce_compile, compile_pending
 print(compile_pending())
-get_backend()
-get_backend("numba")
-get_backend("numpy")
+announce_compile()
+announce_compile()
 """
 
 
 def test_an_empty_cache_is_announced_once_on_stderr(tmp_path):
-    # a fresh interpreter and an empty numba cache: nothing is compiled (get_backend only announces)
+    # a fresh interpreter and an empty numba cache: nothing is compiled (announce_compile only announces)
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     out = subprocess.run([sys.executable, "-c", _CODE], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
@@ -47,13 +43,14 @@ def test_no_message_once_the_kernels_are_compiled(caplog, monkeypatch):
     caplog.clear()  # (the solve above may have announced a compile)
     with caplog.at_level(logging.WARNING, logger="planners"):
         assert not _kernels.compile_pending()
-        _kernels.get_backend()
+        _kernels.announce_compile()
     assert _kernels.COMPILE_MESSAGE not in caplog.text
 
 
-def test_the_numpy_backend_is_never_announced(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    code = "from planners._kernels import get_backend; get_backend('numpy')"
+def test_python_mode_is_never_announced(tmp_path):
+    # NUMBA_DISABLE_JIT=1 runs the kernels as Python: nothing to compile, nothing to say
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), NUMBA_DISABLE_JIT="1")
+    code = "from planners._kernels import announce_compile as a, compile_pending as p; assert not p(); a()"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
     assert out.stderr.strip() == ""
