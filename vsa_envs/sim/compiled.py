@@ -81,31 +81,44 @@ def compiled_available() -> bool:
 # ================================================================================================
 # the template: compiled once per robot with the model_* names bound to its kernels
 # ================================================================================================
+def _add_disturbance(mode, x, w, c, out, tmp):
+    """``out += disturbance(x, w)`` (``tmp``: scratch of the same size)."""
+    model_disturbance(mode, x, w, c, tmp)  # noqa: F821 - bound by compile_kernels
+    for i in range(out.shape[0]):
+        out[i] = out[i] + tmp[i]
+
+
 def _field(mode, x, u, w, has_w, c, out, tmp):
     """``f(x, u)`` (+ ``disturbance(x, w)``) into ``out``; ``tmp`` is scratch of the same size."""
     model_f(mode, x, u, c, out)  # noqa: F821 - bound by compile_kernels
     if has_w:
-        model_disturbance(mode, x, w, c, tmp)  # noqa: F821
-        for i in range(out.shape[0]):
-            out[i] = out[i] + tmp[i]
+        _add_disturbance(mode, x, w, c, out, tmp)
 
 
 def _rk4(mode, x, u, w, has_w, c, h, out, ws):
     """One RK4 step of length ``h`` from ``x`` into ``out`` (``ws``: scratch ``(6, n)``); the arithmetic of
-    :func:`vsa_envs.sim.integrators.rk4`."""
+    :func:`vsa_envs.sim.integrators.rk4`. (:func:`_field` written out: a call less per stage.)"""
     n = x.shape[0]
     k1, k2, k3, k4, y, tmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
     a = 0.5 * h
-    _field(mode, x, u, w, has_w, c, k1, tmp)
+    model_f(mode, x, u, c, k1)  # noqa: F821
+    if has_w:
+        _add_disturbance(mode, x, w, c, k1, tmp)
     for i in range(n):
         y[i] = x[i] + a * k1[i]
-    _field(mode, y, u, w, has_w, c, k2, tmp)
+    model_f(mode, y, u, c, k2)  # noqa: F821
+    if has_w:
+        _add_disturbance(mode, y, w, c, k2, tmp)
     for i in range(n):
         y[i] = x[i] + a * k2[i]
-    _field(mode, y, u, w, has_w, c, k3, tmp)
+    model_f(mode, y, u, c, k3)  # noqa: F821
+    if has_w:
+        _add_disturbance(mode, y, w, c, k3, tmp)
     for i in range(n):
         y[i] = x[i] + h * k3[i]
-    _field(mode, y, u, w, has_w, c, k4, tmp)
+    model_f(mode, y, u, c, k4)  # noqa: F821
+    if has_w:
+        _add_disturbance(mode, y, w, c, k4, tmp)
     b = h / 6.0
     for i in range(n):
         out[i] = x[i] + b * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -201,20 +214,28 @@ def _brentq(k, mode, x0, u, w, has_w, c, xa, xb, fa, fb, xtol, xs, ws):
     return xcur
 
 
-def _first_event(x0, x1, mode, u, w, has_w, c, h, watch, tr_direction, event_tol, ws, wsg, ext):
-    """The earliest watched transition whose guard crosses on ``(0, h]`` (``watch``: transition indices, -1
-    ends the list): ``(tau, k)``, ``k = -1`` if none (:meth:`HybridSimulator._first_event`)."""
+def _watches(mode, row, tr_source):
+    """Whether the phase-table row ``row (K,)`` watches a transition leaving ``mode``."""
+    for k in range(tr_source.shape[0]):
+        if tr_source[k] == mode and row[k] >= 0:
+            return True
+    return False
+
+
+def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext):
+    """The earliest transition leaving ``mode`` that the phase-table row ``row`` watches (``row[k] >= 0``; in the
+    order of :func:`_watch_list`) whose guard crosses on ``(0, h]``: ``(tau, k)``, ``k = -1`` if none
+    (:meth:`HybridSimulator._first_event`)."""
     n = x0.shape[0]
     f0, f1, grad, xs = wsg[0], wsg[1], wsg[2], wsg[3]
     best_tau, best_k = 0.0, -1
-    if watch[0] < 0:
+    if not _watches(mode, row, tr_source):
         return best_tau, best_k
     _field(mode, x0, u, w, has_w, c, f0, grad)
     _field(mode, x1, u, w, has_w, c, f1, grad)
-    for j in range(watch.shape[0]):
-        k = watch[j]
-        if k < 0:
-            break
+    for k in range(tr_source.shape[0]):
+        if tr_source[k] != mode or row[k] < 0:
+            continue
         direction = tr_direction[k]
         g0 = model_guard(k, x0, c)  # noqa: F821
         g1 = model_guard(k, x1, c)  # noqa: F821
@@ -246,9 +267,16 @@ def _first_event(x0, x1, mode, u, w, has_w, c, h, watch, tr_direction, event_tol
     return best_tau, best_k
 
 
+def _no_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext):
+    """:func:`_first_event` of a robot whose guard is :func:`~vsa_envs.models.hybrid.no_guard` (it never
+    crosses): none, without compiling the event location."""
+    return 0.0, -1
+
+
 def _watch_list(mode, row, tr_source, out):
     """The transitions leaving ``mode`` that the phase-table row ``row (K,)`` watches (``row[k] >= 0``) into
-    ``out`` (-1 terminated)."""
+    ``out`` (-1 terminated). (The step itself scans the row in :func:`_first_event`, in this order, without the
+    list: no allocation per call.)"""
     m = 0
     for k in range(tr_source.shape[0]):
         if tr_source[k] == mode and row[k] >= 0:
@@ -258,26 +286,18 @@ def _watch_list(mode, row, tr_source, out):
         out[m] = -1
 
 
-def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
-    """One control step of one system (:meth:`HybridSimulator.step`, event-based).
-
-    ``fcfg = [t, dt, event_tol, bound]``; ``icfg = [mode, substeps, max_events, has_w, phase, K, source (K),
-    target (K), direction (K), unused (K), has_ref]``; ``table (P, K)``: the phase table
-    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch ``(16, n)``.
-    The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
-    ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
-    ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
-    """
+def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out, ev):
+    """:func:`step_one` with the time ``t``, the mode, the phase-table row ``phase`` and ``has_w`` given (not read
+    from ``fcfg`` / ``icfg``): what :func:`step_batch` calls per row."""
     n = x.shape[0]
     m = u_in.shape[0]
-    t, dt, event_tol = fcfg[0], fcfg[1], fcfg[2]
-    mode, substeps, max_events, has_w, phase, K = icfg[0], icfg[1], icfg[2], icfg[3] != 0, icfg[4], icfg[5]
+    dt, event_tol = fcfg[1], fcfg[2]
+    substeps, max_events, K = icfg[1], icfg[2], icfg[5]
     tr_source = icfg[6 : 6 + K]
     tr_target = icfg[6 + K : 6 + 2 * K]
     tr_direction = icfg[6 + 2 * K : 6 + 3 * K]
     xa, x1, xm = ws[10], ws[11], ws[12]
     u, u2, ext = ws[13, :m], ws[14, :m], ws[15, :2]
-    watch = np.empty(K + 1, dtype=np.int64)
     for i in range(m):
         u[i] = u_in[i]
     for i in range(n):
@@ -285,6 +305,7 @@ def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
     h = dt / substeps
     n_ev = 0
     status = OK
+    tau = 0.0
     for s in range(substeps):
         ts = t + s * h
         remaining = h
@@ -292,10 +313,8 @@ def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
             _rk4(mode, xa, u, w, has_w, c, remaining, x1, ws)
             k = -1
             if K > 0:
-                _watch_list(mode, table[phase], tr_source, watch)
-                if watch[0] >= 0:
-                    tau, k = _first_event(xa, x1, mode, u, w, has_w, c, remaining, watch, tr_direction, event_tol,
-                                          ws[:6], ws[6:10], ext)
+                tau, k = _first_event(xa, x1, mode, u, w, has_w, c, remaining, table[phase], tr_source, tr_direction,
+                                      event_tol, ws[:6], ws[6:10], ext)  # fmt: skip
             if k < 0:
                 for i in range(n):
                     xa[i] = x1[i]
@@ -332,6 +351,19 @@ def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
     return mode, n_ev, status
 
 
+def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
+    """One control step of one system (:meth:`HybridSimulator.step`, event-based).
+
+    ``fcfg = [t, dt, event_tol, bound]``; ``icfg = [mode, substeps, max_events, has_w, phase, K, source (K),
+    target (K), direction (K), unused (K), has_ref]``; ``table (P, K)``: the phase table
+    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch ``(16, n)``.
+    The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
+    ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
+    ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
+    """
+    return _step_one(x, u_in, w, icfg[3] != 0, c, fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, ws, x_out, ev)
+
+
 def quadratic_terms(x, x_ref, has_ref, u, Q, R):
     """``(e^T Q e, u^T R u)`` with ``e = x - x_ref`` (``x`` itself without a reference)."""
     n, m = x.shape[0], u.shape[0]
@@ -352,30 +384,27 @@ def quadratic_terms(x, x_ref, has_ref, u, Q, R):
     return tracking, control
 
 
-def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_out, ev):
-    """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
-    (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
-    ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
-    limits ``lim = [low; high]`` (``(2, n)``) and the state bound ``fcfg[3]`` (squared norm). The disturbance
-    ``w`` is applied where it is not all zeros (``icfg[3]`` is set here). Returns ``(mode, n_events, status,
-    tracking, control)``; status ``OUT_OF_RANGE`` / ``NON_FINITE``: the state left the bound / is not finite
-    (``x_out`` is then ``x``); ``BAD_ACTION``: ``a`` is not finite (nothing was computed)."""
+def _has_w(w):
+    """Whether the disturbance ``w`` is not all zeros."""
+    for i in range(w.shape[0]):
+        if w[i] != 0.0:
+            return True
+    return False
+
+
+def _env_step(x, a, w, c, Q, R, x_ref, has_ref, act, lim, t, mode, phase, fcfg, icfg, table, ws, x_out, u_out, ev):
+    """:func:`env_step` with the time ``t``, the mode, the phase and ``has_ref`` given (not read from ``fcfg`` /
+    ``icfg``, which it does not write): what :func:`step_batch` calls per row."""
     n, m = x.shape[0], a.shape[0]
     for i in range(m):
         if not math.isfinite(a[i]):
-            return icfg[0], 0, BAD_ACTION, 0.0, 0.0
-    has_w = 0
-    for i in range(w.shape[0]):
-        if w[i] != 0.0:
-            has_w = 1
-    icfg[3] = has_w
+            return mode, 0, BAD_ACTION, 0.0, 0.0
     for i in range(m):
         ai = a[i]
         ai = -1.0 if ai < -1.0 else (1.0 if ai > 1.0 else ai)
         u_out[i] = ai * act[0, i] + act[1, i]
-    K = icfg[5]
-    tracking, control = quadratic_terms(x, x_ref, icfg[6 + 4 * K] != 0, u_out, Q, R)
-    mode, n_ev, status = step_one(x, u_out, w, c, fcfg, icfg, table, ws, x_out, ev)
+    tracking, control = quadratic_terms(x, x_ref, has_ref, u_out, Q, R)
+    mode_next, n_ev, status = _step_one(x, u_out, w, _has_w(w), c, t, mode, phase, fcfg, icfg, table, ws, x_out, ev)
     if status == OK:
         sq = 0.0
         finite = True
@@ -392,7 +421,24 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_
             status = OUT_OF_RANGE if finite else NON_FINITE
             for i in range(n):
                 x_out[i] = x[i]
-            mode = icfg[0]
+            mode_next = mode
+    return mode_next, n_ev, status, tracking, control
+
+
+def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_out, ev):
+    """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
+    (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
+    ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
+    limits ``lim = [low; high]`` (``(2, n)``) and the state bound ``fcfg[3]`` (squared norm). The disturbance
+    ``w`` is applied where it is not all zeros (``icfg[3]`` is set here). Returns ``(mode, n_events, status,
+    tracking, control)``; status ``OUT_OF_RANGE`` / ``NON_FINITE``: the state left the bound / is not finite
+    (``x_out`` is then ``x``); ``BAD_ACTION``: ``a`` is not finite (nothing was computed)."""
+    K = icfg[5]
+    mode, n_ev, status, tracking, control = _env_step(x, a, w, c, Q, R, x_ref, icfg[6 + 4 * K] != 0, act, lim,
+                                                      fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, ws, x_out,
+                                                      u_out, ev)  # fmt: skip
+    if status != BAD_ACTION:
+        icfg[3] = 1 if _has_w(w) else 0
     return mode, n_ev, status, tracking, control
 
 
@@ -401,16 +447,14 @@ def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, ic
     """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``, the
     running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[b]``, time ``T[b]``, mode
     ``modes[b]``, the phase table ``table`` from row ``phase[b]``; the events into ``ev[b]`` (``(B, E, 2 + 2 n)``),
-    ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking, control)`` into ``out_f[b]``."""
-    fc = fcfg.copy()
-    ic = icfg.copy()
+    ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking, control)`` into ``out_f[b]``. ``fcfg`` and
+    ``icfg`` are read, not written."""
+    K = icfg[5]
+    has_ref = icfg[6 + 4 * K] != 0
     for b in range(X.shape[0]):
-        fc[0] = T[b]
-        ic[0] = modes[b]
         j = phase[b]
-        ic[4] = j
-        mode, ne, st, tr, co = env_step(X[b], A[b], W[b], C[model_id[b]], Qs[j], Rs[j], X_ref[b], act, lim, fc, ic,
-                                        table, ws, X_out[b], U_out[b], ev[b])
+        mode, ne, st, tr, co = _env_step(X[b], A[b], W[b], C[model_id[b]], Qs[j], Rs[j], X_ref[b], has_ref, act, lim,
+                                         T[b], modes[b], j, fcfg, icfg, table, ws, X_out[b], U_out[b], ev[b])
         out_i[b, 0] = mode
         out_i[b, 1] = ne
         out_i[b, 2] = st
@@ -474,10 +518,30 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
                 B[r, i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
 
 
-#: the template's functions, in dependency order (and those inlined into their callers)
-TEMPLATE = (_field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _first_event, _watch_list, step_one,
-            quadratic_terms, env_step, step_batch, _mat_into, linearize_rk4)
-_INLINED = (_field, _rk4)
+#: the template's functions, in dependency order
+TEMPLATE = (_add_disturbance, _field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches, _first_event, _no_event, _watch_list,
+            _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step, step_batch, _mat_into, linearize_rk4)
+#: how numba compiles the template's functions (:func:`_jit_options`). Those that allocate nothing (all but
+#: linearize_rk4) compile without numba's reference counting (``_nrt=False``): an array view (``ws[0]``, ``X[b]``)
+#: or an array passed to a call then costs no atomic reference count (they were most of the step's time), and
+#: they compile faster. Numba's IR inlining (``inline="always"``) for a few functions called from one place (each
+#: dispatcher compiled on its own costs more than its code); the private ones, called from compiled code only,
+#: without the Python and C wrappers numba otherwise generates for every function.
+_WITH_NRT = ("linearize_rk4",)
+_IR_INLINED = ("_env_step", "_has_w", "quadratic_terms")
+_PRIVATE = dict(no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+
+def _jit_options(name: str) -> dict[str, Any]:
+    """The ``numba.njit`` options of the template's function ``name`` (see :data:`_WITH_NRT`)."""
+    opts: dict[str, Any] = {"cache": True}
+    if name not in _WITH_NRT:
+        opts["_nrt"] = False
+    if name in _IR_INLINED:
+        opts["inline"] = "always"
+    if name.startswith("_"):
+        opts.update(_PRIVATE)
+    return opts
 
 
 # ================================================================================================
@@ -588,6 +652,11 @@ class _Digest:
             self.text(type(v).__name__, str(len(v)))
             for item in sorted(v, key=repr) if isinstance(v, frozenset) else v:
                 self.value(item)
+        elif isinstance(v, dict) and all(isinstance(x, _PLAIN) for x in (*v, *v.values())):  # (options; not a memo)
+            self.text("dict", str(len(v)))
+            for key in sorted(v, key=repr):
+                self.value(key)
+                self.value(v[key])
         elif isinstance(v, np.ndarray):
             self.text("array", v.dtype.str, repr(v.shape))
             self.h.update(np.ascontiguousarray(v).tobytes())
@@ -610,7 +679,7 @@ def _template_hash() -> str:
     """The hash of :data:`TEMPLATE`'s code and :func:`compile_kernels`' (how the template is compiled)."""
     d = _Digest("vsa_envs.compiled.template")
     for fn in (*TEMPLATE, compile_kernels):
-        d.text("template", fn.__name__, "inline" if fn in _INLINED else "")
+        d.text("template", fn.__name__, repr(sorted(_jit_options(fn.__name__).items())))
         d.function(fn)
     return d.hexdigest()
 
@@ -687,6 +756,18 @@ def _cached_on_disk(fn: Any) -> bool:
         return False
 
 
+def _tagged_copy(fn: Any, tag: str, globals_: dict[str, Any]) -> types.FunctionType:
+    """A copy of ``fn`` named ``<name>__<tag>`` with the globals ``globals_``, stamped for :class:`_TaggedLocator`."""
+    name = f"{fn.__name__}__{tag}"
+    code = fn.__code__.replace(co_name=name, co_qualname=name)
+    copy = types.FunctionType(code, globals_, name, fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = name
+    copy.__module__ = fn.__module__ if globals_ is fn.__globals__ else __name__
+    copy.__doc__ = fn.__doc__
+    setattr(copy, _STAMP_ATTR, tag)
+    return copy
+
+
 def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
     """The compiled template for ``kernels`` (one per robot and process): a namespace with ``step_one``,
     ``step_batch``, ``quadratic_terms`` and ``running_terms_batch``, numba dispatchers cached on disk."""
@@ -698,30 +779,21 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
     if done is not None:
         return done
     tag = f"{kernels.name}_{_source_hash(kernels)}"
-    njit = numba.njit(cache=True)
-    # inlined into their callers at numba's IR level: a call boundary costs array reference counting
-    inline = numba.njit(cache=True)
     ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
-    ns.update(
-        model_f=inline(kernels.f),
-        model_disturbance=inline(kernels.disturbance),
-        model_guard=inline(kernels.guard),
-        model_guard_gradient=inline(kernels.guard_gradient),
-        model_jump=inline(kernels.jump),
-        model_control_jump=inline(kernels.control_jump),
-        model_jacobians=inline(kernels.jacobians if kernels.jacobians is not None else hybrid_module.no_jacobians),
-    )
+    # the kernels: copies named after the tag (their cache entries are this robot's), compiled with the reference
+    # counting a user's kernel may need (it may allocate)
+    kernel = numba.njit(cache=True, **_PRIVATE)
+    jac = kernels.jacobians if kernels.jacobians is not None else hybrid_module.no_jacobians
+    for slot, fn in (("f", kernels.f), ("disturbance", kernels.disturbance), ("guard", kernels.guard),
+                     ("guard_gradient", kernels.guard_gradient), ("jump", kernels.jump),
+                     ("control_jump", kernels.control_jump), ("jacobians", jac)):  # fmt: skip
+        ns[f"model_{slot}"] = kernel(_tagged_copy(fn, tag, fn.__globals__))
     out = types.SimpleNamespace(tag=tag)
     for fn in TEMPLATE:
-        name = f"{fn.__name__}__{tag}"
-        code = fn.__code__.replace(co_name=name, co_qualname=name)
-        copy = types.FunctionType(code, ns, name, fn.__defaults__)
-        copy.__qualname__ = name
-        copy.__module__ = __name__
-        copy.__doc__ = fn.__doc__
-        setattr(copy, _STAMP_ATTR, tag)
-        ns[fn.__name__] = compiled = (inline if fn in _INLINED else njit)(copy)
+        ns[fn.__name__] = compiled = numba.njit(**_jit_options(fn.__name__))(_tagged_copy(fn, tag, ns))
         setattr(out, fn.__name__, compiled)
+    if kernels.guard is hybrid_module.no_guard:  # no guard ever crosses: the step compiles no event location
+        ns["_first_event"] = out._first_event = out._no_event
     _COMPILED[key] = out
     return out
 
