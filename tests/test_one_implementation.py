@@ -142,17 +142,15 @@ def _compare(native, sync, B: int, steps: int, rng: np.random.Generator, push: f
 def test_native_vector_env_is_rows_of_the_single_env(env_id: str, B: int) -> None:
     """Identical transitions: nominal episodes, then a reset with a parameter override, then randomised parameters,
     each with random actions, pushes, failures and autoresets."""
-    if B == 64 and env_id != "vsa_envs/PendulumVSA-v0":
-        pytest.skip("64 rows on one robot: SyncVectorEnv over 64 single envs is slow")
     kwargs, override, ranges = CASES[env_id]
-    steps = 50 if B == 64 else 100
+    steps = 35 if B == 64 else 100
     push_for = gym.make(env_id, **kwargs).unwrapped.push_inertia * 5.0 / 0.01  # a 5 rad/s (m/s) kick over one step
     rng = np.random.default_rng(B)
     ends = 0
     for options, kw in ((None, kwargs), ({"params": override}, kwargs), (None, {**kwargs, "param_ranges": ranges})):
         if kw.get("param_ranges") == {}:
             continue
-        kw = {**kw, "max_episode_steps": 30}  # time limits too, so every run has autoresets
+        kw = {**kw, "max_episode_steps": 25}  # time limits too, so every run has autoresets
         native = gym.make_vec(env_id, num_envs=B, vectorization_mode="vector_entry_point", **kw)
         sync = gym.make_vec(env_id, num_envs=B, vectorization_mode="sync", **kw)
         obs_n, _ = native.reset(seed=11, options=options)
