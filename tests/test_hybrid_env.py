@@ -146,6 +146,30 @@ def test_bad_inputs_raise_instead_of_nan(env_id: str) -> None:
             gym.make(env_id, **{scale: 1e300})
     with pytest.raises(ValueError, match="unknown parameter"):
         gym.make(env_id, param_ranges={"nope": (0.0, 1.0)})
+    with pytest.raises(ValueError, match="action must be real"):
+        env.reset(seed=0)
+        env.step(np.zeros(env.action_space.shape) + 0.5j)
+
+
+#: a parameter of each robot that a huge value overflows in the parameter dataclass (a length)
+HUGE = {"vsa_envs/PendulumTrack-v0": {"length": 1e300}, "vsa_envs/PendulumVSA-v0": {"length": 1e300},
+        "vsa_envs/Brachiation-v0": {"arm": {"l1": 1e300}}, "vsa_envs/BrachiationSwingUp-v0": {"arm": {"l1": 1e300}},
+        "vsa_envs/BrachiationVSA-v0": {"arm_sets": [{"l1": 1e300}, None]}, "vsa_envs/HopperVSA-v0": {"r0": 1e300},
+        "vsa_envs/LinearSwitching-v0": None}
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_overflowing_parameters_raise_a_value_error_naming_them(env_id: str) -> None:
+    """``reset(options={"params": ...})`` with a value the parameters overflow on: a ``ValueError`` naming the field
+    (it was a raw ``OverflowError``)."""
+    params = HUGE[env_id]
+    if params is None:
+        pytest.skip("no length-like parameter")
+    env = gym.make(env_id).unwrapped  # (gymnasium's passive checker cannot take a reset that raised)
+    with pytest.raises(ValueError, match=next(iter(params))):
+        env.reset(seed=0, options={"params": params})
+    env.reset(seed=0)  # the env is still usable
+    env.step(env.action_space.sample())
 
 
 def test_extreme_parameters_end_the_episode_as_a_failure_not_nan() -> None:
