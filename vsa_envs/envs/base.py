@@ -496,7 +496,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             model = self._make_model(params)
         except ArithmeticError as e:
             nominal = self._nominal.params
-            changed = [f.name for f in dataclasses.fields(params) if getattr(params, f.name) != getattr(nominal, f.name)]
+            changed = [f.name for f in dataclasses.fields(params)
+                       if getattr(params, f.name) != getattr(nominal, f.name)]
             raise ValueError(f"params {changed} out of range for {type(self._nominal).__name__} ({e})") from e
         self._check_model(model)
         return model
