@@ -7,11 +7,11 @@ elbow and 1 kg at the gripper**, l = 1 m, d = 0.05), the cost paper 1 eq. (34),
 iLQR on the RK4 map, initialised with ``u = 0`` (as the paper's ILQG), ``N`` steps kept fixed while ``T`` varies
 (``dt = T / N``: the grid of the temporal optimisation, which scales ``dt``).
 
-* Fig. 4, locomotion (bar 1.2 m on, from hanging on two bars, :func:`vsa_envs.tasks.brachiation_task`):
+* Fig. 4, locomotion (bar 1.2 m on, from hanging on two bars, :func:`vsa_envs.envs.brachiation.brachiation_task`):
   ``J*(T)`` at fixed ``T = 1.30 ... 1.55`` s (paper: 50.44 at 1.3, 1.444 at 1.4), and the temporal optimisation
   of ``T`` (:func:`planners.temporal.optimize_times`) from ``T0 = 1.30`` s (and 1.55 s) to ``T*`` (paper: 1.421 s,
   J = 0.00670, torque within [-0.107, 0.425] N m). ``N = 142``.
-* Fig. 5, swing-up (from rest, bar 1.2 m on: **assumed**, :func:`vsa_envs.tasks.brachiation_swingup_task`):
+* Fig. 5, swing-up (from rest, bar 1.2 m on: **assumed**, :func:`vsa_envs.envs.brachiation.brachiation_swingup_task`):
   ``J*(T) + w_T T`` with ``w_T = 10`` at fixed ``T = 3.0 ... 5.0`` s, and the temporal optimisation to ``T*``
   (paper: 4.437 s), started from the best point of the ``T`` grid and from 3.0 (and 4.437, 5.0) s.
   ``N = round(T0 / 0.01)``.

@@ -49,7 +49,7 @@ PAPER = {
     "J_tv": 0.4421,
     "J_const_opt": 2.219,
 }
-#: the cubic spring of eq. (33), our choice (the paper gives none): see vsa_envs.tasks.PAPER1_KBAR
+#: the cubic spring of eq. (33), our choice (the paper gives none): see vsa_envs.envs.pendulum.PAPER1_KBAR
 KBAR = PAPER1_KBAR
 temporal_task = pendulum_temporal_task  # III-A-1, in the library
 stiffness_tasks = pendulum_stiffness_tasks  # III-A-2/3, in the library

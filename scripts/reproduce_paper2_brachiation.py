@@ -2,7 +2,7 @@
 
 The robot (paper 2 eqs. 6-11, 34-38; models.md §3: C1's robot, servo bandwidth alpha = 20 1/s assumed) swings up
 from hanging at rest to a bar 0.45 m away, then on to bars 0.40, 0.42 and 0.44 m further, with the composite cost
-of eq. (39) (:func:`vsa_envs.tasks.maccepa_brachiation_task`)::
+of eq. (39) (:func:`vsa_envs.envs.brachiation.maccepa_brachiation_task`)::
 
     J = sum_j (y(T_j^-) - y_j*)^T Q (y(T_j^-) - y_j*) + int_0^T_f (u^T R1 u + R2 F^2) dt + w_T T_1
 

@@ -3,13 +3,13 @@
 The robot (paper 2 eqs. 40-43, 46; models.md §4: every parameter **assumed**, chosen so that an exact passive gait
 exists at the paper's lift-off condition x0' = 2 m/s, theta0 = -6 deg with a 0.410 s flight) hops from that
 lift-off state; one cycle (flight, touchdown, stance, lift-off) is optimised with the cost of eqs. (44)-(45)
-(:func:`vsa_envs.tasks.hopper_task`)::
+(:func:`vsa_envs.envs.hopper.hopper_task`)::
 
     J = (x(T_f) - x0)^T Q_Tf (x(T_f) - x0) + Q_T1,1 y_foot(T_1^-)^2 + Q_T1,2 mu(T_1^-)^2 + int_0^T_f u^T R u dt
 
 Cases:
 
-* *passive gait* (models.md §4.8, :func:`vsa_envs.tasks.hopper_gait`, the polished start): its stride, and its
+* *passive gait* (models.md §4.8, :func:`vsa_envs.envs.hopper.hopper_gait`, the polished start): its stride, and its
   instability: strides until it fails with the lift-off speed y0' perturbed by +-1e-3 m/s
   (:func:`vsa_envs.models.hopper.run_strides`, DOP853) and on the event-based env (RK4, constant passive command);
 * *complete, at the paper's times* (T_1 = 0.410, T_f = 0.487 s): the hybrid iLQR over the cycle from the passive
