@@ -46,7 +46,8 @@ X_FINAL = np.array([-5.0, 0.0])  # the target of eq. (33)
 
 def complete_problem(times, steps: int = 100, integrator: str = "rk4") -> HybridProblem:
     """The three-phase problem with switches at ``times = (T_1, T_2, T_f)``, ``steps`` steps per phase
-    (the library's :func:`planners.multiphase_problem` of :func:`vsa_envs.envs.linear_switching.linear_switching_task`)."""
+    (the library's :func:`planners.multiphase_problem` of
+    :func:`vsa_envs.envs.linear_switching.linear_switching_task`)."""
     task = linear_switching_task(times)
     return multiphase_problem(MODEL, task, integrator=integrator, steps_per_phase=steps)
 
