@@ -109,3 +109,15 @@ def test_numbas_cache_is_stamped_with_the_tag(tmp_path):
         assert type(locator).__name__ == "_TaggedLocator"
         assert locator.get_source_stamp() == fns.tag and fns.tag.startswith("synthetic_")
         assert "-tag.py" in getattr(fns, name)._cache._cache_file._index_name  # no line number in the name
+
+
+@pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not installed")
+def test_the_tag_does_not_depend_on_what_this_process_compiled(tmp_path, monkeypatch):
+    from vsa_envs.models.pendulum import VSAPendulum
+
+    monkeypatch.setattr(compiled, "_COMPILED", {})  # nothing compiled yet
+    compiled._template_hash.cache_clear()
+    before = compiled._source_hash(VSAPendulum.kernels)
+    compiled.compile_kernels(_kernels(tmp_path))  # (fills the module's memo of compiled robots)
+    compiled._template_hash.cache_clear()
+    assert compiled._source_hash(VSAPendulum.kernels) == before

@@ -225,13 +225,15 @@ def _watches(mode, row, tr_source):
 def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext):
     """The earliest transition leaving ``mode`` that the phase-table row ``row`` watches (``row[k] >= 0``; in the
     order of :func:`_watch_list`) whose guard crosses on ``(0, h]``: ``(tau, k)``, ``k = -1`` if none
-    (:meth:`HybridSimulator._first_event`)."""
+    (:meth:`HybridSimulator._first_event`). ``x1 = rk4(x0, h)`` and ``ws[0]`` holds that step's first stage,
+    the field at ``x0`` (:func:`_rk4`'s ``k1``, the same arithmetic as :func:`_field`: used, not recomputed)."""
     n = x0.shape[0]
     f0, f1, grad, xs = wsg[0], wsg[1], wsg[2], wsg[3]
     best_tau, best_k = 0.0, -1
     if not _watches(mode, row, tr_source):
         return best_tau, best_k
-    _field(mode, x0, u, w, has_w, c, f0, grad)
+    for i in range(n):
+        f0[i] = ws[0, i]
     _field(mode, x1, u, w, has_w, c, f1, grad)
     for k in range(tr_source.shape[0]):
         if tr_source[k] != mode or row[k] < 0:
@@ -652,7 +654,7 @@ class _Digest:
             self.text(type(v).__name__, str(len(v)))
             for item in sorted(v, key=repr) if isinstance(v, frozenset) else v:
                 self.value(item)
-        elif isinstance(v, dict) and all(isinstance(x, _PLAIN) for x in (*v, *v.values())):  # (options; not a memo)
+        elif isinstance(v, dict) and v and all(isinstance(x, _PLAIN) for x in (*v, *v.values())):  # (not a memo)
             self.text("dict", str(len(v)))
             for key in sorted(v, key=repr):
                 self.value(key)
