@@ -865,7 +865,8 @@ class CompiledStepper:
         fns = compile_kernels(kernels)
         if fns.tag not in cls._announced:
             cls._announced.add(fns.tag)
-            if not _cached_on_disk(fns.step_one):
+            # (the envs call step_batch, CompiledStepper.step calls step_one: either cached, nothing to announce)
+            if not (_cached_on_disk(fns.step_batch) or _cached_on_disk(fns.step_one)):
                 msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, ~5-50 s of CPU; "
                        "cached on disk afterwards)")
                 log.info(msg)
