@@ -170,16 +170,6 @@ def jump_linearization(problem: HybridProblem, traj: Trajectory) -> Array:
     return jumps(problem, traj.x_minus, traj.u, "saltation")[1]
 
 
-#: a state component beyond this magnitude is a diverged rollout (a line-search trial that failed): the rollout
-#: stops there, before a model's arithmetic overflows on it (no physical state of these robots comes near it)
-DIVERGED_STATE = 1e8
-
-
-def _diverged(x: Array) -> bool:
-    """Whether states ``x`` are non-finite or beyond :data:`DIVERGED_STATE`."""
-    return not float(np.abs(x).max(initial=0.0)) < DIVERGED_STATE
-
-
 def _rollout_sequential(
     problem: HybridProblem,
     xbar: Array,
@@ -192,7 +182,7 @@ def _rollout_sequential(
 ) -> Trajectory | None:
     """Step-by-step closed-loop rollout from node ``k_start`` of ``x_init`` (nodes before it kept).
 
-    Returns the trajectory without linearisation, or ``None`` at the first diverged state (:data:`DIVERGED_STATE`).
+    Returns the trajectory without linearisation, or ``None`` at the first non-finite state.
     """
     N, K = problem.n_steps, problem.n_phases - 1
     lo, hi = problem.bounds()
@@ -218,7 +208,7 @@ def _rollout_sequential(
         if k + 1 == starts[j + 1] and j < K:
             x_minus[j] = xn
             xn = model.jump(ph.transition, xn)
-        if _diverged(xn):
+        if not np.all(np.isfinite(xn)):
             return None
         x[k + 1] = xn
     return Trajectory(x, x_minus, u)
@@ -453,8 +443,6 @@ def rollout_policy(
     x_eval = x  # the iterate whose residuals were checked last
     G = nominal.G if nominal.G is not None else np.zeros((K, n, n))
     for it in range(1, newton_max_iter + 1):
-        if _diverged(x):  # an iterate this far out is not contracting: finish sequentially (before f overflows)
-            break
         u, free = feedback_law(ubar + float(alpha) * l_arr, L_arr, x[:-1], xbar[:-1], lo, hi, with_free=True)
         xn, A, B = linearize(problem, x[:-1], u)
         if K:
