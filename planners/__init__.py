@@ -5,15 +5,13 @@ Gymnasium. Public API:
 
 * :class:`HybridProblem`, :class:`Phase`, :func:`tracking_problem`: multi-phase problems (paper 2 eq. 12);
 * :func:`solve`, :class:`ILQROptions`, :class:`ILQRResult`, :func:`evaluate_policy`: hybrid iLQR;
-* :func:`feedback_law`: the locally optimal feedback law ``u = clip(u_ff + L (x - x_ref), lo, hi)`` (paper 1
-  eq. 10, paper 2 eq. 21) that the rollouts, the results and the OC agent act with;
 * :mod:`planners.temporal`: switching-time / final-time optimisation (paper 2 Algorithm 1) and
   frequency optimisation of periodic tasks (paper 1 Algorithm 1);
 * :mod:`planners.stiffness`: stiffness optimisation by state augmentation and the constant-optimal
   stiffness baseline (paper 1 Sec. II-D, III-A-2/3).
 """
 
-from planners.core import NonFiniteError, Trajectory, feedback_law
+from planners.core import NonFiniteError, Trajectory
 from planners.ilqr import ILQROptions, ILQRResult, evaluate_policy, solve
 from planners.problem import HybridProblem, Phase, multiphase_problem, task_problem, tracking_problem
 from planners.stiffness import ConstantStiffnessResult, optimize_constant_stiffness, solve_stiffness, stiffness_problem
@@ -40,7 +38,6 @@ __all__ = [
     "Trajectory",
     "beta_gradient",
     "evaluate_policy",
-    "feedback_law",
     "optimize_constant_stiffness",
     "optimize_frequency",
     "optimize_scale",

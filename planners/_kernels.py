@@ -1,9 +1,9 @@
-"""Model-agnostic array kernels of the hybrid iLQR: backward pass, feedback law and linear rollouts.
+"""Model-agnostic array kernels of the hybrid iLQR: backward pass and linear rollouts.
 
-One implementation each, compiled with ``numba.njit(cache=True)`` (numba is a core dependency; issue 18
-item 2 removed the numpy twins). ``NUMBA_DISABLE_JIT=1`` runs the very same functions as plain Python, for
-debugging (slow: every loop is interpreted). The tests check them against independent oracles: the exact
-LQ solution by stacked least squares, a Riccati recursion written in the test, finite differences.
+Two interchangeable backends with one signature each:
+
+* ``numba``: explicit small loops compiled with ``numba.njit(cache=True)`` (used when numba imports);
+* ``numpy``: the same recursions, one vectorised numpy expression per step (the fallback).
 
 Nothing here knows a model: the kernels take the linearised dynamics ``A_k, B_k``, the jump
 Jacobians ``Gamma_j``, and the dt-scaled cost derivatives as arrays.
@@ -18,14 +18,9 @@ Shapes (``N`` steps, ``K`` jumps, state size ``n``, input size ``m``):
   the pre-jump states; ``fx (n,)``, ``fxx (n, n)``: terminal cost derivatives;
 * ``du_lo, du_hi (N, m)``: control box relative to the nominal controls (``+-inf`` if unbounded).
 
-The feedback law ``u = clip(u_ff + L (x - x_ref), lo, hi)`` (paper 1 eq. 10, paper 2 eq. 21) is written
-once, in :func:`feedback_row`; :func:`feedback_rows` applies it to a batch, :func:`planners.core.feedback_law`
-is its public entry, and the rollouts (:func:`predict`, the closed-loop rollouts of :mod:`planners.core`)
-and the agent call it.
-
 First run: numba compiles the kernels on their first call in a process unless its on-disk cache
 (``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``) holds them, which takes tens of seconds
-on a small machine. The first :func:`announce_compile` (the solver calls it) then logs one line on the
+on a small machine. The first :func:`get_backend` that picks numba then logs one line on the
 ``planners`` logger at WARNING level, which Python prints on stderr when logging is not configured:
 ``planners: compiling the numba kernels (first run, ...)``. Silence it with
 ``logging.getLogger("planners").setLevel(logging.ERROR)``; :func:`compile_pending` is the check.
@@ -34,21 +29,27 @@ on a small machine. The first :func:`announce_compile` (the solver calls it) the
 from __future__ import annotations
 
 import logging
+import os
 
 import numpy as np
-from numba import njit
 
-__all__ = [
-    "COMPILE_MESSAGE",
-    "announce_compile",
-    "backward",
-    "compile_pending",
-    "feedback_row",
-    "feedback_rows",
-    "newton",
-    "predict",
-    "residual",
-]
+try:  # numba is optional (``pip install vsa-envs[fast]``)
+    if os.environ.get("VSA_PLANNERS_NO_NUMBA"):
+        raise ImportError("disabled by VSA_PLANNERS_NO_NUMBA")
+    from numba import njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised by the numpy-backend tests via the env var
+    HAVE_NUMBA = False
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        def wrap(fn):
+            return fn
+
+        return wrap
+
+
+__all__ = ["BACKENDS", "HAVE_NUMBA", "compile_pending", "get_backend"]
 
 #: regularisation types: LM on Quu (0) or on V_xx (1)
 REG_QUU, REG_VXX = 0, 1
@@ -56,7 +57,7 @@ QP_MAX_ITER = 100
 
 
 # ================================================================================================
-# explicit loops over small matrices
+# numba backend: explicit loops over small matrices
 # ================================================================================================
 @njit(cache=True)
 def _chol(H, out):  # pragma: no cover - compiled
@@ -203,7 +204,7 @@ def _box_qp(H, g, lo, hi, x0, x, free):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def backward(
+def _backward_numba(
     A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded
 ):  # pragma: no cover - compiled
     N, n, m = B.shape
@@ -387,7 +388,7 @@ def backward(
 
 
 @njit(cache=True)
-def predict(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):  # pragma: no cover - compiled
+def _predict_numba(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):  # pragma: no cover - compiled
     """Closed-loop rollout of the linearised hybrid system (first guess of the parallel rollout)."""
     N, n, m = B.shape
     dx = np.zeros((N + 1, n))
@@ -396,15 +397,13 @@ def predict(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):  # pragma: no cove
     for i in range(n):
         dx[0, i] = dx0[i]
     tmp = np.empty(n)
-    zero = np.zeros(n)
-    du_ff = np.empty(m)
-    free = np.empty(m, dtype=np.bool_)
     jj = 0
     for k in range(N):
         for a in range(m):
-            du_ff[a] = alpha * l[k, a]
-        # the feedback law in the deviations: du_k = clip(alpha l_k + L_k dx_k) within the box around ubar_k
-        feedback_row(du_ff, L[k], dx[k], zero, du_lo[k], du_hi[k], du[k], free)
+            s = alpha * l[k, a]
+            for j in range(n):
+                s += L[k, a, j] * dx[k, j]
+            du[k, a] = min(max(s, du_lo[k, a]), du_hi[k, a])
         for i in range(n):
             s = 0.0
             for j in range(n):
@@ -427,7 +426,7 @@ def predict(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):  # pragma: no cove
 
 
 @njit(cache=True)
-def newton(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
+def _newton_numba(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
     """Newton correction of a rollout: ``e_0 = 0``, ``e_{k+1} = Gamma? (A + B L) e_k + r_{k+1}``."""
     N, n, m = B.shape
     e = np.zeros((N + 1, n))
@@ -456,44 +455,31 @@ def newton(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def feedback_row(u_ff, L, x, x_ref, lo, hi, u, free):  # pragma: no cover - compiled
-    """The feedback law of one step: ``u = clip(u_ff + L (x - x_ref), lo, hi)`` into ``u`` (m,), and ``free``
-    (m,) false where the box clamps. The one place the law is written (issue 18 item 2).
-
-    Paper 1 eq. (10) / paper 2 eq. (21): ``u(x, t) = u_opt(t) + L(t) (x - x_opt(t))``. Shapes ``u_ff, lo, hi,
-    u, free (m,)``, ``L (m, n)``, ``x, x_ref (n,)``; the sum runs ``u_ff + L_0 dx_0 + L_1 dx_1 + ...`` in this
-    order; ``s <= lo`` gives ``lo`` and ``s >= hi`` gives ``hi`` (NaN passes through).
-    """
-    m, n = L.shape
-    for a in range(m):
-        s = u_ff[a]
-        for j in range(n):
-            s += L[a, j] * (x[j] - x_ref[j])
-        if s <= lo[a]:
-            u[a] = lo[a]
-            free[a] = False
-        elif s >= hi[a]:
-            u[a] = hi[a]
-            free[a] = False
-        else:
-            u[a] = s
-            free[a] = True
-
-
-@njit(cache=True)
-def feedback_rows(u_ff, L, x, x_ref, lo, hi):  # pragma: no cover - compiled
-    """:func:`feedback_row` for each row ``b`` of a batch: ``u_ff (B, m)``, ``L (B, m, n)``, ``x, x_ref (B, n)``,
-    the box ``lo, hi (m,)``. Returns ``(u (B, m), free (B, m))``."""
-    nb, m = u_ff.shape
-    u = np.empty((nb, m))
-    free = np.empty((nb, m), dtype=np.bool_)
-    for b in range(nb):
-        feedback_row(u_ff[b], L[b], x[b], x_ref[b], lo, hi, u[b], free[b])
+def _policy_numba(x, xbar, ubar, l, L, alpha, lo, hi):  # pragma: no cover - compiled
+    """``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k), lo, hi)`` and the free mask, for k < N."""
+    N, m = ubar.shape
+    n = x.shape[1]
+    u = np.empty((N, m))
+    free = np.empty((N, m), dtype=np.bool_)
+    for k in range(N):
+        for a in range(m):
+            s = ubar[k, a] + alpha * l[k, a]
+            for j in range(n):
+                s += L[k, a, j] * (x[k, j] - xbar[k, j])
+            if s <= lo[a]:
+                u[k, a] = lo[a]
+                free[k, a] = False
+            elif s >= hi[a]:
+                u[k, a] = hi[a]
+                free[k, a] = False
+            else:
+                u[k, a] = s
+                free[k, a] = True
     return u, free
 
 
 @njit(cache=True)
-def residual(xn, x):  # pragma: no cover - compiled
+def _residual_numba(xn, x):  # pragma: no cover - compiled
     """``max_k |xn_k - x_{k+1}| / (1 + |x_{k+1}|)`` per row: (worst, residual rows (N, n), first row over tol)."""
     N, n = xn.shape
     r = np.empty((N, n))
@@ -511,6 +497,187 @@ def residual(xn, x):  # pragma: no cover - compiled
 
 
 # ================================================================================================
+# numpy backend: the same recursions, vectorised within a step
+# ================================================================================================
+def _box_qp_numpy(H, g, lo, hi, x0):
+    """Projected-Newton box QP, numpy version of :func:`_box_qp`. Returns ``(x, free)`` or ``None``."""
+    x = np.clip(x0, lo, hi)
+    value = float(g @ x + 0.5 * x @ H @ x)
+    old_free = None
+    for _it in range(QP_MAX_ITER):
+        grad = g + H @ x
+        free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+        if not free.any():
+            return x, free
+        changed = old_free is None or bool(np.any(free != old_free))
+        old_free = free
+        if not changed and np.linalg.norm(grad[free]) < 1e-13:
+            return x, free
+        rhs = -(g[free] + H[np.ix_(free, ~free)] @ x[~free])
+        xf = _pd_solve(H[np.ix_(free, free)], rhs)
+        if xf is None:
+            return None
+        search = np.zeros_like(x)
+        search[free] = xf - x[free]
+        sdotg = float(search @ grad)
+        if sdotg >= 0:
+            return x, free
+        step = 1.0
+        accepted = False
+        while step > 1e-20:
+            xc = np.clip(x + step * search, lo, hi)
+            vc = float(g @ xc + 0.5 * xc @ H @ xc)
+            if (vc - value) / (step * sdotg) > 0.1:
+                accepted = True
+                break
+            step *= 0.6
+        if not accepted:
+            return x, free
+        x = xc
+        done = abs(vc - value) <= 1e-15 * (1.0 + abs(value))
+        value = vc
+        if done:
+            break
+    grad = g + H @ x
+    return x, ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+
+
+def _pd_solve(H, rhs):
+    """``H^-1 rhs`` if H is positive definite by the pivot test of :func:`_chol`, else ``None``."""
+    if H.shape[0] == 1:  # scalar: the pivot test is h > 0
+        h = H[0, 0]
+        return rhs / h if h > 0.0 and h < np.inf else None
+    try:
+        c = np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diagonal(c)
+    if not (d * d).min() > 1e-13 * np.abs(np.diagonal(H)).max():
+        return None
+    return np.linalg.solve(H, rhs)
+
+
+def _backward_numpy(A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded):
+    N, n, m = B.shape
+    l = np.zeros((N, m))
+    L = np.zeros((N, m, n))
+    dV = np.zeros(2)
+    Vx = fx.copy()
+    Vxx = fxx.copy()
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    eye_m = np.eye(m)
+    for k in range(N - 1, -1, -1):
+        j = jumps.get(k)
+        if j is not None:  # eqs. (23)-(24)
+            Vx = px[j] + G[j].T @ Vx
+            Vxx = pxx[j] + G[j].T @ Vxx @ G[j]
+            Vxx = 0.5 * (Vxx + Vxx.T)
+        Ak, Bk = A[k], B[k]
+        Qx = lx[k] + Ak.T @ Vx
+        Qu = lu[k] + Bk.T @ Vx
+        VA = Vxx @ Ak
+        Qxx = lxx[k] + Ak.T @ VA
+        Qux = lux[k] + Bk.T @ VA
+        Quu = luu[k] + Bk.T @ Vxx @ Bk
+        if mu > 0 and reg == REG_QUU:
+            Quu_r, Qux_r = Quu + mu * eye_m, Qux
+        elif mu > 0:
+            Quu_r, Qux_r = Quu + mu * (Bk.T @ Bk), Qux + mu * (Bk.T @ Ak)
+        else:
+            Quu_r, Qux_r = Quu, Qux
+        if bounded:
+            sol = _box_qp_numpy(Quu_r, Qu, du_lo[k], du_hi[k], l_warm[k])
+            if sol is None:
+                return l, L, dV, k
+            lk, free = sol
+            l[k] = lk
+            if free.any():
+                Lf = _pd_solve(Quu_r[np.ix_(free, free)], Qux_r[free])
+                if Lf is None:
+                    return l, L, dV, k
+                L[k][free] = -Lf
+        else:
+            sol = _pd_solve(Quu_r, np.concatenate([Qu[:, None], Qux_r], axis=1))
+            if sol is None:
+                return l, L, dV, k
+            l[k] = -sol[:, 0]
+            L[k] = -sol[:, 1:]
+        lk, Lk = l[k], L[k]
+        dV[0] += lk @ Qu
+        dV[1] += 0.5 * lk @ Quu @ lk
+        Vx = Qx + Lk.T @ (Quu @ lk + Qu) + Qux.T @ lk
+        Vxx = Qxx + Lk.T @ (Quu @ Lk + Qux) + Qux.T @ Lk
+        Vxx = 0.5 * (Vxx + Vxx.T)
+    return l, L, dV, -1
+
+
+def _predict_numpy(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):
+    N, n, m = B.shape
+    dx = np.zeros((N + 1, n))
+    dxm = np.zeros((len(jump_k), n))
+    du = np.zeros((N, m))
+    dx[0] = dx0
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    for k in range(N):
+        du[k] = np.minimum(np.maximum(alpha * l[k] + L[k] @ dx[k], du_lo[k]), du_hi[k])
+        nxt = A[k] @ dx[k] + B[k] @ du[k]
+        j = jumps.get(k)
+        if j is not None:
+            dxm[j] = nxt
+            nxt = G[j] @ nxt
+        dx[k + 1] = nxt
+    return dx, dxm, du
+
+
+def _newton_numpy(A, B, jump_k, G, Lfree, r):
+    N, n, _ = B.shape
+    e = np.zeros((N + 1, n))
+    jumps = {int(k): j for j, k in enumerate(jump_k)}
+    M = A + B @ Lfree
+    for k in range(N):
+        nxt = M[k] @ e[k]
+        j = jumps.get(k)
+        if j is not None:
+            nxt = G[j] @ nxt
+        e[k + 1] = nxt + r[k]
+    return e
+
+
+def _policy_numpy(x, xbar, ubar, l, L, alpha, lo, hi):
+    N = ubar.shape[0]
+    raw = ubar + alpha * l + np.einsum("kij,kj->ki", L, x[:N] - xbar[:N])
+    u = np.minimum(np.maximum(raw, lo), hi)
+    return u, (raw > lo) & (raw < hi)
+
+
+def _residual_numpy(xn, x):
+    r = xn - x[1:]
+    err = (np.abs(r) / (1.0 + np.abs(x[1:]))).max(axis=1)
+    return r, np.where(np.isnan(err), np.inf, err)
+
+
+# ================================================================================================
+BACKENDS = ("numba", "numpy")
+
+
+class _Backend:
+    def __init__(self, name, backward, predict, newton, policy, residual):
+        self.name = name
+        self.backward = backward
+        self.predict = predict
+        self.newton = newton
+        self.policy = policy
+        self.residual = residual
+
+
+_NUMPY = _Backend("numpy", _backward_numpy, _predict_numpy, _newton_numpy, _policy_numpy, _residual_numpy)
+_NUMBA = (
+    _Backend("numba", _backward_numba, _predict_numba, _newton_numba, _policy_numba, _residual_numba)
+    if HAVE_NUMBA
+    else None
+)
+
+
 _log = logging.getLogger(__name__)
 #: the message logged once per process before numba compiles the kernels (see the module docstring)
 COMPILE_MESSAGE = "planners: compiling the numba kernels (first run, ~10-30 s; cached on disk for later runs)"
@@ -519,7 +686,9 @@ _compile_checked = False
 
 def compile_pending() -> bool:
     """True when the numba kernels are neither compiled in this process nor in numba's on-disk cache (or
-    the cache is stale), so that their first call compiles them; False under ``NUMBA_DISABLE_JIT=1``."""
+    the cache is stale), so that their first call compiles them; False without numba."""
+    if _NUMBA is None:
+        return False
     dispatchers = [v for v in globals().values() if hasattr(v, "py_func") and hasattr(v, "_cache")]
     try:  # numba's own check of its cache index (a private API: if it moved, say nothing)
         return any(not d.signatures and not d._cache._cache_file._load_index() for d in dispatchers)
@@ -527,10 +696,26 @@ def compile_pending() -> bool:
         return False
 
 
-def announce_compile() -> None:
-    """Log :data:`COMPILE_MESSAGE` once per process, when :func:`compile_pending` (cheap after the first call)."""
+def _announce_compile() -> None:
+    """Log :data:`COMPILE_MESSAGE` once per process, when :func:`compile_pending`."""
     global _compile_checked
     if not _compile_checked:
         _compile_checked = True
         if compile_pending():
             _log.warning(COMPILE_MESSAGE)
+
+
+def get_backend(name: str = "auto") -> _Backend:
+    """The kernel backend: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable). The first call
+    that picks numba logs :data:`COMPILE_MESSAGE` when the kernels are about to be compiled."""
+    if name == "auto" and _NUMBA is None:
+        return _NUMPY
+    if name in ("auto", "numba"):
+        if _NUMBA is None:
+            raise ImportError("numba is not importable: install vsa-envs[fast] or use backend='numpy'")
+        if not _compile_checked:
+            _announce_compile()
+        return _NUMBA
+    if name == "numpy":
+        return _NUMPY
+    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {name!r}")

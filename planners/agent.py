@@ -62,7 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from planners.constraints import plan_within_limits
-from planners.core import feedback_law, trajectory_cost
+from planners.core import trajectory_cost
 from planners.ilqr import solve
 from planners.problem import task_problem, tracking_problem
 from planners.temporal import optimize_frequency
@@ -154,12 +154,12 @@ class Plan:
         )
 
     def control(self, k: Array, x: Array, feedback: bool = True) -> Array:
-        """Eq. (10) at step indices ``k`` (B,) for states ``x`` (B, n): ``(B, m)`` (:func:`planners.core.feedback_law`,
-        unclipped: :meth:`OCAgent.predict` clips the action)."""
+        """Eq. (10) at step indices ``k`` (B,) for states ``x`` (B, n): ``(B, m)``."""
         k = np.clip(np.asarray(k, dtype=np.int64), 0, self.n_steps - 1)
+        u = self.u[k]
         if feedback:
-            return feedback_law(self.u[k], self.L[k], x, self.x[k])
-        return self.u[k]
+            u = u + np.einsum("bmn,bn->bm", self.L[k], x - self.x[k])
+        return u
 
     def index(self, phase: Array, phase_time: Array, dt: float) -> Array:
         """Step index of the plan ``(B,)`` for envs in ``phase`` (B,) at ``phase_time`` (B,) s into it:

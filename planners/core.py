@@ -18,15 +18,11 @@ Two forward rollouts give the same trajectory:
 * ``sequential``: one integrator step after the other (the definition);
 * ``parallel`` (default): Newton's method on the whole trajectory at once. The residuals
   ``x_{k+1} - Delta(F(x_k, u_k))`` are evaluated with one batched integrator call per phase, and the
-  Newton correction is the linear recursion of the linearised hybrid system (a compiled kernel of
-  :mod:`planners._kernels`, the only implementation; ``NUMBA_DISABLE_JIT=1`` runs it as Python).
+  Newton correction is the linear recursion of the linearised hybrid system (a compiled kernel).
   The first guess is the linear prediction of the nominal's linearisation, so near convergence one
   or two evaluations suffice; the Jacobians of the last evaluation are the next linearisation.
   Iterates are accepted only when every residual is below ``newton_tol``; otherwise the rollout is
   finished sequentially from the first step that is off (the prefix before it is already exact).
-
-Both rollouts, :class:`~planners.ilqr.ILQRResult` and the agent's :class:`~planners.agent.Plan` act with one
-function, :func:`feedback_law`: ``u = clip(u_ff + L (x - x_ref), lo, hi)`` (paper 1 eq. 10, paper 2 eq. 21).
 """
 
 from __future__ import annotations
@@ -37,8 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from planners import _kernels
-from planners._kernels import REG_QUU, REG_VXX
+from planners._kernels import REG_QUU, REG_VXX, get_backend
 from planners.problem import HybridProblem
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.integrators import euler, euler_with_jacobians, rk4, rk4_with_jacobians
@@ -50,7 +45,6 @@ __all__ = [
     "Trajectory",
     "backward_pass",
     "check_convexity",
-    "feedback_law",
     "jump_k",
     "jump_linearization",
     "jumps",
@@ -215,85 +209,12 @@ def _rollout_sequential(
 
 
 def _policy_row(xbar, ubar, l, L, alpha, lo, hi, xk, k):
-    u_ff = ubar[k] if l is None else ubar[k] + alpha * l[k]
-    if L is None:
-        return np.clip(u_ff, lo, hi)
-    return feedback_law(u_ff, L[k], xk, xbar[k], lo, hi)
-
-
-def _f64(a: Array) -> Array:
-    """``a`` as a C-contiguous, writable float64 array (a copy only where needed): one compiled variant of
-    the kernels for every caller (numba compiles read-only or strided arrays apart)."""
-    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
-        return a
-    return np.array(a, dtype=np.float64, order="C")
-
-
-_NO_BOUND: dict[tuple[int, float], Array] = {}
-
-
-def _bound(b: Array | None, m: int, default: float) -> Array:
-    """A side of the control box as an (m,) float64 array; ``None``: ``default`` (a shared array, never
-    written to, as :func:`_unbounded`'s)."""
-    if b is None:
-        arr = _NO_BOUND.get((m, default))
-        if arr is None:
-            arr = _NO_BOUND[(m, default)] = np.full(m, default)
-        return arr
-    b = np.asarray(b, dtype=np.float64)
-    if b.shape == (m,):
-        return _f64(b)
-    return np.full(m, float(b)) if b.ndim == 0 else _f64(np.broadcast_to(b, (m,)))
-
-
-def _rows(a: Array, lead: tuple[int, ...], tail: tuple[int, ...]) -> Array:
-    """``a`` broadcast to ``lead + tail`` as C-contiguous float64 rows ``(-1,) + tail``."""
-    if a.shape[: a.ndim - len(tail)] != lead:
-        a = np.broadcast_to(a, lead + tail)
-    if a.ndim != 1 + len(tail):
-        a = a.reshape((-1,) + tail)
-    return _f64(a)
-
-
-def feedback_law(
-    u_ff: Array,
-    L: Array,
-    x: Array,
-    x_ref: Array,
-    lo: Array | None = None,
-    hi: Array | None = None,
-    *,
-    with_free: bool = False,
-) -> Array | tuple[Array, Array]:
-    """The locally optimal feedback law ``u = clip(u_ff + L (x - x_ref), lo, hi)``, batched over leading dims.
-
-    Paper 1 eq. (10) and paper 2 eq. (21): ``u(x, t) = u_opt(t) + L(t) (x - x_opt(t))``. The one implementation
-    of the law (issue 18 item 2): the iLQR's rollouts (with ``u_ff = ubar + alpha l``), the linear prediction of
-    the parallel rollout, :meth:`ILQRResult.control <planners.ilqr.ILQRResult.control>` and the agent's
-    :meth:`Plan.control <planners.agent.Plan.control>` call it (the compiled :func:`planners._kernels.feedback_row`).
-
-    Args:
-        u_ff: feedforward controls, shape ``(..., m)``.
-        L: feedback gains, shape ``(..., m, n)``.
-        x: states, shape ``(..., n)``.
-        x_ref: the nominal states the gains act around, shape ``(..., n)``.
-        lo, hi: control box, shape ``(m,)`` (``None``: unbounded on that side).
-        with_free: also return the mask of inputs the box does not clamp.
-
-    Returns:
-        ``u`` of shape ``(..., m)`` (the broadcast leading dims), and with ``with_free`` the bool mask of
-        that shape. The sum runs ``u_ff + L_0 dx_0 + L_1 dx_1 + ...`` in this order, for every caller alike.
-    """
-    u_ff, L, x, x_ref = (np.asarray(a, dtype=np.float64) for a in (u_ff, L, x, x_ref))
-    m, n = L.shape[-2:]
-    lead = u_ff.shape[:-1]
-    if L.shape[:-2] != lead or x.shape[:-1] != lead or x_ref.shape[:-1] != lead:
-        lead = np.broadcast_shapes(lead, L.shape[:-2], x.shape[:-1], x_ref.shape[:-1])
-    rows = (_rows(u_ff, lead, (m,)), _rows(L, lead, (m, n)), _rows(x, lead, (n,)), _rows(x_ref, lead, (n,)))
-    lo, hi = _bound(lo, m, -np.inf), _bound(hi, m, np.inf)
-    u, free = _kernels.feedback_rows(*rows, lo, hi)
-    u = u.reshape(lead + (m,))
-    return (u, free.reshape(lead + (m,))) if with_free else u
+    u = ubar[k].copy()
+    if l is not None:
+        u += alpha * l[k]
+    if L is not None:
+        u += L[k] @ (xk - xbar[k])
+    return np.clip(u, lo, hi)
 
 
 def _with_linearization(problem: HybridProblem, traj: Trajectory) -> Trajectory:
@@ -307,6 +228,7 @@ def rollout(
     u: Array,
     x_guess: Array | None = None,
     method: str = "parallel",
+    backend: str = "auto",
     newton_tol: float = 1e-11,
     newton_max_iter: int = 30,
 ) -> Trajectory:
@@ -334,7 +256,7 @@ def rollout(
     if method == "parallel" and np.all(np.isfinite(x)):
         guess = Trajectory(x, x[problem.phase_starts[1:-1]], u)  # no linearisation: Newton starts at x
         traj, _ = rollout_policy(
-            problem, guess, None, None, 0.0, None, "parallel", newton_tol, newton_max_iter
+            problem, guess, None, None, 0.0, None, "parallel", backend, newton_tol, newton_max_iter
         )
     if traj is None:
         x[0] = problem.x0
@@ -384,10 +306,11 @@ def rollout_policy(
     alpha: float = 1.0,
     x0: Array | None = None,
     method: str = "parallel",
+    backend: str = "auto",
     newton_tol: float = 1e-11,
     newton_max_iter: int = 10,
 ) -> tuple[Trajectory | None, int]:
-    """Closed-loop rollout of ``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k))`` (eq. 21, :func:`feedback_law`).
+    """Closed-loop rollout of ``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k))`` (eq. 21).
 
     Args:
         problem: the problem whose dynamics are rolled out (it may differ from the nominal's
@@ -398,6 +321,7 @@ def rollout_policy(
         alpha: line-search step on ``l``.
         x0: initial state; default ``problem.x0``.
         method: ``"parallel"`` (Newton on the whole trajectory) or ``"sequential"``.
+        backend: kernel backend for the parallel method.
         newton_tol: accepted residual ``|x_{k+1} - Delta(F(x_k, u_k))| / (1 + |x_{k+1}|)``.
         newton_max_iter: Newton iterations before the sequential fallback.
 
@@ -417,7 +341,7 @@ def rollout_policy(
         return (traj if _finite_linearization(traj) else None), 1
     if method != "parallel":
         raise ValueError(f"method must be 'parallel' or 'sequential', got {method!r}")
-    _kernels.announce_compile()
+    kern = get_backend(backend)
     lo, hi = problem.bounds()
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
     K = problem.n_phases - 1
@@ -431,7 +355,7 @@ def rollout_policy(
     else:
         du_lo, du_hi = _unbounded(N, m)
     if nominal.A is not None:  # first guess: the linear prediction around the nominal
-        dx, _, _ = _kernels.predict(
+        dx, _, _ = kern.predict(
             nominal.A, nominal.B, jk, nominal.G, x0 - xbar[0], l_arr, L_arr, float(alpha), du_lo, du_hi
         )
         x = xbar + dx
@@ -443,14 +367,14 @@ def rollout_policy(
     x_eval = x  # the iterate whose residuals were checked last
     G = nominal.G if nominal.G is not None else np.zeros((K, n, n))
     for it in range(1, newton_max_iter + 1):
-        u, free = feedback_law(ubar + float(alpha) * l_arr, L_arr, x[:-1], xbar[:-1], lo, hi, with_free=True)
+        u, free = kern.policy(x, xbar, ubar, l_arr, L_arr, float(alpha), lo, hi)
         xn, A, B = linearize(problem, x[:-1], u)
         if K:
             x_minus = xn[jk]
             xn[jk], G = jumps(problem, x_minus)
         else:
             x_minus = np.zeros((0, n))
-        r, err = _kernels.residual(xn, x)
+        r, err = kern.residual(xn, x)
         worst = float(err.max())
         if worst <= newton_tol:
             x[1:] = xn
@@ -463,7 +387,7 @@ def rollout_policy(
             break
         prev = worst
         Lf = L_arr * free[:, :, None] if bounded else L_arr
-        x = x + _kernels.newton(A, B, jk, G, Lf, r)
+        x = x + kern.newton(A, B, jk, G, Lf, r)
     # sequential fallback from the first node that is off (the nodes before it are kept)
     xs = np.array(x_eval)
     xs[0] = x0
@@ -642,9 +566,9 @@ def backward_pass(
     mu: float = 0.0,
     regularization: str = "quu",
     l_warm: Array | None = None,
+    backend: str = "auto",
 ) -> tuple[Array, Array, Array, int]:
-    """Riccati recursion of the local LQ problem with the jump update of eqs. (23)-(24) (the compiled
-    :func:`planners._kernels.backward`, the only implementation).
+    """Riccati recursion of the local LQ problem with the jump update of eqs. (23)-(24).
 
     Levenberg-Marquardt regularisation ``mu`` on ``Q_uu`` (``"quu"``) or on ``V_xx`` (``"vxx"``,
     Tassa et al. 2012). With a control box, each step solves the box-constrained QP in ``du``
@@ -665,9 +589,9 @@ def backward_pass(
     else:
         du_lo = du_hi = np.zeros((N, m))
     lw = np.zeros((N, m)) if l_warm is None else np.ascontiguousarray(l_warm)
-    _kernels.announce_compile()
+    kern = get_backend(backend)
     d = derivs
-    return _kernels.backward(
+    return kern.backward(
         traj.A, traj.B, jump_k(problem), traj.G, d.lx, d.lu, d.lxx, d.luu, d.lux, d.px, d.pxx, d.fx, d.fxx,
         du_lo, du_hi, lw, float(mu), reg, bounded,
     )  # fmt: skip

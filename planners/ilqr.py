@@ -33,13 +33,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners import _kernels
+from planners._kernels import get_backend
 from planners.core import (
     NonFiniteError,
     Trajectory,
     backward_pass,
     check_convexity,
-    feedback_law,
     jump_linearization,
     quadratize,
     rollout,
@@ -71,6 +70,7 @@ class ILQROptions:
         rollout: ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`) or
             ``"sequential"``.
         newton_tol, newton_max_iter: tolerance and iteration limit of the parallel rollout.
+        backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"numpy"``.
         check_convexity: check that the cost Hessians are PSD: ``"first"`` (initial trajectory),
             ``"always"`` (every iteration) or ``"never"``.
     """
@@ -88,6 +88,7 @@ class ILQROptions:
     rollout: str = "parallel"
     newton_tol: float = 1e-11
     newton_max_iter: int = 8
+    backend: str = "auto"
     check_convexity: str = "first"
 
     def __post_init__(self) -> None:
@@ -130,7 +131,7 @@ class ILQRResult:
         status: ``"converged"``, ``"max_iter"``, ``"line_search_failed"`` or ``"regularization_failed"``.
         message: a readable account of ``status``.
         grad_norm: ``max |l| / (1 + max |u|)`` at the end; mu: final regularisation.
-        solve_time: wall time (s).
+        backend: kernel backend used; solve_time: wall time (s).
         problem: the problem solved.
     """
 
@@ -153,15 +154,15 @@ class ILQRResult:
     message: str
     grad_norm: float
     mu: float
+    backend: str
     solve_time: float
     problem: HybridProblem = field(repr=False)
     trajectory: Trajectory = field(repr=False)
 
     def control(self, k: int, x: Array) -> Array:
-        """Feedback law at step ``k``: ``clip(u[k] + L[k] (x - x[k]))`` (paper 2 eq. 21, :func:`feedback_law`),
-        shape (m,)."""
+        """Feedback law at step ``k``: ``clip(u[k] + L[k] (x - x[k]))``, shape (m,)."""
         lo, hi = self.problem.bounds()
-        return feedback_law(self.u[k], self.L[k], x, self.x[k], lo, hi)
+        return np.clip(self.u[k] + self.L[k] @ (np.asarray(x) - self.x[k]), lo, hi)
 
 
 def _grad_norm(l: Array, u: Array) -> float:
@@ -190,7 +191,7 @@ def solve(
         ValueError: a cost Hessian is not PSD (``options.check_convexity``).
     """
     opt = options if options is not None else ILQROptions()
-    _kernels.announce_compile()
+    backend = get_backend(opt.backend).name
     t_start = time.perf_counter()
     N, m = problem.n_steps, problem.control_dim
     if isinstance(u_init, ILQRResult):
@@ -201,7 +202,7 @@ def solve(
     if not np.all(np.isfinite(u0)):
         raise ValueError("u_init must be finite")
     original, problem = problem, with_cached_references(problem)
-    traj = rollout(problem, u0, x_guess, opt.rollout, opt.newton_tol)
+    traj = rollout(problem, u0, x_guess, opt.rollout, backend, opt.newton_tol)
     J, terms = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)
     if not np.isfinite(J):
         raise NonFiniteError("the cost of the initial trajectory is not finite")
@@ -221,7 +222,7 @@ def solve(
                 check_convexity(derivs)
         # backward pass, increasing mu until Q_uu is positive definite
         while True:
-            l_new, L_new, dV, fail_k = backward_pass(problem, traj, derivs, mu, opt.regularization, l)
+            l_new, L_new, dV, fail_k = backward_pass(problem, traj, derivs, mu, opt.regularization, l, backend)
             if fail_k < 0 and np.all(np.isfinite(dV)):
                 break
             delta = max(opt.mu_factor, delta * opt.mu_factor)
@@ -253,7 +254,7 @@ def solve(
         accepted = None
         for alpha in opt.alphas:
             trial, _ = rollout_policy(
-                problem, traj, l, L, alpha, method=opt.rollout,
+                problem, traj, l, L, alpha, method=opt.rollout, backend=backend,
                 newton_tol=opt.newton_tol, newton_max_iter=opt.newton_max_iter,
             )  # fmt: skip
             if trial is None:
@@ -281,7 +282,7 @@ def solve(
         if rel < opt.tol_cost:
             cost_converged = True  # one more backward pass for gains of this nominal
     if problem.jump_linearization != "time" and problem.n_phases > 1:
-        L, mu, status, message = _event_gains(problem, traj, derivs, l, L, mu, opt, status, message)
+        L, mu, status, message = _event_gains(problem, traj, derivs, l, L, mu, opt, backend, status, message)
     problem = original
     return ILQRResult(
         t=_frozen(problem.times()),
@@ -303,13 +304,14 @@ def solve(
         message=message,
         grad_norm=_grad_norm(l, traj.u),
         mu=float(mu),
+        backend=backend,
         solve_time=time.perf_counter() - t_start,
         problem=problem,
         trajectory=traj,
     )
 
 
-def _event_gains(problem, traj, derivs, l, L, mu, opt, status, message):
+def _event_gains(problem, traj, derivs, l, L, mu, opt, backend, status, message):
     """Feedback gains of the converged nominal from the LQ model with the saltation matrices at the jumps.
 
     The nominal is the time-based optimum (its rollouts and iterations use ``Gamma``, the Jacobian of
@@ -321,7 +323,7 @@ def _event_gains(problem, traj, derivs, l, L, mu, opt, status, message):
     event_traj = traj._replace(G=jump_linearization(problem, traj))
     delta = 1.0
     while True:
-        _, L_new, dV, fail_k = backward_pass(problem, event_traj, derivs, mu, opt.regularization, l)
+        _, L_new, dV, fail_k = backward_pass(problem, event_traj, derivs, mu, opt.regularization, l, backend)
         if fail_k < 0 and np.all(np.isfinite(dV)):
             return L_new, mu, status, message
         delta = max(opt.mu_factor, delta * opt.mu_factor)
@@ -338,6 +340,7 @@ def evaluate_policy(
     result: ILQRResult,
     x0: Array | None = None,
     method: str = "parallel",
+    backend: str = "auto",
 ) -> tuple[float, Trajectory]:
     """Cost of running ``result``'s feedback law ``u = u[k] + L[k] (x - x[k])`` on ``problem``.
 
@@ -349,7 +352,7 @@ def evaluate_policy(
     if problem.n_steps != result.problem.n_steps or list(problem.phase_starts) != list(result.phase_starts):
         raise ValueError("the problem must have the same phases and step counts as the result's")
     L = np.array(result.L)  # a writable copy: numba types read-only arrays apart
-    traj, _ = rollout_policy(problem, result.trajectory, None, L, 0.0, x0, method)
+    traj, _ = rollout_policy(problem, result.trajectory, None, L, 0.0, x0, method, backend)
     if traj is None:
         return float("inf"), result.trajectory
     J, _ = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)

@@ -72,18 +72,22 @@ import numpy as np
 from baselines.reporting import figure_dir, figures_or_note, parser, print_table, progress, pyplot, record, write_json
 from planners import ILQROptions, _kernels, multiphase_problem, solve, tracking_problem
 from planners import core as ilqr_core
+from planners._kernels import HAVE_NUMBA
 from vsa_envs.envs.linear_switching import linear_switching_task
 from vsa_envs.models import LinearSwitchingSystem, Pendulum, PendulumParams
 from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
 
+NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
 RH_GOAL_PENDULUM, RH_GOAL_OTHER = 10.0, 1.0  # issue 11: receding-horizon real-time factors
 FIRST_CALL_COLD_S, FIRST_CALL_WARM_S = 10.0, 1.0  # issue 11: first solve, empty / filled numba cache
 PENDULUM_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
 CROCODDYL_MAX_ITER = 200
 ANCHORS = (
     "anchor column: Crocoddyl FDDP with Euler on the same pendulum problem, measured in this run (same quantity, "
-    "best with best, median with median)"
+    "best with best, median with median) for the numba rows; for the numpy-backend rows issue 3's figure of a "
+    f"straightforward numpy iLQR, {NUMPY_MS_PER_IT} ms per iteration (a constant from the project's development "
+    "machine, not measured here)"
 )
 FIGURES = """figures written to --out (default outputs/bench):
   bench_planners.png    milliseconds per iLQR iteration (solve / iterations and the steady-state
@@ -128,12 +132,12 @@ def steady_iteration(problem, options: ILQROptions, repeats: int, u_init=None) -
     u0 = np.zeros((problem.n_steps, problem.control_dim)) if u_init is None else np.asarray(u_init, dtype=np.float64)
     if problem.u_min is not None or problem.u_max is not None:  # inside the box (the hopper's stiffness)
         u0 = np.clip(u0, problem.u_min, problem.u_max)
-    traj = ilqr_core.rollout(fast, u0)
+    traj = ilqr_core.rollout(fast, u0, backend=options.backend)
 
     def one():
         d = ilqr_core.quadratize(fast, traj)
-        l, L, dV, _ = ilqr_core.backward_pass(fast, traj, d, 0.0, options.regularization, None)
-        trial, _ = ilqr_core.rollout_policy(fast, traj, l, L, 1.0, method=options.rollout)
+        l, L, dV, _ = ilqr_core.backward_pass(fast, traj, d, 0.0, options.regularization, None, options.backend)
+        trial, _ = ilqr_core.rollout_policy(fast, traj, l, L, 1.0, method=options.rollout, backend=options.backend)
         ilqr_core.trajectory_cost(fast, trial.x, trial.x_minus, trial.u)
 
     one()
@@ -175,7 +179,7 @@ def bench_solve(name: str, problem, options: ILQROptions, repeats: int, anchors=
     it = max(res.iterations, 1)
     st = steady_iteration(problem, options, repeats, u_init)
     s = (
-        f"{problem.integrator}, N = {problem.n_steps}, {options.rollout} rollout, "
+        f"{problem.integrator}, N = {problem.n_steps}, backend {res.backend}, {options.rollout} rollout, "
         f"{res.iterations} iterations ({res.status}), J = {res.cost:.6g}, {repeats} repeats"
     )
     a = anchors or {}
@@ -359,8 +363,9 @@ def run(fast: bool = False):
     repeats = 20 if fast else 200
     recs = []
     croc, croc_note = {}, None
-    bar_total = 2 + 4 + 2 + len(vsa_envs.ENV_IDS) + (0 if fast else 1) + 1
-    _kernels.announce_compile()  # says so now, before the progress bar, if the kernels are about to be compiled
+    bar_total = 2 + 4 + 2 + len(vsa_envs.ENV_IDS) + (0 if fast else 3) + (1 if HAVE_NUMBA else 0)
+    if HAVE_NUMBA:
+        _kernels.get_backend()  # says so now, before the progress bar, if the kernels are about to be compiled
     bar = progress(total=bar_total, desc="benchmarks")
     for integrator in ("euler", "rk4"):
         bar.set_postfix_str(f"Crocoddyl, {integrator}", refresh=False)
@@ -379,10 +384,22 @@ def run(fast: bool = False):
         ("table1 complete, Euler", _table1("euler"), ILQROptions(), None),
     ]
     if not fast:
-        cases += [("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), anchor)]
+        numpy_anchor = {q: NUMPY_MS_PER_IT for q in ("solve / iterations, median (ms)", "solve / iterations, best (ms)",
+                                                     "steady iteration, median (ms)", "steady iteration, best (ms)")}
+        cases += [
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), anchor),
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy"), numpy_anchor),
+            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy", rollout="sequential"),
+             numpy_anchor),
+        ]  # fmt: skip
     for name, problem, options, anchors in cases:
         bar.set_postfix_str(name, refresh=False)
-        recs += bench_solve(name, problem, options, repeats, anchors)
+        if options.backend == "numba" and not HAVE_NUMBA:
+            bar.update(1)
+            continue
+        if options.backend == "numpy":
+            anchors = anchors if anchors is not anchor else None
+        recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchors)
         bar.update(1)
     robots = [  # (name, (problem, u_init), options, repeats): solves of seconds, a few repeats
         # the default solve from the pumping start, as vsa-compare plans it (--fast: 10 iterations)
@@ -398,30 +415,33 @@ def run(fast: bool = False):
         bar.set_postfix_str(f"receding horizon, {env_id}", refresh=False)
         rh.append(receding_horizon(env_id))
         bar.update(1)
-    from bench_first_call import PLANNER, measure  # the sibling script (scripts/ is on sys.path)
+    first = None
+    if HAVE_NUMBA:
+        from bench_first_call import PLANNER, measure  # the sibling script (scripts/ is on sys.path)
 
-    bar.set_postfix_str("first call, fresh interpreters", refresh=False)
-    first = measure(PLANNER)
-    bar.update(1)
-    for name in ("cold", "warm"):
-        run_ = first[name]
-        if "error" in run_:
-            continue
-        what = "empty numba cache" if name == "cold" else "numba cache filled"
-        wall = run_["call"]["wall_s"]
-        s = f"fresh interpreter, pendulum RK4 solve, {what}; the child's CPU time (solve wall time {wall:.3g} s)"
-        recs += [
-            record("first call", f"import planners, {what} (s)", None, run_["import"]["cpu_s"], s),
-            record("first call", f"first solve, {what} (s)", None, run_["call"]["cpu_s"], s),
-            record("first call", f"second solve, {what} (s)", None, run_["again"]["cpu_s"], s),
-        ]
+        bar.set_postfix_str("first call, fresh interpreters", refresh=False)
+        first = measure(PLANNER)
+        bar.update(1)
+        for name in ("cold", "warm"):
+            run_ = first[name]
+            if "error" in run_:
+                continue
+            what = "empty numba cache" if name == "cold" else "numba cache filled"
+            wall = run_["call"]["wall_s"]
+            s = f"fresh interpreter, pendulum RK4 solve, {what}; the child's CPU time (solve wall time {wall:.3g} s)"
+            recs += [
+                record("first call", f"import planners, {what} (s)", None, run_["import"]["cpu_s"], s),
+                record("first call", f"first solve, {what} (s)", None, run_["call"]["cpu_s"], s),
+                record("first call", f"second solve, {what} (s)", None, run_["again"]["cpu_s"], s),
+            ]
     bar.close()
     return recs, croc_note, rh, first
 
 
-def _find(recs, case: str, quantity: str, settings_has: str = "parallel rollout, "):
+def _find(recs, case: str, quantity: str, settings_has: str = "parallel rollout, ", backend: str = "numba"):
     for r in recs:
-        if r["case"] == case and r["quantity"] == quantity and settings_has in r["settings"]:
+        if r["case"] == case and r["quantity"] == quantity and settings_has in r["settings"] \
+                and (case.startswith("Crocoddyl") or f"backend {backend}" in r["settings"]):  # fmt: skip
             return r
     return None
 
@@ -436,7 +456,7 @@ def goals(recs, croc_note, rh, first) -> list[dict]:
     croc_st = _find(recs, "Crocoddyl FDDP pendulum, Euler", "steady iteration, best (ms)", "")
     what = "planner per iteration, pendulum N = 204: planners.solve RK4 <= Crocoddyl FDDP Euler (best of the repeats)"
     if ours is None:
-        out.append({"goal": what, "value": "not measured", "met": False})
+        out.append({"goal": what, "value": "not measured (no numba)", "met": False})
     elif croc is None:
         out.append({"goal": what, "value": f"ours {ours['ours']:.3g} ms; Crocoddyl not measured: {croc_note}",
                     "met": False})  # fmt: skip
@@ -530,8 +550,8 @@ def figures(recs, out: Path) -> list[Path]:
 
 def main(argv=None) -> int:
     p = parser(__doc__.splitlines()[0], epilog=FIGURES, out_default="outputs/bench",
-               fast_help="20 repeats instead of 200, the brachiation capped at 10 iterations, no sequential-rollout "
-                         "case")  # fmt: skip
+               fast_help="20 repeats instead of 200, the brachiation capped at 10 iterations, no sequential-rollout / "
+                         "numpy-backend cases")  # fmt: skip
     p.add_argument("--clock", choices=("process", "wall"), default="process",
                    help="time this process's CPU time (robust to other load) or wall-clock time")  # fmt: skip
     args = p.parse_args(argv)

@@ -10,20 +10,24 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from _cli import ROOT
 
 from planners import _kernels
 
+pytestmark = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="numba is not installed")
+
 _CODE = """
-from planners._kernels import announce_compile, compile_pending
+from planners._kernels import compile_pending, get_backend
 print(compile_pending())
-announce_compile()
-announce_compile()
+get_backend()
+get_backend("numba")
+get_backend("numpy")
 """
 
 
 def test_an_empty_cache_is_announced_once_on_stderr(tmp_path):
-    # a fresh interpreter and an empty numba cache: nothing is compiled (announce_compile only announces)
+    # a fresh interpreter and an empty numba cache: nothing is compiled (get_backend only announces)
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     out = subprocess.run([sys.executable, "-c", _CODE], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
@@ -43,14 +47,13 @@ def test_no_message_once_the_kernels_are_compiled(caplog, monkeypatch):
     caplog.clear()  # (the solve above may have announced a compile)
     with caplog.at_level(logging.WARNING, logger="planners"):
         assert not _kernels.compile_pending()
-        _kernels.announce_compile()
+        _kernels.get_backend()
     assert _kernels.COMPILE_MESSAGE not in caplog.text
 
 
-def test_python_mode_is_never_announced(tmp_path):
-    # NUMBA_DISABLE_JIT=1 runs the kernels as Python: nothing to compile, nothing to say
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), NUMBA_DISABLE_JIT="1")
-    code = "from planners._kernels import announce_compile as a, compile_pending as p; assert not p(); a()"
+def test_the_numpy_backend_is_never_announced(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    code = "from planners._kernels import get_backend; get_backend('numpy')"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
     assert out.stderr.strip() == ""

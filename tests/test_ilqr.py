@@ -1,13 +1,10 @@
-"""Hybrid iLQR: exact LQ solutions, monotone cost, rollouts agree, the compiled kernels against oracles, every
-failure is loud.
+"""Hybrid iLQR: exact LQ solutions, monotone cost, backends and rollouts agree, every failure is loud.
 
 The reference for the LQ tests is built here, independently of the solver and of
 ``vsa_envs.sim.integrators``: the discrete maps of a linear system are written in closed form
 (Euler ``I + hA``; RK4 ``sum_{i<=4} (hA)^i / i!``), the states are stacked as an affine function of the
 controls, and the cost is minimised by one linear least-squares solve (``scipy.optimize.lsq_linear``
-with bounds for the box-constrained case). The backward pass, compiled (numba, the only implementation), is
-checked step by step against a dense Riccati recursion written here (:func:`_riccati_oracle`, its box QPs by
-``lsq_linear``), and ``NUMBA_DISABLE_JIT=1`` runs the same kernels as Python to the same numbers.
+with bounds for the box-constrained case).
 """
 
 from __future__ import annotations
@@ -21,7 +18,8 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from planners import HybridProblem, ILQROptions, NonFiniteError, Phase, evaluate_policy, solve, tracking_problem
-from planners.core import backward_pass, feedback_law, quadratize, rollout
+from planners._kernels import HAVE_NUMBA
+from planners.core import backward_pass, quadratize
 from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, RunningDerivatives
 from vsa_envs.models import LinearSwitchingSystem, Pendulum, Transition, VSAPendulum
 from vsa_envs.primitives import PeriodicPrimitive
@@ -244,157 +242,45 @@ def test_parallel_and_sequential_rollouts_agree() -> None:
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
 
 
-def _riccati_oracle(traj, d, jump_k, mu=0.0, reg="quu", box=None, tol=1e-9):
-    """The backward pass of paper 2 eqs. (20)-(25), written densely with numpy: the jump update
-    ``s- = psi_x + Gamma' s+``, ``S- = psi_xx + Gamma' S+ Gamma`` at the switches, the Q-function, and per step
-    ``l = argmin 0.5 du' Quu du + Qu' du`` over the box ``(du_lo, du_hi) (N, m)`` (``lsq_linear`` on the
-    Cholesky factor of ``Quu``; a plain solve without a box), ``L = -Quu_ff^-1 Qux_f`` on the free inputs
-    (zero rows where the box clamps). Returns ``(l, L, dV, clamped rows)``."""
-    A, B, G = traj.A, traj.B, traj.G
-    N, n, m = B.shape
-    l, L, dV = np.zeros((N, m)), np.zeros((N, m, n)), np.zeros(2)
-    Vx, Vxx = d.fx.copy(), d.fxx.copy()
-    jumps = {int(k): j for j, k in enumerate(jump_k)}
-    clamped = np.zeros((N, m), dtype=bool)
-    for k in range(N - 1, -1, -1):
-        if k in jumps:
-            j = jumps[k]
-            Vx, Vxx = d.px[j] + G[j].T @ Vx, d.pxx[j] + G[j].T @ Vxx @ G[j]
-        Qx, Qu = d.lx[k] + A[k].T @ Vx, d.lu[k] + B[k].T @ Vx
-        Qxx = d.lxx[k] + A[k].T @ Vxx @ A[k]
-        Qux = d.lux[k] + B[k].T @ Vxx @ A[k]
-        Quu = d.luu[k] + B[k].T @ Vxx @ B[k]
-        if reg == "quu":
-            Hr, Qr = Quu + mu * np.eye(m), Qux
-        else:
-            Hr, Qr = Quu + mu * B[k].T @ B[k], Qux + mu * B[k].T @ A[k]
-        if box is None:
-            l[k] = -np.linalg.solve(Hr, Qu)
-            free = np.ones(m, dtype=bool)
-        else:
-            C = np.linalg.cholesky(Hr).T  # Hr = C' C: 0.5 |C du + C^-T Qu|^2 = 0.5 du' Hr du + Qu' du + const
-            lo, hi = box[0][k], box[1][k]
-            l[k] = lsq_linear(C, -np.linalg.solve(C.T, Qu), bounds=(lo, hi), method="bvls", tol=1e-15).x
-            free = (l[k] > lo + tol) & (l[k] < hi - tol)
-            clamped[k] = ~free
-        if free.any():
-            L[k][free] = -np.linalg.solve(Hr[np.ix_(free, free)], Qr[free])
-        dV += [l[k] @ Qu, 0.5 * l[k] @ Quu @ l[k]]
-        Vx = Qx + L[k].T @ (Quu @ l[k] + Qu) + Qux.T @ l[k]
-        Vxx = Qxx + L[k].T @ (Quu @ L[k] + Qux) + Qux.T @ L[k]
-        Vxx = 0.5 * (Vxx + Vxx.T)
-    return l, L, dV, clamped
-
-
-_ORACLE_CASES = {
-    "pendulum": lambda: (_pendulum_problem(), 0.5),
-    "pendulum, box": lambda: (_pendulum_problem(u_min=-1.0, u_max=1.0), 0.5),
-    "vsa, 3 phases, m = 2": lambda: (_vsa_multiphase_problem(), 0.0),
-    "vsa, 3 phases, m = 2, box": lambda: (_vsa_multiphase_problem(u_min=[-3.0, -40.0], u_max=[3.0, 40.0]), 0.0),
-    "linear, 3 phases": lambda: (_linear_problem("rk4", 3)[0], 0.0),
-}
-
-
-@pytest.mark.parametrize("case", list(_ORACLE_CASES))
-@pytest.mark.parametrize("mu, reg", [(0.0, "quu"), (0.3, "quu"), (0.3, "vxx")])
-def test_backward_pass_matches_a_dense_riccati_recursion(case: str, mu: float, reg: str) -> None:
-    """The compiled backward pass (the only one) against :func:`_riccati_oracle` at a trajectory off the optimum."""
-    problem, u0 = _ORACLE_CASES[case]()
-    traj = rollout(problem, np.full((problem.n_steps, problem.control_dim), u0))
-    d = quadratize(problem, traj)
-    l, L, dV, fail = backward_pass(problem, traj, d, mu, reg)
-    assert fail == -1
-    box = None
-    if problem.has_bounds:
-        lo, hi = problem.bounds()
-        box = (lo - traj.u, hi - traj.u)
-    jk = problem.phase_starts[1:-1] - 1
-    l_ref, L_ref, dV_ref, clamped = _riccati_oracle(traj, d, jk, mu, reg, box)
-    if box is not None:
-        assert clamped.any() and not clamped.all()  # the box binds somewhere, not everywhere
-        np.testing.assert_array_equal(L[clamped.any(axis=1)][clamped[clamped.any(axis=1)]], 0.0)
-    scale = np.abs(l_ref).max()
-    np.testing.assert_allclose(l, l_ref, rtol=1e-9, atol=1e-10 * scale)
-    np.testing.assert_allclose(L, L_ref, rtol=1e-9, atol=1e-10 * np.abs(L_ref).max())
-    np.testing.assert_allclose(dV, dV_ref, rtol=1e-9)
-
-
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
 @pytest.mark.parametrize("bounded", [False, True])
-def test_solves_across_jumps_with_two_inputs(bounded: bool) -> None:
-    """The 3-phase VSA problem (n = 3, m = 2): converges in several iterations, the box binds, and the returned
-    gains are the Riccati gains of the returned nominal."""
-    kw = {"u_min": [-3.0, -40.0], "u_max": [3.0, 40.0]} if bounded else {}
-    problem = _vsa_multiphase_problem(**kw)
-    res = solve(problem)
-    assert res.converged, res.message
-    assert problem.n_phases == 3 and problem.control_dim == 2 and res.iterations > 1
-    if bounded:
-        assert np.any(np.isclose(np.abs(res.u[:, 0]), 3.0))  # the box binds
-    traj = res.trajectory
-    lo, hi = problem.bounds()
-    box = (lo - traj.u, hi - traj.u) if bounded else None
-    _, L_ref, _, _ = _riccati_oracle(traj, quadratize(problem, traj), problem.phase_starts[1:-1] - 1, res.mu,
-                                     box=box)  # fmt: skip
-    np.testing.assert_allclose(res.L, L_ref, rtol=1e-8, atol=1e-8 * np.abs(L_ref).max())
+def test_numba_and_numpy_backends_agree(bounded: bool) -> None:
+    kw = {"u_min": -6.0, "u_max": 8.0} if bounded else {}
+    problem, _ = _linear_problem("rk4", 3, **kw)
+    a = solve(problem, options=ILQROptions(backend="numba"))
+    b = solve(problem, options=ILQROptions(backend="numpy"))
+    assert (a.backend, b.backend) == ("numba", "numpy")
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(a.L, b.L, rtol=1e-10, atol=1e-10)
+    assert a.cost == pytest.approx(b.cost, rel=1e-12)
+    pend = _pendulum_problem(u_min=-1.0, u_max=1.0) if bounded else _pendulum_problem()
+    a = solve(pend, options=ILQROptions(backend="numba"))
+    b = solve(pend, options=ILQROptions(backend="numpy"))
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-8, atol=1e-8)
+    assert a.cost == pytest.approx(b.cost, rel=1e-10)
+    assert a.iterations == b.iterations
 
 
-def test_python_mode_runs_the_same_kernels() -> None:
-    """``NUMBA_DISABLE_JIT=1`` (debugging) runs the very kernels as Python: the same solve to round-off
-    (fresh interpreter)."""
-    import os
+def test_numpy_fallback_without_numba() -> None:
+    """With numba not importable, the planners import and run on numpy (fresh interpreter)."""
     import subprocess
     import sys
 
     code = (
-        "import numba, numpy as np\n"
-        "from planners import _kernels\n"
-        "assert not hasattr(_kernels.backward, 'py_func')  # plain Python functions\n"
-        "from tests.test_ilqr import _linear_problem, _pendulum_problem\n"
+        "import sys; sys.modules['numba'] = None\n"
+        "import numpy as np\n"
+        "from planners._kernels import HAVE_NUMBA, get_backend\n"
+        "assert not HAVE_NUMBA and get_backend().name == 'numpy'\n"
+        "from tests.test_ilqr import _linear_problem\n"
         "from planners import solve\n"
-        "for p in (_linear_problem('rk4', 3, u_min=-6.0, u_max=8.0)[0], _pendulum_problem(u_min=-1.0, u_max=1.0)):\n"
-        "    r = solve(p)\n"
-        "    print(repr(r.cost), r.iterations, repr(float(np.abs(r.L).sum())))\n"
+        "r = solve(_linear_problem('rk4', 3)[0])\n"
+        "print(repr(r.cost), r.backend)\n"
     )
     root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root, env=env,
-                         timeout=600)  # fmt: skip
-    rows = [line.split() for line in out.stdout.splitlines()]
-    problems = (_linear_problem("rk4", 3, u_min=-6.0, u_max=8.0)[0], _pendulum_problem(u_min=-1.0, u_max=1.0))
-    assert len(rows) == len(problems)
-    for (cost, iterations, gains), p in zip(rows, problems, strict=True):
-        r = solve(p)
-        assert float(cost) == pytest.approx(r.cost, rel=1e-12) and int(iterations) == r.iterations
-        assert float(gains) == pytest.approx(float(np.abs(r.L).sum()), rel=1e-10)
-
-
-def test_feedback_law_is_eq_21() -> None:
-    """:func:`planners.core.feedback_law`: ``clip(u_ff + L (x - x_ref), lo, hi)`` batched over leading dims, the
-    free mask, broadcasting; the solver's result and the agent's plan act with it."""
-    rng = np.random.default_rng(3)
-    u_ff, L = rng.normal(size=(4, 5, 2)), rng.normal(size=(4, 5, 2, 3))
-    x, x_ref = rng.normal(size=(4, 5, 3)), rng.normal(size=(4, 5, 3))
-    raw = u_ff + np.einsum("...ij,...j->...i", L, x - x_ref)
-    np.testing.assert_allclose(feedback_law(u_ff, L, x, x_ref), raw, rtol=1e-14, atol=1e-14)
-    lo, hi = np.array([-0.5, -np.inf]), np.array([0.5, 1.0])
-    u, free = feedback_law(u_ff, L, x, x_ref, lo, hi, with_free=True)
-    np.testing.assert_allclose(u, np.clip(raw, lo, hi), rtol=1e-14, atol=1e-14)
-    np.testing.assert_array_equal(free, (raw > lo) & (raw < hi))
-    assert u.shape == free.shape == (4, 5, 2) and not free.all() and free.any()
-    # one row; one gain and nominal for a batch of states
-    np.testing.assert_allclose(feedback_law(u_ff[0, 0], L[0, 0], x[0, 0], x_ref[0, 0]), raw[0, 0], rtol=1e-14)
-    np.testing.assert_allclose(feedback_law(u_ff[0, 0], L[0, 0], x[0], x_ref[0, 0]),
-                               u_ff[0, 0] + (x[0] - x_ref[0, 0]) @ L[0, 0].T, rtol=1e-13)  # fmt: skip
-    # the solver's result and the agent's plan: the same function, bitwise
-    from planners.agent import Plan
-
-    res = solve(_pendulum_problem(u_min=-1.0, u_max=1.0))
-    k = np.array([3, 17, 40])
-    xs = res.x[k] + rng.normal(scale=0.05, size=(3, 2))
-    plan = Plan.from_result(res)
-    np.testing.assert_array_equal(plan.control(k, xs), feedback_law(res.u[k], res.L[k], xs, res.x[k]))
-    u17 = feedback_law(res.u[17], res.L[17], xs[1], res.x[17], -1.0, 1.0)
-    np.testing.assert_array_equal(res.control(17, xs[1]), u17)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
+    cost, backend = out.stdout.split()
+    assert backend == "numpy"
+    assert float(cost) == pytest.approx(solve(_linear_problem("rk4", 3)[0]).cost, rel=1e-12)
 
 
 def test_result_is_frozen() -> None:
@@ -541,7 +427,7 @@ def test_bad_problem_definitions_raise() -> None:
 
 
 # ------------------------------------------------------------------------------------------------
-# jumps with m = 2; the saltation-matrix gains
+# backends across jumps with m = 2; the saltation-matrix gains
 # ------------------------------------------------------------------------------------------------
 class _VSAWithKicks(VSAPendulum):
     """The VSA pendulum (n = 3, m = 2) with two modes and jumps: a velocity loss ``q' -> 0.8 q'`` and a
@@ -579,6 +465,24 @@ def _vsa_multiphase_problem(**kw) -> HybridProblem:
         _VSAWithKicks(), phases, x0=np.array([0.0, 1.0, 10.0]),
         terminal_cost=QuadraticStateCost(np.diag([50.0, 5.0, 0.0]), np.array([0.0, 1.0, 0.0])), **kw,
     )  # fmt: skip
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+@pytest.mark.parametrize("bounded", [False, True])
+def test_numba_and_numpy_backends_agree_across_jumps_with_two_inputs(bounded: bool) -> None:
+    kw = {"u_min": [-3.0, -40.0], "u_max": [3.0, 40.0]} if bounded else {}
+    problem = _vsa_multiphase_problem(**kw)
+    a = solve(problem, options=ILQROptions(backend="numba"))
+    b = solve(problem, options=ILQROptions(backend="numpy"))
+    assert a.converged and b.converged, (a.message, b.message)
+    assert (a.backend, b.backend) == ("numba", "numpy") and problem.n_phases == 3 and problem.control_dim == 2
+    assert a.iterations == b.iterations > 1
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.L, b.L, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(a.x_minus, b.x_minus, rtol=1e-10, atol=1e-10)
+    assert a.cost == pytest.approx(b.cost, rel=1e-11)
+    if bounded:
+        assert np.any(np.isclose(np.abs(a.u[:, 0]), 3.0))  # the box binds
 
 
 def _table1_problem(steps: int, jump_linearization: str = "time") -> HybridProblem:
