@@ -279,7 +279,8 @@ class ModelKernels:
         jump: ``jump(k, x, c, out)``: the jump map ``Delta_k(x-)`` into ``out (n,)`` (paper 2 eq. 2).
         control_jump: ``control_jump(k, u, out)``: the held input after the jump into ``out (m,)``
             (:meth:`HybridModel.control_jump`).
-        source: the files whose text the kernels come from (a change there recompiles the step).
+        source: the files the kernels are written in (for readers; the compiled step's cache key hashes the
+            kernels' code itself, :func:`vsa_envs.sim.compiled.compile_kernels`).
         jacobians: ``jacobians(mode, x, u, c, fx, fu)``: every entry of ``f_x`` into ``fx (n, n)`` and of ``f_u``
             into ``fu (n, m)``, or ``None`` (the model then implements :meth:`HybridModel.jacobians` in numpy). With
             it, :meth:`KernelModel.jacobians` calls it, and the planners' linearisation of the discrete map

@@ -15,7 +15,7 @@ global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_
 ``model_control_jump``. :func:`compile_kernels` makes a copy of each of them whose globals bind those names
 to one robot's kernels (compiled with ``numba.njit``), named after the robot and a hash of the code that is
 compiled (its tag, :func:`_source_hash`), and compiles it with numba's disk cache (``cache=True``): the first
-process that steps a robot pays the compilation (5-50 s of CPU time on these 2-core machines, announced once on
+process that steps a robot pays the compilation (7-14 s of CPU time on these 2-core machines, announced once on
 stderr and logged at INFO level by the ``vsa_envs`` logger), later processes load it from the cache in well under
 a second. The tag hashes the code of the template's functions and of the robot's kernels with the helpers,
 constants and arrays they use (found through their globals, recursively), without docstrings, comments or layout:
@@ -521,8 +521,9 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
 
 
 #: the template's functions, in dependency order
-TEMPLATE = (_add_disturbance, _field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches, _first_event, _no_event, _watch_list,
-            _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step, step_batch, _mat_into, linearize_rk4)
+TEMPLATE = (_add_disturbance, _field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches, _first_event,
+            _no_event, _watch_list, _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step, step_batch,
+            _mat_into, linearize_rk4)
 #: how numba compiles the template's functions (:func:`_jit_options`). Those that allocate nothing (all but
 #: linearize_rk4) compile without numba's reference counting (``_nrt=False``): an array view (``ws[0]``, ``X[b]``)
 #: or an array passed to a call then costs no atomic reference count (they were most of the step's time), and
@@ -867,7 +868,7 @@ class CompiledStepper:
             cls._announced.add(fns.tag)
             # (the envs call step_batch, CompiledStepper.step calls step_one: either cached, nothing to announce)
             if not (_cached_on_disk(fns.step_batch) or _cached_on_disk(fns.step_one)):
-                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, ~5-50 s of CPU; "
+                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, ~5-15 s of CPU; "
                        "cached on disk afterwards)")
                 log.info(msg)
                 print(msg, file=sys.stderr, flush=True)
