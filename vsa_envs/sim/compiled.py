@@ -8,7 +8,7 @@ in compiled code, on a model's :class:`~vsa_envs.models.hybrid.ModelKernels`: th
 numpy runs in :class:`~vsa_envs.models.hybrid.KernelModel`, so the compiled step and the numpy twin step one
 definition of each robot. It also evaluates the quadratic running cost of the step (paper 1 eq. 8, paper 2
 eq. 19; left-point rule) in the same call, and steps a batch of systems (each row with its own constants and
-armed transitions) in one call for the vector envs.
+phase in the task's phase table) in one call for the vector envs.
 
 How the functions are made. The functions below, from :data:`TEMPLATE`, call the robot's kernels by the
 global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_gradient``, ``model_jump`` and
