@@ -61,7 +61,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from vsa_envs.envs.observation import ObservationLayout, info_array
+from vsa_envs.envs.observation import ObservationLayout
 from vsa_envs.envs.params import check_param_ranges, make_params, positive
 from vsa_envs.envs.rows import PhysicsStep, RowPhysics, Rows, event_phase_starts, phase_table
 from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
@@ -75,7 +75,6 @@ __all__ = ["RESET_OPTIONS", "HybridTaskEnv", "HybridTaskVectorEnv", "Observation
 #: the keys ``reset(options=...)`` accepts
 RESET_OPTIONS = ("state", "params")
 SWITCHING = ("event", "time")
-_info_array = info_array  # the name robot env files imported
 
 
 @dataclass(slots=True)

@@ -157,7 +157,6 @@ class RowPhysics:
                                                       for ph, q in zip(self.phases, self.quadratic, strict=True)]))
             self._ws = np.empty((16, max(n, m, 2)))
             self.stepper = st
-        self._no_ref = np.zeros((1, n))
         self._scratch: dict[int, tuple] = {}
 
     def compiles(self, rows: Rows) -> bool:
