@@ -34,11 +34,16 @@ Episode statistics: wrap the adapter in SB3's :class:`~stable_baselines3.common.
 The training wrappers of :mod:`baselines.train` as vector twins: :class:`PerturbedStart` (the start noise of
 :class:`baselines.train.PerturbInitialState`, given to :class:`NativeVecEnv`), :class:`VecGripperShaping`
 (:class:`baselines.train.GripperShaping`) and :class:`VecScaleReward` (:class:`baselines.train.ScaleReward`).
-``python -m baselines.train --vec-env native`` trains on them.
+``python -m baselines.train --vec-env native`` trains on them, the same model as ``--vec-env dummy`` bit for bit
+from the same seed: in ``DummyVecEnv`` those wrappers compute a reward in float64 and SB3 casts it to float32 once;
+the twins sit above the adapter's float32 cast, so each computes from the float64 rewards of the layer below
+(:func:`unrounded_rewards`) and casts only what it returns. :class:`VecEpisodeMonitor` is ``VecMonitor`` with
+``Monitor``'s episode returns (the float64 sum, rounded to 6 decimals), for logs that match too.
 """
 
 from __future__ import annotations
 
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -47,7 +52,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from vsa_envs.envs.base import HybridTaskVectorEnv
@@ -58,8 +63,10 @@ __all__ = [
     "NativeVecEnv",
     "PerturbedStart",
     "StartSampler",
+    "VecEpisodeMonitor",
     "VecGripperShaping",
     "VecScaleReward",
+    "unrounded_rewards",
 ]
 
 #: ``(x0 (n,), rng) -> x (n,)``: a sub-env's initial state from the default one and the sub-env's generator
@@ -116,10 +123,11 @@ class NativeVecEnv(VecEnv):
     Attributes:
         venv: the native vector env.
 
-    ``step`` returns ``obs (num_envs, d)`` float32, ``rewards (num_envs,)`` float32, ``dones (num_envs,)`` bool and
-    ``num_envs`` info dicts. The adapter restarts ended sub-envs through the native env's own autoreset
+    ``step`` returns ``obs (num_envs, d)`` float32, ``rewards (num_envs,)`` float32 (the float64 ones kept in
+    :attr:`unrounded_rewards` for the wrappers above), ``dones (num_envs,)`` bool and ``num_envs`` info dicts. The
+    adapter restarts ended sub-envs through the native env's own autoreset
     (:meth:`~vsa_envs.envs.vector.HybridTaskVectorEnv.restart`, the generator draws of a ``NEXT_STEP`` reset, one
-    step earlier); its tests check it equal to ``DummyVecEnv`` step by step.
+    step earlier); its tests check it equal to ``DummyVecEnv`` step by step, bit for bit.
     """
 
     def __init__(
@@ -143,6 +151,8 @@ class NativeVecEnv(VecEnv):
         self._initial_state = initial_state
         self._info_keys = None if info_keys is None else tuple(info_keys)
         self._actions: np.ndarray | None = None
+        #: the last step's rewards ``(num_envs,)`` in float64, before the float32 cast of the VecEnv API
+        self.unrounded_rewards: np.ndarray | None = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self.metadata = {**venv.metadata, **self.metadata}
 
@@ -207,6 +217,7 @@ class NativeVecEnv(VecEnv):
                 infos[i]["terminal_observation"] = last[j]
         for d, flag in zip(infos, (truncated & ~terminated).tolist(), strict=True):
             d["TimeLimit.truncated"] = flag
+        self.unrounded_rewards = reward
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -329,19 +340,84 @@ def _equal(a: Any, b: Any) -> bool:
         return a is b
 
 
+def unrounded_rewards(venv: VecEnv, rewards: np.ndarray) -> np.ndarray:
+    """The float64 rewards ``(num_envs,)`` whose float32 cast are ``rewards``, the output of ``venv.step_wait()``.
+
+    ``DummyVecEnv`` casts a reward to float32 once, after the Gymnasium wrappers of each env (``Monitor``,
+    :class:`baselines.train.GripperShaping`, :class:`baselines.train.ScaleReward`) computed it in float64. The
+    vector twins of those wrappers sit above the adapter's float32 cast; each one computes from the float64 rewards
+    that :class:`NativeVecEnv` (or a twin below) keeps in its ``unrounded_rewards`` attribute and casts only what
+    it returns, so the float32 rewards are those of ``DummyVecEnv`` bit for bit (a second rounding, of a shaped
+    reward near 100, moved it by one float32 ulp, 7.6e-6). The first ``venv`` down the wrapper chain with that
+    attribute gives it, where its cast is ``rewards`` (a wrapper in between that changed the rewards fails that
+    test): else ``rewards`` as float64.
+    """
+    env: Any = venv
+    while True:
+        r64 = env.__dict__.get("unrounded_rewards")
+        if r64 is not None or not isinstance(env, VecEnvWrapper):
+            break
+        env = env.venv
+    if r64 is not None and r64.shape == rewards.shape and np.array_equal(r64.astype(np.float32), rewards):
+        return r64
+    return np.asarray(rewards, dtype=np.float64)
+
+
+class VecEpisodeMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` with the episode returns of SB3's ``Monitor`` (the float64 sum of the env's rewards,
+    rounded to 6 decimals, a Python float; the length a Python int) instead of a float32 sum: ``infos[i]["episode"]``
+    is then ``Monitor``'s in a ``DummyVecEnv`` but for the wall time ``"t"``."""
+
+    def __init__(self, venv: VecEnv, filename: str | None = None, info_keywords: tuple[str, ...] = ()) -> None:
+        super().__init__(venv, filename, info_keywords)
+        self._returns = np.zeros(self.num_envs)
+        self.unrounded_rewards: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        obs = super().reset()
+        self._returns = np.zeros(self.num_envs)
+        return obs
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        r64 = unrounded_rewards(self.venv, rewards)
+        self._returns = self._returns + r64
+        self.episode_lengths += 1
+        infos = list(infos)
+        for i in np.flatnonzero(dones).tolist():
+            info = dict(infos[i])
+            ep = {"r": round(float(self._returns[i]), 6), "l": int(self.episode_lengths[i]),
+                  "t": round(time.time() - self.t_start, 6)}  # fmt: skip
+            for key in self.info_keywords:
+                ep[key] = info[key]
+            info["episode"] = ep
+            self.episode_count += 1
+            self._returns[i] = 0.0
+            self.episode_lengths[i] = 0
+            if self.results_writer:
+                self.results_writer.write_row(ep)
+            infos[i] = info
+        self.episode_returns = self._returns.astype(np.float32)
+        self.unrounded_rewards = r64
+        return obs, rewards, dones, infos
+
+
 class VecScaleReward(VecEnvWrapper):
     """Multiply the rewards by a constant (training only; :class:`baselines.train.ScaleReward` of a ``VecEnv``)."""
 
     def __init__(self, venv: VecEnv, scale: float) -> None:
         super().__init__(venv)
         self.scale = float(scale)
+        self.unrounded_rewards: np.ndarray | None = None
 
     def reset(self) -> VecEnvObs:
         return self.venv.reset()
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
-        return obs, (rewards * self.scale).astype(np.float32), dones, infos
+        scaled = self.scale * unrounded_rewards(self.venv, rewards)  # as ScaleReward: in float64, one cast
+        self.unrounded_rewards = scaled
+        return obs, scaled.astype(np.float32), dones, infos
 
 
 class VecGripperShaping(VecEnvWrapper):
@@ -356,6 +432,7 @@ class VecGripperShaping(VecEnvWrapper):
         self._ix = [names.index("gripper_dx"), names.index("gripper_dy")]
         self.weight, self.gamma = float(weight), float(gamma)
         self._phi = np.zeros(self.num_envs)
+        self.unrounded_rewards: np.ndarray | None = None
 
     def _potential(self, obs: np.ndarray) -> np.ndarray:
         """``Phi (num_envs,)`` of observations ``(num_envs, d)``."""
@@ -368,6 +445,7 @@ class VecGripperShaping(VecEnvWrapper):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
+        rewards = unrounded_rewards(self.venv, rewards)  # as GripperShaping: in float64, one cast
         if dones.any():
             last = np.array(obs)
             ended = np.flatnonzero(dones).tolist()
@@ -383,4 +461,5 @@ class VecGripperShaping(VecEnvWrapper):
             phi = self._potential(obs)
             shaped = rewards + self.gamma * phi - self._phi
             self._phi = phi
+        self.unrounded_rewards = shaped
         return obs, shaped.astype(np.float32), dones, infos

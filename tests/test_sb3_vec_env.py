@@ -96,9 +96,9 @@ def _compare(
                 trace["num_d"] += num_d
                 if "terminal_observation" in info_d:
                     counts["truncated" if info_d["TimeLimit.truncated"] else "terminated"] += 1
-    np.testing.assert_allclose(np.stack(trace["obs_n"]), np.stack(trace["obs_d"]), rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(np.stack(trace["rew_n"]), np.stack(trace["rew_d"]), rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(trace["num_n"], trace["num_d"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(np.stack(trace["obs_n"]), np.stack(trace["obs_d"]))
+    np.testing.assert_array_equal(np.stack(trace["rew_n"]), np.stack(trace["rew_d"]))
+    np.testing.assert_array_equal(trace["num_n"], trace["num_d"])
     native.close()
     dummy.close()
     return counts
@@ -148,8 +148,8 @@ def test_reset_options_apply_per_sub_env_at_reset_only() -> None:
     for _ in range(8):  # past the reset at step 5: the default start, nominal parameters
         o_n, r_n, d_n, _ = native.step(a)
         o_d, r_d, d_d, _ = dummy.step(a)
-        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(r_n, r_d, rtol=1e-6, atol=1e-9)
+        np.testing.assert_array_equal(o_n, o_d)
+        np.testing.assert_array_equal(r_n, r_d)
     native.set_options([{"params": {"damping": 0.02}}, {"params": {"damping": 0.03}}])
     with pytest.raises(ValueError, match="one value for every sub-env"):
         native.reset()
@@ -189,8 +189,8 @@ def test_vec_gripper_shaping_equals_the_single_env_wrapper(limit) -> None:
         a = _random(0, rng, (2, 1))
         o_n, r_n, d_n, _ = native.step(a)
         o_d, r_d, d_d, _ = dummy.step(a)
-        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(r_n, r_d, rtol=1e-5, atol=1e-4)
+        np.testing.assert_array_equal(o_n, o_d)
+        np.testing.assert_array_equal(r_n, r_d)  # bit for bit: the shaping in float64, one float32 cast
         np.testing.assert_array_equal(d_n, d_d)
         ends += int(d_n.sum())
     assert ends >= 2
@@ -209,8 +209,8 @@ def test_train_env_native_equals_dummy_with_perturbed_starts() -> None:
         a = _random(0, rng, (2, 2))
         o_n, r_n, d_n, i_n = native.step(a)
         o_d, r_d, d_d, i_d = dummy.step(a)
-        np.testing.assert_allclose(o_n, o_d, rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(r_n, r_d, rtol=1e-6, atol=1e-9)
+        np.testing.assert_array_equal(o_n, o_d)
+        np.testing.assert_array_equal(r_n, r_d)
         for info_n, info_d in zip(i_n, i_d, strict=True):
             if "episode" in info_d:
                 assert info_n["episode"]["r"] == pytest.approx(info_d["episode"]["r"], rel=1e-5)
@@ -232,7 +232,7 @@ def test_training_with_native_equals_training_with_dummy() -> None:
     runs = {v: train(PENDULUM, "ppo", 256, out=None, eval_episodes=0, vec_env=v, **kw) for v in ("dummy", "native")}
     (m_d, rec_d), (m_n, rec_n) = runs["dummy"], runs["native"]
     for p_d, p_n in zip(m_d.policy.parameters(), m_n.policy.parameters(), strict=True):
-        np.testing.assert_allclose(p_n.detach().numpy(), p_d.detach().numpy(), rtol=1e-4, atol=1e-5)
+        np.testing.assert_array_equal(p_n.detach().numpy(), p_d.detach().numpy())
     assert rec_n["total_timesteps"] == rec_d["total_timesteps"] == 256
 
 
@@ -256,4 +256,115 @@ def test_attributes_methods_and_errors() -> None:
     assert env.spec is not None and env.spec.id == PENDULUM
     with pytest.raises(TypeError, match="HybridTaskVectorEnv"):
         NativeVecEnv(gym.make_vec(PENDULUM, num_envs=2, vectorization_mode="sync"))
+    env.close()
+
+
+def _train_stacks(env_id: str, cfg, seed: int, **env_kwargs):
+    """:func:`baselines.train.make_train_env`'s two training envs (``DummyVecEnv`` of ``PerturbInitialState``,
+    ``Monitor``, ``GripperShaping``, ``ScaleReward``; the native adapter with their vector twins) on an env made
+    with ``env_kwargs``; the native one copies every ``info`` key and logs ``Monitor``'s episode returns."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from baselines.train import PerturbInitialState, ScaleReward
+    from baselines.vec_env import PerturbedStart, VecEpisodeMonitor, VecScaleReward
+
+    def wrap(env):
+        env = Monitor(PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std))
+        return ScaleReward(GripperShaping(env, cfg.gripper_shaping, cfg.gamma), cfg.reward_scale)
+
+    dummy = make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, env_kwargs=env_kwargs)
+    venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+    start = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, venv.template.coordinate_indices)
+    native = NativeVecEnv(venv, initial_state=start, info_keys=None)
+    native.seed(seed)
+    env = VecGripperShaping(VecEpisodeMonitor(native), cfg.gripper_shaping, cfg.gamma)
+    return VecScaleReward(env, cfg.reward_scale), dummy
+
+
+def _step_both(native, dummy, steps: int, seed: int, full_info: bool) -> dict[str, int]:
+    """Step both with the same random actions: bit-for-bit equal observations, rewards (float32), dones and infos
+    (every key where ``full_info``, else those the native adapter copies; the episode's return and length, not its
+    wall time). Returns the episode ends seen by kind."""
+    o_n, o_d = native.reset(), dummy.reset()
+    np.testing.assert_array_equal(o_n, o_d)
+    rng = np.random.default_rng(seed)
+    counts = {"terminated": 0, "truncated": 0}
+    for k in range(steps):
+        a = rng.uniform(-1, 1, size=(native.num_envs, *native.action_space.shape)).astype(np.float32)
+        o_n, r_n, d_n, i_n = native.step(a)
+        o_d, r_d, d_d, i_d = dummy.step(a)
+        assert o_n.dtype == o_d.dtype == r_n.dtype == r_d.dtype == np.float32
+        np.testing.assert_array_equal(o_n, o_d, err_msg=f"step {k}")
+        np.testing.assert_array_equal(r_n, r_d, err_msg=f"step {k}")
+        np.testing.assert_array_equal(d_n, d_d, err_msg=f"step {k}")
+        for info_n, info_d in zip(i_n, i_d, strict=True):
+            info_n, info_d = dict(info_n), dict(info_d)
+            ep_n, ep_d = info_n.pop("episode", None), info_d.pop("episode", None)
+            assert (ep_n is None) == (ep_d is None), k
+            if ep_d is not None and full_info:
+                assert (ep_n["r"], ep_n["l"]) == (ep_d["r"], ep_d["l"]), k
+            if not full_info:
+                info_d = {key: v for key, v in info_d.items() if key in info_n}
+            assert sorted(info_n) == sorted(info_d), k
+            for key, v in info_d.items():
+                if isinstance(v, np.ndarray):
+                    assert v.dtype == info_n[key].dtype and np.array_equal(v, info_n[key]), (k, key)
+                elif key == "events":
+                    assert [vars(e) for e in v] == [vars(e) for e in info_n[key]], k
+                else:
+                    assert type(v) is type(info_n[key]) and v == info_n[key], (k, key, v, info_n[key])
+            if "terminal_observation" in info_d:
+                counts["truncated" if info_d["TimeLimit.truncated"] else "terminated"] += 1
+    native.close()
+    dummy.close()
+    return counts
+
+
+def test_shaped_training_env_native_equals_dummy_bit_for_bit() -> None:
+    """Brachiation-v0's PPO training env (start noise, ``GripperShaping`` 1000 at gamma 0.995, reward scale 0.01):
+    a short swing (terminations at the missed switch) and a time limit before it (truncations, where the shaping
+    takes ``Phi`` of the terminal observation), autoresets in both. Before the fix the native shaped rewards were
+    rounded to float32 twice (the env's reward, then the shaped one) and differed by up to 7.6e-6."""
+    cfg = config_for(BRACHIATION, "ppo", n_envs=3)
+    assert cfg.gripper_shaping and cfg.reward_scale != 1.0 and cfg.init_q_std
+    counts = _step_both(*_train_stacks(BRACHIATION, cfg, 5, T=0.2), 130, 0, True)
+    assert counts["terminated"] >= 6
+    counts = _step_both(*_train_stacks(BRACHIATION, cfg, 6, T=0.2, max_episode_steps=25), 80, 1, True)
+    assert counts["truncated"] >= 6
+
+
+def test_make_train_env_native_equals_dummy_bit_for_bit() -> None:
+    """``make_train_env(..., "native")`` itself (SB3's ``VecMonitor``, the default ``info`` keys) on the registered
+    Brachiation-v0: what PPO sees is ``DummyVecEnv``'s bit for bit."""
+    from baselines.train import make_train_env
+
+    cfg = config_for(BRACHIATION, "ppo", n_envs=4)
+    counts = _step_both(make_train_env(BRACHIATION, cfg, 7, "native"), make_train_env(BRACHIATION, cfg, 7), 330,
+                        2, False)  # fmt: skip
+    assert sum(counts.values()) >= 4
+
+
+def test_ppo_on_native_trains_the_model_of_dummy_bit_for_bit() -> None:
+    """``train(..., vec_env="native")`` and ``vec_env="dummy"`` from the same seed, Brachiation-v0 with its shaping:
+    the same parameters, bit for bit (a float32 ulp of one shaped reward moved them by 3e-8 before)."""
+    kw = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "n_envs": 4}
+    runs = {v: train(BRACHIATION, "ppo", 512, out=None, eval_episodes=0, vec_env=v, **kw) for v in ("dummy", "native")}
+    (m_d, _), (m_n, _) = runs["dummy"], runs["native"]
+    for p_d, p_n in zip(m_d.policy.parameters(), m_n.policy.parameters(), strict=True):
+        np.testing.assert_array_equal(p_n.detach().numpy(), p_d.detach().numpy())
+
+
+def test_unrounded_rewards_fall_back_when_a_wrapper_between_changed_them() -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from baselines.vec_env import VecScaleReward, unrounded_rewards
+
+    native = NativeVecEnv.make(PENDULUM, 2, 0)
+    env = VecScaleReward(VecNormalize(native, norm_obs=False), 2.0)
+    env.reset()
+    _, r, *_ = env.step(np.full((2, 2), 0.8, dtype=np.float32))
+    assert (native.unrounded_rewards < 0).all()
+    assert native.unrounded_rewards.dtype == np.float64
+    assert unrounded_rewards(env.venv, r) is not native.unrounded_rewards  # VecNormalize scaled them
+    assert unrounded_rewards(native, native.unrounded_rewards.astype(np.float32)) is native.unrounded_rewards
     env.close()
