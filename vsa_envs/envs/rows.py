@@ -25,7 +25,27 @@ from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
 
-__all__ = ["PhysicsStep", "RowPhysics", "Rows", "phase_table"]
+__all__ = ["NO_EVENTS", "PhysicsStep", "RowPhysics", "Rows", "phase_table"]
+
+
+class _NoEvents(list):
+    """The events of a step without events: an empty list that cannot be changed (one object shared by every such
+    row of every step, so a step of many rows makes no lists; a copy is a plain list)."""
+
+    __slots__ = ()
+
+    def _read_only(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError("a step's events are read-only (copy them: list(info['events']))")
+
+    append = extend = insert = remove = pop = clear = sort = reverse = _read_only
+    __setitem__ = __delitem__ = __iadd__ = __imul__ = _read_only
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        return (list, ())
+
+
+#: the ``events`` of every row that had none in a step (``== []``; read-only, shared)
+NO_EVENTS: list[Event] = _NoEvents()
 
 
 @dataclass
@@ -208,10 +228,11 @@ class RowPhysics:
         events = np.empty(B, dtype=object)
         failure = np.empty(B, dtype=object)  # None everywhere
         n_ev, status = out_i[:, 1].copy(), out_i[:, 2].copy()
-        trs = self.model.transitions
-        events[:] = [[] for _ in range(B)]
-        for b in np.flatnonzero(n_ev):
-            events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
+        events.fill(NO_EVENTS)  # (B lists made per step cost more than the compiled step of a pendulum row)
+        if n_ev.any():
+            trs = self.model.transitions
+            for b in np.flatnonzero(n_ev):
+                events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
         bad = status != _compiled.OK
         if bad.any():
             for b in np.flatnonzero(bad):
