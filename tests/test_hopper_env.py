@@ -162,10 +162,15 @@ def test_a_fall_terminates_and_never_pays() -> None:
     # pulling the leg off the ground just before lift-off: near x0, so the task's failure cost alone is ~0.2
     ret, infos = _episode(base, _pull_before_liftoff)
     assert infos[-1]["failure"] == "negative_normal_force"
-    assert ret <= -3 * base.miss_cost < passive - 29  # 3 hops missed at 10 each
-    no_miss = gym.make(ID, n_hops=3, miss_cost=0.0).unwrapped
-    ret0, _ = _episode(no_miss, _pull_before_liftoff)
-    assert ret == pytest.approx(ret0 - 3 * base.miss_cost, rel=1e-12) and ret0 > 2 * passive  # the cost it stops
+    last = infos[-1]
+    missed = base.n_goal_events - last["phase"]  # the stance's lift-off and the 2 hops after it: 5 events
+    assert base.n_goal_events == 6 and missed == 5
+    charge = base.miss_cost * missed + base.failure_rate * (base.task.horizon - last["time"])
+    assert last["cost_failure"] == pytest.approx(charge, rel=1e-12) and ret < passive - 1000
+    free = gym.make(ID, n_hops=3, miss_cost=0.0, failure_rate=0.0).unwrapped
+    ret0, infos0 = _episode(free, _pull_before_liftoff)
+    assert infos0[-1]["cost_failure"] == 0.0
+    assert ret == pytest.approx(ret0 - charge, rel=1e-12) and ret0 > 2 * passive  # the cost it stops
     # the mid-range command: the first touchdown does not move the hip towards the foot
     ret, infos = _episode(base, lambda e, k: np.zeros(4))
     assert infos[-1]["failure"] == "degenerate_touchdown" and infos[-1]["hops"] == 1 and ret < passive

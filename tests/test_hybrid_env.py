@@ -312,9 +312,15 @@ def test_missed_switch_is_a_failure_that_pays_the_missed_goals() -> None:
     assert len(infos) == int(round(2 * 1.43 / 0.01)) + 1
     task = env.unwrapped.task
     x = env.unwrapped.state
-    expected = task.failure_cost(x, 0, len(infos) * 0.01)
-    assert last["cost_events"] == pytest.approx(expected)
-    assert expected > 500 * 4 + 500 * 25  # both via-points and the target missed
+    t = len(infos) * 0.01
+    expected = task.failure_cost(x, 0, t)
+    assert last["cost_events"] == pytest.approx(expected, rel=1e-12)
+    assert expected == pytest.approx(500 * 4 + 500 * 25, rel=1e-12)  # the first via-point and the target, at x = 0
+    base = env.unwrapped  # and the env's charge: both switches missed, and the planned T_f - t left
+    assert base.n_goal_events == 2 and t < task.horizon == pytest.approx(4.05)
+    charge = 2 * base.miss_cost + base.failure_rate * (task.horizon - t)
+    assert last["cost_failure"] == pytest.approx(charge, rel=1e-12)
+    assert ret == pytest.approx(-(expected + charge), rel=1e-12)
 
 
 @dataclass(frozen=True)

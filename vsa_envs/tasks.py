@@ -374,10 +374,11 @@ class MultiPhaseTask:
         return c + self.time_weight * float(t_final)
 
     def failure_cost(self, x: Array, phase: int, t: float) -> float:
-        """Cost charged when an episode fails in ``phase`` at state ``x``: the via-point costs of every
-        switch not reached and the final cost, all evaluated at ``x`` (a miss never pays less than
-        reaching the targets from where it ended)."""
-        c = sum(float(ph.via_cost.cost(x)) for ph in self.phases[phase:-1] if ph.via_cost is not None)
+        """The task's cost of an episode failing in ``phase`` at state ``x`` at time ``t``: the via-point cost of
+        the switch it missed and the final cost, both at ``x`` (how far it ended from the next target). An env
+        adds its own price of every goal missed (:meth:`vsa_envs.envs.base.HybridTaskEnv.failure_charge`)."""
+        ph = self.phases[phase]
+        c = float(ph.via_cost.cost(x)) if ph.via_cost is not None and phase < len(self.phases) - 1 else 0.0
         return c + self.final_cost(x, t)
 
 

@@ -16,7 +16,7 @@ the single env is the batch with one row, the native vector env (:class:`~vsa_en
 the batch with ``num_envs`` rows, so the two give the same transitions. A robot's rules are hooks of the base, each
 batched: :meth:`~HybridTaskEnv._robot_failures` (its failure predicate on the new states),
 :meth:`~HybridTaskEnv._event_failure` (its verdict on an expected event), :meth:`~HybridTaskEnv._step_disturbance`
-(scheduled forces), :meth:`~HybridTaskEnv._robot_failure_cost` and :meth:`~HybridTaskEnv._robot_info`.
+(scheduled forces) and :meth:`~HybridTaskEnv._robot_info`.
 
 What the env adds to the physics is the Gymnasium contract: the action map (``u = clip(a, -1, 1) * control_scale``),
 the observation (the state, the mode one-hot when the model has several modes, and the task's features), the
@@ -44,8 +44,12 @@ Episode end (both switching modes):
   (a phase lasted ``timeout_factor * duration`` without its event), ``"unexpected_event"`` (above; a periodic
   task has no phase sequence, its events are only reported), the robot's reason for rejecting an expected event
   (:meth:`HybridTaskEnv._event_failure`, e.g. a grasp too fast to hold), or the robot's own predicate on the
-  state (:meth:`HybridTaskEnv._robot_failures`). A failure charges ``task.failure_cost`` where the task defines
-  it (the missed via-points and the final cost at the state reached), so failing never pays;
+  state (:meth:`HybridTaskEnv._robot_failures`). Failing never pays: a failure charges the task's
+  ``failure_cost`` where the task defines it (the missed via-points and the final cost at the state reached) and
+  :meth:`HybridTaskEnv.failure_charge` (``info["cost_failure"]``): ``miss_cost`` per goal event not reached (at
+  least one) plus ``failure_rate`` per second of the task's horizon left, each robot's values in its docstring;
+* grace: a switch is on time up to ``timeout_factor`` times its phase's planned duration after the phase began
+  (each robot states its own; a grasp at twice the swing time is not the task's swing), after that a miss;
 * truncation: after ``max_episode_steps`` steps (see :class:`HybridTaskEnv`).
 """
 
@@ -62,7 +66,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vsa_envs.envs.observation import ObservationLayout
-from vsa_envs.envs.params import check_param_ranges, make_params, positive
+from vsa_envs.envs.params import check_param_ranges, make_params, non_negative, positive
 from vsa_envs.envs.rows import PhysicsStep, RowPhysics, Rows, event_phase_starts, phase_table
 from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
 from vsa_envs.sim import compiled as _compiled
@@ -82,7 +86,8 @@ class StepRows:
     """The outcome of one step of every row (:meth:`HybridTaskEnv._step_rows`), arrays ``(B,)``.
 
     Attributes:
-        cost, cost_tracking, cost_control, cost_events: the step's cost and its parts (``info`` keys).
+        cost, cost_tracking, cost_control, cost_events, cost_failure: the step's cost and its parts (``info``
+            keys; ``cost_failure`` is the failure charge, :meth:`HybridTaskEnv.failure_charge`, on failing rows).
         terminated, success: the episode ended, in success.
         failure: the reason of each failed row, else ``None`` (object).
         events: each row's events (object array of lists).
@@ -94,6 +99,7 @@ class StepRows:
     cost_tracking: Array
     cost_control: Array
     cost_events: Array
+    cost_failure: Array
     terminated: np.ndarray
     success: np.ndarray
     failure: np.ndarray
@@ -108,7 +114,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Subclasses (one per robot) build the model and the task and call ``super().__init__``; they may
     override :meth:`_make_model` (parameters -> model), the robot's rules (:meth:`_robot_failures`,
-    :meth:`_event_failure`, :meth:`_step_disturbance`, :meth:`_robot_failure_cost`, :meth:`_robot_info`),
+    :meth:`_event_failure`, :meth:`_step_disturbance`, :meth:`_robot_info`),
     :meth:`_draw` (rendering), the state features (:attr:`state_feature_names`, :meth:`_state_features`,
     :meth:`_state_feature_bounds`) and the task-feature hooks :meth:`_task_features`,
     :meth:`_task_feature_bounds` and :attr:`task_feature_names`.
@@ -135,6 +141,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         state_bound: a state with ``|x| >= state_bound`` (Euclidean) ends the episode as a failure.
         state_obs_low, state_obs_high: observation bounds of the state components (the observation is
             clipped to them; the state is not).
+        miss_cost: the failure charge per goal event not reached (once for a task without events); ``None``:
+            the robot's :attr:`default_miss_cost` (:meth:`failure_charge`).
+        failure_rate: the failure charge per second of the task's horizon left (``None``: the robot's
+            :attr:`default_failure_rate`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -147,6 +157,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     mismatch_parameters: Mapping[str, tuple[str, ...]] = {}
     #: the factors of a family other than the default +-10 / 20 % (e.g. a servo bandwidth of 20 -> 50 1/s)
     mismatch_factors: Mapping[str, tuple[float, ...]] = {}
+    #: the failure charge per goal event not reached, and per second of the horizon left (:meth:`failure_charge`;
+    #: each robot sets its own, above what its successes cost; 0 here: a plug-in robot chooses)
+    default_miss_cost: float = 0.0
+    default_failure_rate: float = 0.0
     #: the unit of the first coordinate's rate, which a push changes (:attr:`push_inertia`): ``"rad/s"`` for a
     #: joint, ``"m/s"`` for a position (the hopper's hip)
     push_units: str = "rad/s"
@@ -168,6 +182,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         state_bound: float = 1e6,
         state_obs_low: Sequence[float] | None = None,
         state_obs_high: Sequence[float] | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -227,6 +243,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.state_low.shape != (n,) or self.state_high.shape != (n,) or np.any(self.state_low >= self.state_high):
             raise ValueError(f"state_low / state_high must be (n,) = ({n},) with low < high")
         self._state_bound_sq = positive(state_bound, "state_bound") ** 2
+        self.miss_cost = non_negative(self.default_miss_cost if miss_cost is None else miss_cost, "miss_cost")
+        self.failure_rate = non_negative(self.default_failure_rate if failure_rate is None else failure_rate,
+                                          "failure_rate")
         self._param_ranges = check_param_ranges(model.params, param_ranges) if param_ranges else {}
         self._x0 = np.asarray(task.initial_state(), dtype=np.float64)
         self._check_state(self._x0, "the task's initial state")
@@ -243,6 +262,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"the task's horizon is {task.horizon} s, shorter than one step of {self.dt} s")
         self.max_episode_steps = max_episode_steps if max_episode_steps is not None else horizon
         self._n_steps = horizon
+        self._t_end = task.horizon  # the failure charge's horizon: the planned end of the task (s)
         # the time rules of each phase (s since it started): the last phase's duration ran (success, where time
         # ends it), a phase's timeout ran (a missed switch), and the earlier of the two
         P = len(self._phases)
@@ -440,14 +460,16 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         elif self._final_cost_on:
             for b in np.flatnonzero(open_ & (k1 == self._n_steps)):
                 extra[b] += self.task.final_cost(ph.x[b], float(t1[b]), rows.x_start[b])
+        charge = np.zeros(B)
         if failed.any():
-            extra[failed] += self._robot_failure_cost(phase[failed])
+            charge[failed] = self.failure_charge(phase[failed], t1[failed])
         terminated = success | failed
         rows.x, rows.mode, rows.step, rows.last_control = ph.x, ph.mode, k1, ph.u
         rows.done, rows.success = terminated, success
         extra_info = self._robot_info(rows, events, ph.n_events, success) if self._robot_info_keys else {}
-        return StepRows(cost=(tracking + control) * dt + extra, cost_tracking=tracking * dt,
-                        cost_control=control * dt, cost_events=extra, terminated=terminated, success=success,
+        return StepRows(cost=(tracking + control) * dt + extra + charge, cost_tracking=tracking * dt,
+                        cost_control=control * dt, cost_events=extra, cost_failure=charge, terminated=terminated,
+                        success=success,
                         failure=failure, events=events, time=t1, extra=extra_info)
 
     def _phase_events(
@@ -520,9 +542,16 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         :attr:`disturbance`; a robot adds scheduled pushes)."""
         return rows.disturbance
 
-    def _robot_failure_cost(self, phase: np.ndarray) -> Array:
-        """The robot's cost of failing in task phases ``phase (R,)`` on top of the task's (default none)."""
-        return np.zeros(phase.shape)
+    def failure_charge(self, phase: Any, t: Any) -> Array:
+        """What a failure in task phase ``phase`` at time ``t`` (s; arrays ``(R,)`` or scalars) is charged on top of
+        the step's cost and the task's ``failure_cost`` (the missed via-points at the state reached): ``miss_cost``
+        per goal event not reached (at least one: a tracking task's failure misses the task) plus ``failure_rate``
+        per second of the task's horizon left, ``miss_cost * max(n_goal - reached, 1) + failure_rate *
+        max(T - t, 0)``. So a failure never pays: it costs more than the robot's successes (each robot's defaults
+        are set above them, and above its zero-action episode), and failing earlier costs more."""
+        n_goal = self.n_goal_events
+        missed = np.maximum(n_goal - np.minimum(phase, n_goal), 1)
+        return self.miss_cost * missed + self.failure_rate * np.maximum(self._t_end - np.asarray(t, dtype=float), 0.0)
 
     #: the keys :meth:`_robot_info` adds to ``info`` (none by default)
     _robot_info_keys: tuple[str, ...] = ()
@@ -803,6 +832,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             info["success"] = bool(out.success[b])
             if out.failure[b] is not None:
                 info["failure"] = out.failure[b]
+                info["cost_failure"] = float(out.cost_failure[b])
         info.update({
             "cost": float(out.cost[b]),
             "cost_tracking": float(out.cost_tracking[b]),

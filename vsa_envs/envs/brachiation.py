@@ -167,6 +167,11 @@ def hanging_between_bars(model: Any, distance: float, mode: int = 0, n_iter: int
     return x
 
 
+#: a grasp is on time up to this factor times its swing's planned duration after the swing began; a swing that lasts
+#: longer is a miss (a two-swing grasp at twice the swing time is not the task's swing)
+GRASP_GRACE = 1.25
+
+
 def _swing_task(model: Any, durations: Sequence[float], modes: Sequence[int], grasps: Sequence[int],
                 bars: Array, running: Sequence[Any], W: Any, x0: Array, dt: float, **kw: Any) -> MultiPhaseTask:
     """One phase per swing ``j`` (mode ``modes[j]``, running cost ``running[j]``): the gripper cost on bar ``j``
@@ -183,6 +188,7 @@ def _swing_task(model: Any, durations: Sequence[float], modes: Sequence[int], gr
         for j in range(K)
     )
     terminal = gripper_cost(model, modes[-1], bars[-1], W)
+    kw.setdefault("timeout_factor", GRASP_GRACE)
     task = MultiPhaseTask(phases, x0, dt, terminal_cost=terminal, final_transition=grasps[-1], **kw)
     return check_against_model(model, task)
 
@@ -341,8 +347,11 @@ class _BrachiationBase(HybridTaskEnv):
     Observation: the state (raw, physical units), then ``sin q1, cos q1, sin q2, cos q2``, the free gripper
     relative to the target bar ``(r_x - d_j, r_y - h_j)`` (m), then (MACCEPA) the mode one-hot, then the phase
     number, the time since the phase (the swing) started and the time. A grasp faster than
-    ``params.max_grasp_speed`` fails (``info["failure"] = "grasp_too_fast"``); a swing that lasts twice its planned
-    duration without a grasp is a ``"missed_switch"``.
+    ``params.max_grasp_speed`` fails (``info["failure"] = "grasp_too_fast"``); a swing that lasts
+    :data:`GRASP_GRACE` (1.25) times its planned duration without a grasp is a ``"missed_switch"``. A failure
+    charges ``miss_cost`` (1e4) per bar not grasped and ``failure_rate`` (1e4 per second) of the task's planned time
+    left (``info["cost_failure"]``, :meth:`~vsa_envs.envs.base.HybridTaskEnv.failure_charge`) on top of the gripper
+    cost at the state reached: more than the zero-action miss (J about 12,000-65,000) or any success seen.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -355,7 +364,10 @@ class _BrachiationBase(HybridTaskEnv):
     # +-20 % on the links moves the gripper's reach by 0.4 m against bars 1.2 m apart: no agent grasps
     mismatch_factors = {"length": (0.9, 0.95, 0.98, 1.02, 1.05, 1.1)}
     #: success of an episode (``baselines.compare.episode_success``)
-    success_criterion = "every bar grasped (all the task's grasps reached, each slow enough to hold), no failure"
+    success_criterion = ("every bar grasped (all the task's grasps reached, each slow enough to hold, each within "
+                         "1.25 times its swing's planned duration), no failure")
+    default_miss_cost = 1e4  # per bar not grasped
+    default_failure_rate = 1e4  # per second of the task's swing time left
 
     @property
     def push_inertia(self) -> float:
@@ -411,11 +423,13 @@ class _BrachiationBase(HybridTaskEnv):
         bars = self.nominal_model.params.bars
         return float(sum(bars[:phase]))
 
-    def _init_torque_robot(self, model, task, substeps, switching, render_mode, max_episode_steps, param_ranges):
+    def _init_torque_robot(self, model, task, substeps, switching, render_mode, max_episode_steps, param_ranges,
+                           miss_cost, failure_rate):
         """The base's constructor for paper 1's torque-driven robot (``self.max_torque`` set)."""
         super().__init__(
             model, task, control_scale=(self.max_torque,), substeps=substeps, switching=switching,
             render_mode=render_mode, max_episode_steps=max_episode_steps, param_ranges=param_ranges,
+            miss_cost=miss_cost, failure_rate=failure_rate,
             state_obs_low=-_TORQUE_OBS, state_obs_high=_TORQUE_OBS,
         )  # fmt: skip
 
@@ -531,6 +545,8 @@ class BrachiationEnv(_BrachiationBase):
         params: TorqueBrachiatorParams | dict | None = None,
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         if int(n_bars) != n_bars or n_bars < 1:
             raise ValueError(f"n_bars must be a positive integer, got {n_bars!r}")
@@ -539,7 +555,8 @@ class BrachiationEnv(_BrachiationBase):
         model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_task(model, T=T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
-        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges)
+        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges,
+                                miss_cost, failure_rate)
 
 
 class BrachiationSwingUpEnv(_BrachiationBase):
@@ -601,13 +618,16 @@ class BrachiationSwingUpEnv(_BrachiationBase):
         params: TorqueBrachiatorParams | dict | None = None,
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         self.max_torque = positive(max_torque, "max_torque")
         base = TorqueBrachiatorParams(bars=(positive(bar_spacing, "bar_spacing"),), grasp_rule="closest")
         model = TorqueBrachiator(make_params(base, params))
         T = positive(T, "T")
         task = brachiation_swingup_task(model, T=T, w_T=w_T, dt=_grid_dt([T], dt), P_T=np.diag(P_T), R=R)
-        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges)
+        self._init_torque_robot(model, task, substeps, switching, render_mode, max_episode_steps, param_ranges,
+                                miss_cost, failure_rate)
 
 
 # ---------------------------------------------------------------------------------------------- paper 2
@@ -685,6 +705,8 @@ class BrachiationVSAEnv(_BrachiationBase):
         params: MACCEPABrachiatorParams | dict | None = None,
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         base = MACCEPABrachiatorParams(alpha=tuple(float(a) for a in alpha), grasp_rule="closest")
         model = MACCEPABrachiator(make_params(base, params))
@@ -694,6 +716,7 @@ class BrachiationVSAEnv(_BrachiationBase):
         super().__init__(
             model, task, control_scale=(hi - lo) / 2, control_offset=(hi + lo) / 2, substeps=substeps,
             switching=switching, render_mode=render_mode, max_episode_steps=max_episode_steps,
+            miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges,
             state_obs_low=(-big, -big, -50.0, -50.0, -big, -big, -50.0, -50.0),
             state_obs_high=(big, big, 50.0, 50.0, big, big, 50.0, 50.0),

@@ -215,10 +215,12 @@ class HopperVSAEnv(HybridTaskEnv):
     the last lift-off. ``Q_T1 = (1e4, 10)``, ``Q_Tf = diag(0, 100, 100, 100, 0, 10, 10, 10, 10, 0)``, ``R =
     diag(1e-2, 1e-5, 1e-4, 1e-10)`` are **not in the paper** (models.md §4.7). The passive gait costs about 0.033 a
     hop (the stiffness commands' ``R`` terms only). A failure charges the task's ``failure_cost`` (the missed
-    touchdown and periodicity costs and the terminal cost, all at the state reached) plus ``miss_cost`` (10,
-    **assumed**) per hop not completed: near the end of a stance the state is close to ``x0`` and the task's
-    failure cost alone is ~0, so without it a fall (e.g. pulling the leg off the ground) would pay. 10 a hop is
-    300 times the passive gait's hop and ten times the largest running cost of a hop at the command limits (0.88).
+    touchdown or periodicity cost and the terminal cost, at the state reached) plus ``miss_cost`` (5 per touchdown
+    or lift-off not reached, 10 a hop, **assumed**) and ``failure_rate`` (1e4 per second of the planned ``n_hops``
+    hops' time left; ``info["cost_failure"]``): near the end of a stance the state is close to ``x0`` and the task's
+    failure cost alone is ~0, so without them a fall (e.g. pulling the leg off the ground) would pay. 10 a hop is
+    300 times the passive gait's hop and ten times the largest running cost of a hop at the command limits (0.88);
+    the rate makes an earlier fall cost more (4,900 a hop not done), above the zero-action fall (J about 1.8e5).
 
     ## Starting State
 
@@ -261,8 +263,8 @@ class HopperVSAEnv(HybridTaskEnv):
     * ``dt`` (0.001 s): the control step, the planner's grid (paper 2's stance lasts only 0.077 s, 77 steps);
       ``substeps`` (2): RK4 sub-steps per control step.
     * ``switching`` (``"event"``; ``"time"``: touchdown and lift-off at the schedule, as the planner plans).
-    * ``Q_T1``, ``Q_Tf``, ``R``: the cost weights above; ``miss_cost`` (10): the cost of each hop not completed
-      when the episode fails.
+    * ``Q_T1``, ``Q_Tf``, ``R``: the cost weights above; ``miss_cost`` (5) and ``failure_rate`` (1e4): the
+      failure charge per touchdown or lift-off not reached and per second left (above).
     * ``push_schedule`` (``()``): horizontal pushes at the hip, ``((start, F_push, duration), ...)`` (s, N, s);
       :data:`PAPER2_PUSHES` is paper 2's. A pulse goes through the base's ``disturbance``; a control step that
       overlaps a pulse in part holds the force times the overlap fraction (so the impulse ``F * duration`` is
@@ -288,6 +290,8 @@ class HopperVSAEnv(HybridTaskEnv):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
     state_feature_names = ("sin_theta", "cos_theta", "sin_phi", "cos_phi", "foot_height", "mu")
     default_max_episode_steps = 50_000
+    default_miss_cost = 5.0  # per touchdown or lift-off not reached: 10 a hop
+    default_failure_rate = 1e4  # per second of the n_hops hops' planned time left
     mismatch_parameters = {
         "mass": ("M", "m"),
         "inertia": ("J", "I"),
@@ -312,7 +316,6 @@ class HopperVSAEnv(HybridTaskEnv):
         Q_T1: Sequence[float] = PAPER2_HOPPER_Q_T1,
         Q_Tf: Sequence[float] = PAPER2_HOPPER_Q_TF,
         R: Sequence[float] = PAPER2_HOPPER_R,
-        miss_cost: float = 10.0,
         push_schedule: Sequence[Sequence[float]] = (),
         max_body_angle: float = math.pi / 2,
         normal_force_tol: float = 1.0,
@@ -320,14 +323,12 @@ class HopperVSAEnv(HybridTaskEnv):
         params: HopperParams | dict | None = None,
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         if int(n_hops) != n_hops or n_hops < 1:
             raise ValueError(f"n_hops must be a positive integer, got {n_hops!r}")
         self.n_hops = int(n_hops)
-        miss_cost = float(miss_cost)
-        if not (math.isfinite(miss_cost) and miss_cost >= 0):
-            raise ValueError(f"miss_cost must be a non-negative finite number, got {miss_cost!r}")
-        self.miss_cost = miss_cost
         self.push_schedule = _pushes(push_schedule)
         self.max_body_angle = positive(max_body_angle, "max_body_angle")
         self.normal_force_tol = float(normal_force_tol)
@@ -341,6 +342,7 @@ class HopperVSAEnv(HybridTaskEnv):
         super().__init__(
             model, task, control_scale=(hi - lo) / 2, control_offset=(hi + lo) / 2, substeps=substeps,
             switching=switching, render_mode=render_mode, max_episode_steps=max_episode_steps,
+            miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges, state_obs_low=-_STATE_OBS, state_obs_high=_STATE_OBS,
         )  # fmt: skip
 
@@ -444,10 +446,6 @@ class HopperVSAEnv(HybridTaskEnv):
             return rows.disturbance
         push = self.push_at(t)
         return rows.disturbance + push[:, None] if push.any() else rows.disturbance
-
-    def _robot_failure_cost(self, phase: np.ndarray) -> Array:
-        """``miss_cost`` per hop not completed."""
-        return self.miss_cost * (self.n_hops - phase // 2)
 
     _robot_info_keys = ("hops", "mu")
 

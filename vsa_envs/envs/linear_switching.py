@@ -119,7 +119,9 @@ class LinearSwitchingEnv(HybridTaskEnv):
     Terminated with success when the last phase has run ``T_f - T_2`` after the second switch; with a
     failure when a phase lasts twice its scheduled duration without its switch (``"missed_switch"``),
     a switch the task does not expect fires, or the state leaves ``|x| < 1e6``. A failure charges the
-    missed via-point costs and the final cost at the state reached. ``gym.make`` adds a ``TimeLimit``
+    via-point cost of the switch it missed and the final cost at the state reached, plus ``miss_cost`` (1e4)
+    per goal not reached (the two switches and the end) and ``failure_rate`` (1e4 per second) of the planned
+    ``T_f`` left (``info["cost_failure"]``): more than zero action (J about 27,000) and more the earlier. ``gym.make`` adds a ``TimeLimit``
     of 1000 steps as a safety cap.
 
     ## Arguments
@@ -148,6 +150,8 @@ class LinearSwitchingEnv(HybridTaskEnv):
     """
 
     default_max_episode_steps = None  # it terminates; the registered TimeLimit is a safety cap
+    default_miss_cost = 1e4  # per switch (or the end) not reached
+    default_failure_rate = 1e4  # per second of the planned T_f left
 
     def __init__(
         self,
@@ -167,6 +171,8 @@ class LinearSwitchingEnv(HybridTaskEnv):
         params: LinearSwitchingParams | dict | None = None,
         param_ranges: dict | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
     ) -> None:
         self.max_force = positive(max_force, "max_force")
         guards = {
@@ -186,7 +192,7 @@ class LinearSwitchingEnv(HybridTaskEnv):
             substeps=substeps,
             switching=switching,
             render_mode=render_mode,
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=max_episode_steps, miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges,
             state_obs_low=(-x_max, -v_max),
             state_obs_high=(x_max, v_max),

@@ -23,6 +23,17 @@ def positive(value: float, name: str) -> float:
     return v
 
 
+def non_negative(value: float, name: str) -> float:
+    """``value`` as a finite float ``>= 0``, else a ``ValueError`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a non-negative finite number, got {value!r}") from e
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
+    return v
+
+
 def _json_value(v: Any) -> Any:
     """A parameter value from JSON (numbers, lists) as the dataclass stores it (floats, tuples)."""
     if isinstance(v, (list, tuple, np.ndarray)):

@@ -132,6 +132,8 @@ class PeriodicPendulumEnv(HybridTaskEnv):
         initial_extra: Sequence[float] | None = None,
         stiffness_range: tuple[float, float] | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
         param_ranges: dict | None = None,
     ) -> None:
         n = model.state_dim
@@ -154,7 +156,7 @@ class PeriodicPendulumEnv(HybridTaskEnv):
             control_scale=control_scale,
             substeps=substeps,
             render_mode=render_mode,
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=max_episode_steps, miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges,
             state_low=state_low,
             state_high=state_high,
@@ -251,7 +253,9 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
     period of the reference: the id is registered with ``max_episode_steps = 628`` (``gym.make``'s ``TimeLimit``;
     ``env.unwrapped.max_episode_steps`` is ``N``; an env made directly, or with another horizon, truncates by
     itself). It terminates only on a failure (``info["failure"]``): a state beyond ``state_bound``
-    (``"state_out_of_range"``) or not finite.
+    (``"state_out_of_range"``) or not finite. A failure is charged ``miss_cost`` (1e4) plus ``failure_rate``
+    (1e3 per second) of the horizon left (``info["cost_failure"]``), so it costs more than tracking with zero
+    torque (J about 2,300) or with random torques (4,000-8,600) and failing earlier costs more.
 
     ## Arguments
 
@@ -282,6 +286,8 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
     """
 
     default_max_episode_steps = 628
+    default_miss_cost = 1e4
+    default_failure_rate = 1e3
 
     def __init__(
         self,
@@ -302,6 +308,8 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
         mass: float | None = None,
         length: float | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
         param_ranges: dict | None = None,
     ) -> None:
         self.max_torque = _positive(max_torque, "max_torque")
@@ -315,7 +323,7 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
             dt=dt,
             substeps=substeps,
             control_scale=(self.max_torque,),
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=max_episode_steps, miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges,
         )
 
@@ -392,7 +400,9 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
 
     Truncated after ``N = round(n_periods * 2 pi / (omega dt))`` steps, 100 by default (one period, 1 s; the id is
     registered with ``max_episode_steps = 100``, as :class:`PendulumTrackEnv`). It terminates only on a failure
-    (``info["failure"]``: a state beyond ``state_bound``, or not finite).
+    (``info["failure"]``: a state beyond ``state_bound``, or not finite), charged ``miss_cost`` (1e5) plus
+    ``failure_rate`` (1e5 per second) of the horizon left (``info["cost_failure"]``): more than zero action (J about
+    22,000) or random actions (20,000-32,000), and more the earlier it fails.
 
     ## Arguments
 
@@ -421,6 +431,8 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
     """
 
     default_max_episode_steps = 100
+    default_miss_cost = 1e5
+    default_failure_rate = 1e5
 
     def __init__(
         self,
@@ -445,6 +457,8 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
         mass: float | None = None,
         length: float | None = None,
         max_episode_steps: int | None = None,
+        miss_cost: float | None = None,
+        failure_rate: float | None = None,
         param_ranges: dict | None = None,
     ) -> None:
         self.max_torque = _positive(max_torque, "max_torque")
@@ -470,7 +484,7 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
             control_scale=(self.max_torque, self.max_stiffness_rate),
             initial_extra=(0.0, 0.0, self.k0),
             stiffness_range=self.stiffness_range,
-            max_episode_steps=max_episode_steps,
+            max_episode_steps=max_episode_steps, miss_cost=miss_cost, failure_rate=failure_rate,
             param_ranges=param_ranges,
         )
 

@@ -234,6 +234,7 @@ class HybridTaskVectorEnv(VectorEnv):
                 failed = ended & ~out.success
                 if failed.any():
                     info["failure"], info["_failure"] = info_array(list(out.failure), failed), failed
+                    info["cost_failure"], info["_cost_failure"] = np.where(failed, out.cost_failure, 0.0), failed
         return tpl._observe_rows(rows), -cost, terminated, truncated, info
 
     def restart(self, which: Array, initial_state: Callable[[Array, np.random.Generator], Array] | None = None
