@@ -120,9 +120,9 @@ class LinearSwitchingEnv(HybridTaskEnv):
     failure when a phase lasts twice its scheduled duration without its switch (``"missed_switch"``),
     a switch the task does not expect fires, or the state leaves ``|x| < 1e6``. A failure charges the
     via-point cost of the switch it missed and the final cost at the state reached, plus ``miss_cost`` (1e4)
-    per goal not reached (the two switches and the end) and ``failure_rate`` (1e4 per second) of the planned
-    ``T_f`` left (``info["cost_failure"]``): more than zero action (J about 27,000) and more the earlier. ``gym.make`` adds a ``TimeLimit``
-    of 1000 steps as a safety cap.
+    per switch not reached and ``failure_rate`` (1e4 per second) of the planned ``T_f`` left
+    (``info["cost_failure"]``): zero action's miss costs about 46,000, a success with random actions about 12,000,
+    and failing earlier costs more. ``gym.make`` adds a ``TimeLimit`` of 1000 steps as a safety cap.
 
     ## Arguments
 
@@ -150,7 +150,7 @@ class LinearSwitchingEnv(HybridTaskEnv):
     """
 
     default_max_episode_steps = None  # it terminates; the registered TimeLimit is a safety cap
-    default_miss_cost = 1e4  # per switch (or the end) not reached
+    default_miss_cost = 1e4  # per switch not reached
     default_failure_rate = 1e4  # per second of the planned T_f left
 
     def __init__(
