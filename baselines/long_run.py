@@ -1,0 +1,212 @@
+"""Long RL trainings that survive a session: resumable, evaluated on held-out starts, best checkpoint kept.
+
+A run trains one algorithm on one env with one training seed, in chunks of ``--eval-every`` env steps. After each
+chunk it evaluates the model on the registered env's own cost (deterministic actions, ``--eval-episodes`` starts
+from :func:`baselines.train.perturbed_initial_states` at the held-out seed :data:`HELD_OUT_SEED`, the nominal start
+first): mean J, success rate (:func:`baselines.compare.episode_success`) and the fraction of the task's goal events
+reached. It keeps the best model by (success rate, then J) as SB3's ``EvalCallback`` does by reward, saves the
+latest state (model, SAC's replay buffer, the curve) so that the run resumes where it stopped when the same command
+is run again, and writes ``run.json`` with the budget, the wall time and the plateau test (the best evaluation J of
+the last 20 % of the budget improves on the J at 80 % by less than 5 %).
+
+Files, under ``<out>/<EnvName>_<algo>_seed<K>/``: ``best.zip``, ``latest.zip`` (+ ``replay_buffer.pkl`` for SAC),
+``curve.csv`` (``timesteps, J_mean, J_std, success, reached, episodes``) and ``run.json``. ``--out`` defaults to
+``outputs/long_runs`` (untracked); copying ``best.zip`` into ``baselines/models`` ships it.
+
+Example (a few minutes)::
+
+    python -m baselines.long_run --env vsa_envs/Brachiation-v0 --algo ppo --seed 0 --timesteps 200000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.hyperparams import ALGOS, config_for, registered_env_ids
+
+__all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "run", "run_dir"]
+
+#: the seed of the held-out evaluation starts (the final evaluation of ``baselines.train`` uses 1000, its learning
+#: curves 2000; training starts come from the training seed's generators)
+HELD_OUT_SEED = 5000
+DEFAULT_OUT = Path("outputs/long_runs")
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One evaluation of a model: after ``timesteps`` env steps, J's mean and std over ``episodes`` episodes, the
+    fraction of them that succeeded and the mean fraction of the task's goal events reached (1 where none)."""
+
+    timesteps: int
+    J_mean: float
+    J_std: float
+    success: float
+    reached: float
+    episodes: int
+
+    def better_than(self, other: Evaluation | None) -> bool:
+        """More successes, or as many at a lower mean J."""
+        if other is None:
+            return True
+        return (self.success, -self.J_mean) > (other.success, -other.J_mean)
+
+
+def evaluate(model: Any, env_id: str, episodes: int, timesteps: int, seed: int = HELD_OUT_SEED) -> Evaluation:
+    """:class:`Evaluation` of ``model`` on the registered ``env_id`` (its own cost, no shaping, no scaling)."""
+    from baselines.compare import episode_success, rollout
+    from baselines.train import perturbed_initial_states
+
+    registered_env_ids()
+    env = gym.make(env_id)
+    J, ok, reached = [], [], []
+    for i, x0 in enumerate(perturbed_initial_states(env, episodes, seed)):
+        r = rollout(env, model, x0, seed + i)
+        J.append(r["J"])
+        ok.append(episode_success(env, r))
+        reached.append(r["reached"] / r["goal"] if r["goal"] else float(r["failure"] is None))
+    env.close()
+    return Evaluation(int(timesteps), float(np.mean(J)), float(np.std(J)), float(np.mean(ok)),
+                      float(np.mean(reached)), int(episodes))
+
+
+def plateau(curve: list[Evaluation], budget: int, window: float = 0.2, tol: float = 0.05) -> dict[str, Any]:
+    """The plateau test over the last ``window`` of ``budget``: the J at the start of the window (the last
+    evaluation at or before ``(1 - window) budget``) against the best J inside it; a plateau when the relative
+    improvement is below ``tol`` (or the run has not got there yet: ``None``)."""
+    start = (1.0 - window) * budget
+    before = [e for e in curve if e.timesteps <= start]
+    inside = [e for e in curve if e.timesteps > start]
+    if not before or not inside or curve[-1].timesteps < budget:
+        return {"plateau": None, "window": window, "tol": tol}
+    j0, j1 = before[-1].J_mean, min(e.J_mean for e in inside)
+    gain = (j0 - j1) / max(abs(j0), 1e-12)
+    return {"plateau": bool(gain < tol), "J_at_window_start": j0, "J_best_in_window": j1,
+            "relative_improvement": gain, "window": window, "tol": tol}
+
+
+def run_dir(out: str | os.PathLike, env_id: str, algo: str, seed: int) -> Path:
+    """The folder of one run."""
+    return Path(out) / f"{env_id.split('/')[-1]}_{algo}_seed{int(seed)}"
+
+
+def _write_curve(path: Path, curve: list[Evaluation]) -> None:
+    lines = ["timesteps,J_mean,J_std,success,reached,episodes"]
+    lines += [f"{e.timesteps},{e.J_mean!r},{e.J_std!r},{e.success!r},{e.reached!r},{e.episodes}" for e in curve]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLike = DEFAULT_OUT,
+        eval_every: int = 100_000, eval_episodes: int = 10, vec_env: str = "dummy", say: Any = print,
+        **overrides: Any) -> dict[str, Any]:
+    """Train (or resume) one run to ``timesteps`` env steps; returns its ``run.json`` record."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from baselines.train import make_train_env
+
+    torch.set_num_threads(1)  # 2 threads ran SAC ~12x slower on a 2-core machine
+    algo = algo.lower()
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    if timesteps < 1 or eval_every < 1 or eval_episodes < 1:
+        raise ValueError("timesteps, eval_every and eval_episodes must be positive")
+    cfg = config_for(env_id, algo, total_timesteps=int(timesteps), **overrides)
+    folder = run_dir(out, env_id, algo, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    meta_path, latest, best_path = folder / "run.json", folder / "latest.zip", folder / "best.zip"
+    buffer = folder / "replay_buffer.pkl"
+    meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    curve = [Evaluation(**e) for e in meta.get("curve", [])]
+    cls = SAC if algo == "sac" else PPO
+    env = make_train_env(env_id, cfg, seed, vec_env)
+    if latest.exists():
+        model = cls.load(latest, env=env, device="cpu")
+        if algo == "sac" and buffer.exists():
+            model.load_replay_buffer(buffer)
+        say(f"resuming {folder} at {model.num_timesteps} steps")
+    else:
+        model = cls("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **cfg.sb3_kwargs())
+        curve = [evaluate(model, env_id, eval_episodes, 0)]
+        model.save(best_path)  # the untrained policy is the best seen so far
+    best = max(curve, key=lambda e: (e.success, -e.J_mean)) if curve else None
+    wall = float(meta.get("train_wall_time_s", 0.0))
+    while model.num_timesteps < cfg.total_timesteps:
+        chunk = min(eval_every, cfg.total_timesteps - model.num_timesteps)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=chunk, reset_num_timesteps=False)
+        wall += time.perf_counter() - t0
+        ev = evaluate(model, env_id, eval_episodes, model.num_timesteps)
+        curve.append(ev)
+        if ev.better_than(best):
+            best = ev
+            model.save(best_path)
+        model.save(latest)
+        if algo == "sac":
+            model.save_replay_buffer(buffer)
+        meta = {
+            "env": env_id, "algo": algo, "seed": seed, "total_timesteps": cfg.total_timesteps,
+            "timesteps_done": int(model.num_timesteps), "train_wall_time_s": round(wall, 1),
+            "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1), "vec_env": vec_env,
+            "eval_seed": HELD_OUT_SEED, "eval_episodes": eval_episodes,
+            "best": vars(best), "plateau": plateau(curve, cfg.total_timesteps),
+            "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()},
+            "command": "python -m baselines.long_run " + shlex.join(sys.argv[1:]),
+            "curve": [vars(e) for e in curve],
+        }
+        meta_path.write_text(json.dumps(meta, indent=1) + "\n")
+        _write_curve(folder / "curve.csv", curve)
+        say(f"{env_id} {algo} seed {seed}: {ev.timesteps} steps, J {ev.J_mean:.4g}, success {ev.success:.0%}, "
+            f"reached {ev.reached:.0%} (best J {best.J_mean:.4g} at {best.timesteps}, success {best.success:.0%}); "
+            f"{meta['steps_per_s']:.0f} steps/s")
+    env.close()
+    return meta
+
+
+def _value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.long_run", description=__doc__.split("\n")[0])
+    parser.add_argument("--env", required=True, metavar="ID", help="registered id, e.g. vsa_envs/Brachiation-v0")
+    parser.add_argument("--algo", required=True, choices=ALGOS)
+    parser.add_argument("--seed", type=int, default=0, help="training seed")
+    parser.add_argument("--timesteps", type=float, required=True, help="total budget in env steps")
+    parser.add_argument("--eval-every", type=float, default=100_000, help="env steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="held-out starts per evaluation")
+    parser.add_argument("--vec-env", choices=("dummy", "subproc", "native"), default="dummy")
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"folder of the runs (default {DEFAULT_OUT})")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a hyperparameter of baselines.hyperparams (JSON value), e.g. n_envs=16")
+    args = parser.parse_args(argv)
+    from baselines.reporting import require
+
+    require("torch", "training")
+    require("stable_baselines3", "training")
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--set needs KEY=VALUE, got {item!r}")
+        overrides[key] = _value(value)
+    run(args.env, args.algo, args.seed, int(args.timesteps), args.out, int(args.eval_every), args.eval_episodes,
+        args.vec_env, say=lambda s: print(s, flush=True), **overrides)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,45 @@
+"""``baselines.long_run``: resumable trainings that keep the best model by held-out success and J."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from baselines.long_run import Evaluation, plateau, run, run_dir
+
+
+def _ev(t: int, J: float, success: float = 0.0) -> Evaluation:
+    return Evaluation(t, J, 0.0, success, 0.0, 5)
+
+
+def test_the_best_model_is_chosen_by_success_first_then_cost() -> None:
+    assert _ev(1, 50.0, 0.6).better_than(_ev(2, 10.0, 0.5))
+    assert _ev(1, 9.0, 0.5).better_than(_ev(2, 10.0, 0.5))
+    assert not _ev(1, 10.0, 0.5).better_than(_ev(2, 10.0, 0.5))
+    assert _ev(1, 1e9).better_than(None)
+
+
+def test_the_plateau_test_compares_the_last_fifth_of_the_budget_with_its_start() -> None:
+    curve = [_ev(0, 100.0), _ev(400, 50.0), _ev(800, 20.0), _ev(900, 19.5), _ev(1000, 19.2)]
+    p = plateau(curve, 1000)
+    assert p["plateau"] is True and p["relative_improvement"] == pytest.approx(0.8 / 20.0, rel=1e-12)
+    p = plateau([*curve[:-1], _ev(1000, 15.0)], 1000)
+    assert p["plateau"] is False and p["relative_improvement"] == pytest.approx(0.25, rel=1e-12)
+    assert plateau(curve[:3], 1000)["plateau"] is None  # not at the budget yet
+
+
+def test_a_run_resumes_where_it_stopped_and_keeps_its_best_checkpoint(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    kw = dict(out=tmp_path, eval_every=128, eval_episodes=1, say=lambda s: None, n_envs=1, n_steps=64,
+              batch_size=64, n_epochs=1)
+    meta = run("vsa_envs/PendulumTrack-v0", "ppo", 0, 128, **kw)
+    folder = run_dir(tmp_path, "vsa_envs/PendulumTrack-v0", "ppo", 0)
+    assert meta["timesteps_done"] == 128 and [e["timesteps"] for e in meta["curve"]] == [0, 128]
+    assert {p.name for p in folder.iterdir()} >= {"best.zip", "latest.zip", "curve.csv", "run.json"}
+    meta = run("vsa_envs/PendulumTrack-v0", "ppo", 0, 256, **kw)  # the same command with a larger budget resumes
+    assert [e["timesteps"] for e in meta["curve"]] == [0, 128, 256]
+    assert json.loads((folder / "run.json").read_text())["timesteps_done"] == 256
+    best = min((e for e in meta["curve"]), key=lambda e: (-e["success"], e["J_mean"]))
+    assert meta["best"] == best and meta["plateau"]["plateau"] is not None
+    assert len((folder / "curve.csv").read_text().splitlines()) == 4
