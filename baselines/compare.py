@@ -127,36 +127,55 @@ FAMILY_TITLES = {
     "lag": "actuator lag (first-order, time constant)",
 }
 FAMILY_AXES = {
-    "push": "velocity jump of the push, dq' (rad/s; the hopper: dx', m/s)",
+    "push": "jump of the push in the first coordinate's rate (its units: rad/s; the hopper's x', m/s)",
+    "obs_noise": "observation noise std (in the state's units)",
     "action_noise": "action noise std (fraction of the action range's half-width)",
-    "obs_noise": "observation noise std (rad, rad/s)",
     "delay": "delay of the applied action (control steps)",
     "lag": "actuator time constant tau (s)",
-}
-STATE_LABELS = {
-    "q": "joint angle q (rad)",
-    "qdot": "joint velocity q' (rad/s)",
-    "k": "stiffness k (N m/rad)",
-    "q1": "shoulder q1 (rad)",
-    "q2": "elbow q2 (rad)",
-    "qm1": "servo 1 qm1 (rad)",
-    "qm2": "servo 2 qm2 (rad)",
-    "qm1dot": "servo 1 rate (rad/s)",
-    "qm2dot": "servo 2 rate (rad/s)",
-}
-CONTROL_LABELS = {
-    "tau": "torque tau (N m)",
-    "u": "motor torque u (N m)",
-    "kdot": "stiffness rate k' (N m/rad/s)",
-}  # other names (the MACCEPA servo commands u1, u2; the hopper's u1..u4) as the model calls them
+}  # one env's own units for push and obs_noise: :func:`family_axis`
+
+
+def _quantity(name: str) -> str:
+    """A state or input name as figures print it: ``qdot`` -> ``q'``."""
+    return name[: -len("dot")] + "'" if name.endswith("dot") and len(name) > 3 else name
+
+
+def quantity_label(names: Sequence[str], units: Sequence[str], i: int) -> str:
+    """``name (unit)`` of component ``i`` from the model's ``state_names`` / ``state_units`` (or the inputs'):
+    ``q' (rad/s)``, ``x2 (dimensionless)``; the bare name where the model gives no units."""
+    name = _quantity(names[i])
+    if i >= len(units):
+        return name
+    return f"{name} ({units[i] or 'dimensionless'})"
+
+
+def push_coordinate(base: Any) -> tuple[str, str]:
+    """``(name, unit)`` of the rate a push changes (the first coordinate's, :attr:`push_inertia`), from the env's
+    model: ``("q'", "rad/s")``, the hopper's ``("x'", "m/s")``, the linear system's ``("x2", "")``."""
+    model = base.model
+    i = base.coordinate_indices[1][0]
+    units = getattr(model, "state_units", ())
+    unit = units[i] if i < len(units) else base.push_units
+    return _quantity(model.state_names[i]), unit
+
+
+def family_axis(fam: str, base: Any) -> str:
+    """The x-axis label of ``fam``'s sweep on ``base``'s env, in its model's units."""
+    if fam == "push":
+        name, unit = push_coordinate(base)
+        return f"jump of the push in {name}" + (f" ({unit})" if unit else " (dimensionless)")
+    if fam == "obs_noise":
+        units = [u or "dimensionless" for u in dict.fromkeys(getattr(base.model, "state_units", ()))]
+        return "observation noise std" + (f" ({', '.join(units)}: the state's units)" if units else "")
+    return FAMILY_AXES.get(fam, f"{fam} of the plant relative to the model (%)")
 FIGURES = """files and figures written to --out (default outputs/compare), with --quick (the benchmark config
 quick.toml; vsa-benchmark --help describes them):
   cells/, episodes.csv, report.md, benchmark_<EnvName>.png, benchmark_<EnvName>_summary.png
 figures written to --out (default outputs/compare) without --quick:
   results.md                     the printed tables (with the command line that ran)
   results.csv                    one row per (env, agent, condition): J mean, std, terms, wall time
-  trajectories_<EnvName>.png     reference, joint angle, controls (and stiffness) of every agent,
-                                 first nominal episode
+  trajectories_<EnvName>.png     reference, coordinates, controls (and the other states) of every
+                                 agent, first nominal episode, in the model's units; events dotted
   cost_vs_push.png               J vs push size, one line per agent, one panel per env
   cost_vs_mass.png, cost_vs_length.png, cost_vs_damping.png
                                  J vs model/plant parameter mismatch (%)
@@ -291,10 +310,11 @@ def condition(env: gym.Env, family: str, size: float) -> Condition:
     if family == "push":
         t_push = _push_time(base)
         torque = size * float(base.push_inertia) / PUSH_DURATION
+        name, unit = push_coordinate(base)
         return Condition(
             "push",
             size,
-            f"push {size:g} {base.push_units}",
+            f"push {size:g} {unit}" if unit else f"push {size:g} on {name}",
             lambda e, tq=torque: ImpulsePush(e, torque=tq, time=t_push, duration=PUSH_DURATION),
         )
     schedule = getattr(base, "paper_push_schedule", None)
@@ -351,7 +371,7 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
     base = env.unwrapped
     state, start = None, np.ones(1, dtype=bool)
     ret, tracking, control = 0.0, 0.0, 0.0
-    ts, xs, us = [float(base.t)], [np.array(base.state, dtype=np.float64)], []
+    ts, xs, us, events = [float(base.t)], [np.array(base.state, dtype=np.float64)], [], []
     x_ref = getattr(base.task, "x_ref", None)  # a tracking task: the joint angle's error after each step
     iq = base.coordinate_indices[0][0]
     sq_err, n_steps = 0.0, 0
@@ -372,6 +392,7 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
             ts.append(float(base.t))
             xs.append(np.array(base.state, dtype=np.float64))
             us.append(np.asarray(base.action_to_control(np.clip(action, -1, 1)), dtype=np.float64))
+            events += [(float(ev.time), str(ev.name)) for ev in info.get("events", ())]
     # info's terms are already integrated over the step (h_term * dt)
     success = bool(info.get("success", False))
     out = {
@@ -386,7 +407,7 @@ def rollout(env: gym.Env, agent: Any, x0: np.ndarray, seed: int, record: bool = 
         "q_rms": float(np.sqrt(sq_err / n_steps)) if n_steps else float("nan"),
     }
     if record:
-        out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us))
+        out.update(t=np.asarray(ts), x=np.asarray(xs), u=np.asarray(us), events=events)
     return out
 
 
@@ -626,16 +647,20 @@ def markdown(rows: list[dict[str, Any]], agent_names: Sequence[str]) -> str:
         *table_header(names),
         *table_rows(rows, names),
         "",
-        "Nominal cost terms, tracking + control = J (means):",
+        "Nominal cost terms, tracking + control + events = J (means; events: the costs charged at the switches "
+        "and at the end, via-points, terminal and failure costs, i.e. J - tracking - control):",
         "",
-        "| env | agent | tracking | control |",
-        "|---|---|---|---|",
+        "| env | agent | tracking | control | events | J |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         if r["family"] == "nominal":
+            events = r["J_mean"] - r["J_tracking"] - r["J_control"]
+            events = 0.0 if abs(events) <= 1e-9 * max(1.0, abs(r["J_mean"])) else events  # round-off of the sum
             out.append(
                 f"| {r['env'].split('/')[-1]} | {AGENT_LABELS.get(r['agent'], r['agent'])} | "
-                f"{fmt_sig(r['J_tracking'], 4)} | {fmt_sig(r['J_control'], 4)} |"
+                f"{fmt_sig(r['J_tracking'], 4)} | {fmt_sig(r['J_control'], 4)} | {fmt_sig(events, 4)} | "
+                f"{fmt_sig(r['J_mean'], 4)} |"
             )
     return "\n".join(out)
 
@@ -667,6 +692,9 @@ def plot_costs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs) + 2.2, 3.9), squeeze=False)
         handles = {}
         for ax, env_id in zip(axes[0], envs, strict=True):
+            env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
+            xlabel = family_axis(fam, env.unwrapped)
+            env.close()
             agents = list(dict.fromkeys(r["agent"] for r in rows if r["env"] == env_id))
             sizes = sorted({r["size"] for r in rows if r["env"] == env_id and r["family"] in (fam, "nominal")})
             span = (max(sizes) - min(sizes)) or 1.0
@@ -687,8 +715,8 @@ def plot_costs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
             ax.set_title(env_id.split("/")[-1])
             ticks, labels = _size_ticks(fam, sizes)
             ax.set_xticks(ticks, labels)
-            ax.set_xlabel(FAMILY_AXES.get(fam, f"{fam} of the plant relative to the model (%)"))
-            ax.set_ylabel("cost J (dimensionless, log scale)")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("cost J (log scale)")
             ax.grid(True, which="both", alpha=0.3)
         fig.legend(
             list(handles.values()),
@@ -707,8 +735,9 @@ def plot_costs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
 
 
 def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path) -> Path | None:
-    """Reference, joint angle, controls (and the extra states, e.g. the stiffness) of every agent on the
-    first nominal episode."""
+    """Reference, coordinates, controls (and the extra states, e.g. the stiffness) of every agent on the first
+    nominal episode, labelled with the model's names and units; the events (switches, grasps, touchdowns) of the
+    first agent that has any as dotted lines."""
     if not traces:
         return None
     plt = pyplot()
@@ -716,8 +745,10 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
     base = env.unwrapped
     task = base.task
     iqs, iqds = base.coordinate_indices
-    names = base.model.state_names
-    controls = base.model.control_names
+    model = base.model
+    names, units = model.state_names, getattr(model, "state_units", ())
+    controls, control_units = model.control_names, getattr(model, "control_units", ())
+    transitions = [tr.name for tr in model.transitions]
     env.close()
     n = next(iter(traces.values()))["x"].shape[1]
     extra = [i for i in range(n) if i not in iqs and i not in iqds]  # e.g. the stiffness, the servo states
@@ -733,6 +764,8 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
         st = {k: v for k, v in AGENT_STYLES.get(name, {}).items() if k in ("color", "ls", "lw")}
         st.setdefault("lw", 1.4)
         lab = AGENT_LABELS.get(name, name)
+        if tr.get("failure"):  # the episode ended before its time: say when and why
+            lab += f"\n(ends at {tr['t'][-1]:.2f} s: {tr['failure']})"
         for ax, i in zip(axes[:nq], iqs, strict=True):
             ax.plot(tr["t"], tr["x"][:, i], label=lab, **st)
         for j in range(m):
@@ -740,17 +773,29 @@ def plot_trajectories(env_id: str, traces: dict[str, dict[str, Any]], out: Path)
         for ax, i in zip(axes[nq + m :], extra, strict=True):
             ax.plot(tr["t"], tr["x"][:, i], label=lab, **st)
     for ax, i in zip(axes[:nq], iqs, strict=True):
-        ax.set_ylabel(STATE_LABELS.get(names[i], names[i]), fontsize=9)
+        ax.set_ylabel(quantity_label(names, units, i), fontsize=9)
     for j in range(m):
-        axes[nq + j].set_ylabel(CONTROL_LABELS.get(controls[j], controls[j]), fontsize=9)
+        axes[nq + j].set_ylabel(quantity_label(controls, control_units, j), fontsize=9)
     for ax, i in zip(axes[nq + m :], extra, strict=True):
-        ax.set_ylabel(STATE_LABELS.get(names[i], names[i]), fontsize=9)
+        ax.set_ylabel(quantity_label(names, units, i), fontsize=9)
+    who, events = next(((a, tr["events"]) for a, tr in traces.items() if tr.get("events")), (None, []))
     for ax in axes:
         ax.grid(alpha=0.3)
+        for t_ev, _ in events:
+            ax.axvline(t_ev, color="0.4", ls=":", lw=0.9, zorder=0)
     axes[-1].set_xlabel("time t (s)")
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    start = "start on the reference" if hasattr(task, "x_ref") else "nominal start; the angles re-base at each grasp"
-    axes[0].set_title(f"{env_id.split('/')[-1]}: first nominal episode ({start})")
+    title = f"{env_id.split('/')[-1]}: first nominal episode, " + (
+        "from the reference's start" if hasattr(task, "x_ref") else "from the nominal start")
+    if events:
+        kinds = [name.rstrip("_0123456789") for _, name in events]
+        kinds = ", ".join(f"{kinds.count(k)} x {k}" for k in dict.fromkeys(kinds))
+        title += f"\ndotted: the events of {AGENT_LABELS.get(who, who)} ({kinds}), where the jump map applies"
+        if any(name.startswith("grasp") for name in transitions):
+            title += ";\nat a grasp the angles re-base on the new bar"
+    elif transitions:
+        title += " (no agent reached an event)"
+    axes[0].set_title(title, fontsize=10)
     fig.tight_layout()
     p = out / f"trajectories_{env_id.split('/')[-1]}.png"
     fig.savefig(p, dpi=110)

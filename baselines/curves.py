@@ -31,10 +31,21 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CURVE_RE", "aggregate", "curves_dir", "final_table", "plot_learning_curves", "read_curve", "read_curves"]
+__all__ = [
+    "CURVE_RE",
+    "aggregate",
+    "curves_dir",
+    "final_table",
+    "plot_learning_curves",
+    "read_curve",
+    "read_curves",
+    "shipped_seeds",
+]
 
 #: ``<EnvName>_<algo>_seed<k>.csv`` (``EnvName`` without the ``vsa_envs/`` namespace)
 CURVE_RE = re.compile(r"^(?P<env>.+)_(?P<algo>[A-Za-z0-9]+)_seed(?P<seed>\d+)\.csv$")
+#: ``<EnvName>_<algo>_seed<k>.zip``, a per-seed model of ``<models>/seeds/``
+MODEL_RE = re.compile(r"^(?P<env>.+)_(?P<algo>[A-Za-z0-9]+)_seed(?P<seed>\d+)\.zip$")
 
 Curve = tuple[int, np.ndarray, np.ndarray]  # (seed, timesteps, J_mean)
 
@@ -43,6 +54,33 @@ def curves_dir(folder: str | Path) -> Path:
     """The folder of the CSVs: ``folder/curves`` if there is one (a models folder), else ``folder``."""
     folder = Path(folder)
     return folder / "curves" if (folder / "curves").is_dir() else folder
+
+
+def shipped_seeds(folder: str | Path) -> dict[tuple[str, str], list[int]]:
+    """The training seeds of the per-seed models in ``folder/seeds/`` (a models folder):
+    ``{(EnvName, algo): [seed, ...]}``; empty where there is no such folder. A model whose curve was not logged
+    has a seed here and no curve in :func:`read_curves`."""
+    out: dict[tuple[str, str], list[int]] = {}
+    for path in sorted((Path(folder) / "seeds").glob("*.zip")):
+        m = MODEL_RE.match(path.name)
+        if m is not None:
+            out.setdefault((m["env"], m["algo"].lower()), []).append(int(m["seed"]))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def _legend(algo: str, curves: Sequence[Curve], models: Sequence[int]) -> str:
+    """``PPO (5 seeds)``; where fewer curves than models ship, which: ``SAC: seed 1 of 2 shipped (no curve logged
+    for seed 0)``."""
+    n = len(curves)
+    label = f"{algo.upper()} ({n} seed{'s' if n != 1 else ''})"
+    missing = sorted(set(models) - {s for s, _, _ in curves})
+    if missing:
+        shipped = len(set(models) | {s for s, _, _ in curves})
+        ids = ", ".join(str(s) for s, _, _ in curves)
+        gone = ", ".join(map(str, missing))
+        label = (f"{algo.upper()}: seed{'s' if n != 1 else ''} {ids} of {shipped} shipped\n(no curve logged for "
+                 f"seed{'s' if len(missing) != 1 else ''} {gone})")  # fmt: skip
+    return label
 
 
 def _short(env_id: str) -> str:
@@ -139,15 +177,19 @@ def plot_learning_curves(
     curves: dict[tuple[str, str], list[Curve]] | None = None,
     ncols: int = 3,
     title: str | None = None,
+    models: dict[tuple[str, str], list[int]] | None = None,
 ) -> Path:
     """One subplot per env, one line per algo (mean over seeds, the min..max range shaded, the seeds counted in
     the legend), log cost axis, and a symlog timesteps axis (linear up to the first evaluation after the untrained
     one, log above, so the untrained policy at 0 steps and SAC's ~30k and PPO's ~300k-500k budgets share an
-    axis). ``curves``: already read ones (default: :func:`read_curves` of ``folder``). Writes ``out_png``."""
+    axis). ``curves``: already read ones (default: :func:`read_curves` of ``folder``). ``models``: the per-seed models
+    that ship (default: :func:`shipped_seeds` of ``folder``), so that a legend says where a curve is missing.
+    Writes ``out_png``."""
     from baselines.reporting import pyplot
 
     plt = pyplot()
     curves = read_curves(folder, env_id, algo) if curves is None else curves
+    models = shipped_seeds(folder) if models is None else models
     if not curves:
         raise FileNotFoundError(f"no learning curves (<EnvName>_<algo>_seed<k>.csv) in {curves_dir(folder)}")
     envs = sorted({env for env, _ in curves})
@@ -162,7 +204,7 @@ def plot_learning_curves(
             t, mean, lo, hi = aggregate(cs)
             color = COLORS.get(alg)
             n = len(cs)
-            label = f"{alg.upper()} ({n} seed{'s' if n != 1 else ''})"
+            label = _legend(alg, cs, models.get((e, alg), ()))
             (line,) = ax.plot(t, mean, "-", marker=".", ms=4, color=color, label=label)
             if n > 1:
                 ax.fill_between(t, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
@@ -176,7 +218,7 @@ def plot_learning_curves(
         ax.set_xlabel("training steps (0, then log)")
         ax.set_ylabel("eval cost J (log)")
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")  # the curves start high on the left
     for ax in list(axes.flat)[len(envs) :]:
         ax.set_visible(False)
     fig.suptitle(title or "Learning curves: mean over seeds, shaded min..max", fontsize=11)

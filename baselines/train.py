@@ -55,7 +55,8 @@ EPILOG = f"""files written to --out (default {DEFAULT_OUT}/, untracked):
   manifest.json           one record per zip: command, budget, wall time, hyperparameters, eval J
   manifest.md             the same as a table
 no figures. The shipped models are in {SHIPPED_DIR}
-(python -m baselines.train ... --out baselines/models replaces them; scripts/train_all.sh retrains all four).
+(python -m baselines.train ... --out baselines/models replaces them; scripts/train_all.sh retrains the
+default zip, seed 0, of PPO and SAC on five envs: the pendulums and the three brachiators).
 """
 
 
@@ -289,6 +290,33 @@ def evaluate_cost(model: Any, env_id: str, n_episodes: int = 10, seed: int = 100
     return float(np.mean(costs)), float(np.std(costs))
 
 
+def steps_trained(model: Any, total_timesteps: int) -> int:
+    """The env steps ``model.learn(total_timesteps)`` takes: SB3 stops at the first whole rollout past the budget, so
+    PPO trains a multiple of ``n_steps * n_envs`` (4,096 steps for a 1,000-step budget) and an off-policy algo a
+    multiple of ``train_freq * n_envs``."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from stable_baselines3.common.type_aliases import TrainFrequencyUnit
+
+    if isinstance(model, OnPolicyAlgorithm):
+        chunk = model.n_steps * model.n_envs
+    elif getattr(model, "train_freq", None) is not None and model.train_freq.unit == TrainFrequencyUnit.STEP:
+        chunk = model.train_freq.frequency * model.n_envs
+    else:  # rollouts of whole episodes: their length is not known before
+        return int(total_timesteps)
+    return -(-int(total_timesteps) // chunk) * chunk
+
+
+def _progress_bar(model: Any, total_timesteps: int) -> Any:
+    """SB3's progress bar with the total it will train (:func:`steps_trained`), not the budget asked for."""
+    from stable_baselines3.common import callbacks
+
+    class TrainedStepsBar(callbacks.ProgressBarCallback):
+        def _on_training_start(self) -> None:
+            self.pbar = callbacks.tqdm(total=steps_trained(self.model, total_timesteps) - self.model.num_timesteps)
+
+    return TrainedStepsBar()
+
+
 def train(
     env_id: str,
     algo: str,
@@ -326,11 +354,11 @@ def train(
     )
     curve = EvalCurve(env_id, cfg.total_timesteps, curve_points, curve_episodes) if curve_points > 0 else None
     start = time.perf_counter()
+    callbacks = [c for c in (curve.callback if curve else None, _progress_bar(model, cfg.total_timesteps)
+                             if progress else None) if c is not None]  # fmt: skip
     with warnings.catch_warnings():  # SB3's bar is tqdm.rich, which warns that it is experimental
         warnings.filterwarnings("ignore", message=".*rich is experimental.*")
-        model.learn(
-            total_timesteps=cfg.total_timesteps, progress_bar=progress, callback=curve.callback if curve else None
-        )
+        model.learn(total_timesteps=cfg.total_timesteps, callback=callbacks or None)
     wall = time.perf_counter() - start
     env.close()
     record: dict[str, Any] = {
@@ -450,7 +478,8 @@ def main(argv: list[str] | None = None) -> int:
         epilog=EPILOG,
         prog="python -m baselines.train",
         out_default=DEFAULT_OUT,
-        fast_help="a smoke run: 1000 timesteps and 2 evaluation episodes (unless given)",
+        fast_help="a smoke run: a budget of 1000 timesteps (SB3 trains whole rollouts: PPO 4,096 steps, as the "
+        "progress bar shows) and 2 evaluation episodes (unless given)",
     )
     parser.set_defaults(out=DEFAULT_OUT)
     for action in parser._actions:  # the common parser's wording, for this command's files

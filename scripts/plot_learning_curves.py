@@ -6,15 +6,15 @@
 reads ``<models>/curves/<EnvName>_<algo>_seed<k>.csv`` (written by ``python -m baselines.train --seeds ...``: the
 true cost ``J`` of deterministic evaluation episodes during training), writes ``<out>/learning_curves.png`` (one
 subplot per env, one line per algo: the mean over seeds, the min..max range shaded; :mod:`baselines.curves`)
-and prints, per env and algo, the number of seeds and the final cost (each seed's last evaluation) as the mean,
-min and max over seeds.
+and prints, per env and algo, the number of seeds with a curve, the per-seed models that ship, and the final
+cost (each seed's last evaluation) as the mean, min and max over seeds.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from baselines.curves import curves_dir, final_table, plot_learning_curves, read_curves
+from baselines.curves import curves_dir, final_table, plot_learning_curves, read_curves, shipped_seeds
 from baselines.reporting import figures_or_note, fmt_sig, parser, write_json
 
 EPILOG = "figures written to --out (default outputs/figures/):\n  learning_curves.png   one subplot per env"
@@ -34,12 +34,17 @@ def main(argv: list[str] | None = None) -> int:
               "train with: python -m baselines.train --env ID --algo ALGO --seeds 0 1 2 --out DIR")  # fmt: skip
         return 1
     rows = final_table(curves)
-    head = f"{'env':24s} {'algo':5s} {'seeds':>5s} {'steps':>8s} {'final J mean':>13s} {'min':>10s} {'max':>10s}"
+    models = shipped_seeds(args.models)
+    for r in rows:  # per-seed models that ship, with or without a logged curve
+        r["seeds_shipped"] = len(set(models.get((r["env"], r["algo"]), ())) | set(r["seed_ids"]))
+    head = (f"{'env':24s} {'algo':5s} {'seeds':>5s} {'shipped':>7s} {'steps':>8s} {'final J mean':>13s} {'min':>10s} "
+            f"{'max':>10s}")  # fmt: skip
     print(f"final eval cost J per (env, algo) over training seeds ({curves_dir(args.models)})")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['env']:24s} {r['algo']:5s} {r['seeds']:5d} {r['timesteps']:8d} {fmt_sig(r['final_J_mean'], 4):>13s} "
+        print(f"{r['env']:24s} {r['algo']:5s} {r['seeds']:5d} {r['seeds_shipped']:7d} {r['timesteps']:8d} "
+              f"{fmt_sig(r['final_J_mean'], 4):>13s} "
               f"{fmt_sig(r['final_J_min'], 4):>10s} {fmt_sig(r['final_J_max'], 4):>10s}")  # fmt: skip
     write_json(rows, args.json)
     if not args.no_figures:

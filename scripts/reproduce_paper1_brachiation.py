@@ -300,8 +300,8 @@ def run(fast: bool = False):
 
 FIGURES = """figures written to --out (default outputs/):
   paper1_fig4_brachiation_locomotion.png  paper 1 Fig. 4: stroboscopic robot at the optimised T*, joint angles
-                                          and elbow torque at fixed T = 1.30 ... 1.55 s and at T* (inset: the
-                                          torque at T* magnified)
+                                          and elbow torque at fixed T = 1.30 ... 1.55 s and at T*, and the
+                                          torque at T* magnified in a fourth panel
   paper1_fig5_brachiation_swingup.png     paper 1 Fig. 5 (and Fig. 6 right): stroboscopic robot at T*, joint
                                           angles and elbow torque at fixed T = 3.0 ... 5.0 s and at T*
   paper1_brachiation_cost_vs_T.png        J*(T) of the locomotion (log scale) and J*(T) + w_T T of the
@@ -357,17 +357,20 @@ def figures(data, out: Path) -> list[Path]:
     d = figure_dir(out)
 
     loco = data["loco_best"]
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.4))
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4.4), gridspec_kw={"width_ratios": (1, 1, 1, 0.8)})
     _robot(axes[0], loco.result, 9, f"Locomotion at T* = {loco.t_final:.4f} s")
     _overlay(axes[1], axes[2], data["loco_sweep"], LOCO_PAPER_T, loco, f"T* = {loco.t_final:.4f} s")
     axes[1].set_title("Joint angles", fontsize=10)
     axes[2].set_title("Elbow torque", fontsize=10)
-    axes[2].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    ins = axes[2].inset_axes([0.55, 0.06, 0.42, 0.3])
+    # the torque at T* is ~100x smaller than at the fixed T: its own panel (an inset would cover the curves)
     r = loco.result
-    ins.step(r.t[:-1], r.u[:, 0], where="post", color="k", lw=1.0)
-    ins.set_title(f"T*: tau in [{r.u.min():.3f}, {r.u.max():.3f}]", fontsize=7)
-    ins.tick_params(labelsize=6)
+    axes[3].step(r.t[:-1], r.u[:, 0], where="post", color="k", lw=1.2)
+    axes[3].set_title(f"Elbow torque at T* (zoom): tau in [{r.u.min():.3f}, {r.u.max():.3f}] N m", fontsize=10)
+    axes[3].set_xlabel("time t (s)")
+    axes[3].set_ylabel("elbow torque tau (N m)")
+    axes[3].grid(alpha=0.3)
+    axes[3].legend(*axes[2].get_legend_handles_labels(), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                   frameon=False)  # fmt: skip
     fig.tight_layout()
     p = d / "paper1_fig4_brachiation_locomotion.png"
     fig.savefig(p, dpi=120)

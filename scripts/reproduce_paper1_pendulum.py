@@ -183,7 +183,12 @@ def figures(data, out: Path) -> list[Path]:
     # Fig. 2: q and u before, during and after the optimisation of omega
     fig, ax = plt.subplots(1, 2, figsize=(12, 3.9))
     for i, (name, res) in enumerate(d["snaps"].items()):
-        st = styles[i] if i < len(d["snaps"]) - 1 and i < len(styles) else dict(ls="-", lw=2.2, color="k")
+        # the optimum as a wide light band under the iterations, so that the last ones (on it) stay visible
+        last = i == len(d["snaps"]) - 1
+        band = dict(ls="-", lw=6, color="0.72", solid_capstyle="butt", zorder=1)
+        st = band if last else dict(styles[i % 4], zorder=2)
+        if last:
+            name += " (grey band)"
         ax[0].plot(res.t, res.x[:, 0], label=name, **st)
         ax[1].plot(res.t[:-1], res.u[:, 0], label=name, **st)
     ax[0].set_ylabel("joint angle q (rad)")

@@ -315,7 +315,8 @@ FIGURES = """figures written to --out (default outputs/):
   paper2_fig4a_brachiation_robot.png   paper 2 Fig. 4 (a): stroboscopic robot of the complete optimisation
                                        with temporal optimisation, over the five bars
   paper2_fig4b_brachiation_joints.png  paper 2 Fig. 4 (b): joint angles q1, q2, servo positions qm1, qm2 and
-                                       the joint stiffness K, complete + time opt (thick blue) vs individual
+                                       the joint stiffness K (signed, eq. 9: negative past the spring torque's
+                                       peak), complete + time opt (thick blue) vs individual
                                        at fixed times (thin gray); switches as vertical lines
   paper2_fig5_brachiation_cost.png     paper 2 Fig. 5: cumulative running cost int (u^T R1 u + R2 F^2) dt
 """
@@ -391,7 +392,16 @@ def figures(data, out: Path) -> list[Path]:
         for ax in axes:
             for s in starts:
                 ax.axvline(s, color=style["color"], lw=0.6, ls="--")
-    axes[4].set_ylabel("stiffness K (N m/rad)")
+    axes[4].set_ylabel("stiffness K = -dtau/dq2 (N m/rad)", fontsize=9)
+    axes[4].axhline(0.0, color="k", lw=0.6)
+    # K is signed (eq. 9): past the MACCEPA torque's peak over the lever deflection qm1 - q2 the torque falls as the
+    # deflection grows, so K < 0 there; say where that happens in this run
+    a_neg = [np.abs(xj[:, 4] - xj[:, 1])[Kj < 0] for series in (ind, comp) for xj, Kj in zip(series[1], series[2],
+                                                                                             strict=True)]  # fmt: skip
+    a_neg = np.concatenate(a_neg) if a_neg else np.zeros(0)
+    if a_neg.size:
+        axes[4].set_title(f"K < 0 (the sign of eq. 9) only where the deflection |qm1 - q2| > {a_neg.min():.2f} rad: "
+                          "past the spring\ntorque's peak, where the torque falls as the deflection grows", fontsize=8)
     axes[4].set_xlabel("time t (s)")
     axes[0].set_title("Thick blue: complete + time opt; thin gray: individual, fixed times", fontsize=10)
     for ax in axes:

@@ -365,9 +365,11 @@ def _perturbed(x0: np.ndarray) -> np.ndarray:
 
 
 FIGURES = """figures written to --out (default outputs/):
-  paper2_fig7a_hopper_robot.png     paper 2 Fig. 7 (a): stroboscopic robot, t = 0.7 ... 3.9 s, pushes marked
+  paper2_fig7a_hopper_robot.png     paper 2 Fig. 7 (a): stroboscopic robot, t = 0.7 ... 3.9 s (or to the fall,
+                                    which the title gives), pushes marked
   paper2_fig7b_hopper_states.png    paper 2 Fig. 7 (b): forward speed x', body height y, leg and hip angles
-                                    theta, phi over 6 s with the pushes (complete-cycle controller, event env)
+                                    theta, phi over 6 s or to the fall, with the pushes (complete-cycle
+                                    controller, event env)
   paper2_fig7c_hopper_controls.png  paper 2 Fig. 7 (c): u1 and u2, hip stiffness u3, leg stiffness u4
   paper2_hopper_cycle.png           the optimised cycle: complete + time opt vs individual (states, commands)
 """
@@ -382,6 +384,12 @@ def figures(data, out: Path) -> list[Path]:
     u = log[:, 11:15]
     push = log[:, 15]
     paths = []
+    ep = data["push"]
+    # a run that ends before its 6 s says so where it ends (the fall), in every Fig. 7 panel's title
+    fell = not (ep["truncated"] or ep["success"])
+    t_end = min(3.9, float(ep["t"])) if fell else 3.9
+    ends = f"; the run ends at the fall, t = {ep['t']:.2f} s ({ep['failure']})" if fell else ""
+    ends_line = ends.replace("; ", "\n", 1)  # the same on a line of its own
 
     def shade(ax):
         on = push != 0
@@ -393,7 +401,7 @@ def figures(data, out: Path) -> list[Path]:
     # Fig. 7 (a): stroboscopic robot
     fig, ax = plt.subplots(figsize=(11, 3.2))
     r0 = model.params.r0
-    w = (t >= 0.7) & (t <= 3.9)
+    w = (t >= 0.7) & (t <= t_end)
     for k in np.flatnonzero(w)[::40]:
         hx, hy, th, ph, r = x[k, :5]
         fx, fy = hx + r * math.sin(th), hy - r * math.cos(th)
@@ -404,8 +412,8 @@ def figures(data, out: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Complete-cycle controller, t = 0.7-3.9 s: leg (r0 = {r0} m) and body axis; blue flight, black "
-                 "stance, red pushed", fontsize=10)  # fmt: skip
+    ax.set_title(f"Complete-cycle controller, t = 0.7-{t_end:.2f} s{ends}\nleg (r0 = {r0} m) and body axis; blue "
+                 "flight, black stance, red pushed", fontsize=10)  # fmt: skip
     fig.tight_layout()
     paths.append(save_figure(fig, out, "paper2_fig7a_hopper_robot.png"))
 
@@ -420,7 +428,7 @@ def figures(data, out: Path) -> list[Path]:
     axes[2].set_ylabel("angle (rad)")
     axes[2].legend(fontsize=8)
     axes[2].set_xlabel("time t (s)")
-    axes[0].set_title("Pushes +150 N at 1 s, -250 N at 2 s (0.05 s, shaded), event-based env", fontsize=10)
+    axes[0].set_title(f"Pushes +150 N at 1 s, -250 N at 2 s (0.05 s, shaded), event-based env{ends_line}", fontsize=10)
     for ax in axes:
         shade(ax)
         ax.grid(alpha=0.3)
@@ -438,6 +446,7 @@ def figures(data, out: Path) -> list[Path]:
     axes[2].plot(t, u[:, 3], color="tab:purple")
     axes[2].set_ylabel("leg stiffness u4 (N/m)")
     axes[2].set_xlabel("time t (s)")
+    axes[0].set_title(f"Commands of the complete-cycle controller under the pushes (shaded){ends_line}", fontsize=10)
     for ax in axes:
         shade(ax)
         ax.grid(alpha=0.3)

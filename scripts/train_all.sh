@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
-# Retrain every shipped RL baseline (baselines/models/*.zip + manifest) with the budgets of
+# Retrain the default RL models (training seed 0) of PPO and SAC on five envs, the pendulums and the three
+# brachiators: 10 models, baselines/models/<EnvName>_<algo>.zip + manifest, with the budgets of
 # baselines/hyperparams.py. About 20 minutes on 2 CPU cores for the pendulums (SAC ~75 steps/s, PPO ~3000
 # steps/s), about 90 more for the three brachiators (PPO ~300-600 steps/s: a brachiation step is slower).
+# Not here: the hopper's models and the per-seed models of baselines/models/seeds/ (their commands are in
+# baselines/models/manifest.md).
 # Usage: bash scripts/train_all.sh [extra args for baselines.train, e.g. --no-progress]
 set -euo pipefail
 cd "$(dirname "$0")/.."

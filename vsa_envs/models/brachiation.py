@@ -847,6 +847,7 @@ class TorqueBrachiator(_BrachiatorBase):
 
     state_names = ("q1", "q2", "q1dot", "q2dot")
     control_names = ("tau",)
+    state_units, control_units = ("rad", "rad", "rad/s", "rad/s"), ("N m",)
     mode_names = ("hanging",)
     kernels = TORQUE_BRACHIATOR_KERNELS  # f: paper 1 eq. (11); jump: [q1 + q2 - pi, -q2, 0, 0]
 
@@ -969,6 +970,7 @@ class MACCEPABrachiator(_BrachiatorBase):
 
     state_names = ("q1", "q2", "q1dot", "q2dot", "qm1", "qm2", "qm1dot", "qm2dot")
     control_names = ("u1", "u2")
+    state_units, control_units = ("rad",) * 2 + ("rad/s",) * 2 + ("rad",) * 2 + ("rad/s",) * 2, ("rad", "rad")
     mode_names = ("set_1", "set_2")
     #: f: eq. (11); jump: eqs. (37)-(38); control_jump: ``[-u1, u2]`` (:func:`maccepa_brachiator_control_jump`)
     kernels = MACCEPA_BRACHIATOR_KERNELS

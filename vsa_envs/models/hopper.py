@@ -334,6 +334,8 @@ class VSAHopper(KernelModel):
     state_names = ("x", "y", "theta", "phi", "r", "xdot", "ydot", "thetadot", "phidot", "rdot")
     control_names = ("u1", "u2", "u3", "u4")
     mode_names = ("flight", "stance")
+    state_units = ("m", "m", "rad", "rad", "m", "m/s", "m/s", "rad/s", "rad/s", "m/s")
+    control_units = ("N m", "N", "N m/rad", "N/m")
     transitions = (Transition("touchdown", FLIGHT, STANCE, -1), Transition("liftoff", STANCE, FLIGHT, 1))
     disturbance_names = ("F_push",)
     kernels = HOPPER_KERNELS

@@ -99,6 +99,10 @@ class HybridModel(abc.ABC):
     control_names: tuple[str, ...] = ()
     #: names of the modes (subsystems ``i`` of paper 2 eq. 1)
     mode_names: tuple[str, ...] = ("default",)
+    #: units of the state components, length ``n`` (``""``: dimensionless); figures and tables label with them
+    state_units: tuple[str, ...] = ()
+    #: units of the inputs, length ``m`` (``""``: dimensionless)
+    control_units: tuple[str, ...] = ()
     #: the discrete transitions between modes
     transitions: tuple[Transition, ...] = ()
     #: names of the external generalised forces ``w`` of :meth:`disturbance_field`, length ``n_w``

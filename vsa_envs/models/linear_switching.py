@@ -98,6 +98,7 @@ class LinearSwitchingSystem(KernelModel):
     state_names = ("x1", "x2")
     control_names = ("u",)
     mode_names = ("k1", "k2", "k3")
+    state_units, control_units = ("m", "m/s"), ("N",)  # a unit mass on a switching spring (the env docstring)
     disturbance_names = ("force",)
     kernels = LINEAR_KERNELS
 

@@ -184,6 +184,7 @@ class Pendulum(_PendulumBase):
 
     state_names = ("q", "qdot")
     control_names = ("tau",)
+    state_units, control_units = ("rad", "rad/s"), ("N m",)
     kernels = PENDULUM_KERNELS
 
     def energy(self, mode: int, x: Array) -> Array:
@@ -203,6 +204,7 @@ class VSAPendulum(_PendulumBase):
 
     state_names = ("q", "qdot", "k")
     control_names = ("u", "kdot")
+    state_units, control_units = ("rad", "rad/s", "N m/rad"), ("N m", "N m/(rad s)")
     kernels = VSA_PENDULUM_KERNELS
 
     def __init__(self, params: PendulumParams | None = None) -> None:
