@@ -44,7 +44,14 @@ The report (:mod:`baselines.stats`), per env:
 * per (agent, condition): the interquartile mean of the cost J over the seeds x episodes, with a 95 % stratified
   bootstrap interval over the seeds (rliable's method), the seeds and episodes behind each number, the success
   fraction, and which agents' intervals overlap;
-* per RL agent, how many training seeds (distinct model files) are behind its numbers.
+* per RL agent, how many training seeds (distinct model files) are behind its numbers;
+* beside the binary success, a *graded score* that ranks the agents that fail (:class:`GradedScore`, per episode
+  in ``episodes.csv``; IQM [CI over the seeds] as J): ``progress``, the fraction of the task done (the goal events
+  reached of those the task has: bars grasped, the hopper's touchdowns and lift-offs; a tracking task: the
+  fraction of the horizon run before a failure), and for the brachiators ``gripper_miss``, the closest approach
+  (m) of the free gripper to the bar the episode was swinging to when it ended (0 once every bar is grasped),
+  measured from the episode's states and its plant model; in the sweep table and a per-condition table of their
+  own for the tasks with switches.
 
 ``--readme README.md`` writes the headline table (per env and agent: nominal IQM J [CI], success fraction and
 normalised cost over all conditions) between the README's ``<!-- benchmark-table: CONFIG ... -->`` and
@@ -74,6 +81,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from baselines.reporting import command_line, figures_or_note, fmt_sig, parser, progress, pyplot, require, save_figure
@@ -82,6 +90,7 @@ __all__ = [
     "CONFIG_DIR",
     "BenchmarkConfig",
     "CellSpec",
+    "GradedScore",
     "code_fingerprint",
     "RunSummary",
     "cells",
@@ -100,18 +109,20 @@ __all__ = [
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 #: part of every cell's hash: bump it when what a cell stores changes, so that stored cells are not reused (a change
 #: of the code is in every cell's hash without it: :func:`code_fingerprint`)
-CELL_VERSION = 2  # 2: the env's success per episode, q_rms, the RL model file and its hash in the spec
+CELL_VERSION = 3  # 2: the env's success per episode, q_rms, the RL model file and its hash in the spec; 3: the
+# graded score (progress, gripper_miss)
 #: the packages whose code decides a cell's result: their ``.py`` files are hashed into every cell
 #: (:func:`code_fingerprint`)
 CODE_PACKAGES = ("vsa_envs", "planners", "baselines")
 _ROOT = Path(__file__).resolve().parents[1]
 #: the columns of ``episodes.csv``, in order (``success``: 0 or 1 by the env's ``success_criterion``,
-#: :func:`baselines.compare.episode_success`; ``q_rms``: a tracking task's RMS joint-angle error, rad; ``model``,
-#: ``model_sha``: an RL agent's zip, relative to the models folder, and its SHA-256's first 12 hex digits)
+#: :func:`baselines.compare.episode_success`; ``q_rms``: a tracking task's RMS joint-angle error, rad; ``progress``
+#: and ``gripper_miss``: the graded score, :class:`GradedScore`; ``model``, ``model_sha``: an RL agent's zip,
+#: relative to the models folder, and its SHA-256's first 12 hex digits)
 EPISODE_COLUMNS = (
     "env", "agent", "condition", "magnitude", "label", "seed", "episode", "reset_seed",
     "J", "J_tracking", "J_control", "success", "reached", "goal", "terminated", "failure", "q_rms",
-    "model", "model_sha",
+    "progress", "gripper_miss", "model", "model_sha",
 )  # fmt: skip
 #: the agent whose nominal cost normalises every agent's (``normalised cost = J / J_ref``, :func:`reference_costs`)
 REFERENCE_AGENT = "oc_closed"
@@ -124,7 +135,8 @@ FIGURES = """files written to --out (default outputs/benchmark/<config name>):
   cells/<hash>.json              one finished cell (its spec and episodes): a rerun skips it
   episodes.csv                   one row per episode (agent, env, condition, magnitude, seed, episode, J, ...)
   report.md                      per env: the success criterion, per sweep the success fraction and the normalised
-                                 cost of each agent, IQM [95 % CI] of J per agent and condition, overlaps
+                                 cost of each agent, IQM [95 % CI] of J per agent and condition, overlaps; the
+                                 graded score (the task done, the brachiators' closest gripper miss)
 figures written to --out:
   benchmark_<EnvName>.png        IQM and 95 % CI of J per condition, the agents side by side (log scale)
   benchmark_<EnvName>_summary.png
@@ -430,6 +442,94 @@ def cells(config: BenchmarkConfig) -> tuple[list[CellSpec], list[str]]:
 
 
 # -------------------------------------------------------------------------------------------------------- one cell
+class GradedScore(gym.Wrapper):
+    """The graded score of an episode, beside its binary success: an observer around a cell's env (it passes
+    every call through, so that the episode and its J are the same without it) that follows the task's progress
+    and, for a brachiator, the free gripper's distance to the bars.
+
+    :meth:`score` of a finished :func:`baselines.compare.rollout` result gives
+
+    * ``progress``: the fraction of the task done, in [0, 1]. A task with switches: the goal events reached of
+      those it has (``reached / goal``, :meth:`~vsa_envs.envs.base.HybridTaskEnv.events_reached` over
+      :attr:`~vsa_envs.envs.base.HybridTaskEnv.n_goal_events`: the bars grasped, the hopper's touchdowns and
+      lift-offs, i.e. the phase reached); a tracking task (no switches): the fraction of the horizon
+      (``max_episode_steps``) run before a failure ended the episode, 1 without one;
+    * ``gripper_miss`` (m; brachiators, else ``nan``): how close the free gripper came to the bar the episode was
+      swinging to when it ended (the first bar not grasped), over the phases that swung to it: the least distance
+      ``|r - b|`` of the gripper ``r = model.gripper(mode, x)[:2]`` (the episode's plant model, coordinates on the
+      current handhold) to that bar ``b = model.bar_position(transition)`` (the phase's grasp), at the start, after
+      each control step and at each event's state before the jump (a grasp inside the capture disc, e.g. one too
+      fast to hold); 0 when every bar was grasped. Lower is better: it ranks the agents that grasp nothing.
+    """
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        task = base.task
+        phases = getattr(task, "phases", None)
+        model = base.model
+        self._targets: tuple[int | None, ...] = ()
+        if phases is not None and hasattr(model, "bar_position") and hasattr(model, "gripper"):
+            final = getattr(task, "final_transition", None)
+            self._targets = tuple(final if ph.transition is None else ph.transition for ph in phases)
+        self._steps = 0
+        self._closest: dict[int, float] = {}
+
+    @property
+    def brachiator(self) -> bool:
+        """Whether the env's model has a gripper and bars (:attr:`gripper_miss` is measured)."""
+        return bool(self._targets)
+
+    def _distance(self, mode: int, x: Any, transition: int | None) -> None:
+        if transition is None:
+            return
+        model = self.env.unwrapped.model
+        r = np.asarray(model.gripper(int(mode), np.asarray(x, dtype=np.float64)), dtype=np.float64)[:2]
+        d = float(np.hypot(*(r - np.asarray(model.bar_position(int(transition)), dtype=np.float64).reshape(2))))
+        if d < self._closest.get(int(transition), np.inf):
+            self._closest[int(transition)] = d
+
+    def _state(self) -> None:
+        base = self.env.unwrapped
+        phase = int(base.phase)
+        if phase < len(self._targets):
+            self._distance(int(base.mode), base.state, self._targets[phase])
+
+    def reset(self, **kwargs: Any) -> Any:
+        out = self.env.reset(**kwargs)
+        self._steps, self._closest = 0, {}
+        if self._targets:
+            self._state()
+        return out
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self._steps += 1
+        if self._targets:
+            for ev in out[4].get("events", ()) or ():
+                self._distance(ev.mode_before, ev.state_before, ev.transition)
+            self._state()
+        return out
+
+    def score(self, result: Mapping[str, Any]) -> dict[str, float]:
+        """``{"progress", "gripper_miss"}`` of the episode just run (``result``: its rollout)."""
+        base = self.env.unwrapped
+        goal, reached = int(result["goal"]), int(result["reached"])
+        if goal:
+            progress = min(reached, goal) / goal
+        else:
+            horizon = int(getattr(base, "max_episode_steps", 0) or 0)
+            progress = 1.0 if result["failure"] is None or not horizon else min(1.0, self._steps / horizon)
+        miss = float("nan")
+        if self._targets:
+            if goal and reached >= goal:
+                miss = 0.0
+            else:
+                target = self._targets[min(reached, len(self._targets) - 1)]
+                miss = self._closest.get(int(target), float("nan")) if target is not None else float("nan")
+        return {"progress": float(progress), "gripper_miss": miss}
+
+
 def episode_seeds(seed: int, n: int) -> list[int]:
     """The env reset seeds of a cell's ``n`` episodes: ``numpy.random.SeedSequence(seed)``'s first ``n`` words."""
     return [int(s) for s in np.random.SeedSequence(seed).generate_state(n, dtype=np.uint32)]
@@ -477,9 +577,11 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
     if agent is not None:
         cond = condition(env0, spec.condition, spec.magnitude)
         env = condition_env(spec.env, cond, kwargs)
+        env = GradedScore(env)
         x0s = initial_states(env0, spec.episodes, spec.seed)
         for i, (x0, reset_seed) in enumerate(zip(x0s, episode_seeds(spec.seed, spec.episodes), strict=True)):
             r = rollout(env, agent, x0, reset_seed)
+            graded = env.score(r)
             rows.append(
                 {
                     "env": spec.env,
@@ -499,6 +601,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
                     "terminated": bool(r["terminated"]),
                     "failure": "" if r["failure"] is None else str(r["failure"]),
                     "q_rms": float(r["q_rms"]),
+                    **graded,
                     "model": spec.model,
                     "model_sha": spec.model_sha,
                 }
@@ -698,14 +801,14 @@ def write_episodes_csv(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
 def read_episodes_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
     """The rows of an ``episodes.csv`` with their types back (for :func:`summarise` of a finished run)."""
     ints = ("seed", "episode", "reset_seed", "reached", "goal")
-    floats = ("magnitude", "J", "J_tracking", "J_control", "success", "q_rms")
+    floats = ("magnitude", "J", "J_tracking", "J_control", "success", "q_rms", "progress", "gripper_miss")
     out = []
     for r in csv.DictReader(open(path, newline="")):
         d: dict[str, Any] = dict(r)
         for k in ints:
             d[k] = int(d[k])
         for k in floats:
-            d[k] = float(d[k])
+            d[k] = float(d[k]) if k in d and d[k] != "" else float("nan")
         d["terminated"] = d["terminated"] == "True"
         out.append(d)
     return out
@@ -735,8 +838,10 @@ def summarise(
 ) -> list[dict[str, Any]]:
     """One record per (env, agent, condition, magnitude), in the rows' order: the IQM of J and its bootstrap CI
     over the seeds (:func:`baselines.stats.estimate` of the seeds x episodes matrix), seeds, episodes, the success
-    fraction (episodes that meet the env's ``success_criterion``) and, for tasks with switches, the fraction of
-    the switches reached (``events``)."""
+    fraction (episodes that meet the env's ``success_criterion``), for tasks with switches the fraction of
+    the switches reached (``events``), and the graded score (:class:`GradedScore`) with the same statistics as J:
+    ``progress`` (IQM of the fraction of the task done, ``progress_low`` / ``progress_high`` its CI) and
+    ``gripper_miss`` (the brachiators: IQM of the closest approach to the bar not grasped, m; else ``nan``)."""
     from baselines.stats import estimate
 
     groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
@@ -763,8 +868,33 @@ def summarise(
                 "events": (sum(r["reached"] for r in rs) / goal) if goal else float("nan"),
                 "goal_events": rs[0]["goal"],
                 "J_mean": float(np.mean([r["J"] for r in rs])),
+                **graded_estimates(rs, reps, confidence, seed, backend),
             }
         )
+    return out
+
+
+#: the graded scores of :class:`GradedScore`, as ``(episode column, record key prefix)``
+GRADED = (("progress", "progress"), ("gripper_miss", "miss"))
+
+
+def graded_estimates(
+    rs: Sequence[Mapping[str, Any]], reps: int = 2000, confidence: float = 0.95, seed: int = 0, backend: str = "numpy"
+) -> dict[str, float]:
+    """The IQM and bootstrap CI over the seeds (:func:`baselines.stats.estimate`, as J's) of each graded score of
+    the episodes ``rs``: ``{"progress", "progress_low", "progress_high", "miss", "miss_low", "miss_high"}``; ``nan``
+    for a score the episodes do not have (``gripper_miss`` off the brachiators; rows of an older run)."""
+    from baselines.stats import estimate
+
+    out: dict[str, float] = {}
+    for col, key in GRADED:
+        values = [float(r.get(col, float("nan"))) for r in rs]
+        if not values or not np.isfinite(values).all():
+            out.update({key: float("nan"), f"{key}_low": float("nan"), f"{key}_high": float("nan")})
+            continue
+        est = estimate(_score_matrix(rs, lambda r, c=col: float(r[c])), reps=reps, confidence=confidence, seed=seed,
+                       backend=backend)  # fmt: skip
+        out.update({key: est.iqm, f"{key}_low": est.low, f"{key}_high": est.high})
     return out
 
 
@@ -778,11 +908,13 @@ def reference_costs(summary: Sequence[Mapping[str, Any]], agent: str = REFERENCE
 def _pooled(
     rs: Sequence[Mapping[str, Any]], j_ref: float | None, reps: int, confidence: float, seed: int, backend: str
 ) -> dict[str, Any]:
-    """Success fraction and normalised cost (IQM of J / J_ref, with its CI over seeds) of a set of episodes."""
+    """Success fraction, normalised cost (IQM of J / J_ref, with its CI over seeds) and graded score
+    (:func:`graded_estimates`) of a set of episodes."""
     from baselines.stats import estimate
 
     out: dict[str, Any] = {"success": float(np.mean([r["success"] for r in rs])), "episodes": len(rs),
-                           "seeds": len({r["seed"] for r in rs})}  # fmt: skip
+                           "seeds": len({r["seed"] for r in rs}), "goal_events": rs[0].get("goal", 0),
+                           **graded_estimates(rs, reps, confidence, seed, backend)}  # fmt: skip
     if j_ref is None or not j_ref > 0:
         return {**out, "norm": float("nan"), "norm_low": float("nan"), "norm_high": float("nan")}
     est = estimate(_score_matrix(rs, lambda r: r["J"] / j_ref), reps=reps, confidence=confidence, seed=seed,
@@ -870,6 +1002,37 @@ def _fmt_estimate(r: Mapping[str, Any], per_cell_n: bool) -> str:
     return s
 
 
+def _fmt_progress(rec: Mapping[str, Any], ci: bool = True) -> str:
+    """The IQM of the fraction of the task done (%), with its CI."""
+    if not np.isfinite(rec.get("progress", float("nan"))):
+        return "-"
+    s = f"{100 * rec['progress']:.0f} %"
+    return s + (f" [{100 * rec['progress_low']:.0f}, {100 * rec['progress_high']:.0f}]" if ci else "")
+
+
+def _fmt_miss(rec: Mapping[str, Any], ci: bool = True) -> str:
+    """The IQM of the closest gripper approach to the bar not grasped (m, to the mm), with its CI."""
+    if not np.isfinite(rec.get("miss", float("nan"))):
+        return "-"
+    s = f"{rec['miss']:.3f}"
+    return s + (f" [{rec['miss_low']:.3f}, {rec['miss_high']:.3f}]" if ci else "") + " m"
+
+
+def _fmt_graded(rec: Mapping[str, Any], miss: bool, ci: bool = True) -> str:
+    """``done P % [CI]`` and, for a brachiator, ``· miss D [CI] m``."""
+    s = "done " + _fmt_progress(rec, ci)
+    return s + (f" · miss {_fmt_miss(rec, ci)}" if miss else "")
+
+
+GRADED_SCORE = (
+    "Graded score (ranks the agents that fail, beside the binary success): *done* = the fraction of the task done "
+    "per episode (the goal events reached of those the task has: bars grasped, the hopper's touchdowns and "
+    "lift-offs), *miss* (the brachiators) = the closest approach of the free gripper to the bar the episode was "
+    "swinging to when it ended (the first bar not grasped; 0 m once every bar is grasped), over its states at the "
+    "control steps and at its events; IQM over the episodes [CI over the seeds], as J."
+)
+
+
 def _fmt_norm(rec: Mapping[str, Any], ci: bool = True) -> str:
     if not np.isfinite(rec["norm"]):
         return "-"
@@ -913,7 +1076,9 @@ def report(
     (``ref``), the RL models' training seeds (``seeds_text``), a table (sweeps down, agents across) of the success
     fraction and the normalised cost (``sweeps``, :func:`sweep_summary`), then a table (conditions down, agents
     across) of ``IQM [CI] (success %)`` of J, the seeds and episodes behind each number, and per condition the
-    agents whose intervals overlap."""
+    agents whose intervals overlap; for a task with switches the graded score (:class:`GradedScore`: the fraction
+    of the task done, and for a brachiator the closest gripper approach to the bar not grasped) in the sweep table
+    and in a table of its own per condition, IQM [CI]."""
     from baselines.compare import AGENT_LABELS
 
     pct = f"{100 * confidence:g} %"
@@ -935,16 +1100,25 @@ def report(
         rl = [seeds_text[env_id, a] for a in names if seeds_text and (env_id, a) in seeds_text]
         if rl:
             out.append("RL models: " + "; ".join(rl) + ".")
+        # the graded score where the task has switches (a tracking task's progress is 1 but for a failure)
+        graded = goals and any(np.isfinite(r.get("progress", float("nan"))) for r in er)
+        miss = graded and any(np.isfinite(r.get("miss", float("nan"))) for r in er)
+        if graded:
+            out.append(GRADED_SCORE if miss else GRADED_SCORE.split(", *miss*")[0] + "; IQM over the episodes [CI "
+                       "over the seeds], as J.")  # fmt: skip
         es = [w for w in sweeps if w["env"] == env_id]
         if es:
-            out += ["", "### Per sweep: success fraction and normalised cost", "",
-                    f"Each cell: the fraction of the sweep's episodes (all its magnitudes) that succeed, then the IQM "
-                    f"of J / J_ref over them [{pct} stratified bootstrap CI over the seeds].", "",
-                    f"| sweep | magnitudes | {heads} |", "|---" * (len(names) + 2) + "|"]  # fmt: skip
+            out += ["", "### Per sweep: success fraction and normalised cost" + (", graded score" if graded else ""),
+                    "", f"Each cell: the fraction of the sweep's episodes (all its magnitudes) that succeed, then the "
+                    f"IQM of J / J_ref over them [{pct} stratified bootstrap CI over the seeds]"
+                    + ("; then the IQM of the graded score over them (done, miss)" if miss else
+                       "; then the IQM of the fraction of the task done over them" if graded else "")
+                    + ".", "", f"| sweep | magnitudes | {heads} |", "|---" * (len(names) + 2) + "|"]  # fmt: skip
             for family in dict.fromkeys(w["condition"] for w in es):
                 recs = {w["agent"]: w for w in es if w["condition"] == family}
                 mags = next(iter(recs.values()))["magnitudes"]
-                cells_ = [f"{100 * recs[a]['success']:.0f} % · {_fmt_norm(recs[a])}" if a in recs else "-"
+                cells_ = [f"{100 * recs[a]['success']:.0f} % · {_fmt_norm(recs[a])}"
+                          + (f" · {_fmt_graded(recs[a], miss, ci=False)}" if graded else "") if a in recs else "-"
                           for a in names]  # fmt: skip
                 out.append(f"| {family} | {_fmt_magnitudes(family, mags)} | " + " | ".join(cells_) + " |")
             out += ["", "### Per condition: IQM [CI] of J", ""]
@@ -967,6 +1141,15 @@ def report(
             lap = "; ".join(f"{AGENT_LABELS.get(a, a)} ~ {AGENT_LABELS.get(b, b)}" for a, b in pairs) or "none"
             label = next(iter(recs.values()))["label"]
             out.append(f"| {label} | " + " | ".join(cells_) + f" | {lap} |")
+        if graded:
+            out += ["", "### Per condition: graded score", "",
+                    f"Each cell: the IQM [{pct} stratified bootstrap CI over the seeds] of the fraction of the task "
+                    "done" + (" and of the closest gripper approach to the bar not grasped" if miss else "")
+                    + " (see above).", "", f"| condition | {heads} |", "|---" * (len(names) + 1) + "|"]  # fmt: skip
+            for key in dict.fromkeys((r["condition"], r["magnitude"]) for r in er):
+                recs = {r["agent"]: r for r in er if (r["condition"], r["magnitude"]) == key}
+                cells_ = [_fmt_graded(recs[a], miss) if a in recs else "-" for a in names]
+                out.append(f"| {next(iter(recs.values()))['label']} | " + " | ".join(cells_) + " |")
     return "\n".join(out) + "\n"
 
 

@@ -445,3 +445,108 @@ def test_the_code_fingerprint_is_in_every_cell_and_follows_the_code_not_the_docs
         assert fingerprint(src) != base  # a new module
     finally:
         bm.code_fingerprint.cache_clear()
+
+
+# ------------------------------------------------------------------------------------------------- graded score
+def _graded_episode(env_id, agent_name, **kwargs):
+    """One nominal episode through :class:`GradedScore`, and the same episode's J without it."""
+    from baselines.compare import initial_states, make_agents, rollout
+
+    env = gym.make(env_id, **kwargs)
+    agents, _ = make_agents(env, env_id, [agent_name])
+    x0 = initial_states(env, 1, 0)[0]
+    plain = rollout(env, agents[agent_name], x0, 0)
+    graded = bm.GradedScore(gym.make(env_id, **kwargs))
+    r = rollout(graded, agents[agent_name], x0, 0)
+    assert r["J"] == plain["J"] and r["reached"] == plain["reached"]  # an observer: the same episode
+    return r, graded.score(r), graded
+
+
+def test_graded_score_of_the_brachiator_ranks_the_misses():
+    """The zero action misses the bar by 0.136 m (the observation's gripper features say so too); the planned
+    swing grasps it (done 100 %, miss 0); a push halves the zero action's miss."""
+    r, score, env = _graded_episode("vsa_envs/Brachiation-v0", "zero")
+    assert env.brachiator and r["failure"] == "missed_switch"
+    assert score["progress"] == 0.0 and score["gripper_miss"] == pytest.approx(0.13618, abs=1e-4)
+    # the same distance from the observation's (float32) gripper_dx, gripper_dy over the episode
+    base = env.unwrapped
+    ix = [list(base.observation_names).index(k) for k in ("gripper_dx", "gripper_dy")]
+    obs, _ = env.reset(seed=0, options={"state": base.initial_state})
+    closest = float(np.hypot(*obs[ix]))
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        closest, done = min(closest, float(np.hypot(*obs[ix]))), term or trunc
+    assert env.score({**r, "reached": 0}) == {"progress": 0.0, "gripper_miss": pytest.approx(closest, abs=1e-6)}
+    r, score, _ = _graded_episode("vsa_envs/Brachiation-v0", "oc_closed")
+    assert r["reached"] == r["goal"] == 1 and score == {"progress": 1.0, "gripper_miss": 0.0}
+    cell = bm.run_cell(bm.CellSpec("vsa_envs/Brachiation-v0", "zero", "push", 0.5, 0, 1))
+    assert 0.05 < cell["episodes"][0]["gripper_miss"] < 0.1  # measured 0.082 m
+    assert cell["episodes"][0]["progress"] == 0.0
+
+
+def test_graded_score_of_a_ladder_is_the_bars_grasped_and_the_next_bars_miss():
+    """A 4-bar ladder (BrachiationVSA-v0) that grasps nothing: done 0 %, the miss is to the first bar; grasps of
+    some bars: the fraction done, the miss to the first bar not grasped (here from hand-made closest distances)."""
+    r, score, env = _graded_episode("vsa_envs/BrachiationVSA-v0", "zero")
+    assert r["goal"] == 4 and score["progress"] == 0.0 and 0.5 < score["gripper_miss"] < 0.8  # measured 0.673 m
+    targets = env._targets
+    assert len(targets) == 4 and len(set(targets)) == 4  # one bar (grasp) per swing
+    env._closest = {targets[0]: 0.01, targets[1]: 0.02, targets[2]: 0.3}
+    assert env.score({**r, "reached": 2, "failure": "missed_switch"}) == {"progress": 0.5, "gripper_miss": 0.3}
+    assert env.score({**r, "reached": 4, "failure": None}) == {"progress": 1.0, "gripper_miss": 0.0}
+
+
+def test_graded_score_of_the_hopper_and_of_a_tracking_task():
+    r, score, env = _graded_episode("vsa_envs/HopperVSA-v0", "zero", n_hops=2)
+    assert not env.brachiator and r["goal"] == 4 and r["failure"] is not None
+    assert score["progress"] == r["reached"] / 4 and np.isnan(score["gripper_miss"])
+    assert env.score({**r, "reached": 3})["progress"] == 0.75  # three of the four events (2 touchdowns, 2 lift-offs)
+    r, score, env = _graded_episode(ENV, "zero")
+    assert r["goal"] == 0 and r["failure"] is None and score["progress"] == 1.0 and np.isnan(score["gripper_miss"])
+    env._steps = 25  # a failure a quarter into the horizon of 100 steps
+    assert env.score({**r, "failure": "state_out_of_range"})["progress"] == 0.25
+
+
+def _graded_rows():
+    """Hand-made rows of a 4-bar brachiator: 2 seeds x 2 episodes of two agents that fail, one grasps more bars."""
+    env = "vsa_envs/BrachiationVSA-v0"
+    rows = []
+    for agent, done, miss in (("sac", (0.25, 0.5, 0.25, 0.75), (0.03, 0.01, 0.02, 0.04)),
+                              ("ppo", (0.0, 0.0, 0.0, 0.25), (0.2, 0.3, 0.25, 0.1))):  # fmt: skip
+        for k, (p, m) in enumerate(zip(done, miss, strict=True)):
+            rows.append({"env": env, "agent": agent, "condition": "nominal", "magnitude": 0.0, "label": "nominal",
+                         "seed": k // 2, "episode": k % 2, "J": 100.0 + k, "success": 0.0, "reached": int(4 * p),
+                         "goal": 4, "progress": p, "gripper_miss": m, "model": ""})  # fmt: skip
+    return rows
+
+
+def test_graded_score_is_aggregated_as_j_and_shown_in_the_report():
+    rows = _graded_rows()
+    summary = {r["agent"]: r for r in bm.summarise(rows, reps=300)}
+    for agent in ("sac", "ppo"):
+        rs = [r for r in rows if r["agent"] == agent]
+        for col, key in bm.GRADED:
+            want = stats.estimate(np.array([[r[col] for r in rs[:2]], [r[col] for r in rs[2:]]]), reps=300)
+            got = summary[agent]
+            assert (got[key], got[f"{key}_low"], got[f"{key}_high"]) == (want.iqm, want.low, want.high)
+    assert summary["sac"]["progress"] == pytest.approx(0.375) and summary["ppo"]["progress"] == 0.0
+    assert summary["sac"]["miss"] == pytest.approx(0.025) and summary["ppo"]["miss"] == pytest.approx(0.225)
+    sweeps = bm.sweep_summary(rows, {}, reps=300)
+    md = bm.report(list(summary.values()), ["sac", "ppo"], sweeps=sweeps)
+    assert "Graded score (ranks the agents that fail" in md and "### Per condition: graded score" in md
+    line = next(x for x in md.splitlines() if x.startswith("| nominal | - |"))
+    assert "· done 38 % · miss 0.025 m |" in line and "· done 0 % · miss 0.225 m |" in line
+    line = next(x for x in md.splitlines() if x.startswith("| nominal | done"))
+    assert line.startswith("| nominal | done 38 % [") and "· miss 0.025 [" in line
+    # a tracking task (no switches) has no graded table; rows of an older run (no columns) give nan
+    plain = bm.report(bm.summarise(_rows(), reps=50), ["oc_closed", "zero"])
+    assert "graded score" not in plain and "done" not in plain
+    assert np.isnan(bm.graded_estimates([{"seed": 0, "condition": "c", "magnitude": 0, "episode": 0}])["progress"])
+
+
+def test_the_episodes_csv_has_the_graded_score(one_worker):
+    rows = bm.read_episodes_csv(one_worker / "episodes.csv")
+    assert all(r["progress"] == 1.0 and np.isnan(r["gripper_miss"]) for r in rows)  # the pendulum never fails here
+    md = (one_worker / "report.md").read_text()
+    assert "graded score" not in md  # a tracking task: success and J rank it
