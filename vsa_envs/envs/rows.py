@@ -175,7 +175,7 @@ class RowPhysics:
                                                       for ph, q in zip(self.phases, self.quadratic, strict=True)]))
             self._Rs = np.ascontiguousarray(np.stack([ph.running_cost.R if q else zr
                                                       for ph, q in zip(self.phases, self.quadratic, strict=True)]))
-            self._ws = np.empty((16, max(n, m, 2)))
+            self._ws = _compiled.workspace(n, m, st.K)
             self.stepper = st
         self._scratch: dict[int, tuple] = {}
 

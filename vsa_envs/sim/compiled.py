@@ -73,6 +73,12 @@ FAILURES = {ZENO: "zeno", OUT_OF_RANGE: "state_out_of_range", NON_FINITE: "non_f
 _EPS = float(np.finfo(np.float64).eps)
 
 
+def workspace(n: int, m: int, K: int) -> Array:
+    """The scratch ``ws`` of :func:`step_one` / :func:`step_batch` for a model of ``n`` states, ``m`` inputs and
+    ``K`` transitions, ``(17, max(n, m, 2, 2 K))``."""
+    return np.empty((17, max(n, m, 2, 2 * K)))
+
+
 def compiled_available() -> bool:
     """Whether the compiled steps can be used (numba imports and ``VSA_ENVS_NO_NUMBA`` is not set)."""
     return HAVE_NUMBA
@@ -98,12 +104,18 @@ def _field(mode, x, u, w, has_w, c, out, tmp):
 def _rk4(mode, x, u, w, has_w, c, h, out, ws):
     """One RK4 step of length ``h`` from ``x`` into ``out`` (``ws``: scratch ``(6, n)``); the arithmetic of
     :func:`vsa_envs.sim.integrators.rk4`. (:func:`_field` written out: a call less per stage.)"""
+    model_f(mode, x, u, c, ws[0])  # noqa: F821
+    if has_w:
+        _add_disturbance(mode, x, w, c, ws[0], ws[5])
+    _rk4_stages(mode, x, u, w, has_w, c, h, out, ws)
+
+
+def _rk4_stages(mode, x, u, w, has_w, c, h, out, ws):
+    """:func:`_rk4` given its first stage, the field at ``x``, in ``ws[0]`` (a sub-step that starts where the last
+    one ended without an event: :func:`_first_event` evaluated that field there, the same arithmetic)."""
     n = x.shape[0]
     k1, k2, k3, k4, y, tmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
     a = 0.5 * h
-    model_f(mode, x, u, c, k1)  # noqa: F821
-    if has_w:
-        _add_disturbance(mode, x, w, c, k1, tmp)
     for i in range(n):
         y[i] = x[i] + a * k1[i]
     model_f(mode, y, u, c, k2)  # noqa: F821
@@ -222,33 +234,43 @@ def _watches(mode, row, tr_source):
     return False
 
 
-def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext):
+def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext, gd, known):
     """The earliest transition leaving ``mode`` that the phase-table row ``row`` watches (``row[k] >= 0``; in the
-    order of :func:`_watch_list`) whose guard crosses on ``(0, h]``: ``(tau, k)``, ``k = -1`` if none
+    order of :func:`_watch_list`) whose guard crosses on ``(0, h]``: ``(tau, k, ends_known)``, ``k = -1`` if none
     (:meth:`HybridSimulator._first_event`). ``x1 = rk4(x0, h)`` and ``ws[0]`` holds that step's first stage,
-    the field at ``x0`` (:func:`_rk4`'s ``k1``, the same arithmetic as :func:`_field`: used, not recomputed)."""
+    the field at ``x0`` (:func:`_rk4`'s ``k1``, the same arithmetic as :func:`_field`: used, not recomputed).
+
+    ``gd (2 K,)``: each watched guard's value and rate ``(g, dg/dx . f)`` at ``x0`` where ``known`` (the last
+    sub-step, in this mode and phase, with this command, ended at ``x0`` without an event: its values at its end,
+    the same arithmetic), and on return those at ``x1``, with the field at ``x1`` in ``wsg[1]``, where
+    ``ends_known`` (the next sub-step from ``x1`` may use them)."""
     n = x0.shape[0]
     f0, f1, grad, xs = wsg[0], wsg[1], wsg[2], wsg[3]
     best_tau, best_k = 0.0, -1
     if not _watches(mode, row, tr_source):
-        return best_tau, best_k
-    for i in range(n):
-        f0[i] = ws[0, i]
+        return best_tau, best_k, False
+    if not known:
+        for i in range(n):
+            f0[i] = ws[0, i]
     _field(mode, x1, u, w, has_w, c, f1, grad)
     for k in range(tr_source.shape[0]):
         if tr_source[k] != mode or row[k] < 0:
             continue
         direction = tr_direction[k]
-        g0 = model_guard(k, x0, c)  # noqa: F821
+        if known:
+            g0, d0 = gd[2 * k], gd[2 * k + 1]
+        else:
+            g0 = model_guard(k, x0, c)  # noqa: F821
+            model_guard_gradient(k, x0, c, grad)  # noqa: F821
+            d0 = 0.0
+            for i in range(n):
+                d0 += grad[i] * f0[i]
         g1 = model_guard(k, x1, c)  # noqa: F821
-        model_guard_gradient(k, x0, c, grad)  # noqa: F821
-        d0 = 0.0
-        for i in range(n):
-            d0 += grad[i] * f0[i]
         model_guard_gradient(k, x1, c, grad)  # noqa: F821
         d1 = 0.0
         for i in range(n):
             d1 += grad[i] * f1[i]
+        gd[2 * k], gd[2 * k + 1] = g1, d1
         n_ext = _hermite_extrema(g0, g1, d0, d1, h, ext)
         sa, ga = 0.0, g0
         tau = -1.0
@@ -266,13 +288,13 @@ def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, 
             sa, ga = s, gs
         if tau >= 0.0 and (best_k < 0 or tau < best_tau):
             best_tau, best_k = tau, k
-    return best_tau, best_k
+    return best_tau, best_k, best_k < 0
 
 
-def _no_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext):
+def _no_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, event_tol, ws, wsg, ext, gd, known):
     """:func:`_first_event` of a robot whose guard is :func:`~vsa_envs.models.hybrid.no_guard` (it never
     crosses): none, without compiling the event location."""
-    return 0.0, -1
+    return 0.0, -1, False
 
 
 def _watch_list(mode, row, tr_source, out):
@@ -299,7 +321,7 @@ def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out
     tr_target = icfg[6 + K : 6 + 2 * K]
     tr_direction = icfg[6 + 2 * K : 6 + 3 * K]
     xa, x1, xm = ws[10], ws[11], ws[12]
-    u, u2, ext = ws[13, :m], ws[14, :m], ws[15, :2]
+    u, u2, ext, gd = ws[13, :m], ws[14, :m], ws[15, :2], ws[16, : 2 * K]
     for i in range(m):
         u[i] = u_in[i]
     for i in range(n):
@@ -308,19 +330,26 @@ def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out
     n_ev = 0
     status = OK
     tau = 0.0
+    known = False  # the field at xa is in ws[7] and the watched guards' values and rates there in gd
     for s in range(substeps):
         ts = t + s * h
         remaining = h
         while True:
-            _rk4(mode, xa, u, w, has_w, c, remaining, x1, ws)
+            if known:  # the last sub-step ended here without an event: its end's field is this one's first stage
+                for i in range(n):
+                    ws[0, i] = ws[7, i]
+                _rk4_stages(mode, xa, u, w, has_w, c, remaining, x1, ws)
+            else:
+                _rk4(mode, xa, u, w, has_w, c, remaining, x1, ws)
             k = -1
             if K > 0:
-                tau, k = _first_event(xa, x1, mode, u, w, has_w, c, remaining, table[phase], tr_source, tr_direction,
-                                      event_tol, ws[:6], ws[6:10], ext)  # fmt: skip
+                tau, k, known = _first_event(xa, x1, mode, u, w, has_w, c, remaining, table[phase], tr_source,
+                                             tr_direction, event_tol, ws[:6], ws[6:10], ext, gd, known)  # fmt: skip
             if k < 0:
                 for i in range(n):
                     xa[i] = x1[i]
                 break
+            known = False
             if tau == remaining:
                 for i in range(n):
                     xm[i] = x1[i]
@@ -358,7 +387,7 @@ def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
 
     ``fcfg = [t, dt, event_tol, bound]``; ``icfg = [mode, substeps, max_events, has_w, phase, K, source (K),
     target (K), direction (K), unused (K), has_ref]``; ``table (P, K)``: the phase table
-    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch ``(16, n)``.
+    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch (:func:`workspace`).
     The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
     ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
     ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
@@ -521,9 +550,9 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
 
 
 #: the template's functions, in dependency order
-TEMPLATE = (_add_disturbance, _field, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches, _first_event,
-            _no_event, _watch_list, _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step, step_batch,
-            _mat_into, linearize_rk4)
+TEMPLATE = (_add_disturbance, _field, _rk4_stages, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches,
+            _first_event, _no_event, _watch_list, _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step,
+            step_batch, _mat_into, linearize_rk4)
 #: how numba compiles the template's functions (:func:`_jit_options`). Those that allocate nothing (all but
 #: linearize_rk4) compile without numba's reference counting (``_nrt=False``): an array view (``ws[0]``, ``X[b]``)
 #: or an array passed to a call then costs no atomic reference count (they were most of the step's time), and
@@ -857,7 +886,7 @@ class CompiledStepper:
         n, m = model.state_dim, model.control_dim
         self.n, self.m = n, m
         self.n_w = max(model.disturbance_dim, 1)
-        self.ws = np.empty((16, max(n, m, 2)))
+        self.ws = workspace(n, m, K)
         self.ev = np.empty((self.max_events + 1, 2 + 2 * n))
         self.no_w = np.zeros(self.n_w)
 
