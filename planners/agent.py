@@ -107,6 +107,8 @@ class Plan:
         L: feedback gains, (N, m, n).
         cost: planned cost J (running + via-point + terminal) on the agent's model.
         converged: whether the iLQR reported convergence.
+        status: the solver's status (``"converged"``, ``"stationary"``, ``"max_iter"``, ...; ``""`` unknown), and
+            message: which test stopped the solve.
         phase_starts: node index where each phase starts, plus N at the end, (P+1,); ``(0, N)`` for one phase.
         phase_modes: the model mode of each phase, (P,).
     """
@@ -119,6 +121,8 @@ class Plan:
     converged: bool = True
     phase_starts: Array | None = field(default=None)
     phase_modes: Array | None = field(default=None)
+    status: str = ""
+    message: str = ""
 
     def __post_init__(self) -> None:
         if self.phase_starts is None:
@@ -151,6 +155,8 @@ class Plan:
             converged=bool(getattr(result, "converged", True)),
             phase_starts=starts,
             phase_modes=modes,
+            status=str(getattr(result, "status", "")),
+            message=str(getattr(result, "message", "")),
         )
 
     def control(self, k: Array, x: Array, feedback: bool = True) -> Array:
@@ -541,6 +547,8 @@ class OCAgent:
             "model_params": _params_dict(self.model),
             "task": _task_summary(self.task),
             "converged": self.plan.converged,
+            "status": self.plan.status,
+            "message": self.plan.message,
             "limit_weight": self.limit_weight,
             "layout": dataclass_dict(self.layout),
         }
@@ -574,6 +582,7 @@ class OCAgent:
             plan = Plan(
                 t=data["t"], x=data["x"], u=data["u"], L=data["L"], cost=float(data["cost"]),
                 converged=bool(meta.get("converged", True)), phase_starts=starts, phase_modes=modes,
+                status=str(meta.get("status", "")), message=str(meta.get("message", "")),
             )  # fmt: skip
             offset, gain = data["action_offset"], data["action_gain"]
             schedule = data["stiffness_schedule"] if "stiffness_schedule" in data.files else None

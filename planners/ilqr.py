@@ -19,7 +19,9 @@ Design choices (stated, as the papers leave them open):
   ``armijo`` times the expected decrease ``-(alpha dV_1 + alpha^2 dV_2)``;
 * convergence: relative cost decrease below ``tol_cost``, or the feedforward step
   ``max |l| / (1 + max |u|)`` below ``tol_grad``; after a cost-converged step one more backward
-  pass makes ``l, L`` belong to the returned nominal.
+  pass makes ``l, L`` belong to the returned nominal. An initial guess whose cost model expects no decrease
+  from a step that is not small is a stationary point but not a minimum: ``status = "stationary"``, not
+  converged.
 
 Failures never pass silently: a non-finite initial rollout or Jacobian raises
 :class:`~planners.core.NonFiniteError`, a non-convex cost model raises ``ValueError``, and a line
@@ -128,7 +130,9 @@ class ILQRResult:
         cost_history: J of the initial and of every accepted iterate.
         iterations: iterations run (backward pass + line search).
         converged: whether a convergence test was met.
-        status: ``"converged"``, ``"max_iter"``, ``"line_search_failed"`` or ``"regularization_failed"``.
+        status: ``"converged"``, ``"max_iter"``, ``"line_search_failed"``, ``"regularization_failed"`` or
+            ``"stationary"`` (at the initial guess the cost model expects no decrease although its step is not
+            small: a saddle, e.g. a symmetric start; ``converged`` is False).
         message: a readable account of ``status``.
         grad_norm: ``max |l| / (1 + max |u|)`` at the end; mu: final regularisation.
         backend: kernel backend used; solve_time: wall time (s).
@@ -244,8 +248,17 @@ def solve(
             message = f"feedforward step {gnorm:.3g} below tol_grad = {opt.tol_grad:g}"
             break
         if -(dV[0] + dV[1]) <= opt.tol_cost * max(abs(J), 1e-300):
-            converged, status = True, "converged"
-            message = f"expected decrease {-(dV[0] + dV[1]):.3g} below tol_cost * |J|"
+            if len(history) > 1:
+                converged, status = True, "converged"
+                message = f"expected decrease {-(dV[0] + dV[1]):.3g} below tol_cost * |J|"
+                break
+            # at the initial guess the cost model promises nothing, yet its step is not small: a stationary point
+            # of the model that is not a minimum (a saddle such as the hanging MACCEPA arm at u = 0, where every
+            # first-order change vanishes by symmetry); not converged, and said so, so that a caller can leave it
+            status = "stationary"
+            message = (f"expected decrease {-(dV[0] + dV[1]):.3g} below tol_cost * |J| with a feedforward step "
+                       f"{gnorm:.3g} >= tol_grad = {opt.tol_grad:g}: a stationary point that is not a minimum "
+                       f"(start elsewhere, e.g. with a pumping control)")
             break
         if it >= opt.max_iter:
             break

@@ -521,3 +521,18 @@ def test_saltation_gains_on_the_table_1_problem() -> None:
     np.testing.assert_allclose(res.L, L, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="jump_linearization"):
         _table1_problem(10, "event")
+
+
+def test_a_symmetric_start_is_reported_as_stationary_not_converged() -> None:
+    """The hanging MACCEPA arm at u = 0 (BrachiationVSA-v0's task, models.md §3): every first-order change of the
+    cost vanishes by symmetry, so the cost model expects no decrease although its step is not small. The solve
+    says so instead of calling the start converged (issue 19 item 2)."""
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401
+    from planners.agent import OCAgent
+
+    plan = OCAgent.from_env(gym.make("vsa_envs/BrachiationVSA-v0")).plan
+    assert plan.status == "stationary" and not plan.converged
+    assert "stationary point that is not a minimum" in plan.message
+    assert float(np.abs(plan.u).max()) == 0.0  # it stayed at the start
