@@ -99,3 +99,44 @@ def test_headline_table_is_what_the_command_writes(tmp_path):
     fresh = TABLE_RE.search(readme.read_text())
     assert fresh, res.stdout
     assert fresh.group(0) == _table(), "README's table:\n" + _table() + "\nfresh run's:\n" + fresh.group(0)
+
+
+# --- the top part: what a Gymnasium / SB3 user reads first ----------------------------------------------------------
+TOP = README.split("\n## Install details\n", 1)[0]
+ENV_ROW = re.compile(r"^\| `(?P<id>vsa_envs/[^`]+)` \| [^|]+ \| `Box\((?P<obs>[^)]*)\)` \| `Box\((?P<act>[^)]*)\)` \| "
+                     r"\[docs\]\((?P<page>[^)]+)\) \|$", re.M)  # fmt: skip
+
+
+def test_top_part_is_under_80_lines():
+    assert "\n## Install details\n" in README
+    assert len(TOP.splitlines()) < 80, f"the README's top part has {len(TOP.splitlines())} lines"
+
+
+def test_env_table_has_every_id_with_its_spaces_and_page():
+    import gymnasium as gym
+
+    import vsa_envs  # noqa: F401
+
+    rows = list(ENV_ROW.finditer(TOP))
+    assert [r["id"] for r in rows] == [i for i in gym.registry if i.startswith("vsa_envs/")]
+    for r in rows:
+        env = gym.make(r["id"])
+        assert f"{env.observation_space.shape[0]}," == r["obs"] and f"{env.action_space.shape[0]}," == r["act"], r[0]
+        assert env.action_space.low.min() == -1 and env.action_space.high.max() == 1  # "Actions are in [-1, 1]"
+        env.close()
+        assert (ROOT / r["page"]).exists(), r["page"]
+
+
+def test_env_pages_are_the_docstrings():
+    res = subprocess.run([sys.executable, "scripts/write_env_docs.py", "--check"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+
+
+def test_the_robots_picture_and_every_local_link_exist():
+    assert (ROOT / "docs" / "robots.png").exists()
+    for target in re.findall(r"\]\(((?:docs|baselines)/[^)#]+)\)", README):
+        assert (ROOT / target).exists(), target
+    headings = {re.sub(r"[^a-z0-9 -]", "", h.lower()).replace(" ", "-") for h in re.findall(r"^#+ (.+)$", README, re.M)}
+    for anchor in re.findall(r"\]\(#([^)]+)\)", README):
+        assert anchor in headings, f"#{anchor}: no such heading"
