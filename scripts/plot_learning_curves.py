@@ -6,8 +6,8 @@
 reads ``<models>/curves/<EnvName>_<algo>_seed<k>.csv`` (written by ``python -m baselines.train --seeds ...``: the
 true cost ``J`` of deterministic evaluation episodes during training), writes ``<out>/learning_curves.png`` (one
 subplot per env, one line per algo: the mean over seeds, the min..max range shaded; :mod:`baselines.curves`)
-and prints, per env and algo, the number of seeds with a curve, the per-seed models that ship, and the final
-cost (each seed's last evaluation) as the mean, min and max over seeds.
+and prints, per env and algo, the number of seeds with a curve and the final cost (each seed's last evaluation)
+as the mean, min and max over seeds, then the per-seed models that ship without a curve.
 """
 
 from __future__ import annotations
@@ -35,17 +35,20 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     rows = final_table(curves)
     models = shipped_seeds(args.models)
-    for r in rows:  # per-seed models that ship, with or without a logged curve
-        r["seeds_shipped"] = len(set(models.get((r["env"], r["algo"]), ())) | set(r["seed_ids"]))
-    head = (f"{'env':24s} {'algo':5s} {'seeds':>5s} {'shipped':>7s} {'steps':>8s} {'final J mean':>13s} {'min':>10s} "
-            f"{'max':>10s}")  # fmt: skip
+    unlogged = []  # per-seed models that ship without a logged curve
+    for r in rows:
+        missing = sorted(set(models.get((r["env"], r["algo"]), ())) - set(r["seed_ids"]))
+        r["seeds_without_curve"] = missing
+        unlogged += [f"{r['env']} {r['algo']} seed {k}" for k in missing]
+    head = f"{'env':24s} {'algo':5s} {'seeds':>5s} {'steps':>8s} {'final J mean':>13s} {'min':>10s} {'max':>10s}"
     print(f"final eval cost J per (env, algo) over training seeds ({curves_dir(args.models)})")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['env']:24s} {r['algo']:5s} {r['seeds']:5d} {r['seeds_shipped']:7d} {r['timesteps']:8d} "
-              f"{fmt_sig(r['final_J_mean'], 4):>13s} "
+        print(f"{r['env']:24s} {r['algo']:5s} {r['seeds']:5d} {r['timesteps']:8d} {fmt_sig(r['final_J_mean'], 4):>13s} "
               f"{fmt_sig(r['final_J_min'], 4):>10s} {fmt_sig(r['final_J_max'], 4):>10s}")  # fmt: skip
+    if unlogged:
+        print(f"shipped per-seed models without a logged curve (not in the table): {', '.join(unlogged)}")
     write_json(rows, args.json)
     if not args.no_figures:
         figures_or_note(lambda: [plot_learning_curves(args.models, args.out / "learning_curves.png", curves=curves)])
