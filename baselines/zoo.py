@@ -2,11 +2,11 @@
 
 Usage::
 
-    python -m baselines.zoo [--out baselines/zoo] [--check]
+    python -m baselines.zoo [--out DIR] [--check]
 
-writes one file per algorithm with an entry per registered env id (:func:`baselines.hyperparams.registered_env_ids`),
+writes (default into ``outputs/zoo``; ``--out baselines/zoo`` replaces the shipped files) one file per algorithm with an entry per registered env id (:func:`baselines.hyperparams.registered_env_ids`),
 each built by :func:`zoo_hyperparams` from :func:`baselines.hyperparams.config_for`; ``--check`` writes nothing and
-exits 1 if the files in ``--out`` differ from what ``config_for`` gives now (the tests run it). With the zoo
+exits 1 if the files in ``--out`` (default: the shipped ``baselines/zoo``) differ from what ``config_for`` gives now (the tests run it). With the zoo
 installed (``pip install -e ".[zoo]"``), from a checkout::
 
     python -m rl_zoo3.train --algo ppo --env vsa_envs/PendulumVSA-v0 --gym-packages vsa_envs \\
@@ -54,10 +54,12 @@ from typing import Any
 
 from baselines.hyperparams import ALGOS, config_for, registered_env_ids
 
-__all__ = ["DEFAULT_OUT", "render_zoo_file", "write_zoo_files", "zoo_hyperparams", "main"]
+__all__ = ["DEFAULT_OUT", "SHIPPED", "render_zoo_file", "write_zoo_files", "zoo_hyperparams", "main"]
 
-#: the shipped files
-DEFAULT_OUT = Path(__file__).resolve().parent / "zoo"
+#: the shipped files (what ``--check`` checks by default)
+SHIPPED = Path(__file__).resolve().parent / "zoo"
+#: where the command writes unless told (not a tracked folder)
+DEFAULT_OUT = Path("outputs/zoo")
 
 #: the module that holds the training wrappers, as the zoo's ``env_wrapper`` names them
 _WRAPPERS = "baselines.train"
@@ -117,7 +119,7 @@ def write_zoo_files(out_dir: str | Path = DEFAULT_OUT) -> list[Path]:
     return paths
 
 
-def stale_zoo_files(out_dir: str | Path = DEFAULT_OUT) -> list[Path]:
+def stale_zoo_files(out_dir: str | Path = SHIPPED) -> list[Path]:
     """The files of ``out_dir`` that are missing or differ from :func:`render_zoo_file`'s text."""
     out_dir = Path(out_dir)
     stale = []
@@ -133,11 +135,15 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m baselines.zoo",
         description="Write the RL baselines' hyperparameters as RL Baselines3 Zoo YAML files (ppo.yml, sac.yml).",
     )
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"folder of the YAML files (default {DEFAULT_OUT})")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help=f"folder of the YAML files (default {DEFAULT_OUT}; --check: the shipped baselines/zoo; "
+                        "--out baselines/zoo replaces the shipped files)")
     parser.add_argument(
         "--check", action="store_true", help="write nothing; exit 1 if the files in --out are not up to date"
     )
     args = parser.parse_args(argv)
+    if args.out is None:
+        args.out = str(SHIPPED if args.check else DEFAULT_OUT)
     from baselines.reporting import require
 
     require("yaml", "the zoo files")  # PyYAML: in the rl extra
