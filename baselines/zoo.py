@@ -4,9 +4,11 @@ Usage::
 
     python -m baselines.zoo [--out DIR] [--check]
 
-writes (default into ``outputs/zoo``; ``--out baselines/zoo`` replaces the shipped files) one file per algorithm with an entry per registered env id (:func:`baselines.hyperparams.registered_env_ids`),
-each built by :func:`zoo_hyperparams` from :func:`baselines.hyperparams.config_for`; ``--check`` writes nothing and
-exits 1 if the files in ``--out`` (default: the shipped ``baselines/zoo``) differ from what ``config_for`` gives now (the tests run it). With the zoo
+writes (default into ``outputs/zoo``; ``--out baselines/zoo`` replaces the shipped files) one file per algorithm
+with an entry per registered env id (:func:`baselines.hyperparams.registered_env_ids`), each built by
+:func:`zoo_hyperparams` from :func:`baselines.hyperparams.config_for`; ``--check`` writes nothing and exits 1 if
+the files in ``--out`` (default: the shipped ``baselines/zoo``) differ from what ``config_for`` gives now (the tests
+run it). With the zoo
 installed (``pip install -e ".[zoo]"``), from a checkout::
 
     python -m rl_zoo3.train --algo ppo --env vsa_envs/PendulumVSA-v0 --gym-packages vsa_envs \\
