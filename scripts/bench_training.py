@@ -12,8 +12,10 @@ scale: what training steps) with ``--n-envs`` envs, and two figures, in env-step
 * **raw**: ``VecEnv.step`` with actions drawn beforehand, no learning (best of ``--repeat`` runs); for ``native``
   also the bare native vector env's ``step`` on the same actions (what the adapter and the wrappers add);
 * **PPO**: ``PPO.learn`` with the env's hyperparameters of :mod:`baselines.hyperparams` but ``n_steps`` cut to
-  fit the budget (``rollout``: the rollouts alone, the policy's forward passes included; ``learn``: rollouts and
-  gradient updates, the figure a training run sees).
+  fit the budget (``--n-steps``, ``--rollouts``; ``rollout``: the rollouts alone, the policy's forward passes
+  included; ``learn``: rollouts and gradient updates, the figure a training run sees). The gradient updates
+  (``learn`` minus ``rollout``) are the same work whatever the VecEnv: the last lines print their share and the
+  speed-up they leave possible (dummy's learn time over native's update time).
 
 The clock is wall-clock time (``SubprocVecEnv`` steps in other processes: this process's CPU time would flatter
 it), so other load on the machine counts: the header prints the load average. ``SubprocVecEnv`` starts its
@@ -114,6 +116,7 @@ def bench(env_id: str, kind: str, n_envs: int, calls: int, repeat: int, n_steps:
         "ppo_batch_size": cfg.batch_size,
         "ppo_rollout_s": clock.rollout_s,
         "ppo_learn_s": learn_s,
+        "ppo_update_s": learn_s - clock.rollout_s,
         "ppo_rollout_env_steps_per_s": model.num_timesteps / clock.rollout_s,
         "ppo_learn_env_steps_per_s": model.num_timesteps / learn_s,
     }
@@ -127,11 +130,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     p.add_argument("--n-envs", type=int, default=16, help="envs per VecEnv")
     p.add_argument("--repeat", type=int, default=None, help="raw-step runs per figure, best kept (default 3, 1 --fast)")
     p.add_argument("--start-method", default="fork", help="SubprocVecEnv's start method ('default': SB3's)")
+    p.add_argument("--n-steps", type=int, default=None, help="PPO's n_steps per env (default 128, 32 --fast)")
+    p.add_argument("--rollouts", type=int, default=None, help="PPO rollouts timed (default 2, 1 --fast)")
     args = p.parse_args(argv)
     torch = require("torch", "the PPO benchmark")
     require("stable_baselines3", "the PPO benchmark")
     torch.set_num_threads(1)
     calls, n_steps, rollouts = (30, 32, 1) if args.fast else (100, 128, 2)
+    n_steps, rollouts = args.n_steps or n_steps, args.rollouts or rollouts
     repeat = args.repeat or (1 if args.fast else 3)
     start_method = None if args.start_method == "default" else args.start_method
 
@@ -172,6 +178,21 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             print(
                 f"  {r['env'].removeprefix('vsa_envs/'):26s} alone {r['venv_raw_env_steps_per_s']:10,.0f}   "
                 f"through the adapter {r['raw_env_steps_per_s']:10,.0f}"
+            )
+    learn = [r for r in records if r["vec_env"] == "native" and "learn_vs_dummy" in r]
+    if learn:
+        print(
+            "\nPPO's gradient updates (learn minus rollouts; the same work on every VecEnv kind) bound the speed-up: "
+            "with the rollouts free (env steps and policy forward passes), native could reach dummy's learn time over "
+            "native's update time:"
+        )
+        for r in learn:
+            base = next(q for q in records if q["env"] == r["env"] and q["vec_env"] == "dummy")
+            r["learn_bound_vs_dummy"] = bound = base["ppo_learn_s"] / r["ppo_update_s"]
+            print(
+                f"  {r['env'].removeprefix('vsa_envs/'):26s} updates {r['ppo_update_s']:6.2f} s of "
+                f"{r['ppo_learn_s']:6.2f} s learn (native), {base['ppo_update_s']:6.2f} s of "
+                f"{base['ppo_learn_s']:6.2f} s (dummy); speed-up {r['learn_vs_dummy']:.2f}x, bound {bound:.2f}x"
             )
     write_json(records, args.json)
     return records
