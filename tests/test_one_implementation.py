@@ -260,3 +260,23 @@ def test_several_events_in_one_step_in_the_single_and_the_vector_env() -> None:
         assert info.get("failure") == failure and terminated == (failure is not None)
         assert [e.time for e in info_v["events"][0]] == [e.time for e in info["events"]]
         assert rv[0] == r and term_v[0] == terminated
+
+
+def test_rows_without_events_report_one_read_only_empty_list() -> None:
+    """The rows of a step without events report ``[]``, in the single and the vector env alike: one shared list that
+    cannot be changed (a step of many rows makes no lists); a copy or an unpickled one is a plain list."""
+    import copy
+    import pickle
+
+    envs = gym.make_vec("vsa_envs/PendulumVSA-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    events = envs.step(np.zeros((3, 2), dtype=np.float32))[-1]["events"]
+    env = gym.make("vsa_envs/PendulumVSA-v0").unwrapped
+    env.reset(seed=0)
+    single = env.step(np.zeros(2, dtype=np.float32))[-1]["events"]
+    for e in (*events, single):
+        assert e == [] and isinstance(e, list)
+        with pytest.raises(TypeError):
+            e.append(None)
+        assert type(copy.copy(e)) is list and type(pickle.loads(pickle.dumps(e))) is list
+        assert list(e) == [] and type(list(e)) is list

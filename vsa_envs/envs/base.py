@@ -907,8 +907,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             k += self._n_modes_obs
         obs[..., k:] = self._task_features(step, phase, phase_time)
         np.maximum(obs, self._obs_low, out=obs)
-        np.minimum(obs, self._obs_high, out=obs)
-        return obs.astype(np.float32)
+        out = np.empty(obs.shape, dtype=np.float32)  # the upper clip computed in float64, then rounded (no astype)
+        np.minimum(obs, self._obs_high, out=out)
+        return out
 
     def _parse_options(
         self, options: Mapping[str, Any] | None, state_shapes: tuple[tuple[int, ...], ...]

@@ -207,33 +207,40 @@ class HybridTaskVectorEnv(VectorEnv):
         stepped = ~resetting
         info: dict[str, Any] = {}
         if stepped.any():
-            events = out.events.copy()
-            events[resetting] = None
+            some = bool(resetting.any())  # (else every row stepped: the step's own arrays, fresh each step, as is)
+
+            def only_stepped(values: Array) -> Array:
+                return np.where(stepped, values, 0) if some else values
+
+            events = out.events
+            if some:
+                events = events.copy()
+                events[resetting] = None
             info = {
                 "cost": cost,
-                "cost_tracking": np.where(stepped, out.cost_tracking, 0.0),
-                "cost_control": np.where(stepped, out.cost_control, 0.0),
-                "time": np.where(stepped, out.time, 0.0),
+                "cost_tracking": only_stepped(out.cost_tracking),
+                "cost_control": only_stepped(out.cost_control),
+                "time": only_stepped(out.time),
                 "events": events,
             }
             if tpl._hybrid:
                 info.update({
-                    "cost_events": np.where(stepped, out.cost_events, 0.0),
-                    "mode": np.where(stepped, rows.mode, 0),
-                    "phase": np.where(stepped, rows.phase, 0),
+                    "cost_events": only_stepped(out.cost_events),
+                    "mode": np.where(stepped, rows.mode, 0) if some else rows.mode.copy(),
+                    "phase": np.where(stepped, rows.phase, 0) if some else rows.phase.copy(),
                 })  # fmt: skip
             for key in list(info):
                 info["_" + key] = stepped.copy()
             for key, (values, mask) in out.extra.items():
                 m = mask & stepped
                 if m.any():
-                    info[key], info["_" + key] = info_array(list(values), m), m
+                    info[key], info["_" + key] = info_array(values, m), m
             ended = terminated & stepped
             if ended.any():
                 info["success"], info["_success"] = out.success & ended, ended.copy()
                 failed = ended & ~out.success
                 if failed.any():
-                    info["failure"], info["_failure"] = info_array(list(out.failure), failed), failed
+                    info["failure"], info["_failure"] = info_array(out.failure, failed), failed
                     info["cost_failure"], info["_cost_failure"] = np.where(failed, out.cost_failure, 0.0), failed
         return tpl._observe_rows(rows), -cost, terminated, truncated, info
 
