@@ -254,9 +254,7 @@ def make_train_env(
 
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     """:func:`make_train_env`'s env on the native vector env (the wrappers' vector twins, same order)."""
-    from stable_baselines3.common.vec_env import VecMonitor
-
-    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecGripperShaping, VecScaleReward
+    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecGripperShaping, VecScaleReward
 
     registered_env_ids()
     venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point")
@@ -265,7 +263,7 @@ def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
         start = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, venv.template.coordinate_indices)
     native = NativeVecEnv(venv, initial_state=start)
     native.seed(seed)  # as make_vec_env: sub-env i gets seed + i at the first reset
-    env = VecMonitor(native)  # logs the env's own returns
+    env = VecEpisodeMonitor(native)  # logs the env's own returns, as Monitor does in a DummyVecEnv
     if cfg.gripper_shaping:
         env = VecGripperShaping(env, cfg.gripper_shaping, cfg.gamma)
     return VecScaleReward(env, cfg.reward_scale)
