@@ -365,7 +365,8 @@ def train(
         "seed": seed,
         "total_timesteps": cfg.total_timesteps,
         "train_wall_time_s": round(wall, 1),
-        "steps_per_s": round(cfg.total_timesteps / wall, 1),
+        "steps_trained": int(model.num_timesteps),
+        "steps_per_s": round(model.num_timesteps / wall, 1),  # the steps SB3 trained (whole rollouts), not the budget
         **({"vec_env": vec_env} if vec_env != "dummy" else {}),
         "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()},
     }
