@@ -13,9 +13,9 @@ measured in the same run on the same machine: Gymnasium's ``Pendulum-v1`` for si
 ``Acrobot-v1``, the brachiators' peer, and MuJoCo's ``Hopper-v5``, the hopper's, where ``mujoco`` is
 installed: ``pip install -e ".[bench]"``),
 ``CartPole-v1``'s native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
-for vector envs. Goals (issue 11, speed), each printed with met / not met: single steps at most 1.0x
+for vector envs. Goals (issue 18, item 4), each printed with met / not met: single steps at most 0.5x
 ``Pendulum-v1`` (``PendulumTrack-v0``, ``PendulumVSA-v0``), 0.5x ``Acrobot-v1`` (``Brachiation-v0``,
-``BrachiationVSA-v0``) and 0.25x ``Hopper-v5`` (``HopperVSA-v0``); native vector envs at 1024 envs at least 3M
+``BrachiationVSA-v0``) and 0.15x ``Hopper-v5`` (``HopperVSA-v0``); native vector envs at 1024 envs at least 5M
 env-steps/s for the pendulums and 1M for the others.
 
 Our envs step with the compiled step (:mod:`vsa_envs.sim.compiled`) where numba is installed; each single env is
@@ -42,13 +42,14 @@ OUR_IDS = vsa_envs.ENV_IDS
 SINGLE_BASELINE = "Pendulum-v1"
 VECTOR_BASELINE = "CartPole-v1"
 GOAL_SOURCE = (
-    "goals (issue 11): single step <= 1.0x Pendulum-v1 (pendulums), <= 0.5x Acrobot-v1 (Brachiation-v0, "
-    "BrachiationVSA-v0), <= 0.25x Hopper-v5 (HopperVSA-v0); vector envs at 1024 envs >= 3M env-steps/s (pendulums), "
+    "goals (issue 18): single step <= 0.5x Pendulum-v1 (pendulums), <= 0.5x Acrobot-v1 (Brachiation-v0, "
+    "BrachiationVSA-v0), <= 0.15x Hopper-v5 (HopperVSA-v0); vector envs at 1024 envs >= 5M env-steps/s (pendulums), "
     ">= 1M (the others)"
 )
 FIGURES = """figures written to --out (default outputs/bench):
-  bench_envs.png    left: microseconds per single-env step (compiled), with each env's goal;
-                    right: env-steps/s of the vector envs at 64 and 1024 envs, with the goals
+  bench_envs.png    left: microseconds per single-env step (compiled), with each env's goal (a red tick; a goal
+                    whose peer was not measured is named at its bar);
+                    right: env-steps/s of the vector envs at 64 and 1024 envs, with the goals (the axis spans them)
 """
 
 
@@ -57,16 +58,16 @@ FIGURES = """figures written to --out (default outputs/bench):
 CLOCK = time.process_time
 
 
-#: each env's peer among Gymnasium's envs and its step-time goal as a multiple of the peer's (issue 11)
+#: each env's peer among Gymnasium's envs and its step-time goal as a multiple of the peer's (issue 18)
 PEERS = {
-    "vsa_envs/PendulumTrack-v0": ("Pendulum-v1", 1.0),
-    "vsa_envs/PendulumVSA-v0": ("Pendulum-v1", 1.0),
+    "vsa_envs/PendulumTrack-v0": ("Pendulum-v1", 0.5),
+    "vsa_envs/PendulumVSA-v0": ("Pendulum-v1", 0.5),
     "vsa_envs/Brachiation-v0": ("Acrobot-v1", 0.5),
     "vsa_envs/BrachiationVSA-v0": ("Acrobot-v1", 0.5),
-    "vsa_envs/HopperVSA-v0": ("Hopper-v5", 0.25),
+    "vsa_envs/HopperVSA-v0": ("Hopper-v5", 0.15),
 }
-#: env-steps/s goals of the native vector envs at 1024 envs (issue 11): 3M for the pendulums, 1M for the others
-VECTOR_GOALS = {env_id: (3e6 if "Pendulum" in env_id else 1e6) for env_id in OUR_IDS}
+#: env-steps/s goals of the native vector envs at 1024 envs (issue 18): 5M for the pendulums, 1M for the others
+VECTOR_GOALS = {env_id: (5e6 if "Pendulum" in env_id else 1e6) for env_id in OUR_IDS}
 
 
 def _have_mujoco() -> bool:
@@ -181,10 +182,18 @@ def figures(records: list[dict], out: Path) -> list[Path]:
     names = [r["env"].removeprefix("vsa_envs/") for r in single]
     a0.barh(names, [r["us_per_call"] for r in single],
             color=["tab:blue" if r["env"] in OUR_IDS else "0.6" for r in single])
-    for i, r in enumerate(single):  # each env's goal, a red tick on its bar
+    labelled = False
+    for i, r in enumerate(single):  # each env's goal, a red tick over its bar (above the bars, never hidden)
         if r.get("goal_us") is not None:
-            a0.plot([r["goal_us"]] * 2, [i - 0.4, i + 0.4], color="tab:red", lw=2,
-                    label="goal (issue 11)" if i == next(j for j, q in enumerate(single) if "goal_us" in q) else None)
+            a0.plot([r["goal_us"]] * 2, [i - 0.45, i + 0.45], color="tab:red", lw=2.5, zorder=5, solid_capstyle="butt",
+                    label=None if labelled else "goal (issue 18)")
+            labelled = True
+        elif r["env"] in PEERS:  # the goal's peer was not measured: say so at the bar rather than draw nothing
+            peer, factor = PEERS[r["env"]]
+            a0.annotate(f" goal {factor:g}x {peer} (not measured)", (r["us_per_call"], i), va="center",
+                        fontsize=7, color="tab:red", zorder=5)
+    top = max([r["us_per_call"] for r in single] + [r.get("goal_us") or 0.0 for r in single])
+    a0.set_xlim(0, 1.7 * top)  # room for the notes
     a0.set_xlabel("time per step() (microseconds, unwrapped env)")
     a0.set_title("Single env: time per step (lower is better)")
     a0.invert_yaxis()
@@ -192,9 +201,14 @@ def figures(records: list[dict], out: Path) -> list[Path]:
     labels = [f"{r['env'].removeprefix('vsa_envs/')}, {r['num_envs']} envs" for r in vector]
     colors = ["0.6" if r["env"] == VECTOR_BASELINE else "tab:green" for r in vector]
     a1.barh(labels, [r["env_steps_per_s"] for r in vector], color=colors)
-    a1.axvline(1e6, color="tab:red", ls="--", lw=1.2, label="goal at 1024 envs: 1M env-steps/s (brachiators, hopper)")
-    a1.axvline(3e6, color="tab:red", ls=":", lw=1.2, label="goal at 1024 envs: 3M env-steps/s (pendulums)")
+    goals = sorted(set(VECTOR_GOALS.values()))
+    for g, ls in zip(goals, ("--", ":", "-."), strict=False):
+        who = "pendulums" if g == VECTOR_GOALS["vsa_envs/PendulumVSA-v0"] else "the others"
+        a1.axvline(g, color="tab:red", ls=ls, lw=1.4, zorder=5,
+                   label=f"goal at 1024 envs: {g / 1e6:g}M env-steps/s ({who})")
     a1.set_xscale("log")
+    rates = [r["env_steps_per_s"] for r in vector]
+    a1.set_xlim(0.7 * min(rates + goals), 1.6 * max(rates + goals))  # every goal line inside the axis
     a1.set_xlabel("env-steps per second (log scale)")
     a1.set_title("Native vector envs: throughput (higher is better)")
     a1.invert_yaxis()
