@@ -1288,9 +1288,10 @@ def plot_summary(
     """``benchmark_<EnvName>_summary.png``: per sweep family (a column), the success fraction (top) and the
     normalised cost J / J_ref (bottom, log scale, IQM with its CI) vs the magnitude, one line per agent; each line
     starts at the nominal condition (magnitude 0)."""
-    from baselines.compare import AGENT_LABELS, AGENT_STYLES, FAMILY_AXES, FAMILY_TITLES
+    from baselines.compare import AGENT_LABELS, AGENT_STYLES, FAMILY_TITLES, family_axis
 
     plt = pyplot()
+    base = gym.make(env_id).unwrapped  # the sweeps' axes in its model's units
     er = [r for r in summary if r["env"] == env_id]
     fams = [f for f in dict.fromkeys(r["condition"] for r in er) if f not in ("nominal", "paper_pushes")]
     agents = list(dict.fromkeys(r["agent"] for r in er))
@@ -1326,7 +1327,7 @@ def plot_summary(
         bot.set_ylabel("J / J_ref (IQM)", fontsize=8)
         if j_ref and all(r["ci_low"] > 0 for r in er if r["condition"] in (fam, "nominal")):
             bot.set_yscale("log")
-        bot.set_xlabel(FAMILY_AXES.get(fam, f"{fam.replace('_', ' ')} of the plant vs the model (%)"), fontsize=7)
+        bot.set_xlabel(family_axis(fam, base), fontsize=7)
         for ax in (top, bot):
             ax.grid(True, which="both", alpha=0.3)
             ax.tick_params(labelsize=7)
