@@ -570,3 +570,42 @@ def test_grasp_events_match_solve_ivp(model, x0, u, t_end, n_events, substeps) -
         assert abs(model.guard(k, ev.state_before)) < 1e-10
     assert mode_end == mode_ref
     np.testing.assert_allclose(x_end, x_ref, rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------------------------------------------
+# the Jacobian kernels compiled (issue 20 item 2): what the env's kernels and the planner's compiled rollout run
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", MODELS)
+def test_compiled_jacobian_kernel_matches_numpy_and_finite_differences(name: str) -> None:
+    from vsa_envs.models.hybrid import runs_kernels
+    from vsa_envs.sim import compiled
+    from vsa_envs.sim.integrators import rk4_with_jacobians
+
+    model = MODELS[name]()
+    assert model.kernels.jacobians is not None and runs_kernels(model, jacobians=True)
+    if not compiled.compiled_available():
+        pytest.skip("numba not importable")
+    import numba
+
+    jac = numba.njit(model.kernels.jacobians)
+    n, m = model.state_dim, model.control_dim
+    rng = np.random.default_rng(3)
+    for mode in range(model.n_modes):
+        for x, u in _samples(model, rng, 4):
+            fx, fu = np.empty((n, n)), np.empty((n, m))
+            jac(mode, x, u, model.constants, fx, fu)
+            nfx, nfu = model.jacobians(mode, x, u)
+            scale = max(1.0, np.abs(nfx).max())
+            np.testing.assert_allclose(fx, nfx, rtol=1e-13, atol=1e-13 * scale)
+            np.testing.assert_allclose(fu, nfu, rtol=1e-13, atol=1e-13 * scale)
+            np.testing.assert_allclose(fx, fd_jacobian(lambda z: model.f(mode, z, u), x), atol=1e-7 * scale)
+            np.testing.assert_allclose(fu, fd_jacobian(lambda v: model.f(mode, x, v), u), atol=1e-7 * scale)
+        # the compiled linearisation of the RK4 map (rows >= 8 run compiled) against central differences of rk4
+        X = np.array([x for x, _ in _samples(model, rng, 8)])
+        U = rng.normal(size=(8, m))
+        h = 0.01
+        xn, A, B = rk4_with_jacobians(model, mode, X, U, h)
+        for r in range(8):
+            np.testing.assert_allclose(xn[r], rk4(model, mode, X[r], U[r], h), rtol=1e-14, atol=1e-14)
+            np.testing.assert_allclose(A[r], fd_jacobian(lambda z: rk4(model, mode, z, U[r], h), X[r]), atol=1e-7)
+            np.testing.assert_allclose(B[r], fd_jacobian(lambda v: rk4(model, mode, X[r], v, h), U[r]), atol=1e-7)

@@ -426,3 +426,47 @@ def test_touchdown_outputs_and_their_jacobian() -> None:
         assert y[1] == pytest.approx(float(model.mu(x)), abs=1e-15)
         fd = fd_jacobian(model.touchdown_outputs, x)
         np.testing.assert_allclose(model.touchdown_outputs_jacobian(x), fd, rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------------------------------------------
+# the Jacobian kernel compiled (issue 20 item 2): what the env's kernels and the planner's compiled rollout run
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("mode", [FLIGHT, STANCE])
+def test_compiled_jacobian_kernel_matches_numpy_and_finite_differences(name, mode) -> None:
+    from vsa_envs.models.hybrid import runs_kernels
+    from vsa_envs.sim import compiled
+    from vsa_envs.sim.integrators import rk4, rk4_with_jacobians
+
+    model = MODELS[name]()
+    assert model.kernels.jacobians is not None and runs_kernels(model, jacobians=True)
+    if not compiled.compiled_available():
+        pytest.skip("numba not importable")
+    import numba
+
+    jac = numba.njit(model.kernels.jacobians)
+    rng = np.random.default_rng(11 + mode)
+    for _ in range(4):
+        x, u = _state(rng, mode), _control(rng)
+        fx, fu = np.empty((10, 10)), np.empty((10, 4))
+        jac(mode, x, u, model.constants, fx, fu)
+        nfx, nfu = model.jacobians(mode, x, u)
+        np.testing.assert_allclose(fx, nfx, rtol=1e-13, atol=1e-13 * np.abs(nfx).max())
+        np.testing.assert_allclose(fu, nfu, rtol=1e-13, atol=1e-13 * np.abs(nfu).max())
+        fx_fd = fd_jacobian(lambda z: model.f(mode, z, u), x)
+        fu_fd = np.stack([fd_jacobian(lambda v: model.f(mode, x, v), u, eps=1e-6 * s)[:, j]
+                          for j, s in enumerate([1, 1, 1, 1e4])], axis=-1)  # fmt: skip
+        np.testing.assert_allclose(fx, fx_fd, rtol=1e-6, atol=1e-6 * np.abs(fx).max())
+        np.testing.assert_allclose(fu, fu_fd, rtol=1e-6, atol=1e-6 * np.abs(fu).max())
+    # the compiled linearisation of the RK4 map (rows >= 8 run compiled) against central differences of rk4
+    X = np.array([_state(rng, mode) for _ in range(8)])
+    U = np.array([_control(rng) for _ in range(8)])
+    h = 1e-3
+    xn, A, B = rk4_with_jacobians(model, mode, X, U, h)
+    for r in range(8):
+        np.testing.assert_allclose(xn[r], rk4(model, mode, X[r], U[r], h), rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(A[r], fd_jacobian(lambda z: rk4(model, mode, z, U[r], h), X[r]), rtol=1e-6,
+                                   atol=1e-7)  # fmt: skip
+        Bfd = np.stack([fd_jacobian(lambda v: rk4(model, mode, X[r], v, h), U[r], eps=1e-6 * s)[:, j]
+                        for j, s in enumerate([1, 1, 1, 1e4])], axis=-1)  # fmt: skip
+        np.testing.assert_allclose(B[r], Bfd, rtol=1e-6, atol=1e-6 * np.abs(B[r]).max())

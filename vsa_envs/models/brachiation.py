@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 
 from vsa_envs.models.constants import GRAVITY
-from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, Transition, _out_shape, kernel_helper
+from vsa_envs.models.hybrid import Array, KernelModel, ModelKernels, Transition, kernel_helper
 
 __all__ = [
     "MACCEPABrachiator",
@@ -357,6 +357,51 @@ def maccepa_brachiator_f(mode, x, u, c, out):
     out[7] = c[s + _ALPHA2_SQ] * (u[1] - x[5]) - c[s + _TWO_ALPHA2] * x[7]
 
 
+@kernel_helper
+def _maccepa_stiffness(c, s, sa, ca, gam, qm2):
+    """``K = kappa B C cos a (1 + beta/gamma) - kappa (B C sin a)^2 beta / gamma^3``, ``beta = r_d qm2 - (C - B)``
+    (models.md §3.1, eq. 9), from the block at ``c[s:]`` and :func:`_maccepa_spring`'s ``sin a, cos a, gamma``."""
+    beta = c[s + _RD] * qm2 - c[s + _L0]
+    bcs = c[s + _BC] * sa
+    return c[s + _KAPPA] * (c[s + _BC] * ca * (1.0 + beta / gam) - bcs * bcs * beta / (gam * gam * gam))
+
+
+def maccepa_brachiator_jacobians(mode, x, u, c, fx, fu):
+    """Jacobians of paper 2 eq. (11): the arm rows ``d q''/d[q, q']`` with the elbow torque's ``d tau/dq2 = -K``,
+    ``d q''/dqm1 = M^-1 [0, K]``, ``d q''/dqm2 = M^-1 [0, dtau/dqm2]`` (``dtau/dqm2 = B C sin a / gamma kappa r_d``);
+    the servo rows of eq. (7): ``qm'' = alpha^2 (u - qm) - 2 alpha qm'``."""
+    s = _servo_at(c)
+    sa, ca, gam, F, tau = _maccepa_spring(c, s, x[1], x[4], x[5])
+    K = _maccepa_stiffness(c, s, sa, ca, gam, x[5])
+    dtau_dqm2 = c[s + _BC] * sa / gam * (c[s + _KAPPA] * c[s + _RD])
+    s1, c1, s2, c2 = np.sin(x[0]), np.cos(x[0]), np.sin(x[1]), np.cos(x[1])
+    r = _arm_accel_jac(c, _arm_at(mode), s1, c1, s2, c2, s1 * c2 + c1 * s2, c1 * c2 - s1 * s2, x[2], x[3], 0.0, tau,
+                       -K)
+    for i in range(8):
+        for j in range(8):
+            fx[i, j] = 0.0
+        fu[i, 0] = 0.0
+        fu[i, 1] = 0.0
+    fx[0, 2] = 1.0
+    fx[1, 3] = 1.0
+    for j in range(4):
+        fx[2, j] = r[2 + j]
+        fx[3, j] = r[6 + j]
+    i12, i22 = r[11], r[12]
+    fx[2, 4] = i12 * K  # dtau/dqm1 = K
+    fx[3, 4] = i22 * K
+    fx[2, 5] = i12 * dtau_dqm2
+    fx[3, 5] = i22 * dtau_dqm2
+    fx[4, 6] = 1.0
+    fx[5, 7] = 1.0
+    fx[6, 4] = -c[s + _ALPHA1_SQ]
+    fx[7, 5] = -c[s + _ALPHA2_SQ]
+    fx[6, 6] = -c[s + _TWO_ALPHA1]
+    fx[7, 7] = -c[s + _TWO_ALPHA2]
+    fu[6, 0] = c[s + _ALPHA1_SQ]
+    fu[7, 1] = c[s + _ALPHA2_SQ]
+
+
 def brachiation_disturbance(mode, x, w, c, out):
     """``[0, 0, M_i^-1 w, 0...]`` for the generalised forces ``w = [tau_1, tau_2]`` (N m) on ``q1, q2``."""
     i11, i12, i22 = _arm_minv(c, _arm_at(mode), np.cos(x[1]))
@@ -453,6 +498,7 @@ TORQUE_BRACHIATOR_KERNELS = ModelKernels(
 MACCEPA_BRACHIATOR_KERNELS = ModelKernels(
     "maccepa_brachiator", maccepa_brachiator_f, brachiation_disturbance, brachiation_guard, brachiation_guard_gradient,
     maccepa_brachiator_jump, maccepa_brachiator_control_jump, source=_KERNEL_SOURCE,
+    jacobians=maccepa_brachiator_jacobians,
 )  # fmt: skip
 
 
@@ -1022,9 +1068,7 @@ class MACCEPABrachiator(_BrachiatorBase):
 
     def _spring_stiffness(self, sa, ca, gam, qm2):
         """``K = kappa B C cos a (1 + beta/gamma) - kappa (B C sin a)^2 beta / gamma^3`` (§3.1, eq. 9)."""
-        beta = self._rd * qm2 - self._l0
-        bcs = self._bc * sa
-        return self._kappa * (self._bc * ca * (1.0 + beta / gam) - bcs * bcs * beta / (gam * gam * gam))
+        return _maccepa_stiffness(self._c, self._servo, sa, ca, gam, qm2)
 
     def spring_force(self, mode: int, x: Array) -> Array:
         """Spring tension ``F`` (N), ``(..., 8) -> (...)`` (eq. 36); ``F >= 0`` whenever ``qm2 >= 0``."""
@@ -1067,34 +1111,7 @@ class MACCEPABrachiator(_BrachiatorBase):
         """``u`` clipped to ``[u_low, u_high]`` (rad)."""
         return np.clip(np.asarray(u, dtype=np.float64), self._u_low, self._u_high)
 
-    # --- dynamics --------------------------------------------------------------------------------
-    def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        batch = _out_shape(x, u, 0)
-        arm = self._arms[mode]
-        q2, qm1, qm2 = x[..., 1], x[..., 4], x[..., 5]
-        sa, ca, gam, F, tau = self._spring(q2, qm1, qm2)
-        K = self._spring_stiffness(sa, ca, gam, qm2)
-        dtau_dqm2 = self._bc * sa / gam * self._krd
-        _, _, jac, (_, i12, i22) = arm._accel_jac(x[..., :2], x[..., 2], x[..., 3], 0.0, tau, dt2=-K)
-        fx = np.zeros(batch + (8, 8))
-        fx[..., 0, 2] = fx[..., 1, 3] = 1.0
-        for c in range(4):
-            fx[..., 2, c] = jac[0][c]
-            fx[..., 3, c] = jac[1][c]
-        fx[..., 2, 4] = i12 * K  # dtau/dqm1 = K
-        fx[..., 3, 4] = i22 * K
-        fx[..., 2, 5] = i12 * dtau_dqm2
-        fx[..., 3, 5] = i22 * dtau_dqm2
-        fx[..., 4, 6] = fx[..., 5, 7] = 1.0
-        a1, a2 = self._alpha_sq
-        fx[..., 6, 4], fx[..., 7, 5] = -a1, -a2
-        fx[..., 6, 6], fx[..., 7, 7] = -self._two_alpha[0], -self._two_alpha[1]
-        fu = np.zeros(batch + (8, 2))
-        fu[..., 6, 0], fu[..., 7, 1] = a1, a2
-        return fx, fu
-
+    # --- dynamics: f and jacobians are the kernels (maccepa_brachiator_f, maccepa_brachiator_jacobians) ---------
     def jump_jacobian(self, transition: int, x: Array) -> Array:
         """``Gamma`` of eqs. (37)-(38), ``(..., 8, 8)``."""
         return np.broadcast_to(self._Gamma, np.shape(x)[:-1] + (8, 8)).copy()

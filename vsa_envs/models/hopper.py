@@ -68,7 +68,6 @@ from vsa_envs.models.hybrid import (
     KernelModel,
     ModelKernels,
     Transition,
-    _out_shape,
     component_first,
     kernel_helper,
 )
@@ -246,6 +245,75 @@ def hopper_f(mode, x, u, c, out):
     out[8] = phdd
 
 
+def hopper_jacobians(mode, x, u, c, fx, fu):
+    """Analytic ``f_x (10, 10)``, ``f_u (10, 4)`` of :func:`hopper_f` (paper 2 eqs. 40-42; models.md §4.2-4.3).
+
+    The hip torque's ``d tau/d[theta, phi] = [u3, -u3]``, ``d tau/d[u1, u3] = [1, -(phi - theta)]``. Row 7 holds
+    ``d theta''/dx`` (and row 9 of stance ``d r''/dx``) before rows 5-6, the kinematic ``x'', y''``, read them."""
+    s, co = np.sin(x[2]), np.cos(x[2])
+    u3, dphi = u[2], x[3] - x[2]
+    for i in range(10):
+        for j in range(10):
+            fx[i, j] = 0.0
+        for j in range(4):
+            fu[i, j] = 0.0
+    if mode == FLIGHT:
+        for i in range(4):
+            fx[i, 5 + i] = 1.0
+        xdd, ydd, thdd, _ = _flight_acc(x, u, c)
+        thd, k = x[7], c[_KC]
+        fx[7, 2] = -u3 / c[_IEFF]  # d theta'' / dx
+        fx[7, 3] = u3 / c[_IEFF]
+        fu[7, 0] = -1.0 / c[_IEFF]  # d theta'' / du
+        fu[7, 2] = dphi / c[_IEFF]
+        for j in range(10):
+            fx[5, j] = -(k * co) * fx[7, j]
+            fx[6, j] = -(k * s) * fx[7, j]
+        fx[5, 2] += k * (co * thd * thd + s * thdd)
+        fx[5, 7] += 2.0 * k * s * thd
+        fx[6, 2] += -k * (-s * thd * thd + co * thdd)
+        fx[6, 7] += -2.0 * k * co * thd
+        for j in range(4):
+            fu[5, j] = -(k * co) * fu[7, j]
+            fu[6, j] = -(k * s) * fu[7, j]
+    else:
+        for i in range(5):
+            fx[i, 5 + i] = 1.0
+        _, _, thdd, _, rdd, A, Mth = _stance_acc(x, u, c)
+        r, thd, rd, Mt, g = x[4], x[7], x[9], c[_MT], c[_G]
+        fx[7, 2] = (-u3 + A * g * co) / Mth  # d theta'' / dx
+        fx[7, 3] = u3 / Mth
+        fx[7, 4] = (-2.0 * Mt * rd * thd + Mt * g * s - 2.0 * A * thdd) / Mth  # dM_theta/dr = 2 A
+        fx[7, 7] = -2.0 * A * rd / Mth
+        fx[7, 9] = -2.0 * A * thd / Mth
+        fu[7, 0] = -1.0 / Mth
+        fu[7, 2] = dphi / Mth
+        fx[9, 2] = g * s  # d r'' / dx
+        fx[9, 4] = (-u[3] + Mt * thd * thd) / Mt  # dA/dr = M_t
+        fx[9, 7] = 2.0 * A * thd / Mt
+        fu[9, 1] = 1.0 / Mt
+        fu[9, 3] = -(r - c[_R0]) / Mt
+        # x'' = -r'' s - 2 r' c theta' + r s theta'^2 - r c theta'',  y'' = r'' c - 2 r' s theta' - ...
+        for j in range(10):
+            fx[5, j] = -s * fx[9, j] - (r * co) * fx[7, j]
+            fx[6, j] = co * fx[9, j] - (r * s) * fx[7, j]
+        fx[5, 2] += -rdd * co + 2.0 * rd * s * thd + r * co * thd * thd + r * s * thdd
+        fx[5, 4] += s * thd * thd - co * thdd
+        fx[5, 7] += -2.0 * rd * co + 2.0 * r * s * thd
+        fx[5, 9] += -2.0 * co * thd
+        fx[6, 2] += -rdd * s - 2.0 * rd * co * thd + r * s * thd * thd - r * co * thdd
+        fx[6, 4] += -co * thd * thd - s * thdd
+        fx[6, 7] += -2.0 * rd * s - 2.0 * r * co * thd
+        fx[6, 9] += -2.0 * s * thd
+        for j in range(4):
+            fu[5, j] = -s * fu[9, j] - (r * co) * fu[7, j]
+            fu[6, j] = co * fu[9, j] - (r * s) * fu[7, j]
+    fx[8, 2] = u3 / c[_J]  # phi'' = tau_hip / J
+    fx[8, 3] = -u3 / c[_J]
+    fu[8, 0] = 1.0 / c[_J]
+    fu[8, 2] = -dphi / c[_J]
+
+
 def hopper_disturbance(mode, x, w, c, out):
     """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6).
 
@@ -315,7 +383,7 @@ def hopper_jump(k, x, c, out):
 
 
 HOPPER_KERNELS = ModelKernels("vsa_hopper", hopper_f, hopper_disturbance, hopper_guard, hopper_guard_gradient,
-                              hopper_jump, source=(__file__,))  # fmt: skip
+                              hopper_jump, source=(__file__,), jacobians=hopper_jacobians)  # fmt: skip
 
 
 class VSAHopper(KernelModel):
@@ -392,67 +460,8 @@ class VSAHopper(KernelModel):
         return super().f(self.check_mode(mode), x, u)
 
     def jacobians(self, mode: int, x: Array, u: Array) -> tuple[Array, Array]:
-        """Analytic ``(f_x (..., 10, 10), f_u (..., 10, 4))``."""
-        x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
-        batch = _out_shape(x, u, 0)
-        p = self._params
-        s, c = np.sin(x[..., 2]), np.cos(x[..., 2])
-        u3, dphi = u[..., 2], x[..., 3] - x[..., 2]
-        fx, fu = np.zeros(batch + (10, 10)), np.zeros(batch + (10, 4))
-        # the hip torque: d tau / d[theta, phi] = [u3, -u3], d tau / d[u1, u3] = [1, -(phi - theta)]
-        dth, dthu = np.zeros(batch + (10,)), np.zeros(batch + (4,))  # d theta'' / dx, du
-        if self.check_mode(mode) == FLIGHT:
-            for i in range(4):
-                fx[..., i, 5 + i] = 1.0
-            xdd, ydd, thdd, _ = _flight_acc(component_first(x), component_first(u), self._c)
-            thd, k = x[..., 7], self._k
-            dth[..., 2], dth[..., 3] = -u3 / self._Ieff, u3 / self._Ieff
-            dthu[..., 0], dthu[..., 2] = -1.0 / self._Ieff, dphi / self._Ieff
-            dxdd = -(k * c)[..., None] * dth
-            dxdd[..., 2] += k * (c * thd * thd + s * thdd)
-            dxdd[..., 7] += 2.0 * k * s * thd
-            dydd = -(k * s)[..., None] * dth
-            dydd[..., 2] += -k * (-s * thd * thd + c * thdd)
-            dydd[..., 7] += -2.0 * k * c * thd
-            fu[..., 5, :] = -(k * c)[..., None] * dthu
-            fu[..., 6, :] = -(k * s)[..., None] * dthu
-        else:
-            for i in range(5):
-                fx[..., i, 5 + i] = 1.0
-            _, _, thdd, _, rdd, A, Mth = _stance_acc(component_first(x), component_first(u), self._c)
-            r, thd, rd, Mt = x[..., 4], x[..., 7], x[..., 9], self._Mt
-            dth[..., 2] = (-u3 + A * p.g * c) / Mth
-            dth[..., 3] = u3 / Mth
-            dth[..., 4] = (-2.0 * Mt * rd * thd + Mt * p.g * s - 2.0 * A * thdd) / Mth  # dM_theta/dr = 2 A
-            dth[..., 7] = -2.0 * A * rd / Mth
-            dth[..., 9] = -2.0 * A * thd / Mth
-            dthu[..., 0], dthu[..., 2] = -1.0 / Mth, dphi / Mth
-            drr = np.zeros(batch + (10,))  # d r'' / dx
-            drr[..., 2] = p.g * s
-            drr[..., 4] = (-u[..., 3] + Mt * thd * thd) / Mt  # dA/dr = M_t
-            drr[..., 7] = 2.0 * A * thd / Mt
-            drru = np.zeros(batch + (4,))
-            drru[..., 1], drru[..., 3] = 1.0 / Mt, -(r - p.r0) / Mt
-            # x'' = -r'' s - 2 r' c theta' + r s theta'^2 - r c theta'',  y'' = r'' c - 2 r' s theta' - ...
-            dxdd = -s[..., None] * drr - (r * c)[..., None] * dth
-            dxdd[..., 2] += -rdd * c + 2.0 * rd * s * thd + r * c * thd * thd + r * s * thdd
-            dxdd[..., 4] += s * thd * thd - c * thdd
-            dxdd[..., 7] += -2.0 * rd * c + 2.0 * r * s * thd
-            dxdd[..., 9] += -2.0 * c * thd
-            dydd = c[..., None] * drr - (r * s)[..., None] * dth
-            dydd[..., 2] += -rdd * s - 2.0 * rd * c * thd + r * s * thd * thd - r * c * thdd
-            dydd[..., 4] += -c * thd * thd - s * thdd
-            dydd[..., 7] += -2.0 * rd * s - 2.0 * r * c * thd
-            dydd[..., 9] += -2.0 * s * thd
-            fx[..., 9, :] = drr
-            fu[..., 9, :] = drru
-            fu[..., 5, :] = -s[..., None] * drru - (r * c)[..., None] * dthu
-            fu[..., 6, :] = c[..., None] * drru - (r * s)[..., None] * dthu
-        fx[..., 5, :], fx[..., 6, :], fx[..., 7, :] = dxdd, dydd, dth
-        fx[..., 8, 2], fx[..., 8, 3] = u3 / p.J, -u3 / p.J  # phi'' = tau_hip / J
-        fu[..., 7, :] = dthu
-        fu[..., 8, 0], fu[..., 8, 2] = 1.0 / p.J, -dphi / p.J
-        return fx, fu
+        """Analytic ``(f_x (..., 10, 10), f_u (..., 10, 4))`` (the kernel :func:`hopper_jacobians`)."""
+        return super().jacobians(self.check_mode(mode), x, u)
 
     def disturbance_field(self, mode: int, x: Array, w: Array) -> Array:
         """Accelerations of the push ``w = [F_push]`` (N, horizontal at the hip; models.md §4.6), ``(..., 10)``
