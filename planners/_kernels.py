@@ -204,6 +204,32 @@ def _box_qp(H, g, lo, hi, x0, x, free):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _mul_into(out, P, Q, R):  # pragma: no cover - compiled
+    """``out[i, j] = R[i, j] + sum_p P[i, p] Q[p, j]`` (``p`` ascending), the innermost loop along ``j``."""
+    n, c = out.shape
+    for i in range(n):
+        for j in range(c):
+            out[i, j] = R[i, j]
+        for p in range(P.shape[1]):
+            w = P[i, p]
+            for j in range(c):
+                out[i, j] += w * Q[p, j]
+
+
+@njit(cache=True)
+def _tmul_into(out, P, Q, R):  # pragma: no cover - compiled
+    """``out[i, j] = R[i, j] + sum_p P[p, i] Q[p, j]`` (``P^T Q + R``, ``p`` ascending), innermost along ``j``."""
+    n, c = out.shape
+    for i in range(n):
+        for j in range(c):
+            out[i, j] = R[i, j]
+        for p in range(P.shape[0]):
+            w = P[p, i]
+            for j in range(c):
+                out[i, j] += w * Q[p, j]
+
+
+@njit(cache=True)
 def _backward_numba(
     A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded
 ):  # pragma: no cover - compiled
@@ -224,6 +250,8 @@ def _backward_numba(
     Qux_r = np.empty((m, n))
     tmp_x = np.empty(n)
     tmp_xx = np.empty((n, n))
+    zeros_nn = np.zeros((n, n))
+    T = np.empty((m, n))
     Lc = np.zeros((m, m))
     rhs = np.empty((m, n + 1))
     lk = np.empty(m)
@@ -234,24 +262,15 @@ def _backward_numba(
             # paper 2 eqs. (23)-(24): s- = psi_x + Gamma^T s+, S- = psi_xx + Gamma^T S+ Gamma
             Gm = G[jj]
             for i in range(n):
-                s = px[jj, i]
-                for p in range(n):
-                    s += Gm[p, i] * Vx[p]
-                tmp_x[i] = s
+                tmp_x[i] = px[jj, i]
+            for p in range(n):
+                w = Vx[p]
+                for i in range(n):
+                    tmp_x[i] += Gm[p, i] * w
             for i in range(n):
                 Vx[i] = tmp_x[i]
-            for i in range(n):
-                for j in range(n):
-                    s = 0.0
-                    for p in range(n):
-                        s += Vxx[i, p] * Gm[p, j]
-                    tmp_xx[i, j] = s
-            for i in range(n):
-                for j in range(n):
-                    s = pxx[jj, i, j]
-                    for p in range(n):
-                        s += Gm[p, i] * tmp_xx[p, j]
-                    VA[i, j] = s
+            _mul_into(tmp_xx, Vxx, Gm, zeros_nn)
+            _tmul_into(VA, Gm, tmp_xx, pxx[jj])
             for i in range(n):
                 for j in range(n):
                     Vxx[i, j] = 0.5 * (VA[i, j] + VA[j, i])
@@ -259,43 +278,74 @@ def _backward_numba(
         Ak = A[k]
         Bk = B[k]
         # Q-function (Bellman eq. 22 with eqs. 15, 19, 20)
-        for i in range(n):
-            s = lx[k, i]
+        if n < 6:  # a small state: the plain loops (the loop overhead of the reordered ones costs more)
+            for i in range(n):
+                s = lx[k, i]
+                for p in range(n):
+                    s += Ak[p, i] * Vx[p]
+                Qx[i] = s
+            for i in range(m):
+                s = lu[k, i]
+                for p in range(n):
+                    s += Bk[p, i] * Vx[p]
+                Qu[i] = s
+            for i in range(n):
+                for j in range(n):
+                    s = 0.0
+                    for p in range(n):
+                        s += Vxx[i, p] * Ak[p, j]
+                    VA[i, j] = s
+            for i in range(n):
+                for j in range(n):
+                    s = lxx[k, i, j]
+                    for p in range(n):
+                        s += Ak[p, i] * VA[p, j]
+                    Qxx[i, j] = s
+            for i in range(m):
+                for j in range(n):
+                    s = lux[k, i, j]
+                    for p in range(n):
+                        s += Bk[p, i] * VA[p, j]
+                    Qux[i, j] = s
+                    Qux_r[i, j] = s
+            for i in range(m):
+                for j in range(m):
+                    s = luu[k, i, j]
+                    for p in range(n):
+                        for q in range(n):
+                            s += Bk[p, i] * Vxx[p, q] * Bk[q, j]
+                    Quu[i, j] = s
+                    Quu_r[i, j] = s
+        else:
+            # (each sum in the order of the plain loops ``s = init; for p: s += ...``, the loops reordered so that the
+            # innermost runs along rows: the same arithmetic, bitwise)
+            for i in range(n):
+                Qx[i] = lx[k, i]
+            for i in range(m):
+                Qu[i] = lu[k, i]
             for p in range(n):
-                s += Ak[p, i] * Vx[p]
-            Qx[i] = s
-        for i in range(m):
-            s = lu[k, i]
-            for p in range(n):
-                s += Bk[p, i] * Vx[p]
-            Qu[i] = s
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
+                w = Vx[p]
+                for i in range(n):
+                    Qx[i] += Ak[p, i] * w
+                for i in range(m):
+                    Qu[i] += Bk[p, i] * w
+            _mul_into(VA, Vxx, Ak, zeros_nn)
+            _tmul_into(Qxx, Ak, VA, lxx[k])
+            _tmul_into(Qux, Bk, VA, lux[k])
+            for i in range(m):
+                for j in range(n):
+                    Qux_r[i, j] = Qux[i, j]
+            for i in range(m):
+                for j in range(m):
+                    Quu[i, j] = luu[k, i, j]
                 for p in range(n):
-                    s += Vxx[i, p] * Ak[p, j]
-                VA[i, j] = s
-        for i in range(n):
-            for j in range(n):
-                s = lxx[k, i, j]
-                for p in range(n):
-                    s += Ak[p, i] * VA[p, j]
-                Qxx[i, j] = s
-        for i in range(m):
-            for j in range(n):
-                s = lux[k, i, j]
-                for p in range(n):
-                    s += Bk[p, i] * VA[p, j]
-                Qux[i, j] = s
-                Qux_r[i, j] = s
-        for i in range(m):
-            for j in range(m):
-                s = luu[k, i, j]
-                for p in range(n):
+                    bp = Bk[p, i]
                     for q in range(n):
-                        s += Bk[p, i] * Vxx[p, q] * Bk[q, j]
-                Quu[i, j] = s
-                Quu_r[i, j] = s
+                        w = bp * Vxx[p, q]
+                        for j in range(m):
+                            Quu[i, j] += w * Bk[q, j]
+                for j in range(m):
+                    Quu_r[i, j] = Quu[i, j]
         if mu > 0.0:
             if reg == REG_QUU:
                 for i in range(m):
@@ -372,15 +422,30 @@ def _backward_numba(
             for a in range(m):
                 s += Lk[a, i] * lk[a] + Qux[a, i] * lk2[a]
             Vx[i] = s
-        for i in range(n):
-            for j in range(n):
-                s = Qxx[i, j]
-                for a in range(m):
+        if n < 6:
+            for i in range(n):
+                for j in range(n):
+                    s = Qxx[i, j]
+                    for a in range(m):
+                        t = Qux[a, j]
+                        for b in range(m):
+                            t += Quu[a, b] * Lk[b, j]
+                        s += Lk[a, i] * t + Qux[a, i] * Lk[a, j]
+                    tmp_xx[i, j] = s
+        else:
+            for a in range(m):  # T = Qux + Quu L (m, n), the inner sums of V_xx's update, once per node
+                for j in range(n):
                     t = Qux[a, j]
                     for b in range(m):
                         t += Quu[a, b] * Lk[b, j]
-                    s += Lk[a, i] * t + Qux[a, i] * Lk[a, j]
-                tmp_xx[i, j] = s
+                    T[a, j] = t
+            for i in range(n):
+                for j in range(n):
+                    tmp_xx[i, j] = Qxx[i, j]
+                for a in range(m):
+                    la, qa = Lk[a, i], Qux[a, i]
+                    for j in range(n):
+                        tmp_xx[i, j] += la * T[a, j] + qa * Lk[a, j]
         for i in range(n):
             for j in range(n):
                 Vxx[i, j] = 0.5 * (tmp_xx[i, j] + tmp_xx[j, i])

@@ -13,10 +13,17 @@ costs are always those of the problem's ``vsa_envs`` objects. Shapes (``N`` step
   of state-triggered switching (:func:`vsa_envs.sim.saltation_matrix`, with the control of the step
   ending at the jump; ``Gamma`` where the nominal's flow is tangent to the guard).
 
-Two forward rollouts give the same trajectory:
+Three forward rollouts give the same trajectory (to round-off):
 
-* ``sequential``: one integrator step after the other (the definition);
-* ``parallel`` (default): Newton's method on the whole trajectory at once. The residuals
+* ``sequential``: one integrator step after the other (the definition), in numpy;
+* ``compiled`` (opt-in, ``ILQROptions(rollout="compiled")``; a model whose kernels have Jacobians, the numba
+  backend): the same steps in one compiled call per rollout (:mod:`planners._rollout`: the feedback law with
+  clipping, the RK4 or Euler step and its Jacobians, the time-based switches and their jumps, node by node);
+  on these CPUs it beats Newton, which needs at least one linearisation of the whole trajectory and more
+  (BrachiationVSA-v0's four swings: ~16 instead of ~350 ms per iteration). Not the default: it equals the
+  sequential rollout to round-off, not Newton's iterates, and paper 2's brachiation reproduction moves with
+  round-off (issue 20);
+* ``parallel`` (default; ``newton``): Newton's method on the whole trajectory at once. The residuals
   ``x_{k+1} - Delta(F(x_k, u_k))`` are evaluated with one batched integrator call per phase, and the
   Newton correction is the linear recursion of the linearised hybrid system (a compiled kernel).
   The first guess is the linear prediction of the nominal's linearisation, so near convergence one
@@ -33,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from planners import _rollout
 from planners._kernels import REG_QUU, REG_VXX, get_backend
 from planners.problem import HybridProblem
 from vsa_envs.models.hybrid import Array
@@ -223,6 +231,53 @@ def _with_linearization(problem: HybridProblem, traj: Trajectory) -> Trajectory:
     return traj._replace(A=A, B=B, G=G)
 
 
+#: the rollout methods: "parallel" (Newton, the default), "newton" (the same), "compiled" (one compiled call where the
+#: model has compiled kernels with Jacobians, else Newton), "sequential" (the step-by-step numpy definition)
+ROLLOUT_METHODS = ("parallel", "compiled", "newton", "sequential")
+
+
+def uses_compiled_rollout(problem: HybridProblem, method: str = "parallel", backend: str = "auto") -> bool:
+    """Whether :func:`rollout` and :func:`rollout_policy` with ``method`` run the compiled forward pass
+    (:mod:`planners._rollout`): ``method == "compiled"``, a numba backend, and a model that runs its kernels with
+    Jacobians (:func:`vsa_envs.models.hybrid.runs_kernels`). Opt-in: its trajectories equal the sequential numpy
+    rollout's to round-off, not the Newton rollout's (accepted at residuals of ``newton_tol``), and paper 2's
+    brachiation reproduction is round-off sensitive (issue 20: two of its results better, two worse)."""
+    if method != "compiled" or backend == "numpy":
+        return False
+    return _rollout.available(problem.model)
+
+
+def _rollout_compiled(
+    problem: HybridProblem, xbar: Array, ubar: Array, l: Array | None, L: Array | None, alpha: float, x0: Array
+) -> Trajectory | None:
+    """The closed-loop rollout of eq. (21) with its linearisation in one compiled call
+    (:func:`planners._rollout.rollout_closed_loop`); ``None`` at a non-finite state or Jacobian."""
+    N, n, m, K = problem.n_steps, problem.state_dim, problem.control_dim, problem.n_phases - 1
+    model = problem.model
+    fn = _rollout.compile_rollout(model.kernels)
+    mode, h, tr, slot = _rollout.schedule(problem)
+    lo, hi = problem.bounds()
+    x = np.empty((N + 1, n))
+    u = np.empty((N, m))
+    x_minus = np.empty((K, n))
+    A = np.empty((N, n, n))
+    B = np.empty((N, n, m))
+    bad = fn(
+        np.ascontiguousarray(x0, dtype=np.float64), np.ascontiguousarray(xbar), np.ascontiguousarray(ubar),
+        np.zeros((N, m)) if l is None else np.ascontiguousarray(l),
+        np.zeros((N, m, n)) if L is None else np.ascontiguousarray(L),
+        float(alpha), lo, hi, mode, h, tr, slot, problem.integrator == "rk4", True, model.constants, x, u, x_minus,
+        A, B,
+    )  # fmt: skip
+    if bad >= 0:
+        return None
+    G = np.empty((K, n, n))
+    for j in range(K):
+        G[j] = model.jump_jacobian(problem.phases[j].transition, x_minus[j])
+    traj = Trajectory(x, x_minus, u, A, B, G)
+    return traj if _finite_linearization(traj) else None
+
+
 def rollout(
     problem: HybridProblem,
     u: Array,
@@ -238,7 +293,9 @@ def rollout(
         u: controls, shape (N, m).
         x_guess: first guess of the states (N+1, n) for the parallel method (default: ``x0`` at
             every node); a previous solution's states make a good warm start.
-        method: ``"parallel"`` (Newton on the whole trajectory) or ``"sequential"``.
+        method: ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same), ``"compiled"`` (one compiled
+            call where the model runs its kernels with Jacobians and the backend is numba, else Newton) or
+            ``"sequential"`` (the step-by-step numpy definition).
 
     Raises:
         NonFiniteError: if a state or a Jacobian becomes non-finite.
@@ -253,10 +310,15 @@ def rollout(
         x[:] = x_guess
         x[0] = problem.x0
     traj = None
-    if method == "parallel" and np.all(np.isfinite(x)):
+    if uses_compiled_rollout(problem, method, backend):
+        traj = _rollout_compiled(problem, np.zeros((N + 1, n)), u, None, None, 0.0, problem.x0)
+        if traj is not None:
+            return traj
+        method = "sequential"  # not finite: the numpy rollout below says where
+    if method != "sequential" and np.all(np.isfinite(x)):
         guess = Trajectory(x, x[problem.phase_starts[1:-1]], u)  # no linearisation: Newton starts at x
         traj, _ = rollout_policy(
-            problem, guess, None, None, 0.0, None, "parallel", backend, newton_tol, newton_max_iter
+            problem, guess, None, None, 0.0, None, "newton", backend, newton_tol, newton_max_iter
         )
     if traj is None:
         x[0] = problem.x0
@@ -320,8 +382,9 @@ def rollout_policy(
         l, L: feedforward (N, m) and feedback (N, m, n) terms; ``None`` for zero.
         alpha: line-search step on ``l``.
         x0: initial state; default ``problem.x0``.
-        method: ``"parallel"`` (Newton on the whole trajectory) or ``"sequential"``.
-        backend: kernel backend for the parallel method.
+        method: ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same), ``"compiled"`` (the compiled
+            rollout where available, :func:`uses_compiled_rollout`, else Newton) or ``"sequential"``.
+        backend: kernel backend for the parallel method (``"numpy"``: no compiled rollout).
         newton_tol: accepted residual ``|x_{k+1} - Delta(F(x_k, u_k))| / (1 + |x_{k+1}|)``.
         newton_max_iter: Newton iterations before the sequential fallback.
 
@@ -339,8 +402,10 @@ def rollout_policy(
             return None, 0
         traj = _with_linearization(problem, traj)
         return (traj if _finite_linearization(traj) else None), 1
-    if method != "parallel":
-        raise ValueError(f"method must be 'parallel' or 'sequential', got {method!r}")
+    if method not in ROLLOUT_METHODS:
+        raise ValueError(f"method must be one of {ROLLOUT_METHODS}, got {method!r}")
+    if uses_compiled_rollout(problem, method, backend):
+        return _rollout_compiled(problem, xbar, ubar, l, L, alpha, x0), 1
     kern = get_backend(backend)
     lo, hi = problem.bounds()
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim

@@ -69,8 +69,9 @@ class ILQROptions:
             ends the solve.
         alphas: line-search steps, tried in order.
         armijo: minimum ratio of actual to expected decrease.
-        rollout: ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`) or
-            ``"sequential"``.
+        rollout: ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`; ``"newton"`` the same),
+            ``"compiled"`` (opt-in: one compiled call per rollout where the model's kernels have Jacobians, else
+            Newton; ~20x faster on the robots, equal to ``"sequential"`` to round-off) or ``"sequential"``.
         newton_tol, newton_max_iter: tolerance and iteration limit of the parallel rollout.
         backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"numpy"``.
         check_convexity: check that the cost Hessians are PSD: ``"first"`` (initial trajectory),
@@ -96,8 +97,8 @@ class ILQROptions:
     def __post_init__(self) -> None:
         if self.regularization not in ("quu", "vxx"):
             raise ValueError("regularization must be 'quu' or 'vxx'")
-        if self.rollout not in ("parallel", "sequential"):
-            raise ValueError("rollout must be 'parallel' or 'sequential'")
+        if self.rollout not in ("parallel", "compiled", "newton", "sequential"):
+            raise ValueError("rollout must be 'parallel', 'compiled', 'newton' or 'sequential'")
         if self.check_convexity not in ("first", "always", "never"):
             raise ValueError("check_convexity must be 'first', 'always' or 'never'")
         if self.max_iter < 0 or not self.alphas or self.mu_factor <= 1:

@@ -80,6 +80,8 @@ from vsa_envs.tasks import PeriodicTrackingTask
 
 NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
 RH_GOAL_PENDULUM, RH_GOAL_OTHER = 10.0, 1.0  # issue 11: receding-horizon real-time factors
+#: issue 20: process time per iLQR iteration (ms), the four-swing brachiation and the hopper cycle
+ROBOT_GOALS_MS = {"brachiation 4 swings, RK4": 20.0, "hopper cycle, RK4": 10.0}
 FIRST_CALL_COLD_S, FIRST_CALL_WARM_S = 10.0, 1.0  # issue 11: first solve, empty / filled numba cache
 PENDULUM_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
 CROCODDYL_MAX_ITER = 200
@@ -356,6 +358,30 @@ def receding_horizon(env_id: str) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------- run
+def robot_cases(fast: bool = False) -> list:
+    """``(name, (problem, u_init), options, repeats)`` of the robots: the default solve (Newton rollout) from the
+    pumping start / the passive command, as vsa-compare plans it (--fast: the brachiation at 10 iterations), and the
+    same with the compiled rollout (``ILQROptions(rollout="compiled")``, issue 20 item 1)."""
+    out = []
+    for rollout in ("parallel", "compiled"):
+        brach = ILQROptions(max_iter=10, rollout=rollout) if fast else ILQROptions(rollout=rollout)
+        out += [
+            ("brachiation 4 swings, RK4", brachiation_problem(), brach, 1),
+            ("hopper cycle, RK4", hopper_problem(), ILQROptions(rollout=rollout), 3 if fast else 20),
+        ]
+    return out
+
+
+def run_robots(recs: list, fast: bool, bar=None) -> None:
+    for name, (problem, u0), options, reps in robot_cases(fast):
+        if bar is not None:
+            bar.set_postfix_str(f"{name}, {options.rollout}", refresh=False)
+        recs += bench_solve(name, problem, options, reps, None, u_init=u0,
+                            warmup=ILQROptions(max_iter=2, rollout=options.rollout))  # fmt: skip
+        if bar is not None:
+            bar.update(1)
+
+
 def run(fast: bool = False):
     """``(records, crocoddyl_note, receding-horizon rows, first-call row)``."""
     import vsa_envs
@@ -363,7 +389,7 @@ def run(fast: bool = False):
     repeats = 20 if fast else 200
     recs = []
     croc, croc_note = {}, None
-    bar_total = 2 + 4 + 2 + len(vsa_envs.ENV_IDS) + (0 if fast else 3) + (1 if HAVE_NUMBA else 0)
+    bar_total = 2 + 4 + 4 + len(vsa_envs.ENV_IDS) + (0 if fast else 3) + (1 if HAVE_NUMBA else 0)
     if HAVE_NUMBA:
         _kernels.get_backend()  # says so now, before the progress bar, if the kernels are about to be compiled
     bar = progress(total=bar_total, desc="benchmarks")
@@ -401,15 +427,7 @@ def run(fast: bool = False):
             anchors = anchors if anchors is not anchor else None
         recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchors)
         bar.update(1)
-    robots = [  # (name, (problem, u_init), options, repeats): solves of seconds, a few repeats
-        # the default solve from the pumping start, as vsa-compare plans it (--fast: 10 iterations)
-        ("brachiation 4 swings, RK4", brachiation_problem(), ILQROptions(max_iter=10) if fast else ILQROptions(), 1),
-        ("hopper cycle, RK4", hopper_problem(), ILQROptions(), 3 if fast else 20),
-    ]
-    for name, (problem, u0), options, reps in robots:
-        bar.set_postfix_str(name, refresh=False)
-        recs += bench_solve(name, problem, options, reps, None, u_init=u0, warmup=ILQROptions(max_iter=2))
-        bar.update(1)
+    run_robots(recs, fast, bar)  # solves of seconds, a few repeats
     rh = []
     for env_id in vsa_envs.ENV_IDS:
         bar.set_postfix_str(f"receding horizon, {env_id}", refresh=False)
@@ -476,6 +494,7 @@ def goals(recs, croc_note, rh, first) -> list[dict]:
                  f"({it['iterations']} iterations, {status})")
         out.append({"goal": f"{case.split(',')[0]}: per iteration and per solve reported", "value": value,
                     "met": "reported"})  # fmt: skip
+    out += robot_goals(recs)
     for r in rh:
         goal = RH_GOAL_PENDULUM if r["env"] in PENDULUM_IDS else RH_GOAL_OTHER
         what = f"receding horizon, {r['env']}: >= {goal:g}x real time"
@@ -500,6 +519,21 @@ def goals(recs, croc_note, rh, first) -> list[dict]:
             value = (f"{total:.3g} s CPU (import {imp:.3g} s + solve {call:.3g} s; the solve alone "
                      f"{'meets' if call < limit else 'misses'} it){told}")  # fmt: skip
             out.append({"goal": what, "value": value, "met": total < limit})
+    return out
+
+
+def robot_goals(recs) -> list[dict]:
+    """Issue 20's robot rows: process time per iteration (solve / iterations, best) against the goal, per rollout."""
+    out = []
+    for case, goal in ROBOT_GOALS_MS.items():
+        for rollout in ("parallel", "compiled"):
+            it = _find(recs, case, "solve / iterations, best (ms)", f"{rollout} rollout, ")
+            if it is None:
+                continue
+            st = _find(recs, case, "steady iteration, best (ms)", f"{rollout} rollout, ")
+            what = f"issue 20: {case.split(',')[0]}, {rollout} rollout: <= {goal:g} ms per iteration"
+            value = f"{it['ours']:.4g} ms per iteration (steady {st['ours']:.4g} ms; {it['iterations']} iterations)"
+            out.append({"goal": what, "value": value, "met": it["ours"] <= goal, "ms": it["ours"]})
     return out
 
 
@@ -554,9 +588,21 @@ def main(argv=None) -> int:
                          "numpy-backend cases")  # fmt: skip
     p.add_argument("--clock", choices=("process", "wall"), default="process",
                    help="time this process's CPU time (robust to other load) or wall-clock time")  # fmt: skip
+    p.add_argument("--robots", action="store_true",
+                   help="only the robot rows (the four-swing brachiation and the hopper cycle, Newton and compiled "
+                        "rollouts) and their goals (issue 20)")  # fmt: skip
     args = p.parse_args(argv)
     global CLOCK
     CLOCK = time.process_time if args.clock == "process" else time.perf_counter
+    if args.robots:
+        recs = []
+        run_robots(recs, args.fast)
+        print_table(recs, f"Hybrid iLQR, robots ({args.clock} time; {os.cpu_count()} CPUs, load average "
+                          f"{os.getloadavg()[0]:.1f})", paper_column="anchor")  # fmt: skip
+        gs = robot_goals(recs)
+        print_goals(gs)
+        write_json({"records": recs, "goals": gs}, args.json)
+        return 0
     recs, croc_note, rh, first = run(fast=args.fast)
     print_table(recs, f"Hybrid iLQR timings ({args.clock} time; {os.cpu_count()} CPUs, load average "
                       f"{os.getloadavg()[0]:.1f})", paper_column="anchor")  # fmt: skip

@@ -536,3 +536,80 @@ def test_a_symmetric_start_is_reported_as_stationary_not_converged() -> None:
     assert plan.status == "stationary" and not plan.converged
     assert "stationary point that is not a minimum" in plan.message
     assert float(np.abs(plan.u).max()) == 0.0  # it stayed at the start
+
+
+# ------------------------------------------------------------------------------------------------
+# the compiled forward pass (issue 20 item 1): one numba call per rollout, the sequential rollout to round-off
+# ------------------------------------------------------------------------------------------------
+def _robot_problems():
+    from planners import multiphase_problem
+    from planners.initial_guess import pumping_controls
+    from vsa_envs.envs.brachiation import maccepa_brachiation_task
+    from vsa_envs.envs.hopper import hopper_task
+    from vsa_envs.models import MACCEPABrachiator, VSAHopper
+
+    out = []
+    model = MACCEPABrachiator()
+    lo, hi = np.array(model.params.u_low), np.array(model.params.u_high)
+    prob = multiphase_problem(model, maccepa_brachiation_task(model, dt=0.05), integrator="rk4", u_min=lo, u_max=hi)
+    out.append((prob, pumping_controls(prob.times()[:-1], amplitude=1.0, pretension=np.pi / 2, u_min=lo, u_max=hi)))
+    hop = VSAHopper()
+    p = hop.params
+    prob = multiphase_problem(hop, hopper_task(hop), integrator="euler", u_min=np.array(p.u_low),
+                              u_max=np.array(p.u_high))  # fmt: skip
+    out.append((prob, np.tile(p.u_nominal, (prob.n_steps, 1))))
+    return out
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+def test_compiled_rollout_equals_the_sequential_rollout_with_its_linearisation() -> None:
+    from planners import core
+
+    for problem, u0 in _robot_problems():
+        assert core.uses_compiled_rollout(problem, "compiled") and not core.uses_compiled_rollout(problem)
+        nominal = core.rollout(problem, u0, method="sequential")
+        comp = core.rollout(problem, u0, method="compiled")
+        for name in ("x", "x_minus", "u", "A", "B", "G"):
+            a, b = getattr(comp, name), getattr(nominal, name)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max()), err_msg=name)
+        d = core.quadratize(problem, nominal)
+        l, L, _, fail = core.backward_pass(problem, nominal, d, 1e-3)
+        assert fail < 0
+        for alpha in (1.0, 0.25):
+            seq, _ = core.rollout_policy(problem, nominal, l, L, alpha, method="sequential")
+            com, evals = core.rollout_policy(problem, nominal, l, L, alpha, method="compiled")
+            assert evals == 1
+            for name in ("x", "x_minus", "u", "A", "B", "G"):
+                a, b = getattr(com, name), getattr(seq, name)
+                np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11 * max(1.0, np.abs(b).max()), err_msg=name)
+        # a non-finite state: None, as the other rollouts
+        x0 = np.full(problem.state_dim, np.nan)
+        assert core.rollout_policy(problem, nominal, l, L, 1.0, x0=x0, method="compiled")[0] is None
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+def test_solve_with_the_compiled_rollout_takes_the_sequential_rollouts_steps() -> None:
+    """The same iterates as the sequential rollout to round-off (on the MACCEPA swing-up, measured: the first 19
+    accepted costs agree to 1e-10; then a line search decided by round-off may take another step)."""
+    for problem, u0 in _robot_problems()[:1]:
+        opts = dict(max_iter=15, tol_cost=1e-8)
+        a = solve(problem, u0, options=ILQROptions(rollout="compiled", **opts))
+        b = solve(problem, u0, options=ILQROptions(rollout="sequential", **opts))
+        assert a.iterations == b.iterations == 15
+        np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-9)
+    # a model without compiled Jacobians (a test model overriding f) falls back to Newton
+    class Broken(Pendulum):  # a model whose f is not its kernel: no compiled rollout
+        def f(self, mode, x, u):
+            return super().f(mode, x, u)
+
+    task = PeriodicTrackingTask(PeriodicPrimitive.sine(0.5, 3.0), Q=np.diag([100.0, 1.0]), R=np.array([[0.1]]),
+                                state_dim=2, dt=0.02)  # fmt: skip
+    problem = tracking_problem(Broken(), task)
+    from planners import core
+
+    assert not core.uses_compiled_rollout(problem, "compiled")
+    res = solve(problem, options=ILQROptions(rollout="compiled", max_iter=50))
+    ref = solve(tracking_problem(Pendulum(), task), options=ILQROptions(rollout="compiled", max_iter=50))
+    assert res.converged and ref.converged and abs(res.cost - ref.cost) <= 1e-8 * ref.cost
+    with pytest.raises(ValueError, match="rollout"):
+        ILQROptions(rollout="bogus")
