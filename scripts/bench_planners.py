@@ -55,7 +55,12 @@ iteration on the pendulum; the brachiation and the hopper per iteration and per 
 receding-horizon agent at least 10x real time on the pendulums and 1x on the others; the first solve in
 a fresh interpreter (import + solve) under 10 s with an empty numba cache and under 1 s with it filled.
 
-Run ``python scripts/bench_planners.py [--fast] [--clock process|wall] [--json PATH] [--out DIR] [--no-figures]``:
+Issue 20's robot rows: each robot solved with the default (Newton) rollout and with the compiled one
+(``ILQROptions(rollout="compiled")``, :mod:`planners._rollout`), the process time per iteration against the goals
+(four swings <= 20 ms, hopper cycle <= 10 ms); ``--robots`` runs only these (``--robots --fast``: a few minutes).
+
+Run ``python scripts/bench_planners.py [--fast] [--robots] [--clock process|wall] [--json PATH] [--out DIR]
+[--no-figures]``:
 about 10 CPU minutes in full (3 of them the brachiation's 200-iteration solve; 15 min wall-clock on 2 shared cores),
 about 1.5 min with ``--fast``; a first run also compiles the numba kernels, in this process and in the first-call
 child (about 20 s each; the planners say so on stderr).
