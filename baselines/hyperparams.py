@@ -62,7 +62,9 @@ steps. Those two are the brachiators' settings, with the budget of 300k PPO and 
 pendulums' wall time: a brachiation step costs ~4x a pendulum step).
 
 The hopper (``HopperVSA-v0``, 1 ms steps, a hop every ~490 steps, 100 hops per episode): ``gamma = 0.998`` (a
-horizon of ~500 steps, one hop), ``reward_scale = 0.01`` (a fall costs 10 per hop not completed, up to ~1e3),
+horizon of ~500 steps, one hop), ``reward_scale = 0.01`` (a fall was charged 10 per hop not completed, up to
+~1e3, when this was set; since issue 21 it is also charged 1e4 per second of the planned hops left, up to ~5e5:
+not retuned),
 start perturbations of 0.01 (m, rad) and 0.05 (m/s, rad/s) on ``x, y, theta, phi`` and their rates (the
 passive gait is unstable: larger starts fall at once), and the brachiators' budget. Not tuned further.
 """
