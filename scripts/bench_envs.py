@@ -20,9 +20,9 @@ env-steps/s for the pendulums and 1M for the others.
 
 Our envs step with the compiled step (:mod:`vsa_envs.sim.compiled`) where numba is installed; each single env is
 also timed on its numpy twin (``env.compiled = False``), the column ``numpy us``. A second table splits the
-compiled single step: the compiled call alone (action map, running cost, physics, limits: ``fns.env_step``) and
-the rest (the env's Python: action checks, the observation, the task's bookkeeping, ``info``), next to the numpy
-twin's step.
+compiled single step: the compiled call alone (action map, running cost, physics, limits and the step's accounting:
+``fns.step_batch`` through :meth:`~vsa_envs.envs.rows.RowPhysics.step`) and the rest (the env's Python: action
+checks, the observation, the task's bookkeeping, ``info``), next to the numpy twin's step.
 """
 
 from __future__ import annotations
@@ -36,7 +36,6 @@ import numpy as np
 
 import vsa_envs  # (registers the envs)
 from baselines.reporting import figure_dir, figures_or_note, parser, progress, pyplot, write_json
-from vsa_envs.tasks import MultiPhaseTask
 
 OUR_IDS = vsa_envs.ENV_IDS
 SINGLE_BASELINE = "Pendulum-v1"
@@ -146,8 +145,8 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
     if phys.stepper is None:
         return {"env": env_id, "compiled": False}
     A = a.astype(np.float64)[None]
-    t0 = np.zeros(1)
-    x_ref = None if isinstance(env.task, MultiPhaseTask) else env.reference_row(rows.step)
+    x_ref = env.cost_reference
+    k0 = rows.step.copy()
 
     def run_step() -> None:
         env.reset()
@@ -157,7 +156,8 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
 
     def run_call() -> None:  # the physics of one row (the compiled call and its array handling), same start
         for _ in range(steps):
-            phys.step(rows, A, t0, rows.disturbance, x_ref)
+            phys.step(rows, A, rows.disturbance, x_ref)
+            rows.step[:] = k0  # (the step advances the clock: back to the start)
 
     def run_numpy() -> None:
         env.compiled = False

@@ -65,9 +65,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from vsa_envs.costs import QuadraticRunningCost
 from vsa_envs.envs.observation import ObservationLayout
 from vsa_envs.envs.params import check_param_ranges, make_params, non_negative, positive
-from vsa_envs.envs.rows import PhysicsStep, RowPhysics, Rows, event_phase_starts, phase_table
+from vsa_envs.envs.rows import NonFiniteAction, PhysicsStep, RowPhysics, Rows, event_phase_starts, phase_table
 from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
 from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator
@@ -93,6 +94,8 @@ class StepRows:
         events: each row's events (object array of lists).
         time: the time at the end of the step (s).
         extra: the robot's ``info`` keys (:meth:`HybridTaskEnv._robot_info`): ``{key: (values (B,), mask (B,))}``.
+        account: the step's accounting ``(9, B)`` whose rows ``cost``, ``cost_tracking``, ``cost_control``,
+            ``cost_events``, ``cost_failure`` and ``time`` are (:data:`~vsa_envs.sim.compiled.N_ACCOUNT`).
     """
 
     cost: Array
@@ -106,6 +109,7 @@ class StepRows:
     events: np.ndarray
     time: Array
     extra: dict[str, tuple[Array, Array]]
+    account: Array
 
 
 # ---------------------------------------------------------------------------------------------- single env
@@ -308,6 +312,16 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._needs_reset = True
         self._physics: RowPhysics | None = None
         self._robot_rules = type(self)._robot_failures is not HybridTaskEnv._robot_failures
+        self._disturbance_hook = type(self)._step_disturbance is not HybridTaskEnv._step_disturbance
+        self._own_task_features = type(self)._task_features is not HybridTaskEnv._task_features
+        # the cost's reference, tabulated by step index (a periodic task's quadratic cost with a reference)
+        self._uses_reference = (not self._multiphase and isinstance(self._phases[0].running_cost, QuadraticRunningCost)
+                                and self._phases[0].running_cost.reference is not None)
+        # when a row's step needs the episode's rules beyond its accounting, s since its phase began: the time rules
+        # (a multi-phase task), the final cost (a periodic task's last step, where it has one)
+        self._attend_after = (self._late_after.copy() if self._multiphase else
+                              np.array([self._n_steps * self.dt if self._final_cost_on else np.inf]))
+        self._no_features = np.zeros((1, 0))
         self.compiled = self.compiled_available  # builds the physics
         self._rows = self._new_rows(1)
 
@@ -331,7 +345,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                              f"is set, or {type(self._nominal).__name__} has no kernels")
         self._physics = RowPhysics(self._nominal, self._phases, self._table, self.dt, self._substeps,
                                    self.control_scale, self.control_offset, self.state_low, self.state_high,
-                                   self._state_bound_sq, compiled=bool(value))
+                                   self._state_bound_sq, compiled=bool(value), attend_after=self._attend_after)
         rows = self.__dict__.get("_rows")
         if rows is not None:
             rows.constants = self._physics.constants_of(rows.models)
@@ -386,8 +400,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         rows.success[which] = False
 
     def _check_actions(self, actions: Any, shape: tuple[int, ...]) -> Array:
-        """``actions`` as float64 of exactly ``shape`` (``(m,)`` or ``(B, m)``), finite and real, as ``(B, m)``; a
-        ``ValueError`` otherwise."""
+        """``actions`` as float64 of exactly ``shape`` (``(m,)`` or ``(B, m)``), real, as ``(B, m)``; a ``ValueError``
+        otherwise (the physics checks that they are finite: :class:`~vsa_envs.envs.rows.NonFiniteAction`)."""
         a = actions
         if not (type(a) is np.ndarray and a.dtype.kind == "f"):
             if np.iscomplexobj(a):
@@ -398,34 +412,58 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise ValueError(f"action must be an array of numbers, got {actions!r}") from e
         if a.shape != shape:
             raise ValueError(f"action must have shape {shape}, got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {actions!r}")
-        return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, self.action_space.shape[0])
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        return a if a.ndim == 2 else a.reshape(1, -1)
 
     def _step_rows(self, rows: Rows, actions: Any) -> StepRows:
-        """One control step of every row of ``rows`` (in place): the physics, the task's phase bookkeeping, the
-        robot's rules, success, failure and the costs. The rows' ``done`` flags are set (autoreset is the
-        caller's)."""
-        B, dt = rows.size, self.dt
+        """One control step of every row of ``rows`` (in place): the physics with the generic accounting (the cost
+        terms, the clock), then, where a row needs them (events, a failed step, a time rule, a robot's rules), the
+        task's phase bookkeeping, the robot's rules, success, failure and their costs. The rows' ``done`` flags are
+        set (autoreset is the caller's)."""
+        B, dt = rows.x.shape[0], self.dt
         A = self._check_actions(actions, self.action_space.shape if B == 1 and self._rows is rows
                                 else (B, *self.action_space.shape))
-        t = rows.step * dt
-        W = self._step_disturbance(rows, t)
-        x_ref = None
-        if not self._multiphase and self._physics.quadratic[0] and self._phases[0].running_cost.reference is not None:
-            x_ref = self._x_ref_row(rows.step)
+        W = self._step_disturbance(rows, rows.step * dt) if self._disturbance_hook else rows.disturbance
         schedules = None
         if self.switching == "time" and self._hybrid:
-            schedules = [self._schedule_from(int(rows.phase[b]), float(t[b])) for b in range(B)]
-        ph = self._physics.step(rows, A, t, W, x_ref, schedules)
-        failure, events, failed = ph.failure, ph.events, ph.failed
-        k1 = rows.step + 1
-        t1 = k1 * dt
-        extra = np.zeros(B)
+            schedules = [self._schedule_from(int(rows.phase[b]), float(rows.step[b] * dt)) for b in range(B)]
+        try:
+            ph = self._physics.step(rows, A, W, self.cost_reference, schedules)
+            if ph is None:  # a step beyond the tabulated reference (a longer episode): extend it
+                self._x_ref_row(rows.step)
+                ph = self._physics.step(rows, A, W, self.cost_reference, schedules)
+        except NonFiniteAction:
+            raise ValueError(f"action must be finite, got {actions!r}") from None
+        F = ph.account
         success = np.zeros(B, dtype=bool)
+        failed = ph.failed
+        if ph.attention or self._robot_rules:
+            failed = self._episode_rules(rows, ph, W, success)
+        terminated = success | failed
+        rows.x, rows.mode, rows.last_control = ph.x, ph.mode, ph.u
+        rows.done, rows.success = terminated, success
+        extra_info = self._robot_info(rows, ph.events, ph.n_events, success) if self._robot_info_keys else {}
+        return StepRows(cost=F[_compiled.F_COST], cost_tracking=F[_compiled.F_COST_TRACKING],
+                        cost_control=F[_compiled.F_COST_CONTROL], cost_events=F[_compiled.F_COST_EVENTS],
+                        cost_failure=F[_compiled.F_COST_FAILURE], terminated=terminated, success=success,
+                        failure=ph.failure, events=ph.events, time=F[_compiled.F_T1], extra=extra_info, account=F)
+
+    def _episode_rules(self, rows: Rows, ph: PhysicsStep, W: Array, success: np.ndarray) -> np.ndarray:
+        """The rules of a step beyond its accounting, on every row: the task's phase bookkeeping of the events, the
+        robot's rules, the time rules (the last phase's duration, a phase's timeout), the final cost, the failures
+        and their charges; into ``ph``'s accounting (the events' cost and the failure charge, added to the cost),
+        ``ph.failure``, ``success`` and the rows' phases (in place). Returns where a row failed."""
+        dt = self.dt
+        F = ph.account
+        failure, events, failed = ph.failure, ph.events, ph.failed
+        k1 = rows.step  # (advanced by the physics)
+        t, t1 = F[_compiled.F_T0], F[_compiled.F_T1]
+        extra, charge = F[_compiled.F_COST_EVENTS], F[_compiled.F_COST_FAILURE]
         tracking, control = ph.tracking, ph.control
         phase, phase_t0 = rows.phase, rows.phase_t0  # updated in place below
-        if self._multiphase:
+        rescaled = False
+        flagged = ph.attention > 0  # (else only the robot's rules: no events, no failed step, no time rule)
+        if self._multiphase and flagged:
             for b in np.flatnonzero(ph.n_events) if ph.n_events.any() else ():
                 if failure[b] is None:
                     phase[b], phase_t0[b], extra[b], failure[b], success[b] = self._phase_events(
@@ -434,12 +472,18 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                     if success[b]:  # the final event ends the movement inside the step: its running cost stops there
                         frac = min(max((phase_t0[b] - t[b]) / dt, 0.0), 1.0)
                         tracking[b], control[b] = tracking[b] * frac, control[b] * frac
+                        rescaled = True
+        if rescaled:
+            _compiled.cost_parts_batch(F, dt)
         open_ = ~(failed | success)
         if self._robot_rules and open_.any():
             fell = self._robot_failures(rows, ph, W, open_, failure)
             if fell is not None and fell.any():
                 failed = failed | fell
                 open_ &= ~fell
+                flagged = True
+        if not flagged:
+            return failed
         if self._multiphase:
             task = self.task
             elapsed = t1 - phase_t0
@@ -460,17 +504,12 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         elif self._final_cost_on:
             for b in np.flatnonzero(open_ & (k1 == self._n_steps)):
                 extra[b] += self.task.final_cost(ph.x[b], float(t1[b]), rows.x_start[b])
-        charge = np.zeros(B)
         if failed.any():
             charge[failed] = self.failure_charge(phase[failed], t1[failed])
-        terminated = success | failed
-        rows.x, rows.mode, rows.step, rows.last_control = ph.x, ph.mode, k1, ph.u
-        rows.done, rows.success = terminated, success
-        extra_info = self._robot_info(rows, events, ph.n_events, success) if self._robot_info_keys else {}
-        return StepRows(cost=(tracking + control) * dt + extra + charge, cost_tracking=tracking * dt,
-                        cost_control=control * dt, cost_events=extra, cost_failure=charge, terminated=terminated,
-                        success=success,
-                        failure=failure, events=events, time=t1, extra=extra_info)
+        cost = F[_compiled.F_COST]
+        cost += extra
+        cost += charge
+        return failed
 
     def _phase_events(
         self, phase: int, t0: float, events: Sequence[Event], model: HybridModel
@@ -503,7 +542,12 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _observe_rows(self, rows: Rows) -> np.ndarray:
         """The observations of the rows, float32 ``(B, d)``."""
-        return self._observe(rows.x, rows.mode, rows.step, rows.phase, rows.step * self.dt - rows.phase_t0)
+        return self._observe(rows.x, rows.mode, rows.step, rows.phase, rows.phase_t0)
+
+    @property
+    def cost_reference(self) -> Array | None:
+        """The running cost's reference tabulated by step index ``(R, n)``, or ``None`` (no reference)."""
+        return self._x_ref_table if self._uses_reference else None
 
     # --- hooks for robots -------------------------------------------------------------------------------
     def _make_model(self, params: Any) -> HybridModel:
@@ -590,23 +634,24 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _task_features(self, step: Any, phase: Any, phase_time: Any) -> Array:
         """Task features ``(..., f)`` at step indices ``step`` (int or ``(B,)``), in phases ``phase`` (int or
-        ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``)."""
-        if self._multiphase:
-            out = np.empty(np.shape(phase_time) + (3,))
-            out[..., 0], out[..., 1], out[..., 2] = phase, phase_time, step
-            out[..., 2] *= self.dt
-            return out
-        top = int(step.max()) if isinstance(step, np.ndarray) else int(step)
-        if top >= len(self._ref_table):  # past the end of the table (a longer episode): extend it
-            self._tabulate_reference(2 * top + 2)
-        return self._ref_table[step]
+        ``(B,)``), at times since the phase started ``phase_time`` (s, float or ``(B,)``): those of the observation
+        (:func:`~vsa_envs.sim.compiled.task_features_rows`)."""
+        shape = np.broadcast_shapes(np.shape(step), np.shape(phase), np.shape(phase_time))
+        k, j, pt = (np.ascontiguousarray(np.broadcast_to(v, shape), dtype=d).reshape(-1)
+                    for v, d in ((step, np.int64), (phase, np.int64), (phase_time, np.float64)))
+        out = np.empty((k.size, len(self.task_feature_names)))
+        ref = self._ref_table if not self._multiphase else self._no_features
+        while _compiled.task_features_rows(k, j, pt, self.dt, self._multiphase, ref, out) < 0:
+            self._tabulate_reference(2 * int(k.max()) + 2)  # past the end of the table (a longer episode)
+            ref = self._ref_table
+        return out.reshape(shape + (out.shape[1],))
 
     def _tabulate_reference(self, rows: int) -> None:
         """Tabulate the periodic reference at steps ``0 .. rows - 1``: the features ``[sin phi, cos phi, y, y']``
         (``_ref_table``) and the full reference state (``_x_ref_table``), both read by step index."""
         t_grid = np.arange(rows) * self.dt
-        self._ref_table = self.task.features(t_grid)
-        self._x_ref_table = self.task.x_ref_full(t_grid)
+        self._ref_table = np.ascontiguousarray(self.task.features(t_grid), dtype=np.float64)
+        self._x_ref_table = np.ascontiguousarray(self.task.x_ref_full(t_grid), dtype=np.float64)
 
     def _x_ref_row(self, k: Any) -> Array:
         """The reference state at step(s) ``k`` (int or ``(B,)``) from the table (extended as needed)."""
@@ -744,7 +789,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         that the features derived from the state (``sin q``, the gripper relative to the bar) see the noise."""
         r = self._rows
         x = np.asarray(x, dtype=np.float64).reshape(r.x.shape)
-        return self._observe(x, r.mode, r.step, r.phase, r.step * self.dt - r.phase_t0)[0]
+        return self._observe(x, r.mode, r.step, r.phase, r.phase_t0)[0]
 
     @property
     def coordinate_indices(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -821,28 +866,29 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         info = self._info_of(out, 0)
         if self.render_mode == "human":
             self.render()
-        k1 = int(rows.step[0])
-        truncated = self._own_limit is not None and 0 < self._own_limit <= k1
-        return self._observe_rows(rows)[0], -float(out.cost[0]), bool(out.terminated[0]), truncated, info
+        limit = self._own_limit
+        truncated = limit is not None and 0 < limit <= int(rows.step[0])
+        return self._observe_rows(rows)[0], -info["cost"], bool(out.terminated[0]), truncated, info
 
     def _info_of(self, out: StepRows, b: int) -> dict[str, Any]:
         """Row ``b``'s ``info`` of a step."""
         info: dict[str, Any] = {}
-        if out.terminated[b]:
+        terminated = out.terminated[b]
+        if terminated:
             info["success"] = bool(out.success[b])
             if out.failure[b] is not None:
                 info["failure"] = out.failure[b]
                 info["cost_failure"] = float(out.cost_failure[b])
-        info.update({
-            "cost": float(out.cost[b]),
-            "cost_tracking": float(out.cost_tracking[b]),
-            "cost_control": float(out.cost_control[b]),
-            "time": float(out.time[b]),
-            "events": out.events[b],
-        })  # fmt: skip
+        F = out.account[:, b].tolist()  # (Python floats, as float() of each)
+        info["cost"] = F[_compiled.F_COST]
+        info["cost_tracking"] = F[_compiled.F_COST_TRACKING]
+        info["cost_control"] = F[_compiled.F_COST_CONTROL]
+        info["time"] = F[_compiled.F_T1]
+        info["events"] = out.events[b]
         if self._hybrid:
-            info.update({"cost_events": float(out.cost_events[b]), "mode": int(self._rows.mode[b]),
-                         "phase": int(self._rows.phase[b])})
+            info["cost_events"] = F[_compiled.F_COST_EVENTS]
+            info["mode"] = int(self._rows.mode[b])
+            info["phase"] = int(self._rows.phase[b])
         for key, (values, mask) in out.extra.items():
             if mask[b]:
                 v = values[b]
@@ -884,31 +930,24 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         return state
 
     # --- shared by the single and the vector env ----------------------------------------------------------
-    def _observe(self, x: Array, mode: Any, step: Any, phase: Any, phase_time: Any) -> np.ndarray:
-        """Observations of states ``x (..., n)`` in modes ``mode`` at step indices ``step``, in task phases
-        ``phase`` with times since the phase started ``phase_time``: float32 ``(..., d)``, clipped to the
-        observation bounds."""
-        n = x.shape[-1]
-        obs = np.empty(x.shape[:-1] + self._obs_low.shape)
-        obs[..., :n] = x
-        k = n
+    def _observe(self, x: Array, mode: np.ndarray, step: np.ndarray, phase: np.ndarray, phase_t0: Array) -> np.ndarray:
+        """Observations of states ``x (B, n)`` in modes ``mode`` at step indices ``step``, in task phases ``phase``
+        that started at ``phase_t0`` (s), arrays ``(B,)``: float32 ``(B, d)``, clipped to the observation bounds
+        (:func:`~vsa_envs.sim.compiled.observe_rows`; the robot's state features from :meth:`_state_features`)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        feats = self._no_features
         if self._n_extra:
-            obs[..., n : n + self._n_extra] = self._state_features(x, phase)
-            k += self._n_extra
-        if self._n_modes_obs:
-            onehot = obs[..., k : k + self._n_modes_obs]
-            onehot[...] = 0.0
-            if np.ndim(mode) == 0:
-                onehot[..., int(mode)] = 1.0
-            elif len(mode) == 1:
-                onehot[0, mode[0]] = 1.0
-            else:
-                onehot[np.arange(len(mode)), mode] = 1.0
-            k += self._n_modes_obs
-        obs[..., k:] = self._task_features(step, phase, phase_time)
-        np.maximum(obs, self._obs_low, out=obs)
-        out = np.empty(obs.shape, dtype=np.float32)  # the upper clip computed in float64, then rounded (no astype)
-        np.minimum(obs, self._obs_high, out=out)
+            feats = np.ascontiguousarray(self._state_features(x, phase), dtype=np.float64)
+        tfeats = self._no_features
+        if self._own_task_features:
+            tfeats = np.ascontiguousarray(self._task_features(step, phase, step * self.dt - phase_t0),
+                                          dtype=np.float64).reshape(x.shape[0], -1)
+        out = np.empty((x.shape[0], self._obs_low.shape[0]), dtype=np.float32)
+        ref = self._ref_table if not self._multiphase else self._no_features
+        while _compiled.observe_rows(x, mode, step, phase, phase_t0, self.dt, feats, tfeats, self._n_modes_obs,
+                                     self._multiphase, ref, self._obs_low, self._obs_high, out) < 0:
+            self._tabulate_reference(2 * int(step.max()) + 2)  # past the end of the table (a longer episode)
+            ref = self._ref_table
         return out
 
     def _parse_options(

@@ -25,7 +25,7 @@ from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
 
-__all__ = ["NO_EVENTS", "PhysicsStep", "RowPhysics", "Rows", "phase_table"]
+__all__ = ["NO_EVENTS", "NonFiniteAction", "PhysicsStep", "RowPhysics", "Rows", "phase_table"]
 
 
 class _NoEvents(list):
@@ -101,6 +101,10 @@ class PhysicsStep:
             ``"non_finite_state"``), object ``(B,)``.
         failed: where ``failure`` is set, bool ``(B,)``.
         n_events: the number of events of each row, ``(B,)`` int.
+        account: the step's accounting ``(9, B)`` (:data:`~vsa_envs.sim.compiled.N_ACCOUNT` rows: the running-cost
+            terms, the clock at the start and the end, the cost parts; ``tracking`` and ``control`` are its rows).
+        attention: how many rows need the episode's rules beyond the accounting (events, a failed step, a time
+            rule: :func:`~vsa_envs.sim.compiled.step_batch`); 0: none, the step is the accounting alone.
     """
 
     u: Array
@@ -112,6 +116,12 @@ class PhysicsStep:
     failure: np.ndarray
     failed: np.ndarray
     n_events: np.ndarray
+    account: Array
+    attention: int
+
+
+class NonFiniteAction(ValueError):
+    """An action of the batch is not finite (nothing was stepped)."""
 
 
 def phase_table(phases: Any, model: HybridModel, final_transition: int | None, multiphase: bool) -> np.ndarray:
@@ -150,19 +160,24 @@ class RowPhysics:
         state_low, state_high: the state limits ``(n,)`` (clamped after each step).
         state_bound_sq: the squared state bound (a step beyond it fails, keeping the state).
         compiled: use the compiled step (the caller checked that it is available).
+        attend_after: when a row's step needs the episode's rules beyond its accounting, per phase, s since the
+            phase started (:func:`~vsa_envs.sim.compiled.step_batch`); default never.
     """
 
     def __init__(self, model: HybridModel, phases: Any, table: np.ndarray, dt: float, substeps: int,
                  control_scale: Array, control_offset: Array, state_low: Array, state_high: Array,
-                 state_bound_sq: float, compiled: bool) -> None:
+                 state_bound_sq: float, compiled: bool, attend_after: Array | None = None) -> None:
         self.model, self.phases, self.table = model, tuple(phases), np.ascontiguousarray(table)
         self.dt, self.substeps = float(dt), int(substeps)
         self.scale, self.offset = control_scale, control_offset
         self.low, self.high = state_low, state_high
         self._limited = np.flatnonzero(np.isfinite(state_low) | np.isfinite(state_high))
         self.bound_sq = float(state_bound_sq)
+        self.attend_after = np.full(len(self.phases), np.inf) if attend_after is None else np.asarray(attend_after,
+                                                                                                      dtype=np.float64)
         n, m = model.state_dim, model.control_dim
         self.quadratic = tuple(isinstance(ph.running_cost, QuadraticRunningCost) for ph in self.phases)
+        self.all_quadratic = all(self.quadratic)
         self.stepper: _compiled.CompiledStepper | None = None
         if compiled:
             st = _compiled.CompiledStepper(model, self.dt, self.substeps)
@@ -176,6 +191,7 @@ class RowPhysics:
             self._Rs = np.ascontiguousarray(np.stack([ph.running_cost.R if q else zr
                                                       for ph, q in zip(self.phases, self.quadratic, strict=True)]))
             self._ws = _compiled.workspace(n, m, st.K)
+            self._no_ref = np.zeros((1, n))
             self.stepper = st
         self._scratch: dict[int, tuple] = {}
 
@@ -196,61 +212,83 @@ class RowPhysics:
         return np.ascontiguousarray(np.stack(cs))
 
     # --- the step -----------------------------------------------------------------------------------------
-    def step(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None,
-             schedules: list[list[tuple[float, int]]] | None = None) -> PhysicsStep:
-        """One control step of every row: actions ``A (B, m)`` (finite, checked by the caller), times ``t (B,)``,
-        disturbances ``W (B, n_w)``, the running cost's reference ``x_ref (B, n)`` (``None``: none), and for
-        time-based switching each row's switches still ahead (``schedules``)."""
+    def step(self, rows: Rows, A: Array, W: Array, x_ref: Array | None,
+             schedules: list[list[tuple[float, int]]] | None = None) -> PhysicsStep | None:
+        """One control step of every row (``rows.step`` advanced in place): actions ``A (B, m)`` (float64),
+        disturbances ``W (B, n_w)``, the running cost's reference tabulated by step index ``x_ref (R, n)`` (``None``:
+        none), and for time-based switching each row's switches still ahead (``schedules``). ``None`` (nothing
+        stepped) where a step index is beyond ``x_ref``'s rows (extend it and call again); :class:`NonFiniteAction`
+        where an action is not finite. The rules of the phase where a row's step needs the episode's rules
+        (:attr:`attend_after`) are flagged in ``attention``."""
         if schedules is None and self.compiles(rows):
-            return self._compiled(rows, A, t, W, x_ref)
-        return self._numpy(rows, A, t, W, x_ref, schedules)
+            return self._compiled(rows, A, W, x_ref, self.attend_after)
+        if not np.isfinite(A).all():
+            raise NonFiniteAction("action must be finite")
+        if x_ref is not None and rows.step.max() >= len(x_ref):
+            return None
+        return self._numpy(rows, A, W, None if x_ref is None else x_ref[rows.step], self.attend_after, schedules)
 
-    def _compiled(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None) -> PhysicsStep:
+    def _buffers(self, B: int) -> tuple:
+        """The per-batch-size arrays of the compiled step read only within a step (made once per size): a zero
+        disturbance, the events' rows (converted to Event objects), their counts, the statuses."""
+        buf = self._scratch.get(B)
+        if buf is None:
+            st = self.stepper
+            buf = self._scratch[B] = (np.zeros((B, 1)), np.empty((B, st.max_events + 1, 2 + 2 * st.n)),
+                                      np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64))
+        return buf
+
+    def _compiled(self, rows: Rows, A: Array, W: Array, x_ref: Array | None, attend_after: Array) -> PhysicsStep | None:
         st = self.stepper
-        B = rows.size
-        n, m = st.n, st.m
-        icfg = self._icfg
-        icfg[-1] = x_ref is not None
-        scratch = self._scratch.get(B)
-        if scratch is None:  # per batch size: read-only inputs, the event rows (converted to Event objects below)
-            scratch = self._scratch[B] = (np.zeros((B, 1)), np.zeros((B, n)), np.empty((B, 3), dtype=np.int64),
-                                          np.empty((B, st.max_events + 1, 2 + 2 * n)), np.arange(B))
-        no_w, no_ref, out_i, ev, ids = scratch
-        Wc = W if W.shape[1] else no_w
-        X_out, U_out, out_f = np.empty((B, n)), np.empty((B, m)), np.empty((B, 2))
-        X_ref = no_ref if x_ref is None else np.ascontiguousarray(x_ref)
-        st.fns.step_batch(rows.x, A, Wc, rows.constants, ids, self._Qs, self._Rs, rows.phase, X_ref, self._act,
-                          self._lim, st.fcfg, t, icfg, rows.mode, self.table, self._ws, X_out, U_out, ev, out_i, out_f)
-        tracking, control = out_f[:, 0], out_f[:, 1]
-        if not all(self.quadratic):
-            self._other_costs(rows, U_out, t, tracking, control)
-        modes = out_i[:, 0].copy()
+        B = rows.x.shape[0]
+        no_w, ev, n_ev, status = self._buffers(B)
+        X_out, U_out, M_out = np.empty((B, st.n)), np.empty((B, st.m)), np.empty(B, dtype=np.int64)
+        F = np.empty((_compiled.N_ACCOUNT, B))
+        self._icfg[-1] = x_ref is not None
+        attention = st.fns.step_batch(rows.x, A, W if W.shape[1] else no_w, rows.constants, self._Qs, self._Rs,
+                                      self._no_ref if x_ref is None else x_ref, self._act, self._lim, st.fcfg,
+                                      self._icfg, rows.mode, rows.step, rows.phase, rows.phase_t0, attend_after,
+                                      self.table, self._ws, X_out, M_out, U_out, ev, n_ev, status, F)  # fmt: skip
+        if attention < 0:
+            if attention == -1:
+                raise NonFiniteAction("action must be finite")
+            return None
+        if not self.all_quadratic:
+            self._other_costs(rows, U_out, F)
         events = np.empty(B, dtype=object)
-        failure = np.empty(B, dtype=object)  # None everywhere
-        n_ev, status = out_i[:, 1].copy(), out_i[:, 2].copy()
         events.fill(NO_EVENTS)  # (B lists made per step cost more than the compiled step of a pendulum row)
-        if n_ev.any():
-            trs = self.model.transitions
-            for b in np.flatnonzero(n_ev):
-                events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
-        bad = status != _compiled.OK
-        if bad.any():
-            for b in np.flatnonzero(bad):
-                failure[b] = _compiled.FAILURES[int(status[b])]
-                X_out[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(U_out, tracking, control, X_out, modes, events, failure, bad, n_ev)
+        failure = np.empty(B, dtype=object)  # None everywhere
+        if attention:
+            n_ev, status = n_ev.copy(), status.copy()
+            if n_ev.any():
+                trs = self.model.transitions
+                for b in np.flatnonzero(n_ev):
+                    events[b] = _compiled.events_of(ev[b, : n_ev[b]], trs)
+            failed = status != _compiled.OK
+            if failed.any():
+                for b in np.flatnonzero(failed):
+                    failure[b] = _compiled.FAILURES[int(status[b])]
+        else:
+            n_ev, failed = np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool)
+        return PhysicsStep(U_out, F[_compiled.F_TRACKING], F[_compiled.F_CONTROL], X_out, M_out, events, failure,
+                           failed, n_ev, F, attention)
 
-    def _other_costs(self, rows: Rows, u: Array, t: Array, tracking: Array, control: Array) -> None:
-        """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, in place."""
+    def _other_costs(self, rows: Rows, u: Array, F: Array) -> None:
+        """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, into the
+        accounting ``F`` (its cost parts again), in place (``rows.step`` already advanced)."""
+        t = F[_compiled.F_T0]
+        tracking, control = F[_compiled.F_TRACKING], F[_compiled.F_CONTROL]
         for j in np.unique(rows.phase):
             if not self.quadratic[int(j)]:
                 idx = np.flatnonzero(rows.phase == j)
                 terms = self.phases[int(j)].running_cost.terms(rows.x[idx], u[idx], t[idx])
                 tracking[idx], control[idx] = terms["tracking"], terms["control"]
+        _compiled.cost_parts_batch(F, self.dt)
 
-    def _numpy(self, rows: Rows, A: Array, t: Array, W: Array, x_ref: Array | None,
+    def _numpy(self, rows: Rows, A: Array, W: Array, x_ref: Array | None, attend_after: Array,
                schedules: list[list[tuple[float, int]]] | None) -> PhysicsStep:
         B = rows.size
+        t = rows.step * self.dt
         u = np.minimum(np.maximum(A, -1.0), 1.0) * self.scale + self.offset
         tracking, control = np.empty(B), np.empty(B)
         for j in np.unique(rows.phase):
@@ -301,8 +339,10 @@ class RowPhysics:
             for b in np.flatnonzero(bad):
                 failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
                 x[b], modes[b] = rows.x[b], rows.mode[b]
-        return PhysicsStep(u, tracking, control, x, modes, events, failure, np.not_equal(failure, None),
-                           np.array([len(e) for e in events], dtype=np.int64))
+        F = np.empty((_compiled.N_ACCOUNT, B))
+        _compiled.account_batch(rows.step, tracking, control, self.dt, rows.phase_t0, rows.phase, attend_after, F)
+        return PhysicsStep(u, F[_compiled.F_TRACKING], F[_compiled.F_CONTROL], x, modes, events, failure,
+                           np.not_equal(failure, None), np.array([len(e) for e in events], dtype=np.int64), F, B)
 
 
 def event_phase_starts(t0: float, events: list[Event]) -> list[float]:

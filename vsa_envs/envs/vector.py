@@ -259,7 +259,7 @@ class HybridTaskVectorEnv(VectorEnv):
                 x[i] = np.asarray(initial_state(tpl.initial_state, self.np_randoms[b]), dtype=np.float64)
                 tpl._check_state(x[i], "the drawn initial state")
         tpl._reset_rows(rows, idx, x, draws)
-        return tpl._observe(rows.x[idx], rows.mode[idx], rows.step[idx], rows.phase[idx], np.zeros(idx.size))
+        return tpl._observe(rows.x[idx], rows.mode[idx], rows.step[idx], rows.phase[idx], rows.phase_t0[idx])
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:

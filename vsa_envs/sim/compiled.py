@@ -85,6 +85,134 @@ def compiled_available() -> bool:
 
 
 # ================================================================================================
+# generic helpers (no robot kernels): compiled once for every robot (:data:`GENERIC`), called from the template and
+# from Python (the numpy path and the observations of every path); plain Python without numba
+# ================================================================================================
+#: the rows of an env step's accounting ``F (9, B)`` (:func:`_account_row`): the running-cost terms per second, the
+#: clock at the start and the end of the step, the step's cost parts and its cost, the events' and the failure's
+#: charges (zero here; the episode's rules add them)
+F_TRACKING, F_CONTROL, F_T0, F_T1, F_COST_TRACKING, F_COST_CONTROL, F_COST, F_COST_EVENTS, F_COST_FAILURE = range(9)
+N_ACCOUNT = 9
+
+
+def _cost_parts(F, b, dt):
+    """Row ``b``'s cost parts from its running-cost terms (left-point rule): ``tracking dt``, ``control dt`` and the
+    running cost ``(tracking + control) dt`` (the step's cost before the events' and the failure's charges)."""
+    tr, co = F[0, b], F[1, b]
+    F[4, b] = tr * dt
+    F[5, b] = co * dt
+    F[6, b] = (tr + co) * dt
+
+
+def _account_row(steps, b, tracking, control, dt, phase_t0, attend_after, F):
+    """The generic accounting of row ``b``'s step from step index ``steps[b]`` (advanced in place): the running-cost
+    terms, the clock ``(t, t1)`` and the cost parts into column ``b`` of ``F`` (:data:`N_ACCOUNT` rows), the charges
+    zeroed. Returns whether the time rule needs the episode's rules: ``t1 - phase_t0 >= attend_after``."""
+    k = steps[b]
+    t1 = (k + 1) * dt
+    F[0, b] = tracking
+    F[1, b] = control
+    F[2, b] = k * dt
+    F[3, b] = t1
+    _cost_parts(F, b, dt)
+    F[7, b] = 0.0
+    F[8, b] = 0.0
+    steps[b] = k + 1
+    return t1 - phase_t0 >= attend_after
+
+
+def account_batch(steps, tracking, control, dt, phase_t0, phases, attend_after, F):
+    """:func:`_account_row` for every row (the numpy path's accounting, the compiled step's own): the number of rows
+    the time rule flags."""
+    late = 0
+    for b in range(steps.shape[0]):
+        if _account_row(steps, b, tracking[b], control[b], dt, phase_t0[b], attend_after[phases[b]], F):
+            late += 1
+    return late
+
+
+def cost_parts_batch(F, dt):
+    """:func:`_cost_parts` for every row (after the episode's rules changed a row's running-cost terms)."""
+    for b in range(F.shape[1]):
+        _cost_parts(F, b, dt)
+
+
+def _clipped(v, lo, hi):
+    """``minimum(maximum(v, lo), hi)`` as numpy computes it (a bound where equal, NaN kept)."""
+    if v <= lo:
+        v = lo
+    if v >= hi:
+        v = hi
+    return v
+
+
+def _task_row(k, phase, phase_time, dt, multiphase, ref, low, high, out, b, c):
+    """Row ``b``'s task features into ``out[b, c:]`` (clipped): ``[phase, phase_time, k dt]`` for a multi-phase task,
+    the periodic reference's tabulated features ``ref[k]`` otherwise."""
+    if multiphase:
+        out[b, c] = _clipped(float(phase), low[c], high[c])
+        out[b, c + 1] = _clipped(phase_time, low[c + 1], high[c + 1])
+        out[b, c + 2] = _clipped(k * dt, low[c + 2], high[c + 2])
+    else:
+        for i in range(ref.shape[1]):
+            out[b, c + i] = _clipped(ref[k, i], low[c + i], high[c + i])
+
+
+def task_features_rows(steps, phases, phase_time, dt, multiphase, ref, out):
+    """The task features ``(B, f)`` of :func:`observe_rows` into ``out`` (unclipped); -1 where a step index is beyond
+    ``ref``'s rows (nothing written)."""
+    if not multiphase:
+        for b in range(steps.shape[0]):
+            if steps[b] >= ref.shape[0]:
+                return -1
+    lo = np.full(out.shape[1], -np.inf)
+    hi = np.full(out.shape[1], np.inf)
+    for b in range(steps.shape[0]):
+        _task_row(steps[b], phases[b], phase_time[b], dt, multiphase, ref, lo, hi, out, b, 0)
+    return 0
+
+
+def observe_rows(X, modes, steps, phases, phase_t0, dt, feats, tfeats, n_modes, multiphase, ref, low, high, out):
+    """The observations ``out (B, d)`` (float32) of the rows: ``[x, feats, mode one-hot (n_modes), task features]``,
+    each clipped to ``[low, high]`` in float64 and then rounded; the state features ``feats (B, e)`` are the robot's
+    (computed in Python), the task features ``tfeats (B, f)`` a robot's own where it has columns, else those of
+    :func:`_task_row` (the phase time ``steps dt - phase_t0``). Returns -1 where a step index is beyond ``ref``'s
+    rows (nothing written), else 0."""
+    B, n = X.shape
+    e = feats.shape[1]
+    given = tfeats.shape[1] > 0
+    if not multiphase and not given:
+        for b in range(B):
+            if steps[b] >= ref.shape[0]:
+                return -1
+    for b in range(B):
+        for i in range(n):
+            out[b, i] = _clipped(X[b, i], low[i], high[i])
+        for i in range(e):
+            out[b, n + i] = _clipped(feats[b, i], low[n + i], high[n + i])
+        c = n + e
+        for i in range(n_modes):
+            out[b, c + i] = _clipped(1.0 if i == modes[b] else 0.0, low[c + i], high[c + i])
+        c += n_modes
+        if given:
+            for i in range(tfeats.shape[1]):
+                out[b, c + i] = _clipped(tfeats[b, i], low[c + i], high[c + i])
+        else:
+            _task_row(steps[b], phases[b], steps[b] * dt - phase_t0[b], dt, multiphase, ref, low, high, out, b, c)
+    return 0
+
+
+#: the generic helpers, compiled where numba is there (module globals replaced by their dispatchers below)
+GENERIC = ("_cost_parts", "_account_row", "account_batch", "cost_parts_batch", "_clipped", "_task_row",
+           "task_features_rows", "observe_rows")
+if HAVE_NUMBA:
+    for _name in GENERIC:
+        _opts: dict[str, Any] = {"cache": True, "_nrt": _name == "task_features_rows"}
+        globals()[_name] = numba.njit(**_opts)(globals()[_name])
+    del _name, _opts
+
+
+# ================================================================================================
 # the template: compiled once per robot with the model_* names bound to its kernels
 # ================================================================================================
 def _add_disturbance(mode, x, w, c, out, tmp):
@@ -473,24 +601,48 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_
     return mode, n_ev, status, tracking, control
 
 
-def step_batch(X, A, W, C, model_id, Qs, Rs, phase, X_ref, act, lim, fcfg, T, icfg, modes, table, ws, X_out, U_out,
-               ev, out_i, out_f):
-    """:func:`env_step` for every row ``b``: ``A (B, m)``, ``W (B, n_w)``, constants ``C[model_id[b]]``, the
-    running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[b]``, time ``T[b]``, mode
-    ``modes[b]``, the phase table ``table`` from row ``phase[b]``; the events into ``ev[b]`` (``(B, E, 2 + 2 n)``),
-    ``(mode, n_events, status)`` into ``out_i[b]``, ``(tracking, control)`` into ``out_f[b]``. ``fcfg`` and
-    ``icfg`` are read, not written."""
+def step_batch(X, A, W, C, Qs, Rs, X_ref, act, lim, fcfg, icfg, modes, steps, phases, phase_t0, attend_after, table,
+               ws, X_out, M_out, U_out, ev, n_ev, status, F):
+    """An env's control step of every row ``b`` of a batch: :func:`env_step` with ``A (B, m)``, ``W (B, n_w)``, the
+    constants ``C[b]``, the running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[steps[b]]``
+    (the task's reference tabulated by step index; read where ``icfg[6 + 4 K]`` is set), the time
+    ``steps[b] dt``, the mode ``modes[b]``, the phase table ``table`` from row ``phases[b]``; then the step's generic
+    accounting (:func:`_account_row`: the cost terms and the clock into ``F (9, B)``, ``steps`` advanced in place).
+    The new state and mode go into ``X_out[b]``, ``M_out[b]`` (those at the start where the step failed), the
+    control into ``U_out[b]``, the events into ``ev[b]`` (``(B, E, 2 + 2 n)``), their number into ``n_ev[b]``, the
+    status into ``status[b]``. ``fcfg`` and ``icfg`` are read, not written.
+
+    Returns the number of rows that need the episode's rules beyond the accounting (events, a failed step, or the
+    time rule ``attend_after[phase] <= t1 - phase_t0``), or, with nothing stepped, -1 where an action is not finite
+    and -2 where a step index is beyond ``X_ref``'s rows."""
     K = icfg[5]
     has_ref = icfg[6 + 4 * K] != 0
-    for b in range(X.shape[0]):
-        j = phase[b]
-        mode, ne, st, tr, co = _env_step(X[b], A[b], W[b], C[model_id[b]], Qs[j], Rs[j], X_ref[b], has_ref, act, lim,
-                                         T[b], modes[b], j, fcfg, icfg, table, ws, X_out[b], U_out[b], ev[b])
-        out_i[b, 0] = mode
-        out_i[b, 1] = ne
-        out_i[b, 2] = st
-        out_f[b, 0] = tr
-        out_f[b, 1] = co
+    B, m = A.shape
+    n = X.shape[1]
+    for b in range(B):
+        for i in range(m):
+            if not math.isfinite(A[b, i]):
+                return -1
+        if has_ref and steps[b] >= X_ref.shape[0]:
+            return -2
+    dt = fcfg[1]
+    attend = 0
+    for b in range(B):
+        k, j = steps[b], phases[b]
+        mode, ne, st, tr, co = _env_step(X[b], A[b], W[b], C[b], Qs[j], Rs[j], X_ref[k if has_ref else 0], has_ref,
+                                         act, lim, k * dt, modes[b], j, fcfg, icfg, table, ws, X_out[b], U_out[b],
+                                         ev[b])  # fmt: skip
+        if st != OK:  # a failed step keeps the state and the mode at its start
+            for i in range(n):
+                X_out[b, i] = X[b, i]
+            mode = modes[b]
+        M_out[b] = mode
+        n_ev[b] = ne
+        status[b] = st
+        late = _account_row(steps, b, tr, co, dt, phase_t0[b], attend_after[j], F)
+        if ne > 0 or st != OK or late:
+            attend += 1
+    return attend
 
 
 def _mat_into(out, P, Q, alpha, R):
