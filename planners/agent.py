@@ -61,6 +61,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from planners import recipes
 from planners.constraints import plan_within_limits
 from planners.core import trajectory_cost
 from planners.ilqr import solve
@@ -312,8 +313,17 @@ class OCAgent:
         integrator: str = "rk4",
         u_init: Array | None = None,
         temporal_options: Any = None,
+        recipe: Any = "auto",
+        shipped: bool = True,
     ) -> OCAgent:
         """Plan for ``env``: an env of this package, wrapped or not, or its native vector env.
+
+        By default the env's task is planned by its recipe (:func:`planners.recipes.recipe_for`: e.g. the MACCEPA
+        brachiator's pumping start and ``dt`` continuation, the hopper's time-optimised cycle), and where the
+        package ships the converged plan of that recipe for this model, task and code
+        (``planners/plans/``, :mod:`planners.recipes`) it is loaded instead of planned (``agent.plan_source``:
+        ``"shipped"``, ``"recipe"`` or ``"solve"``). Giving ``u_init``, ``solver_options``, another integrator or an
+        optimisation flag plans as asked instead: one solve, no recipe.
 
         Args:
             env: the env; its ``unwrapped.model`` is deep-copied, ``unwrapped.task`` is used as is, its
@@ -335,6 +345,10 @@ class OCAgent:
             u_init: initial control sequence (N, m) for the nominal plan (default: zeros); for a task that
                 repeats a cycle (``task.cycle``), the plan is of one cycle (``task.first_cycle()``), so N is
                 one cycle's steps.
+            recipe: ``"auto"`` (the env's recipe unless one of the arguments above asks for a plain solve),
+                ``None`` (one solve from ``u_init`` or zeros, the planner alone) or a recipe object of
+                :mod:`planners.recipes`.
+            shipped: load the shipped plan where its key matches (the env's recipe only); ``False``: plan.
 
         Raises:
             ValueError: a wrapper changes the observations or actions; the plan cannot keep the env's
@@ -353,7 +367,26 @@ class OCAgent:
         omega = None
         stiffness_schedule = None
         weight = 0.0
-        if optimize_frequency:
+        if isinstance(recipe, str):
+            if recipe != "auto":
+                raise ValueError(f"recipe must be 'auto', None or a recipe object, got {recipe!r}")
+            custom = (u_init is not None or solver_options is not None or optimize_frequency or optimize_stiffness
+                      or integrator != "rk4")  # fmt: skip
+            recipe = None if custom else recipes.recipe_for(base)
+        elif recipe is not None and (optimize_frequency or optimize_stiffness or u_init is not None):
+            raise ValueError("a recipe makes its own initial controls and schedule: give no u_init nor optimize_*")
+        source = "solve"
+        key = None
+        if recipe is not None:
+            key = recipes.plan_key(base, recipe, x0, integrator)
+            if shipped and recipe == recipes.recipe_for(base):
+                agent = _load_shipped(env, key, mode=mode, replan_every=replan_every, solver_options=solver_options,
+                                      replan_options=replan_options)  # fmt: skip
+                if agent is not None:
+                    return agent
+            plan, weight = recipe.plan(base, model, task, x0, u_lo, u_hi, integrator)
+            source = "recipe"
+        elif optimize_frequency:
             if not isinstance(task, PeriodicTrackingTask):
                 raise ValueError("optimize_frequency is for periodic tasks (paper 1); see planners.optimize_times")
             task, plan, omega = _optimise_frequency(model, task, x0, temporal_options, integrator, u_lo, u_hi)
@@ -364,7 +397,7 @@ class OCAgent:
             planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
             problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
             plan, weight = _plan(problem, base, u_init, solver_options)
-        return cls(
+        agent = cls(
             model,
             task,
             plan,
@@ -381,6 +414,9 @@ class OCAgent:
             layout=layout,
             limit_weight=weight,
         )
+        agent.plan_source = source
+        agent.plan_key = key
+        return agent
 
     # ------------------------------------------------------------------ SB3 interface
     def predict(
@@ -551,6 +587,12 @@ class OCAgent:
             "message": self.plan.message,
             "limit_weight": self.limit_weight,
             "layout": dataclass_dict(self.layout),
+            # what the plan was computed for and by (planners.recipes): the task planned (one cycle of a repeating
+            # task), the code, and the recipe's key where a recipe made it
+            "plan_task": _task_summary(self._planned_task()),
+            "task_digest": recipes.task_digest(self._planned_task()),
+            "code_fingerprint": recipes.code_fingerprint(self.model),
+            "plan_key": getattr(self, "plan_key", None),
         }
         arrays = {
             "t": self.plan.t,
@@ -568,13 +610,21 @@ class OCAgent:
             arrays["stiffness_schedule"] = np.asarray(self.stiffness_schedule, dtype=np.float64)
         np.savez(path, **arrays)
 
+    def _planned_task(self) -> Any:
+        """The task the plan is of: one cycle of a repeating task run cycle after cycle, else the task."""
+        return self.task.first_cycle() if self.cycle is not None else self.task
+
     @classmethod
-    def load(cls, path: str | os.PathLike, env: Any, mode: str | None = None, **overrides: Any) -> OCAgent:
+    def load(cls, path: str | os.PathLike, env: Any, mode: str | None = None, check_code: bool = True,
+             **overrides: Any) -> OCAgent:  # fmt: skip
         """Load a plan saved by :meth:`save` for ``env``, whose model (class and parameters), task (kind,
-        ``dt``, horizon, reference or phases) and observation size must be the plan's: a mismatch raises
-        ``ValueError`` naming it. The env's model is deep-copied (for re-planning). ``mode`` and keyword
-        ``overrides`` (``replan_every``, ``replan_options``, ...) replace the saved settings. A plan at an
-        optimised frequency is for an env made with ``omega=agent.omega``."""
+        ``dt``, horizon, reference or phases; of a multi-phase task its costs and initial state too; the first cycle
+        for a plan of one cycle of a repeating task) and observation size must be the plan's: a mismatch raises
+        ``ValueError`` naming it. With ``check_code`` a plan whose code fingerprint
+        (:func:`planners.recipes.code_fingerprint`) is not this code's is refused too (``ValueError``, "stale"):
+        the planner or the model changed since it was computed. The env's model is deep-copied (for
+        re-planning). ``mode`` and keyword ``overrides`` (``replan_every``, ``replan_options``, ...) replace the
+        saved settings. A plan at an optimised frequency is for an env made with ``omega=agent.omega``."""
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
             starts = data["phase_starts"] if "phase_starts" in data.files else None
@@ -598,10 +648,22 @@ class OCAgent:
         if plan.x.shape[1] != model.state_dim or plan.u.shape[1] != model.control_dim:
             raise ValueError("plan shapes do not match the env's model")
         task = base.task
-        if "task" in meta:
+        one_cycle = isinstance(task, MultiPhaseTask) and task.cycle is not None and plan.n_phases == task.cycle \
+            and task.n_phases != task.cycle  # fmt: skip
+        planned = task.first_cycle() if one_cycle else task
+        if "plan_task" in meta:
+            _check_task(meta["plan_task"], _task_summary(planned))
+        elif "task" in meta:
             _check_task(meta["task"], _task_summary(task))
         elif not np.isclose(meta.get("dt", task.dt), task.dt):
             raise ValueError(f"plan's dt {meta.get('dt')} differs from the env's {task.dt}")
+        if isinstance(task, MultiPhaseTask) and meta.get("task_digest") not in (None, recipes.task_digest(planned)):
+            raise ValueError("the plan's task differs from the env's in its costs, weights or initial state "
+                             "(planners.recipes.task_digest)")
+        if check_code and meta.get("code_fingerprint") not in (None, recipes.code_fingerprint(model)):
+            raise ValueError(f"stale plan: computed by other code (fingerprint {meta['code_fingerprint']}, this code's "
+                             f"{recipes.code_fingerprint(model)}); re-plan (python -m planners.recipes --rebuild for "
+                             "the shipped plans) or load with check_code=False")  # fmt: skip
         space = getattr(env, "single_observation_space", None) or env.observation_space
         if int(meta["obs_dim"]) != int(np.prod(space.shape)):
             raise ValueError(f"plan is for observations of size {meta['obs_dim']}, the env's are {space.shape}")
@@ -614,10 +676,13 @@ class OCAgent:
             layout=getattr(base, "observation_layout", None),
         )
         kwargs.update(overrides)
-        return cls(
+        agent = cls(
             model, task, plan, obs_dim=int(meta["obs_dim"]), action_offset=offset, action_gain=gain,
             stiffness_schedule=schedule, **kwargs,
         )  # fmt: skip
+        agent.plan_source = "loaded"
+        agent.plan_key = meta.get("plan_key")
+        return agent
 
     def __repr__(self) -> str:
         omega = "" if self.omega is None else f", omega={self.omega:.6g}"
@@ -648,6 +713,25 @@ def _check_task(saved: dict[str, Any], ours: dict[str, Any]) -> None:
         if not same:
             hint = " (a frequency-optimised plan needs an env made with omega=agent.omega)" if key == "omega" else ""
             raise ValueError(f"the plan's task differs from the env's in {key}: {a} vs {b}{hint}")
+
+
+def _load_shipped(env: Any, key: dict[str, Any], mode: str, **overrides: Any) -> OCAgent | None:
+    """The shipped plan of ``env``'s recipe (:func:`planners.recipes.shipped_plan_path`) as an agent, where its key
+    is ``key`` and :meth:`OCAgent.load` accepts it for ``env``; else ``None`` (plan it)."""
+    path = recipes.shipped_plan_path(env)
+    if path is None or not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    if meta.get("plan_key") != key:
+        return None
+    try:
+        agent = OCAgent.load(path, env, mode=mode, **overrides)
+    except ValueError:
+        return None
+    agent.plan_source = "shipped"
+    agent.plan_key = key
+    return agent
 
 
 def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[Plan, float]:

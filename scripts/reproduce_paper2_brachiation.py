@@ -73,8 +73,8 @@ from baselines.reporting import (
     save_figure,
 )
 from planners import ILQROptions, multiphase_problem, solve
-from planners.individual import phase_problem, solve_individually
-from planners.initial_guess import pumping_controls, resample_controls
+from planners.initial_guess import resample_controls
+from planners.recipes import SwingRecipe
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.envs.brachiation import maccepa_brachiation_task
 from vsa_envs.models.brachiation import MACCEPABrachiator, MACCEPABrachiatorParams
@@ -121,24 +121,17 @@ def grasp_misses(model, task, xs) -> list[tuple[float, float]]:
 
 def sequential_individual(model, times, dt, opt, coarse_dt=None):
     """Paper 2 eqs. 13-14 (:func:`planners.individual.solve_individually`) from the pumping start on the first
-    swing (solved at ``coarse_dt`` first, if given, and resampled onto ``dt``) and ``u = (0, pi/2)`` on the others.
-    Returns ``(J incl. w_T T_1, results, task, iterations, wall times)`` (the first swing's incl. the coarse solve)."""
+    swing (solved at ``coarse_dt`` first, if given, and resampled onto ``dt``) and ``u = (0, pi/2)`` on the others:
+    the env's recipe (:class:`planners.recipes.SwingRecipe`, what ``OCAgent.from_env`` runs on BrachiationVSA-v0)
+    with this script's iLQR settings. Returns ``(J incl. w_T T_1, results, task, iterations, wall times)`` (the
+    first swing's incl. the coarse solve)."""
     task = maccepa_brachiation_task(model, times=times, dt=dt)
     lo, hi = _bounds(model)
-    x0 = task.initial_state()
-    tic = time.perf_counter()
-    first = phase_problem(model, task, 0, x0, 0.0, None, "rk4", lo, hi)
-    u0, n_coarse = pumping_controls(first.times()[:-1], **PUMP, u_min=lo, u_max=hi), 0
-    if coarse_dt is not None:
-        task_c = maccepa_brachiation_task(model, times=times, dt=coarse_dt)
-        prob_c = phase_problem(model, task_c, 0, x0, 0.0, None, "rk4", lo, hi)
-        res_c = solve(prob_c, u_init=pumping_controls(prob_c.times()[:-1], **PUMP, u_min=lo, u_max=hi),
-                      options=opt)  # fmt: skip
-        n_coarse = res_c.iterations
-        u0 = resample_controls(res_c.u, [0, prob_c.n_steps], [0, first.n_steps])
-    coarse_wall = time.perf_counter() - tic
-    later = [np.tile([0.0, PUMP["pretension"]], (n, 1)) for n in task.phase_steps[1:]]
-    ind = solve_individually(model, task, integrator="rk4", u_min=lo, u_max=hi, u_init=[u0, *later], options=opt)
+    recipe = SwingRecipe(pump_amplitude=PUMP["amplitude"], pump_omega=PUMP["omega"], pretension=PUMP["pretension"],
+                         later=(0.0, PUMP["pretension"]), coarse_dt=coarse_dt, max_iter=opt.max_iter,
+                         tol_cost=opt.tol_cost, alphas=opt.alphas)  # fmt: skip
+    assert recipe.options() == opt
+    ind, n_coarse, coarse_wall = recipe.individual_swings(model, task, lo, hi)
     its = [r.iterations for r in ind.results]
     walls = [r.solve_time for r in ind.results]
     its[0] += n_coarse

@@ -1,0 +1,160 @@
+"""Planning recipes and the shipped plans (issue 19 item 1): ``OCAgent.from_env`` on a registered id with a recipe
+loads the shipped plan (seconds, no planning) and its closed loop succeeds from the nominal start; a plan for
+other parameters, another task or other code is not loaded. After a change of the planner or the model code the
+first two tests fail until the plans are rebuilt: ``python -m planners.recipes --rebuild``."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import vsa_envs  # noqa: F401  (registers the ids)
+from planners import recipes
+from planners.agent import OCAgent, _load_shipped
+from vsa_envs.tasks import MultiPhaseTask
+
+BRACH = "vsa_envs/BrachiationVSA-v0"
+HOP = "vsa_envs/HopperVSA-v0"
+REBUILD = "stale or missing shipped plan: run python -m planners.recipes --rebuild"
+
+
+def _episode(agent, env):
+    obs, _ = env.reset(seed=0)
+    J, grasps, info = 0.0, 0, {}
+    while True:
+        obs, r, terminated, truncated, info = env.step(agent.predict(obs)[0])
+        J -= float(r)
+        grasps += sum(ev.transition is not None for ev in info.get("events", ()))
+        if terminated or truncated:
+            return J, grasps, info
+
+
+def _loaded(env):
+    tic = time.perf_counter()
+    agent = OCAgent.from_env(env)
+    wall = time.perf_counter() - tic
+    assert agent.plan_source == "shipped", REBUILD
+    assert wall < 15.0  # well under a second on an idle machine: no planning
+    return agent
+
+
+def test_recipes_of_the_registered_ids():
+    assert isinstance(recipes.recipe_for(gym.make(BRACH)), recipes.SwingRecipe)
+    assert isinstance(recipes.recipe_for(gym.make(HOP)), recipes.CycleRecipe)
+    assert recipes.recipe_for(gym.make("vsa_envs/LinearSwitching-v0")) is None
+    for env_id in (BRACH, HOP):
+        assert recipes.shipped_plan_path(gym.make(env_id)).is_file()
+
+
+def test_brachiation_vsa_from_env_loads_the_shipped_plan_and_grasps_all_bars():
+    env = gym.make(BRACH)
+    agent = _loaded(env)
+    assert agent.plan.converged and agent.plan.status == "converged"
+    J, grasps, info = _episode(agent, env)
+    assert info["success"], info.get("failure")
+    assert grasps == 4
+    # the grasps fire at the closest approach inside the capture disc, not where the plan arrives (issue 19 item 3):
+    # J 37.8 against the plan's 21.7 when the plans were built
+    assert recipes.planned_cost(agent) < J < 2.5 * recipes.planned_cost(agent)
+
+
+def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():
+    """The shipped plan is of one cycle: it loads for any number of hops (10 here; 100 in the slow test)."""
+    env = gym.make(HOP, n_hops=10)
+    agent = _loaded(env)
+    assert agent.cycle == 2 and agent.plan.n_phases == 2
+    J, _, info = _episode(agent, env)
+    assert info["success"], info.get("failure")
+    assert info["hops"] == 10
+    assert J == pytest.approx(10 * recipes.planned_cost(agent), rel=0.1)  # +2.7 % over 100 hops when built
+
+
+@pytest.mark.slow
+def test_hopper_vsa_all_100_hops_at_nominal():
+    env = gym.make(HOP)
+    agent = _loaded(env)
+    J, _, info = _episode(agent, env)
+    assert info["success"] and info["hops"] == 100, info.get("failure")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        (BRACH, {"params": {"kappa": 700.0}}),  # the model
+        (BRACH, {"R2": 2e-3}),  # the task's weights
+        (HOP, {"params": {"k_leg": 21000.0}}),
+        (HOP, {"Q_T1": (1e3, 10.0)}),
+    ],
+)
+def test_a_changed_model_or_task_does_not_load_the_shipped_plan(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    base = env.unwrapped
+    key = recipes.plan_key(base, recipes.recipe_for(env), base.initial_state)
+    assert _load_shipped(env, key, mode="closed_loop") is None  # from_env would run the recipe
+    with pytest.raises(ValueError, match="differ"):
+        OCAgent.load(recipes.shipped_plan_path(env), env)
+
+
+def test_another_initial_state_is_another_key():
+    env = gym.make(BRACH)
+    base = env.unwrapped
+    recipe = recipes.recipe_for(env)
+    x0 = np.array(base.initial_state)
+    assert recipes.plan_key(base, recipe, x0) == recipes.plan_key(gym.make(BRACH).unwrapped, recipe, x0.copy())
+    x0[0] += 0.01
+    assert recipes.plan_key(base, recipe, x0) != recipes.plan_key(base, recipe, base.initial_state)
+
+
+def test_the_loader_rejects_a_stale_code_fingerprint(tmp_path):
+    env = gym.make(BRACH)
+    src = recipes.shipped_plan_path(env)
+    with np.load(src, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["code_fingerprint"] = "0" * 20
+    meta["plan_key"]["code"] = "0" * 20
+    arrays["meta"] = np.array(json.dumps(meta))
+    stale = tmp_path / "stale.npz"
+    np.savez(stale, **arrays)
+    with pytest.raises(ValueError, match="stale"):
+        OCAgent.load(stale, env)
+    assert OCAgent.load(stale, env, check_code=False).plan.n_steps == OCAgent.load(src, env).plan.n_steps
+    # from_env compares the whole key (the code's fingerprint in it): a shipped file of other code is not loaded
+    shipped_dir = tmp_path / "plans"
+    shipped_dir.mkdir()
+    shutil.copy(stale, shipped_dir / src.name)
+    key = recipes.plan_key(env.unwrapped, recipes.recipe_for(env), env.unwrapped.initial_state)
+    assert key["code"] == recipes.code_fingerprint(env.unwrapped.model) != meta["code_fingerprint"]
+    original = recipes.PLANS_DIR
+    try:
+        recipes.PLANS_DIR = shipped_dir
+        assert _load_shipped(env, key, mode="closed_loop") is None
+        shutil.copy(src, shipped_dir / src.name)
+        assert _load_shipped(env, key, mode="closed_loop").plan_source == "shipped"
+    finally:
+        recipes.PLANS_DIR = original
+
+
+def test_code_fingerprint_ignores_docstrings_and_comments(tmp_path):
+    a = tmp_path / "a.py"
+    b = tmp_path / "b.py"
+    a.write_text('"""doc"""\n\ndef f(x):\n    """doc"""\n    return x + 1  # note\n')
+    b.write_text("def f(x):\n\n    return x + 1\n")
+    assert recipes._normalised_source(a) == recipes._normalised_source(b)
+    b.write_text("def f(x):\n    return x + 2\n")
+    assert recipes._normalised_source(a) != recipes._normalised_source(b)
+
+
+def test_explicit_settings_plan_as_asked_without_the_recipe():
+    """u_init (or solver options) asks for one solve: no recipe, no shipped plan (the pre-recipe behaviour)."""
+    from planners import ILQROptions
+
+    env = gym.make(BRACH, times=(0.5, 0.8, 1.1, 1.4), dt=0.05)
+    agent = OCAgent.from_env(env, solver_options=ILQROptions(max_iter=1))
+    assert agent.plan_source == "solve"
+    assert isinstance(env.unwrapped.task, MultiPhaseTask)
