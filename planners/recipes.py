@@ -12,8 +12,14 @@ Recipes:
   the swing-up (models.md §3.2), so the first swing starts from :func:`planners.initial_guess.pumping_controls`
   (``u1 = 1.0 sin(5.7 t)``, ``u2 = pi/2``), solved alone at ``coarse_dt = 0.05`` s and resampled onto the task's
   grid (at dt 0.01 the pumping start alone ends 4.3 cm off the bar); then every swing alone from where the last
-  ended (paper 2 eqs. 13-14, the later ones from ``u = (0, pi/2)``), then the complete problem from that: paper 2
-  reproduction's ``sequential_individual`` and its agent's solve (``scripts/reproduce_paper2_brachiation.py``).
+  ended (paper 2 eqs. 13-14, the later ones from ``u = (0, pi/2)``), then the complete problem from that, all at
+  paper 2's fixed times (2.0, 2.6, 3.1, 3.75) s: paper 2 reproduction's ``sequential_individual`` and its
+  complete solve (``scripts/reproduce_paper2_brachiation.py``). Then a continuation in the times: the complete
+  problem along the line to the task's times (the env's default: paper 2's optimised 2.073, 2.852, 3.463, 4.230),
+  each from the last, the plan the one of the lowest J (``w_T T_1`` included) on the way: with the assumed weights
+  the arm cannot reach bars 2 and 4 at the paper's swing durations (0.779 s, 0.767 s: 10 and 6 cm off, J 137), while
+  a quarter of the way (2.018, 2.663, 3.191, 3.870) every grasp is under 0.5 mm off (J 1.55 + w_T T_1 20.2).
+  The event-based env switches at the grasps, so the plan's own times serve it.
 * ``HopperVSAEnv`` (:class:`CycleRecipe`): one cycle from the passive command ``u = [0, 0, k_hip, k_leg]`` at the
   task's times, then paper 2 Algorithm 1 on the cycle's times (the stance duration alone, then both: the
   touchdown cost makes J far stiffer in ``T_1`` than in the stance), the optimised times rounded to the task's

@@ -368,3 +368,13 @@ def test_from_env_plans_one_cycle_of_a_repeating_task(tmp_path):
     np.testing.assert_array_equal(a, agent.predict(obs)[0])
     np.testing.assert_array_equal(a[1], a[0])  # hop 2 and hop 4 fly the plan of hop 1
     np.testing.assert_array_equal(a[2], a[0])
+
+
+def test_from_env_without_a_recipe_is_the_planner_alone():
+    """``recipe=None``: one solve from zero controls, neither the env's recipe nor its shipped plan (issue 19 item 1):
+    on the MACCEPA brachiator the start is the stationary hanging rest, reported as such (item 2)."""
+    agent = OCAgent.from_env(gym.make("vsa_envs/BrachiationVSA-v0"), recipe=None)
+    assert agent.plan_source == "solve" and agent.plan_key is None
+    assert agent.plan.status == "stationary" and not agent.plan.converged
+    shipped = OCAgent.from_env(gym.make("vsa_envs/BrachiationVSA-v0"))
+    assert shipped.plan_source == "shipped" and shipped.plan.converged
