@@ -526,13 +526,13 @@ def test_saltation_gains_on_the_table_1_problem() -> None:
 def test_a_symmetric_start_is_reported_as_stationary_not_converged() -> None:
     """The hanging MACCEPA arm at u = 0 (BrachiationVSA-v0's task, models.md §3): every first-order change of the
     cost vanishes by symmetry, so the cost model expects no decrease although its step is not small. The solve
-    says so instead of calling the start converged (issue 19 item 2)."""
+    says so instead of calling the start converged (issue 19 item 2); the env's recipe (planners.recipes) leaves it."""
     import gymnasium as gym
 
     import vsa_envs  # noqa: F401
     from planners.agent import OCAgent
 
-    plan = OCAgent.from_env(gym.make("vsa_envs/BrachiationVSA-v0")).plan
+    plan = OCAgent.from_env(gym.make("vsa_envs/BrachiationVSA-v0"), recipe=None).plan  # the planner alone
     assert plan.status == "stationary" and not plan.converged
     assert "stationary point that is not a minimum" in plan.message
     assert float(np.abs(plan.u).max()) == 0.0  # it stayed at the start
