@@ -629,7 +629,7 @@ def warm_up(specs: Sequence[CellSpec]) -> float:
     import gymnasium as gym
 
     import vsa_envs  # noqa: F401  (registers the envs)
-    from baselines.compare import _oc_initial_guess, _replan_options
+    from baselines.compare import _replan_options
 
     t0 = time.process_time()
     envs: dict[tuple[Any, ...], set[str]] = {}
@@ -645,8 +645,8 @@ def warm_up(specs: Sequence[CellSpec]) -> float:
                 from planners.agent import OCAgent
                 from planners.ilqr import ILQROptions
 
-                plan = OCAgent.from_env(env, mode="closed_loop", u_init=_oc_initial_guess(env),
-                                        solver_options=ILQROptions(max_iter=1))  # fmt: skip
+                # one iteration compiles the planner's kernels for this env (the cells load the shipped plans)
+                plan = OCAgent.from_env(env, mode="closed_loop", solver_options=ILQROptions(max_iter=1))
                 modes = {"oc_open": "open_loop", "oc_closed": "closed_loop", "oc_rh": "receding_horizon"}
                 for name in oc:
                     rh = modes.get(name) == "receding_horizon"

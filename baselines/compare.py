@@ -435,10 +435,10 @@ def make_agents(
         if name.startswith("oc_"):
             if oc is None:
                 t0 = time.perf_counter()
-                oc = OCAgent.from_env(env, mode="closed_loop", u_init=_oc_initial_guess(env))
+                oc = OCAgent.from_env(env, mode="closed_loop")  # the env's recipe, or its shipped plan
                 notes.append(
                     f"{env_id}: OC plan J={oc.plan.cost:.6g} in {time.perf_counter() - t0:.2f} s "
-                    f"(converged={oc.plan.converged})"
+                    f"(converged={oc.plan.converged}, {getattr(oc, 'plan_source', 'solve')})"
                 )
                 if plans is not None:
                     plans["oc"] = oc
@@ -511,21 +511,6 @@ def success_rate(results: Sequence[dict[str, Any]]) -> float:
     if results[0]["goal"]:
         return sum(r["reached"] for r in results) / sum(r["goal"] for r in results)
     return 1.0 - sum(r["failure"] is not None for r in results) / len(results)
-
-
-def _oc_initial_guess(env: gym.Env):
-    """The OC plan's first controls: zeros, except for the MACCEPA brachiator, whose hanging rest is a stationary
-    point of its swing-up cost (models.md §3.5; the servos would stay at 0): there the reproduction's pumping
-    start (:func:`planners.initial_guess.pumping_controls`, ``u1 = 1.0 sin(5.7 t)``, ``u2 = pi/2``)."""
-    base = env.unwrapped
-    if not hasattr(base.model, "spring_force"):
-        return None
-    from planners import task_problem
-    from planners.initial_guess import pumping_controls
-
-    lo, hi = (np.asarray(v, dtype=np.float64) for v in (base.model.params.u_low, base.model.params.u_high))
-    t = task_problem(base.model, base.task).times()[:-1]
-    return pumping_controls(t, amplitude=1.0, pretension=np.pi / 2, u_min=lo, u_max=hi)
 
 
 def _replan_options():
