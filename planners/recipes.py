@@ -386,10 +386,20 @@ _MODEL_FILES = ("costs.py", "tasks.py", "models/hybrid.py", "models/constants.py
 
 
 @functools.lru_cache(maxsize=16)
+def _package_path(path: str) -> str:
+    """``path`` from its package down (``vsa_envs/models/hopper.py``), so that a fingerprint is the same in every
+    checkout and installation; a file outside the packages by its name."""
+    parts = Path(path).parts
+    for i in range(len(parts) - 1, -1, -1):
+        if parts[i] in ("planners", "vsa_envs"):
+            return "/".join(parts[i:])
+    return parts[-1]
+
+
 def _fingerprint_of(paths: tuple[str, ...], extra: str) -> str:
     h = hashlib.sha256()
     for p in paths:
-        h.update(p.encode() + b"\x00")
+        h.update(_package_path(p).encode() + b"\x00")
         h.update(_normalised_source(Path(p)).encode())
     h.update(extra.encode())
     return h.hexdigest()[:20]

@@ -158,3 +158,12 @@ def test_explicit_settings_plan_as_asked_without_the_recipe():
     agent = OCAgent.from_env(env, solver_options=ILQROptions(max_iter=1))
     assert agent.plan_source == "solve"
     assert isinstance(env.unwrapped.task, MultiPhaseTask)
+
+
+def test_the_code_fingerprint_does_not_depend_on_where_the_checkout_lives():
+    """The shipped plans must load in every clone and installation (a fingerprint over absolute paths did not)."""
+    from planners.recipes import _package_path
+
+    assert _package_path("/tmp/ci/planners/core.py") == "planners/core.py"
+    assert _package_path("/site-packages/vsa_envs/models/hopper.py") == "vsa_envs/models/hopper.py"
+    assert _package_path("/home/me/my_robot.py") == "my_robot.py"
