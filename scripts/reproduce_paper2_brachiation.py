@@ -43,17 +43,20 @@ against the spring cost ``R2 F^2`` (a longer swing pays more ``F^2``); so ``T_2 
 Convergence (full run, dt 0.01): every iLQR runs to its tolerance (``tol_cost = 1e-6``, caps of 3000 never
 reached). From the pumping start alone the dt-0.01 swing-up converges to a local minimum 4.3 cm off the bar
 (J_1 = 24.33, 547 iterations even at tol 1e-10); solved at dt 0.05 first (249 it: 0.9 mm, 0.006 m/s) and refined
-at dt 0.01 it ends 1.0 mm off at 0.007 m/s (J_1 = 1.537). The individual swings 2-4 converge to 4.1 mm / 0.14
-m/s, 22.5 mm / 0.27 m/s (outside the disc) and 0.1 mm: J_ind = 37.07 (1208 iterations). The complete problem at
-fixed times from it converges in 295 iterations to J = 33.93 with the grasps 2.7 mm / 0.005 m/s, 12.5 mm / 0.10
-m/s, 14.0 mm / 0.26 m/s and 0.1 mm (all inside the disc, below the speed limit). Closed loop with time switching
-the env scores it to 1e-9 (substeps 1). With grasp events (default 2 substeps) it reaches **4 of 4 bars**, J_env =
-41.98 against 33.92 (+24 %: the grasps fire at the closest approach inside the disc, where the via-point cost
-differs from the planned arrival's). That needs the held servo command mirrored with the grasp's coordinate flip
+at dt 0.01 it ends close to the bar. The individual swings 2-4 converge to 5.6 mm / 0.27 m/s, 19.4 mm / 0.28 m/s
+and 0.2 mm: J_ind = 41.11 (1317 iterations). The complete problem at fixed times from it converges in 288
+iterations to J = 32.33 with the grasps 0.1 mm / 0.001 m/s, 10.3 mm / 0.002 m/s, 14.8 mm / 0.26 m/s and 0.2 mm
+(all inside the disc, below the speed limit). Closed loop with time switching the env scores it to 1e-9
+(substeps 1). With grasp events (default 2 substeps) it reaches **4 of 4 bars**, J_env = 44.52 against 32.32
+(+38 %: the grasps fire at the closest approach inside the disc, where the via-point cost differs from the
+planned arrival's). That needs the held servo command mirrored with the grasp's coordinate flip
 (``qm1 -> -qm1``; ``MACCEPABrachiator.control_jump``): without it the env drove servo 1 to the mirror of its
-target for the rest of the grasp's step and reached 2 of 4. One step of the time optimisation: J = 25.48 at T =
-(2.001, 2.604, 3.115, 3.765) s (not yet explained: a drop of 8 for sub-1 % time changes).
-Paper 2's values do not reproduce with models.md's weights (individual 37.07 vs 94.65). Run
+target for the rest of the grasp's step and reached 2 of 4. One step of the time optimisation: J = 23.62 at T =
+(1.996, 2.596, 3.122, 3.772) s (a 2 % longer third swing lets the arm reach bar 3 nearly at rest). These moved
+with the compiled MACCEPA Jacobians (issue 20; round-off of 1e-15 in the linearisation took the non-convex swings
+to other local optima): J_ind 37.07, complete 33.93, env 41.98, one time step 25.48 before (288 s for the run
+now, 357 s before).
+Paper 2's values do not reproduce with models.md's weights (individual 41.11 vs 94.65). Run
 ``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
 """
 

@@ -79,20 +79,22 @@ def test_fast_run_records(tmp_path) -> None:
     assert 0 <= _get(recs, ev, "bars reached (of 4)")["ours"] <= 4
 
 
-@pytest.mark.full  # 357 s on 2 loaded cores: `pytest -m full` (not in CI, which runs the --fast run above)
+@pytest.mark.full  # 288 s on 2 loaded cores: `pytest -m full` (not in CI, which runs the --fast run above)
 def test_full_run(tmp_path) -> None:
     """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env."""
     recs = _records(tmp_path, timeout=3600)
     _check(recs)
-    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(37.07, rel=2e-3)
+    # measured since the compiled MACCEPA Jacobians (issue 20), which moved the non-convex swings to other local
+    # optima by round-off (before: 37.07, 33.93 and 0.2375 below)
+    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(41.11, rel=2e-3)
     fix = _get(recs, "complete, fixed times", "J")
-    assert fix["ours"] == pytest.approx(33.93, rel=2e-3) and "converged" in fix["settings"]
+    assert fix["ours"] == pytest.approx(32.33, rel=2e-3) and "converged" in fix["settings"]
     # the converged plan arrives inside the 2 cm capture disc below the 0.5 m/s grasp limit at every bar
     misses = _misses(recs, "complete, fixed times")
     assert all(m < 15.0 and v < 0.3 for m, v in misses), misses
     ev = "OC agent, env switching=event"
     assert "substeps 2" in _get(recs, ev, "J (env)")["settings"]
     # every bar on the event-based env (the held servo command mirrored with the grasp's flip, control_jump);
-    # measured: J_env = 41.98 vs J_plan = 33.92, the grasps at the closest approach inside the disc
+    # measured: J_env = 44.52 vs J_plan = 32.32, the grasps at the closest approach inside the disc
     assert _get(recs, ev, "bars reached (of 4)")["ours"] == 4
-    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.2375, abs=0.002)
+    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.3774, abs=0.002)
