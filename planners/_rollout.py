@@ -5,8 +5,9 @@ one of :func:`planners.core.rollout`) node by node in compiled code, on the mode
 :class:`~vsa_envs.models.hybrid.ModelKernels`: at every step the feedback law with clipping
 ``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k), lo, hi)`` (the arithmetic of the numba backend's policy
 kernel), the integrator step of the step's phase (RK4 or explicit Euler) with the exact Jacobians of the discrete
-map (the arithmetic of :func:`vsa_envs.sim.compiled.linearize_rk4` / :func:`vsa_envs.sim.integrators.euler_with_
-jacobians`), and at a phase's last step the time-based switch: the pre-jump state kept, the jump map of the phase's
+map (RK4: the env step's compiled :func:`vsa_envs.sim.compiled._rk4_jac_row`, the one that
+:func:`~vsa_envs.sim.compiled.linearize_rk4` runs; Euler: :func:`vsa_envs.sim.integrators.euler_with_jacobians`'
+arithmetic), and at a phase's last step the time-based switch: the pre-jump state kept, the jump map of the phase's
 transition applied. The model's kernels are the compiled ones of the env step
 (:func:`vsa_envs.sim.compiled.compile_kernels`): one definition of each robot for the env, the numpy methods and
 the planner.
@@ -16,8 +17,8 @@ numba imports (neither ``VSA_ENVS_NO_NUMBA`` nor ``VSA_PLANNERS_NO_NUMBA`` set);
 Python paths (the parallel Newton rollout and the sequential one).
 
 The functions of :data:`TEMPLATE` call the kernels by the global names ``model_f``, ``model_jacobians`` and
-``model_jump``; :func:`compile_rollout` compiles one copy per robot with those names bound to the robot's compiled
-kernels, cached on disk under a tag that hashes the template's and the kernels' code (the env step's scheme:
+``model_jump`` (and the env step's ``_rk4_jac_row``); :func:`compile_rollout` compiles one copy per robot with
+those names bound to the robot's compiled kernels, cached on disk under a tag that hashes the template's and the kernels' code (the env step's scheme:
 :mod:`vsa_envs.sim.compiled`).
 """
 
@@ -55,73 +56,23 @@ except ImportError:  # pragma: no cover - numba is optional
 # ================================================================================================
 def _step_jac(mode, x, u, c, h, rk4, want, xn, A, B, k, y, a, b, dx, du, eye_dx, zeros, y2):
     """One step of the discrete map from ``x`` with ``u`` held into ``xn``, with its Jacobians into ``A (n, n)``,
-    ``B (n, m)`` when ``want``. RK4: :func:`vsa_envs.sim.compiled.linearize_rk4`'s arithmetic (the state that of
-    :func:`vsa_envs.sim.integrators.rk4`); Euler: ``x + h f``, ``I + h f_x``, ``h f_u``. Scratch: ``k (4, n)``,
-    ``y (n,)``, ``a (4, n, n)``, ``b (4, n, m)``, ``dx (4, n, n)``, ``du (4, n, m)``, ``eye_dx (n, n)``,
-    ``zeros (n, max(n, m))``, ``y2 (max(n, m),)``."""
+    ``B (n, m)`` when ``want``. RK4: the env step's compiled :func:`vsa_envs.sim.compiled._rk4_jac_row` (bound by
+    :func:`compile_rollout`); Euler: ``x + h f``, ``I + h f_x``, ``h f_u``. Scratch as ``_rk4_jac_row``'s."""
+    if rk4:
+        _rk4_jac_row(mode, x, u, c, h, want, xn, A, B, k, y, a, b, dx, du, eye_dx, zeros, y2)  # noqa: F821
+        return
     n = x.shape[0]
     m = u.shape[0]
-    if not rk4:
-        model_f(mode, x, u, c, k[0])  # noqa: F821 - bound by compile_rollout
-        for i in range(n):
-            xn[i] = x[i] + h * k[0, i]
-        if want:
-            model_jacobians(mode, x, u, c, a[0], b[0])  # noqa: F821
-            for i in range(n):
-                for j in range(n):
-                    A[i, j] = (1.0 if i == j else 0.0) + h * a[0, i, j]
-                for j in range(m):
-                    B[i, j] = h * b[0, i, j]
-        return
-    model_f(mode, x, u, c, k[0])  # noqa: F821
+    model_f(mode, x, u, c, k[0])  # noqa: F821 - bound by compile_rollout
+    for i in range(n):
+        xn[i] = x[i] + h * k[0, i]
     if want:
         model_jacobians(mode, x, u, c, a[0], b[0])  # noqa: F821
         for i in range(n):
             for j in range(n):
-                dx[0, i, j] = a[0, i, j]
+                A[i, j] = (1.0 if i == j else 0.0) + h * a[0, i, j]
             for j in range(m):
-                du[0, i, j] = b[0, i, j]
-    for s in range(1, 4):
-        w = 0.5 * h if s < 3 else h
-        for i in range(n):
-            y[i] = x[i] + w * k[s - 1, i]
-        model_f(mode, y, u, c, k[s])  # noqa: F821
-        if want:
-            model_jacobians(mode, y, u, c, a[s], b[s])  # noqa: F821
-            # dk_s/dx = a_s (I + w dk_{s-1}/dx), dk_s/du = a_s (w dk_{s-1}/du) + b_s
-            for i in range(n):
-                for j in range(n):
-                    eye_dx[i, j] = w * dx[s - 1, i, j] + (1.0 if i == j else 0.0)
-            _mat_into(dx[s], a[s], eye_dx, 1.0, zeros[:, :n], y2)
-            _mat_into(du[s], a[s], du[s - 1], w, b[s], y2)
-    h6 = h / 6.0
-    for i in range(n):
-        xn[i] = x[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-    if want:
-        for i in range(n):
-            for j in range(n):
-                A[i, j] = (1.0 if i == j else 0.0) + h6 * (dx[0, i, j] + 2.0 * dx[1, i, j] + 2.0 * dx[2, i, j]
-                                                           + dx[3, i, j])  # fmt: skip
-            for j in range(m):
-                B[i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
-
-
-def _mat_into(out, P, Q, alpha, R, acc):
-    """``out = P (alpha Q) + R`` for ``P (n, n)``, ``Q (n, k)``, ``R (n, k)``: the sums of
-    :func:`vsa_envs.sim.compiled._mat_into` in the same order (``p`` ascending, then ``+ R``), row by row over ``j``
-    into ``acc (k,)``, skipping the terms of a zero ``P[i, p]`` (they add 0: the mechanical models' ``f_x`` is half
-    zeros). Bitwise the same sums for finite ``Q``."""
-    n, kk = Q.shape
-    for i in range(n):
-        for j in range(kk):
-            acc[j] = 0.0
-        for p in range(n):
-            w = P[i, p]
-            if w != 0.0:
-                for j in range(kk):
-                    acc[j] += w * (alpha * Q[p, j])
-        for j in range(kk):
-            out[i, j] = acc[j] + R[i, j]
+                B[i, j] = h * b[0, i, j]
 
 
 def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, jump_tr, jump_slot, rk4, want, c,
@@ -182,7 +133,7 @@ def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, 
 
 
 #: the template's functions, in dependency order
-TEMPLATE = (_mat_into, _step_jac, rollout_closed_loop)
+TEMPLATE = (_step_jac, rollout_closed_loop)
 _PRIVATE = dict(no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
@@ -228,7 +179,7 @@ def compile_rollout(kernels) -> Any:
     kernel_ns = base.linearize_rk4.py_func.__globals__
     tag = _tag(kernels)
     ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
-    for name in ("model_f", "model_jacobians", "model_jump"):
+    for name in ("model_f", "model_jacobians", "model_jump", "_rk4_jac_row"):
         ns[name] = kernel_ns[name]
     fns = {}
     for fn in TEMPLATE:

@@ -153,6 +153,9 @@ def jumps(
         uj = np.asarray(u)[jump_k(problem)]
     for j in range(K):
         tr = problem.phases[j].transition
+        if not np.all(np.isfinite(x_minus[j])):  # a diverged iterate: no jump (it is not defined there)
+            x_plus[j] = G[j] = np.nan
+            continue
         x_plus[j] = model.jump(tr, x_minus[j])
         if lin == "saltation":
             G[j] = saltation_matrix(model, tr, x_minus[j], uj[j], on_tangent="gamma")
@@ -207,11 +210,13 @@ def _rollout_sequential(
         ph = problem.phases[j]
         u[k] = _policy_row(xbar, ubar, l, L, alpha, lo, hi, x[k], k)
         xn = step(model, ph.mode, x[k], u[k], ph.dt)
+        if not np.all(np.isfinite(xn)):
+            return None
         if k + 1 == starts[j + 1] and j < K:
             x_minus[j] = xn
             xn = model.jump(ph.transition, xn)
-        if not np.all(np.isfinite(xn)):
-            return None
+            if not np.all(np.isfinite(xn)):
+                return None
         x[k + 1] = xn
     return Trajectory(x, x_minus, u)
 
@@ -344,7 +349,7 @@ def _first_nonfinite_step(problem: HybridProblem, u: Array) -> int:
     for j, ph in enumerate(problem.phases):
         for k in range(int(starts[j]), int(starts[j + 1])):
             xn = step(problem.model, ph.mode, x[k], np.clip(u[k], lo, hi), ph.dt)
-            if k + 1 == starts[j + 1] and ph.transition is not None:
+            if np.all(np.isfinite(xn)) and k + 1 == starts[j + 1] and ph.transition is not None:
                 xn = problem.model.jump(ph.transition, xn)
             if not np.all(np.isfinite(xn)):
                 return k

@@ -30,10 +30,14 @@ else:
 
 
 def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float = 120) -> subprocess.CompletedProcess:
-    """``python -m target args`` (``target`` a module) or ``python target args`` (a ``.py`` path)."""
+    """``python -m target args`` (``target`` a module) or ``python target args`` (a ``.py`` path).
+
+    Every CLI is quiet (issue 21 item 4): a ``RuntimeWarning`` (an overflow, an invalid value) in its output fails
+    the calling test, whatever the command's exit status."""
     kind = "path" if target.endswith(".py") else "module"
     env = dict(os.environ, MPLBACKEND="Agg")
-    return subprocess.run(
+    env.pop("PYTHONWARNINGS", None)  # Python's default filters: each warning printed once per place
+    res = subprocess.run(
         [sys.executable, "-c", _RUNNER, ",".join(block), kind, target, *args],
         cwd=ROOT,
         env=env,
@@ -41,3 +45,8 @@ def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float
         text=True,
         timeout=timeout,
     )
+    out = res.stdout + res.stderr
+    if "RuntimeWarning" in out:
+        at = out.index("RuntimeWarning")
+        raise AssertionError(f"{target} {' '.join(args)} printed a RuntimeWarning: ...{out[max(0, at - 300) : at + 200]}")
+    return res

@@ -613,3 +613,29 @@ def test_solve_with_the_compiled_rollout_takes_the_sequential_rollouts_steps() -
     assert res.converged and ref.converged and abs(res.cost - ref.cost) <= 1e-8 * ref.cost
     with pytest.raises(ValueError, match="rollout"):
         ILQROptions(rollout="bogus")
+
+
+def test_a_diverged_iterate_has_no_jump_and_warns_nothing() -> None:
+    """A Newton iterate or a rollout that diverged (NaN) reaches no jump map (issue 21 item 4: the MACCEPA grasp of
+    a NaN state printed "invalid value" RuntimeWarnings while planning): ``jumps`` gives NaN rows for it, the
+    finite rows their jump, and the rollouts return ``None`` as before."""
+    import warnings
+
+    from planners import core
+
+    problem, u0 = _robot_problems()[0]
+    nominal = core.rollout(problem, u0, method="sequential")
+    x_minus = np.array(nominal.x_minus)
+    x_minus[0] = np.nan
+    x_minus[1, :2] = np.inf, -np.inf  # inf - inf: "invalid value" in the grasp's re-basing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        x_plus, G = core.jumps(problem, x_minus)
+        ok_plus, ok_G = core.jumps(problem, nominal.x_minus)
+        assert len(x_plus) == 3 and np.isnan(x_plus[:2]).all() and np.isnan(G[:2]).all()
+        np.testing.assert_array_equal(x_plus[2], ok_plus[2])
+        np.testing.assert_array_equal(G[2], ok_G[2])
+        x0 = np.array(problem.x0)
+        x0[0] = np.nan
+        assert core.rollout_policy(problem, nominal, None, None, 1.0, x0=x0, method="sequential")[0] is None
+        assert core.rollout_policy(problem, nominal, None, None, 1.0, x0=x0, method="newton")[0] is None

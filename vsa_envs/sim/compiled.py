@@ -645,21 +645,68 @@ def step_batch(X, A, W, C, Qs, Rs, X_ref, act, lim, fcfg, icfg, modes, steps, ph
     return attend
 
 
-def _mat_into(out, P, Q, alpha, R):
-    """``out = P (alpha Q) + R`` for ``P (n, n)``, ``Q (n, k)``, ``R (n, k)`` (``R`` may be ``None``-like: pass
-    zeros)."""
-    n, k = Q.shape
+def _mat_into(out, P, Q, alpha, R, acc):
+    """``out = P (alpha Q) + R`` for ``P (n, n)``, ``Q (n, k)``, ``R (n, k)``, row by row over ``j`` into
+    ``acc (k,)`` (``p`` ascending, then ``+ R``), skipping the terms of a zero ``P[i, p]``: they add 0 (the
+    mechanical models' ``f_x`` is half zeros), so the sums are bitwise those of the full product for finite ``Q``."""
+    n, kk = Q.shape
     for i in range(n):
-        for j in range(k):
-            s = 0.0
-            for p in range(n):
-                s += P[i, p] * (alpha * Q[p, j])
-            out[i, j] = s + R[i, j]
+        for j in range(kk):
+            acc[j] = 0.0
+        for p in range(n):
+            w = P[i, p]
+            if w != 0.0:
+                for j in range(kk):
+                    acc[j] += w * (alpha * Q[p, j])
+        for j in range(kk):
+            out[i, j] = acc[j] + R[i, j]
+
+
+def _rk4_jac_row(mode, x, u, c, h, want, xn, A, B, k, y, a, b, dx, du, eye_dx, zeros, acc):
+    """One RK4 step of length ``h`` from ``x (n,)`` with ``u (m,)`` held into ``xn``, and when ``want`` the exact
+    Jacobians of the discrete map into ``A (n, n)``, ``B (n, m)`` (chain rule through the stages; the arithmetic of
+    :func:`vsa_envs.sim.integrators.rk4_with_jacobians`). The one compiled RK4 linearisation: :func:`linearize_rk4`
+    runs it on every row of a trajectory, the planner's compiled rollout (:mod:`planners._rollout`) at every node.
+    Scratch: ``k (4, n)``, ``y (n,)``, ``a, dx (4, n, n)``, ``b, du (4, n, m)``, ``eye_dx (n, n)``,
+    ``zeros (n, max(n, m))`` (zeros), ``acc (max(n, m),)``."""
+    n = x.shape[0]
+    m = u.shape[0]
+    model_f(mode, x, u, c, k[0])  # noqa: F821 - bound by compile_kernels
+    if want:
+        model_jacobians(mode, x, u, c, a[0], b[0])  # noqa: F821
+        for i in range(n):
+            for j in range(n):
+                dx[0, i, j] = a[0, i, j]
+            for j in range(m):
+                du[0, i, j] = b[0, i, j]
+    for s in range(1, 4):
+        w = 0.5 * h if s < 3 else h
+        for i in range(n):
+            y[i] = x[i] + w * k[s - 1, i]
+        model_f(mode, y, u, c, k[s])  # noqa: F821
+        if want:
+            model_jacobians(mode, y, u, c, a[s], b[s])  # noqa: F821
+            # dk_s/dx = a_s (I + w dk_{s-1}/dx), dk_s/du = a_s (w dk_{s-1}/du) + b_s
+            for i in range(n):
+                for j in range(n):
+                    eye_dx[i, j] = w * dx[s - 1, i, j] + (1.0 if i == j else 0.0)
+            _mat_into(dx[s], a[s], eye_dx, 1.0, zeros[:, :n], acc)
+            _mat_into(du[s], a[s], du[s - 1], w, b[s], acc)
+    h6 = h / 6.0
+    for i in range(n):
+        xn[i] = x[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+    if want:
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = (1.0 if i == j else 0.0) + h6 * (dx[0, i, j] + 2.0 * dx[1, i, j] + 2.0 * dx[2, i, j]
+                                                           + dx[3, i, j])  # fmt: skip
+            for j in range(m):
+                B[i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
 
 
 def linearize_rk4(mode, X, U, c, h, Xn, A, B):
     """The RK4 map and its exact Jacobians at every row of ``X (N, n)``, ``U (N, m)`` into ``Xn``, ``A (N, n, n)``,
-    ``B (N, n, m)``: :func:`vsa_envs.sim.integrators.rk4_with_jacobians` (chain rule through the stages)."""
+    ``B (N, n, m)``: :func:`_rk4_jac_row` row by row."""
     N, n = X.shape
     m = U.shape[1]
     k = np.empty((4, n))
@@ -670,41 +717,15 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
     du = np.empty((4, n, m))  # dk_i/du
     eye_dx = np.empty((n, n))
     zeros = np.zeros((n, max(n, m)))
+    acc = np.empty(max(n, m))
     for r in range(N):
-        x, u = X[r], U[r]
-        model_f(mode, x, u, c, k[0])  # noqa: F821
-        model_jacobians(mode, x, u, c, a[0], b[0])  # noqa: F821
-        for i in range(n):
-            for j in range(n):
-                dx[0, i, j] = a[0, i, j]
-            for j in range(m):
-                du[0, i, j] = b[0, i, j]
-        for s in range(1, 4):
-            w = 0.5 * h if s < 3 else h
-            for i in range(n):
-                y[i] = x[i] + w * k[s - 1, i]
-            model_f(mode, y, u, c, k[s])  # noqa: F821
-            model_jacobians(mode, y, u, c, a[s], b[s])  # noqa: F821
-            # dk_s/dx = a_s (I + w dk_{s-1}/dx), dk_s/du = a_s (w dk_{s-1}/du) + b_s
-            for i in range(n):
-                for j in range(n):
-                    eye_dx[i, j] = w * dx[s - 1, i, j] + (1.0 if i == j else 0.0)
-            _mat_into(dx[s], a[s], eye_dx, 1.0, zeros[:, :n])
-            _mat_into(du[s], a[s], du[s - 1], w, b[s])
-        h6 = h / 6.0
-        for i in range(n):
-            Xn[r, i] = x[i] + h6 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
-            for j in range(n):
-                A[r, i, j] = (1.0 if i == j else 0.0) + h6 * (dx[0, i, j] + 2.0 * dx[1, i, j] + 2.0 * dx[2, i, j]
-                                                               + dx[3, i, j])
-            for j in range(m):
-                B[r, i, j] = h6 * (du[0, i, j] + 2.0 * du[1, i, j] + 2.0 * du[2, i, j] + du[3, i, j])
+        _rk4_jac_row(mode, X[r], U[r], c, h, True, Xn[r], A[r], B[r], k, y, a, b, dx, du, eye_dx, zeros, acc)
 
 
 #: the template's functions, in dependency order
 TEMPLATE = (_add_disturbance, _field, _rk4_stages, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches,
             _first_event, _no_event, _watch_list, _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step,
-            step_batch, _mat_into, linearize_rk4)
+            step_batch, _mat_into, _rk4_jac_row, linearize_rk4)
 #: how numba compiles the template's functions (:func:`_jit_options`). Those that allocate nothing (all but
 #: linearize_rk4) compile without numba's reference counting (``_nrt=False``): an array view (``ws[0]``, ``X[b]``)
 #: or an array passed to a call then costs no atomic reference count (they were most of the step's time), and
