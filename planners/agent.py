@@ -106,7 +106,8 @@ class Plan:
         x: optimal trajectory ``x_opt``, (N+1, n); post-jump at a phase start.
         u: feedforward ``u_opt``, (N, m), physical units.
         L: feedback gains, (N, m, n).
-        cost: planned cost J (running + via-point + terminal) on the agent's model.
+        cost: planned cost J (running + via-point + terminal, + the task's time cost for a plan of
+            :meth:`OCAgent.from_env`) on the agent's model: what the env charges for the planned movement.
         converged: whether the iLQR reported convergence.
         status: the solver's status (``"converged"``, ``"stationary"``, ``"max_iter"``, ...; ``""`` unknown), and
             message: which test stopped the solve.
@@ -736,7 +737,9 @@ def _load_shipped(env: Any, key: dict[str, Any], mode: str, **overrides: Any) ->
 
 def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[Plan, float]:
     """Solve ``problem`` keeping the env's state limits (``state_low`` / ``state_high``) with a penalty
-    where they bind; the plan's cost is the task's J without the penalty."""
+    where they bind; the plan's cost is the task's J without the penalty, with the task's time cost at the plan's
+    phase durations (paper 2 eq. 39's ``w_T T``: the iLQR at fixed times leaves the constant out, the env charges
+    it when each phase ends), so that it is what the env charges for the planned movement."""
     lo = getattr(base, "state_low", None)
     hi = getattr(base, "state_high", None)
 
@@ -747,7 +750,10 @@ def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[
         result, weight = run(problem), 0.0
     else:
         result, weight = plan_within_limits(run, problem, lo, hi)
-    cost = trajectory_cost(problem, result.x, result.x_minus, result.u)[0] if weight else None
+    cost = float(trajectory_cost(problem, result.x, result.x_minus, result.u)[0] if weight else result.cost)
+    task = base.task
+    if isinstance(task, MultiPhaseTask):  # a plan of one cycle: that cycle's phases (task.first_cycle())
+        cost += float(task.time_weights[: problem.n_phases] @ np.asarray(problem.durations, dtype=np.float64))
     return Plan.from_result(result, problem, cost), weight
 
 

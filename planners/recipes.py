@@ -471,16 +471,6 @@ def _episode(agent: Any, env: Any) -> dict[str, Any]:
             "hops": info.get("hops"), "steps": n, "events": events}  # fmt: skip
 
 
-def planned_cost(agent: Any) -> float:
-    """The plan's J with the task's time cost at the plan's own durations (``w_T T_1`` of the brachiation): what
-    the plan expects the env to charge for the movement it plans (per cycle, for a plan of one cycle)."""
-    task = agent.task
-    if not isinstance(task, MultiPhaseTask):
-        return float(agent.plan.cost)
-    planned = task.first_cycle() if agent.cycle is not None else task
-    return float(agent.plan.cost) + planned.time_cost(np.diff(agent.plan.phase_starts) * agent.dt)
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m planners.recipes --rebuild [ID ...]``: run each id's recipe at default parameters and write its
     shipped plan; ``--check``: say for each id whether ``from_env`` loads the shipped plan and how long it takes;
@@ -526,8 +516,8 @@ def main(argv: list[str] | None = None) -> int:
                 ep = _episode(agent, env)
                 tic = time.perf_counter() - tic - wall
                 hops = "" if ep["hops"] is None else f", hops {ep['hops']}"
-                per = f"per cycle, x {ep['hops']} hops = {ep['hops'] * planned_cost(agent):.6g}" if ep["hops"] else ""
-                print(f"{env_id}: closed loop J {ep['J']:.6g} against the plan's {planned_cost(agent):.6g} {per} "
+                per = f"per cycle, x {ep['hops']} hops = {ep['hops'] * agent.plan.cost:.6g}" if ep["hops"] else ""
+                print(f"{env_id}: closed loop J {ep['J']:.6g} against the plan's {agent.plan.cost:.6g} {per} "
                       f"(incl. its time cost), success {ep['success']}, failure {ep['failure']}, "
                       f"{ep['events']} events{hops}, {ep['steps']} steps in {tic:.0f} s", flush=True)  # fmt: skip
         env.close()

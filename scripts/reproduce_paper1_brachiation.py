@@ -267,7 +267,7 @@ def agents(fast: bool, recs: list, T_loco: float, T_swing: float, swing_plan: IL
         agent = OCAgent.from_env(env, u_init=u_init)
         J, ok, t_grasp, failure, n_steps = _episode(env, agent)
         w = float(u.task.time_weight)
-        planned = agent.plan.cost + w * T
+        planned = agent.plan.cost  # w_T T included (the plan counts what the env charges)
         case = f"OC agent closed loop, {name}"
         grid = f"{env_id}, T = {T} s, dt = {u.task.dt:.6f}, event-based grasp (closest approach)"
         start = "agent's iLQR from our T* plan" if warm is not None else "agent's iLQR from u = 0"

@@ -167,7 +167,7 @@ def run_env(times, u_plan, starts_plan, dt, switching, substeps, opt):
         J -= reward
         grasps += [ev for ev in info.get("events", ()) if ev.transition is not None]
         done = terminated or truncated
-    plan_J = agent.plan.cost + base.task.time_cost(base.task.durations)
+    plan_J = agent.plan.cost  # w_T T_1 included
     model = base.model
     misses = []
     for ev in grasps:

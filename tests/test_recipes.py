@@ -59,8 +59,8 @@ def test_brachiation_vsa_from_env_loads_the_shipped_plan_and_grasps_all_bars():
     assert info["success"], info.get("failure")
     assert grasps == 4
     # the grasps fire at the closest approach inside the capture disc, not where the plan arrives (issue 19 item 3):
-    # J 37.8 against the plan's 21.7 when the plans were built
-    assert recipes.planned_cost(agent) < J < 2.5 * recipes.planned_cost(agent)
+    # J 44.38 against the plan's 21.73 (w_T T_1 = 20.2 included) when the plans were built
+    assert agent.plan.cost < J < 2.5 * agent.plan.cost
 
 
 def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():
@@ -71,7 +71,7 @@ def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():
     J, _, info = _episode(agent, env)
     assert info["success"], info.get("failure")
     assert info["hops"] == 10
-    assert J == pytest.approx(10 * recipes.planned_cost(agent), rel=0.1)  # +2.7 % over 100 hops when built
+    assert J == pytest.approx(10 * agent.plan.cost, rel=0.1)  # +2.7 % over 100 hops when built
 
 
 @pytest.mark.slow

@@ -1,0 +1,64 @@
+"""The plan's J is what the env charges (issue 19 items 3 and 4): on every registered id the closed loop of
+``OCAgent.from_env`` from the nominal start pays minus its return = the plan's J (running, via-point, terminal
+and time costs), to the tolerance measured for that id, and a test per id says which.
+
+The gaps left are those of the event-based switches inside a control step (issue 19 item 3): measured when the
+tolerances were set (x 1.5, rounded up), the env against the plan:
+
+| id | plan J | env J | rel. |
+|---|---|---|---|
+| PendulumTrack-v0 | 5.65781 | 5.65781 | 8e-9 |
+| PendulumVSA-v0 | 0.144819 | 0.144818 | -2e-6 |
+| LinearSwitching-v0 | 6.58992 | 6.61747 | +0.418 % (the switches fire inside a step; the rest of the step holds the old phase's command) |
+| Brachiation-v0 | 0.00693326 | 0.00686304 | -1.01 % (the grasp at the closest approach, 0.8 ms after the plan's T) |
+| BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
+| BrachiationVSA-v0 | 21.7342 | 44.3763 | +104 %: expected to fail, see below |
+| HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122950 | +2.5 % (per cycle: the plan is one cycle, run hop after hop) |
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+
+import vsa_envs  # noqa: F401  (registers the ids)
+from planners.agent import OCAgent
+
+#: |J env - J plan| / J plan allowed per id (measured x 1.5, see the module docstring)
+REL = {
+    "vsa_envs/PendulumTrack-v0": 1e-7,
+    "vsa_envs/PendulumVSA-v0": 5e-6,
+    "vsa_envs/LinearSwitching-v0": 0.0065,
+    "vsa_envs/Brachiation-v0": 0.016,
+    "vsa_envs/BrachiationSwingUp-v0": 5e-5,
+    "vsa_envs/BrachiationVSA-v0": 0.01,  # issue 19 item 3's goal, not met: the strict xfail below
+    "vsa_envs/HopperVSA-v0": 0.04,
+}
+#: ids whose closed loop does not pay the plan's J yet (strict: the test fails when they start to)
+KNOWN_GAP = {
+    "vsa_envs/BrachiationVSA-v0": "the plan reaches bar 3 at 5.2 m/s 15 mm before it and ~0 at the planned switch; "
+    "the closed loop is 2 mm ahead and the grasp fires at the closest approach 6.6 ms early at 0.47 m/s, a via cost "
+    "of 22 (issue 19 item 3: plans that arrive slowly, or a grasp model the planner knows)",
+}
+
+
+def _episode(env, agent):
+    obs, _ = env.reset(seed=0)
+    J, info = 0.0, {}
+    while True:
+        obs, r, terminated, truncated, info = env.step(agent.predict(obs)[0])
+        J -= float(r)
+        if terminated or truncated:
+            return J, info
+
+
+@pytest.mark.parametrize("env_id", sorted(REL))
+def test_the_closed_loop_pays_the_plans_J(env_id: str, request: pytest.FixtureRequest) -> None:
+    if env_id in KNOWN_GAP:
+        request.applymarker(pytest.mark.xfail(reason=KNOWN_GAP[env_id], strict=True))
+    env = gym.make(env_id, **({"n_hops": 10} if "Hopper" in env_id else {}))
+    agent = OCAgent.from_env(env)
+    J, info = _episode(env, agent)
+    assert info.get("success", True) and info.get("failure") is None, info.get("failure")
+    planned = agent.plan.cost * (info["hops"] if info.get("hops") else 1)  # a hopper plan is one cycle
+    assert J == pytest.approx(planned, rel=REL[env_id])
