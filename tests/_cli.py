@@ -33,8 +33,11 @@ def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float
     """``python -m target args`` (``target`` a module) or ``python target args`` (a ``.py`` path).
 
     Every CLI is quiet (issue 21 item 4): a ``RuntimeWarning`` (an overflow, an invalid value) in its output fails
-    the calling test, whatever the command's exit status."""
+    the calling test, whatever the command's exit status. And it writes into no tracked file, nor any new file
+    outside the git-ignored folders (``outputs/``, caches), unless the test asked it to (issue 21 item 3): ``git
+    status`` after the command shows no entry that it did not show before."""
     kind = "path" if target.endswith(".py") else "module"
+    before = _git_status()
     env = dict(os.environ, MPLBACKEND="Agg")
     env.pop("PYTHONWARNINGS", None)  # Python's default filters: each warning printed once per place
     res = subprocess.run(
@@ -45,8 +48,21 @@ def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float
         text=True,
         timeout=timeout,
     )
+    after = _git_status()
+    if before is not None and after is not None and after - before:
+        raise AssertionError(f"{target} {' '.join(args)} wrote into the checkout: {sorted(after - before)}")
     out = res.stdout + res.stderr
     if "RuntimeWarning" in out:
         at = out.index("RuntimeWarning")
         raise AssertionError(f"{target} {' '.join(args)} printed a RuntimeWarning: ...{out[max(0, at - 300) : at + 200]}")
     return res
+
+
+def _git_status() -> set[str] | None:
+    """The entries of ``git status --porcelain`` of the checkout (``None`` outside a git checkout)."""
+    try:
+        res = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return set(res.stdout.splitlines()) if res.returncode == 0 else None

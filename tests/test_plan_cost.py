@@ -2,18 +2,19 @@
 ``OCAgent.from_env`` from the nominal start pays minus its return = the plan's J (running, via-point, terminal
 and time costs), to the tolerance measured for that id, and a test per id says which.
 
-The gaps left are those of the event-based switches inside a control step (issue 19 item 3): measured when the
-tolerances were set (x 1.5, rounded up), the env against the plan:
+The gaps left are those of the event-based switches inside a control step (issue 19 item 3; the agent applies
+the next phase's law through a switch due inside a step, :meth:`planners.agent.OCAgent._multiphase_control`):
+measured when the tolerances were set (x 1.5, rounded up), the env against the plan:
 
 | id | plan J | env J | rel. |
 |---|---|---|---|
 | PendulumTrack-v0 | 5.65781 | 5.65781 | 8e-9 |
 | PendulumVSA-v0 | 0.144819 | 0.144818 | -2e-6 |
-| LinearSwitching-v0 | 6.58992 | 6.61747 | +0.418 % (the switches fire inside a step; the rest of the step holds the old phase's command) |
+| LinearSwitching-v0 | 6.58992 | 6.58863 | -0.0196 % (+0.418 % when the rest of a step with a switch held the old phase's command) |
 | Brachiation-v0 | 0.00693326 | 0.00686304 | -1.01 % (the grasp at the closest approach, 0.8 ms after the plan's T) |
 | BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
-| BrachiationVSA-v0 | 21.7342 | 44.3763 | +104 %: expected to fail, see below |
-| HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122950 | +2.5 % (per cycle: the plan is one cycle, run hop after hop) |
+| BrachiationVSA-v0 | 21.7342 | 45.5502 | +110 %: expected to fail, see below |
+| HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122822 | +2.42 % (per cycle: the plan is one cycle, run hop after hop) |
 """
 
 from __future__ import annotations
@@ -28,11 +29,11 @@ from planners.agent import OCAgent
 REL = {
     "vsa_envs/PendulumTrack-v0": 1e-7,
     "vsa_envs/PendulumVSA-v0": 5e-6,
-    "vsa_envs/LinearSwitching-v0": 0.0065,
+    "vsa_envs/LinearSwitching-v0": 3e-4,
     "vsa_envs/Brachiation-v0": 0.016,
     "vsa_envs/BrachiationSwingUp-v0": 5e-5,
     "vsa_envs/BrachiationVSA-v0": 0.01,  # issue 19 item 3's goal, not met: the strict xfail below
-    "vsa_envs/HopperVSA-v0": 0.04,
+    "vsa_envs/HopperVSA-v0": 0.037,
 }
 #: ids whose closed loop does not pay the plan's J yet (strict: the test fails when they start to)
 KNOWN_GAP = {
@@ -62,3 +63,30 @@ def test_the_closed_loop_pays_the_plans_J(env_id: str, request: pytest.FixtureRe
     assert info.get("success", True) and info.get("failure") is None, info.get("failure")
     planned = agent.plan.cost * (info["hops"] if info.get("hops") else 1)  # a hopper plan is one cycle
     assert J == pytest.approx(planned, rel=REL[env_id])
+
+
+def test_a_switch_due_inside_a_step_gets_the_next_phases_law() -> None:
+    """At the step that starts at a phase's planned end the agent applies the next phase's first node at the state
+    the jump will give (the env switches on the guard, inside that step); a step earlier, the phase's own last
+    node; the end of a plan of one cycle (the hopper's lift-off) holds its last node."""
+    import numpy as np
+
+    env = gym.make("vsa_envs/LinearSwitching-v0")
+    agent = OCAgent.from_env(env)
+    plan, dt, model = agent.plan, agent.dt, agent.model
+    s0, e0 = int(plan.phase_starts[0]), int(plan.phase_starts[1])
+    tr = agent.task.phases[0].transition
+    x = plan.x[e0 - 1] + 0.01
+    due = agent._multiphase_control(x[None], np.array([0]), np.array([(e0 - s0) * dt]))[0]
+    want = plan.control(np.array([e0]), np.asarray(model.jump(tr, x))[None])[0]
+    np.testing.assert_array_equal(due, model.control_jump(tr, want))
+    before = agent._multiphase_control(x[None], np.array([0]), np.array([(e0 - 1 - s0) * dt]))[0]
+    np.testing.assert_array_equal(before, plan.control(np.array([e0 - 1]), x[None])[0])
+
+    hop = gym.make("vsa_envs/HopperVSA-v0", n_hops=2)
+    agent = OCAgent.from_env(hop)
+    plan = agent.plan
+    s1, e1 = int(plan.phase_starts[1]), int(plan.phase_starts[2])
+    x = plan.x[e1 - 1]
+    held = agent._multiphase_control(x[None], np.array([1]), np.array([(e1 - s1) * agent.dt]))[0]
+    np.testing.assert_array_equal(held, plan.control(np.array([e1 - 1]), x[None])[0])

@@ -59,7 +59,7 @@ def test_brachiation_vsa_from_env_loads_the_shipped_plan_and_grasps_all_bars():
     assert info["success"], info.get("failure")
     assert grasps == 4
     # the grasps fire at the closest approach inside the capture disc, not where the plan arrives (issue 19 item 3):
-    # J 44.38 against the plan's 21.73 (w_T T_1 = 20.2 included) when the plans were built
+    # J 45.55 against the plan's 21.73 (w_T T_1 = 20.2 included) when the plans were built
     assert agent.plan.cost < J < 2.5 * agent.plan.cost
 
 
