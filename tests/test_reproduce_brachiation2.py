@@ -95,6 +95,7 @@ def test_full_run(tmp_path) -> None:
     ev = "OC agent, env switching=event"
     assert "substeps 2" in _get(recs, ev, "J (env)")["settings"]
     # every bar on the event-based env (the held servo command mirrored with the grasp's flip, control_jump);
-    # measured: J_env = 44.52 vs J_plan = 32.32, the grasps at the closest approach inside the disc
+    # measured: J_env = 44.25 vs J_plan = 32.32, the grasps at the closest approach inside the disc (44.52 before
+    # the agent's law through a switch due inside a step, issue 19 item 3)
     assert _get(recs, ev, "bars reached (of 4)")["ours"] == 4
-    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.3774, abs=0.002)
+    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.3688, abs=0.002)
