@@ -80,7 +80,8 @@ ALGOS = ("sac", "ppo")
 
 
 #: config fields that are not SB3 constructor keywords
-_NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping")
+_NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping",
+            "capture_radius")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
@@ -110,6 +111,7 @@ class SACConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
+    capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_envs: int = 1
 
     def sb3_kwargs(self) -> dict[str, Any]:
@@ -137,6 +139,7 @@ class PPOConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
+    capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
 
     def sb3_kwargs(self) -> dict[str, Any]:
         return _sb3_kwargs(self)

@@ -7,7 +7,10 @@ first): mean J, success rate (:func:`baselines.compare.episode_success`) and the
 reached. It keeps the best model by (success rate, then J) as SB3's ``EvalCallback`` does by reward, saves the
 latest state (model, SAC's replay buffer, the curve) so that the run resumes where it stopped when the same command
 is run again, and writes ``run.json`` with the budget, the wall time and the plateau test (the best evaluation J of
-the last 20 % of the budget improves on the J at 80 % by less than 5 %).
+the last 20 % of the budget improves on the J at 80 % by less than 5 %). A run resumed with other ``--set`` values
+(a curriculum: ``--set capture_radius=0.15`` for the first million steps of a brachiator, then the env's own
+disc) records each stage's settings and the step it started at in ``run.json``'s ``stages``; the evaluations are
+always on the registered env's own task.
 
 Files, under ``<out>/<EnvName>_<algo>_seed<K>/``: ``best.zip``, ``latest.zip`` (+ ``replay_buffer.pkl`` for SAC),
 ``curve.csv`` (``timesteps, J_mean, J_std, success, reached, episodes``) and ``run.json``. ``--out`` defaults to
@@ -141,6 +144,11 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
         model.save(best_path)  # the untrained policy is the best seen so far
     best = max(curve, key=lambda e: (e.success, -e.J_mean)) if curve else None
     wall = float(meta.get("train_wall_time_s", 0.0))
+    # each invocation's settings from the step it started at (a curriculum resumes with other --set values)
+    stages = list(meta.get("stages", []))
+    stage = {"from_timesteps": int(model.num_timesteps), "overrides": dict(overrides)}
+    if not stages or stages[-1]["overrides"] != stage["overrides"]:
+        stages.append(stage)
     while model.num_timesteps < cfg.total_timesteps:
         chunk = min(eval_every, cfg.total_timesteps - model.num_timesteps)
         t0 = time.perf_counter()
@@ -159,7 +167,7 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
             "timesteps_done": int(model.num_timesteps), "train_wall_time_s": round(wall, 1),
             "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1), "vec_env": vec_env,
             "eval_seed": HELD_OUT_SEED, "eval_episodes": eval_episodes,
-            "best": vars(best), "plateau": plateau(curve, cfg.total_timesteps),
+            "best": vars(best), "plateau": plateau(curve, cfg.total_timesteps), "stages": stages,
             "hyperparams": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cfg).items()},
             "command": "python -m baselines.long_run " + shlex.join(sys.argv[1:]),
             "curve": [vars(e) for e in curve],

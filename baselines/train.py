@@ -235,6 +235,7 @@ def make_train_env(
         raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     if vec_env == "native":
         return _make_native_train_env(env_id, cfg, seed)
+    env_kwargs = train_env_kwargs(cfg)
 
     def wrap(env: gym.Env) -> gym.Env:
         env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
@@ -248,8 +249,17 @@ def make_train_env(
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
         kw = {"vec_env_cls": SubprocVecEnv, "vec_env_kwargs": {"start_method": start_method}}
-        return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, **kw)
-    return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap)
+        return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, env_kwargs=env_kwargs, **kw)
+    return make_vec_env(env_id, n_envs=cfg.n_envs, seed=seed, wrapper_class=wrap, env_kwargs=env_kwargs)
+
+
+def train_env_kwargs(cfg: SACConfig | PPOConfig) -> dict[str, Any]:
+    """The ``gym.make`` keywords of the training envs (not of the evaluation ones): a capture radius of the grasp
+    other than the env's (``cfg.capture_radius > 0``; a curriculum: train with a larger disc, then resume with the
+    env's own, :mod:`baselines.long_run`)."""
+    if cfg.capture_radius > 0:
+        return {"params": {"capture_radius": float(cfg.capture_radius)}}
+    return {}
 
 
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
@@ -257,7 +267,8 @@ def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecGripperShaping, VecScaleReward
 
     registered_env_ids()
-    venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point",
+                        **train_env_kwargs(cfg))
     start = None
     if cfg.init_q_std or cfg.init_qdot_std:
         start = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, venv.template.coordinate_indices)

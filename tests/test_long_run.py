@@ -43,3 +43,38 @@ def test_a_run_resumes_where_it_stopped_and_keeps_its_best_checkpoint(tmp_path) 
     best = min((e for e in meta["curve"]), key=lambda e: (-e["success"], e["J_mean"]))
     assert meta["best"] == best and meta["plateau"]["plateau"] is not None
     assert len((folder / "curve.csv").read_text().splitlines()) == 4
+    assert [s["from_timesteps"] for s in meta["stages"]] == [0]  # one stage: the same settings resumed
+
+
+@pytest.mark.parametrize("vec_env", ["dummy", "native"])
+def test_a_capture_radius_curriculum_reaches_the_training_envs_only(vec_env: str) -> None:
+    """``capture_radius`` (training only) widens the training envs' grasp disc; the evaluation env is the
+    registered one (5 cm on Brachiation-v0)."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+
+    from baselines.hyperparams import config_for
+    from baselines.train import make_train_env
+
+    cfg = config_for("vsa_envs/Brachiation-v0", "ppo", n_envs=2, capture_radius=0.15)
+    assert "capture_radius" not in cfg.sb3_kwargs()
+    env = make_train_env("vsa_envs/Brachiation-v0", cfg, 0, vec_env)
+    radii = env.get_attr("model") if vec_env == "dummy" else None
+    if vec_env == "dummy":
+        assert [m.params.capture_radius for m in radii] == [0.15, 0.15]
+    else:  # the wrappers' .venv down to the package's vector env
+        inner = env
+        while not hasattr(inner, "template"):
+            inner = inner.venv
+        assert inner.template.model.params.capture_radius == 0.15
+    env.close()
+    assert gym.make("vsa_envs/Brachiation-v0").unwrapped.model.params.capture_radius == 0.05
+
+
+def test_a_resumed_run_with_other_settings_records_its_stage(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    kw = dict(out=tmp_path, eval_every=128, eval_episodes=1, say=lambda s: None, n_envs=1, n_steps=64,
+              batch_size=64, n_epochs=1)
+    run("vsa_envs/PendulumTrack-v0", "ppo", 0, 128, **kw)
+    meta = run("vsa_envs/PendulumTrack-v0", "ppo", 0, 256, **{**kw, "ent_coef": 0.01})
+    assert [(s["from_timesteps"], s["overrides"].get("ent_coef")) for s in meta["stages"]] == [(0, None), (128, 0.01)]
