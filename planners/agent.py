@@ -783,11 +783,13 @@ def _load_shipped(env: Any, key: dict[str, Any], mode: str, **overrides: Any) ->
     return agent
 
 
-def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[Plan, float]:
+def _plan(problem: Any, base: Any, u_init: Array | None, options: Any, scored: Any = None) -> tuple[Plan, float]:
     """Solve ``problem`` keeping the env's state limits (``state_low`` / ``state_high``) with a penalty
     where they bind; the plan's cost is the task's J without the penalty, with the task's time cost at the plan's
     phase durations (paper 2 eq. 39's ``w_T T``: the iLQR at fixed times leaves the constant out, the env charges
-    it when each phase ends), so that it is what the env charges for the planned movement."""
+    it when each phase ends), so that it is what the env charges for the planned movement. ``scored``: the
+    problem whose J the plan reports when ``problem`` adds planner-side terms to it (a recipe's shaping; the same
+    phases and steps); default ``problem``."""
     lo = getattr(base, "state_low", None)
     hi = getattr(base, "state_high", None)
 
@@ -798,7 +800,10 @@ def _plan(problem: Any, base: Any, u_init: Array | None, options: Any) -> tuple[
         result, weight = run(problem), 0.0
     else:
         result, weight = plan_within_limits(run, problem, lo, hi)
-    cost = float(trajectory_cost(problem, result.x, result.x_minus, result.u)[0] if weight else result.cost)
+    if weight or scored is not None:
+        cost = float(trajectory_cost(problem if scored is None else scored, result.x, result.x_minus, result.u)[0])
+    else:
+        cost = float(result.cost)
     task = base.task
     if isinstance(task, MultiPhaseTask):  # a plan of one cycle: that cycle's phases (task.first_cycle())
         cost += float(task.time_weights[: problem.n_phases] @ np.asarray(problem.durations, dtype=np.float64))

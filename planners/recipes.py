@@ -70,6 +70,7 @@ __all__ = [
     "CycleRecipe",
     "SingleSolve",
     "SwingRecipe",
+    "approach_problem",
     "code_fingerprint",
     "plan_key",
     "recipe_for",
@@ -115,11 +116,20 @@ class SwingRecipe:
             every swing of the MACCEPA arm ends near its bar); ``None``, or a task with another number of phases:
             the task's own.
         time_path: the complete problem is then solved along the line from ``start_times`` to the task's times, at
-            these fractions of the way, each from the last (resampled); the plan is the one of the lowest J
+            these fractions of the way rounded to the task's step ``dt`` (the env's control grid), each from the
+            last (resampled); the plan is the one of the lowest J
             (``w_T T_1`` included) on the way, which stops where J rises. An event-based env switches at the
             grasps, whatever the plan's times: the task's times are the schedule that ends a swing as missed
             (``GRASP_GRACE`` times its duration), and with the assumed weights the arm reaches the bars 0.40 m
             and 0.44 m off at paper 2's optimised durations (0.779 s, 0.767 s) only 10 and 6 cm off.
+        approach_window, approach_weight: the plan is solved once more, warm-started, with the gripper's speed
+            squared weighted ``approach_weight`` (s/m^2, per second) over the last ``approach_window`` s of each
+            grasped swing (:func:`approach_problem`, a planner-side term: the plan's J stays the task's). Without
+            it the plan reached bar 3 at 5.2 m/s 15 mm before it and stopped there in the last 10 ms, so the
+            event-based grasp (the closest approach inside the capture disc) fired 6.6 ms early at 0.47 m/s and the
+            closed loop paid 45.6 against the plan's 21.7 (planned off the env's grid, too); with it, on the grid,
+            the plan's J is 21.96 and the closed loop's 22.06, +0.49 % (``tests/test_plan_cost.py``).
+            ``approach_weight = 0``: none.
         max_iter, tol_cost, alphas: the iLQR settings of every solve.
     """
 
@@ -132,6 +142,8 @@ class SwingRecipe:
     individual: bool = True
     start_times: tuple[float, ...] | None = (2.0, 2.6, 3.1, 3.75)
     time_path: tuple[float, ...] = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0)
+    approach_window: float = 0.05
+    approach_weight: float = 10.0
     max_iter: int = 3000
     tol_cost: float = 1e-6
     alphas: tuple[float, ...] = SWING_ALPHAS
@@ -178,6 +190,7 @@ class SwingRecipe:
         t_task = np.cumsum(target.durations)
         t_start = t_task if self.start_times is None or len(self.start_times) != target.n_phases \
             else np.asarray(self.start_times, dtype=np.float64)  # fmt: skip
+        t_start = _on_grid(t_start, target.dt)
         planned = target.with_switch_times(t_start)
         problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         if self.individual:
@@ -196,8 +209,12 @@ class SwingRecipe:
             print(f"  complete at {np.round(t_start, 4)}: J {best[0]:.6g}, {res.iterations} it, {res.status}",
                   flush=True)  # fmt: skip
         if not np.allclose(t_start, t_task):
+            tried = {tuple(t_start)}
             for s in self.time_path:
-                times = t_task if s >= 1.0 else t_start + s * (t_task - t_start)
+                times = _on_grid(t_task if s >= 1.0 else t_start + s * (t_task - t_start), target.dt)
+                if tuple(times) in tried:
+                    continue
+                tried.add(tuple(times))
                 p = task_problem(model, target.with_switch_times(times), x0=x0, integrator=integrator, u_min=u_lo,
                                  u_max=u_hi)  # fmt: skip
                 res = solve(p, u_init=resample_controls(res.u, res.phase_starts, p.phase_starts), options=opt)
@@ -208,7 +225,41 @@ class SwingRecipe:
                     break
                 best = (J(res, p), p, res)
         _, problem, res = best
-        return _plan(problem, base, res.u, opt)
+        plan, weight = _plan(problem, base, res.u, opt)
+        if self.approach_weight > 0:  # from the converged plan (from res.u the swings end in another optimum,
+            # J 22.27, whose bar-3 grasp is too fast)
+            shaped = approach_problem(problem, model, self.approach_window, self.approach_weight)
+            return _plan(shaped, base, plan.u, opt, scored=problem)
+        return plan, weight
+
+
+def _on_grid(times: Array, dt: float) -> Array:
+    """Switching times rounded to the env's control grid: a plan whose phases step at ``dt_j != dt`` (a phase of
+    0.779 s in 78 steps of 9.987 ms) runs on the env's steps of ``dt`` out of time (the recipe's time path planned
+    off the grid until issue 19 item 3; its bar-3 grasp came 6.6 ms early)."""
+    return np.round(np.asarray(times, dtype=np.float64) / dt) * dt
+
+
+def approach_problem(problem: Any, model: Any, window: float, weight: float) -> Any:
+    """``problem`` with the gripper's speed squared, ``weight |dy/dt|^2`` (per second), added to the running cost
+    of the last ``window`` s of every phase that ends in a switch (:class:`vsa_envs.costs.WindowedRunningCost` on
+    the model's ``gripper`` output of the phase's mode): the brachiator arrives slowly on each bar it grasps."""
+    import functools
+    from dataclasses import replace
+
+    from vsa_envs.costs import TaskSpaceStateCost, WindowedRunningCost
+
+    W = np.diag([0.0, 0.0, float(weight), float(weight)])  # gripper (y_x, y_y, y_x', y_y'): the speed only
+    ends = problem.t0 + np.cumsum(problem.durations)
+    phases = list(problem.phases)
+    for j, ph in enumerate(phases[:-1]):
+        speed = TaskSpaceStateCost(functools.partial(model.gripper, ph.mode),
+                                   functools.partial(model.gripper_jacobian, ph.mode), W, np.zeros(4))  # fmt: skip
+        t_end = float(ends[j])
+        # the window's nodes: those of the phase's last `window` s (its end node is the next phase's first)
+        phases[j] = replace(ph, running_cost=WindowedRunningCost(ph.running_cost, speed, t_end - window - 1e-9 * ph.dt,
+                                                                 t_end - 0.5 * ph.dt))  # fmt: skip
+    return replace(problem, phases=tuple(phases))
 
 
 @dataclass(frozen=True)

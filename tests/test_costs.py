@@ -86,3 +86,32 @@ def test_task_initial_state_uses_its_initial_extra() -> None:
     np.testing.assert_allclose(task.with_frequency(3.0).initial_state()[2], 20.0)
     with pytest.raises(ValueError):
         PeriodicTrackingTask(PeriodicPrimitive.sine(1.0, 1.0), Q=1.0, R=1.0, state_dim=2, initial_extra=(1.0,))
+
+
+def test_windowed_running_cost_adds_its_state_cost_inside_the_window_only() -> None:
+    """:class:`WindowedRunningCost` (a planner's shaping term): the base cost everywhere, plus the state cost for
+    ``t_from <= t < t_to``; its derivatives against finite differences (on a linear output: the Gauss-Newton
+    Hessian is exact), and batched over times across the window's edges."""
+    from vsa_envs.costs import TaskSpaceStateCost, WindowedRunningCost
+
+    base = QuadraticRunningCost(np.diag([1.0, 2.0, 0.5]), np.diag([0.1, 0.3]))
+    M = np.array([[1.0, 0.5, 0.0], [0.0, 2.0, -1.0]])
+    extra = TaskSpaceStateCost(lambda x: x @ M.T, lambda x: np.broadcast_to(M, np.shape(x)[:-1] + M.shape),
+                               np.diag([3.0, 4.0]), np.array([0.2, -0.1]))  # fmt: skip
+    c = WindowedRunningCost(base, extra, 0.4, 0.6)
+    rng = np.random.default_rng(1)
+    fd = lambda fn, z: fd_jacobian(fn, z, eps=1e-2)
+    for t in (0.39, 0.4, 0.5, 0.6):
+        x, u = rng.normal(size=3), rng.normal(size=2)
+        inside = 0.4 <= t < 0.6
+        assert c.cost(x, u, t) == pytest.approx(base.cost(x, u, t) + (extra.cost(x) if inside else 0.0), rel=1e-14)
+        d = c.derivatives(x, u, t)
+        np.testing.assert_allclose(d.l_x, fd(lambda z: c.cost(z, u, t), x), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(d.l_u, fd(lambda v: c.cost(x, v, t), u), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(d.l_xx, fd(lambda z: c.derivatives(z, u, t).l_x, x), atol=1e-9)
+        np.testing.assert_allclose(d.l_ux, base.derivatives(x, u, t).l_ux)
+    X, U, T = rng.normal(size=(5, 3)), rng.normal(size=(5, 2)), np.linspace(0.3, 0.7, 5)
+    np.testing.assert_allclose(c.cost(X, U, T), [c.cost(X[k], U[k], T[k]) for k in range(5)], rtol=1e-14)
+    assert c.derivatives(X, U, T).l_xx.shape == (5, 3, 3)
+    with pytest.raises(ValueError, match="window"):
+        WindowedRunningCost(base, extra, 0.6, 0.4)

@@ -13,7 +13,7 @@ measured when the tolerances were set (x 1.5, rounded up), the env against the p
 | LinearSwitching-v0 | 6.58992 | 6.58863 | -0.0196 % (+0.418 % when the rest of a step with a switch held the old phase's command) |
 | Brachiation-v0 | 0.00693326 | 0.00686304 | -1.01 % (the grasp at the closest approach, 0.8 ms after the plan's T) |
 | BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
-| BrachiationVSA-v0 | 21.7342 | 45.5502 | +110 %: expected to fail, see below |
+| BrachiationVSA-v0 | 21.9560 | 22.0639 | +0.49 % (+110 % before its recipe planned on the env's grid and slowed down on the bars) |
 | HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122822 | +2.42 % (per cycle: the plan is one cycle, run hop after hop) |
 """
 
@@ -32,15 +32,12 @@ REL = {
     "vsa_envs/LinearSwitching-v0": 3e-4,
     "vsa_envs/Brachiation-v0": 0.016,
     "vsa_envs/BrachiationSwingUp-v0": 5e-5,
-    "vsa_envs/BrachiationVSA-v0": 0.01,  # issue 19 item 3's goal, not met: the strict xfail below
+    "vsa_envs/BrachiationVSA-v0": 0.0075,
     "vsa_envs/HopperVSA-v0": 0.037,
 }
-#: ids whose closed loop does not pay the plan's J yet (strict: the test fails when they start to)
-KNOWN_GAP = {
-    "vsa_envs/BrachiationVSA-v0": "the plan reaches bar 3 at 5.2 m/s 15 mm before it and ~0 at the planned switch; "
-    "the closed loop is 2 mm ahead and the grasp fires at the closest approach 6.6 ms early at 0.47 m/s, a via cost "
-    "of 22 (issue 19 item 3: plans that arrive slowly, or a grasp model the planner knows)",
-}
+#: ids whose closed loop does not pay the plan's J yet, with why (strict xfails: the test fails when they start to);
+#: none since BrachiationVSA-v0's recipe plans on the env's grid with an approach cost (issue 19 item 3)
+KNOWN_GAP: dict[str, str] = {}
 
 
 def _episode(env, agent):

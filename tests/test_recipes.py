@@ -58,9 +58,9 @@ def test_brachiation_vsa_from_env_loads_the_shipped_plan_and_grasps_all_bars():
     J, grasps, info = _episode(agent, env)
     assert info["success"], info.get("failure")
     assert grasps == 4
-    # the grasps fire at the closest approach inside the capture disc, not where the plan arrives (issue 19 item 3):
-    # J 45.55 against the plan's 21.73 (w_T T_1 = 20.2 included) when the plans were built
-    assert agent.plan.cost < J < 2.5 * agent.plan.cost
+    # the grasps fire at the closest approach inside the capture disc; the plan arrives slowly (its approach cost)
+    # on the env's grid: J 22.06 against the plan's 21.96 (w_T T_1 = 20.2 included) when the plans were built
+    assert J == pytest.approx(agent.plan.cost, rel=0.0075)
 
 
 def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():

@@ -25,6 +25,7 @@ __all__ = [
     "RunningDerivatives",
     "SpringForceRunningCost",
     "StateCost",
+    "WindowedRunningCost",
     "TaskSpaceStateCost",
 ]
 
@@ -282,3 +283,48 @@ class SpringForceRunningCost:
             l_uu=np.broadcast_to(2.0 * self.R1, batch + (m, m)),
             l_ux=np.zeros(batch + (m, n)),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class WindowedRunningCost:
+    """``h(x, u, t) = base(x, u, t) + [t_from <= t < t_to] extra(x)``: a running cost plus a state cost charged per
+    second inside a time window (absolute times, as the running costs are evaluated).
+
+    A planner's shaping term rather than a task's: e.g. the MACCEPA swing recipe's approach cost, the gripper's
+    speed squared over the last 50 ms of each swing (:class:`planners.recipes.SwingRecipe`), so that the plan
+    arrives slowly on the bar and a grasp at the closest approach, a few ms off the planned instant, costs what
+    the plan expects. :meth:`derivatives` adds ``extra``'s (``l_x``, ``l_xx``; a Gauss-Newton ``l_xx`` stays PSD)
+    inside the window.
+
+    Attributes:
+        base: the running cost outside the window and under it.
+        extra: the state cost added inside the window (per second: it is integrated like ``base``).
+        t_from, t_to: the window (s), ``t_from < t_to``.
+    """
+
+    base: RunningCost
+    extra: StateCost
+    t_from: float
+    t_to: float
+
+    def __post_init__(self) -> None:
+        a, b = float(self.t_from), float(self.t_to)
+        if not (np.isfinite(a) and np.isfinite(b) and a < b):
+            raise ValueError(f"the window must be finite with t_from < t_to, got ({self.t_from!r}, {self.t_to!r})")
+        object.__setattr__(self, "t_from", a)
+        object.__setattr__(self, "t_to", b)
+
+    def _inside(self, t: Array | float) -> Array:
+        t = np.asarray(t, dtype=np.float64)
+        return ((t >= self.t_from) & (t < self.t_to)).astype(np.float64)
+
+    def cost(self, x: Array, u: Array, t: Array | float) -> Array:
+        """``(..., n), (..., m), (...) -> (...)``."""
+        return self.base.cost(x, u, t) + self._inside(t) * self.extra.cost(x)
+
+    def derivatives(self, x: Array, u: Array, t: Array | float) -> RunningDerivatives:
+        d = self.base.derivatives(x, u, t)
+        w = self._inside(t)
+        l_x, l_xx = self.extra.derivatives(x)
+        return RunningDerivatives(d.l_x + w[..., None] * l_x, d.l_u, d.l_xx + w[..., None, None] * l_xx, d.l_uu,
+                                  d.l_ux)  # fmt: skip
