@@ -38,7 +38,7 @@ import numpy as np
 
 from baselines.hyperparams import ALGOS, config_for, registered_env_ids
 
-__all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "run", "run_dir"]
+__all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "run", "run_dir", "ship"]
 
 #: the seed of the held-out evaluation starts (the final evaluation of ``baselines.train`` uses 1000, its learning
 #: curves 2000; training starts come from the training seed's generators)
@@ -181,6 +181,42 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
     return meta
 
 
+def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int = 10) -> dict[str, Any]:
+    """Ship a run's best checkpoint as the env's default model: copy ``<folder>/best.zip`` to ``<out>/<EnvName>_<algo>
+    .zip`` and record it in ``<out>/manifest.json`` (:func:`baselines.train.update_manifest`) with the run's budget,
+    wall time, stages, plateau test and best held-out evaluation, and the final evaluation of
+    :func:`baselines.train.evaluate_cost` (seed 1000, as ``baselines.train`` evaluates). Returns the record."""
+    import platform
+    import shutil
+
+    from stable_baselines3 import PPO, SAC
+
+    from baselines.train import evaluate_cost, model_path, update_manifest
+
+    folder = Path(folder)
+    meta = json.loads((folder / "run.json").read_text())
+    env_id, algo = meta["env"], meta["algo"]
+    dest = model_path(env_id, algo, out)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(folder / "best.zip", dest)
+    model = (SAC if algo == "sac" else PPO).load(dest, device="cpu")
+    mean, std = evaluate_cost(model, env_id, eval_episodes)
+    best = meta["best"]
+    record = {
+        "env": env_id, "algo": algo, "seed": meta["seed"], "total_timesteps": int(best["timesteps"]),
+        "train_wall_time_s": meta["train_wall_time_s"], "steps_per_s": meta["steps_per_s"],
+        "vec_env": meta.get("vec_env", "dummy"), "hyperparams": meta["hyperparams"],
+        "eval_episodes": eval_episodes, "eval_cost_mean": mean, "eval_cost_std": std,
+        "file": dest.relative_to(Path(out)).as_posix(), "size_kb": round(dest.stat().st_size / 1024, 1),
+        "command": meta["command"],
+        "long_run": {"run": folder.as_posix(), "budget": meta["total_timesteps"], "steps_done": meta["timesteps_done"],
+                     "best": best, "plateau": meta["plateau"], "stages": meta.get("stages", [])},
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1",
+    }  # fmt: skip
+    update_manifest(out, record)
+    return record
+
+
 def _value(text: str) -> Any:
     try:
         return json.loads(text)
@@ -190,21 +226,32 @@ def _value(text: str) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.long_run", description=__doc__.split("\n")[0])
-    parser.add_argument("--env", required=True, metavar="ID", help="registered id, e.g. vsa_envs/Brachiation-v0")
-    parser.add_argument("--algo", required=True, choices=ALGOS)
+    parser.add_argument("--env", metavar="ID", help="registered id, e.g. vsa_envs/Brachiation-v0")
+    parser.add_argument("--algo", choices=ALGOS)
     parser.add_argument("--seed", type=int, default=0, help="training seed")
-    parser.add_argument("--timesteps", type=float, required=True, help="total budget in env steps")
+    parser.add_argument("--timesteps", type=float, help="total budget in env steps")
     parser.add_argument("--eval-every", type=float, default=100_000, help="env steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=10, help="held-out starts per evaluation")
     parser.add_argument("--vec-env", choices=("dummy", "subproc", "native"), default="dummy")
     parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"folder of the runs (default {DEFAULT_OUT})")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a hyperparameter of baselines.hyperparams (JSON value), e.g. n_envs=16")
+    parser.add_argument("--ship", metavar="RUN", help="ship the run folder RUN's best.zip as the env's default model "
+                        "into --to (and its manifest) instead of training")  # fmt: skip
+    parser.add_argument("--to", default="outputs/models", help="--ship's model folder (default outputs/models; "
+                        "baselines/models ships it with the package)")  # fmt: skip
     args = parser.parse_args(argv)
     from baselines.reporting import require
 
     require("torch", "training")
     require("stable_baselines3", "training")
+    if args.ship:
+        rec = ship(args.ship, args.to)
+        print(f"{rec['file']} in {args.to}: {rec['env']} {rec['algo']} seed {rec['seed']}, best at "
+              f"{rec['total_timesteps']} steps, eval J {rec['eval_cost_mean']:.4g} +- {rec['eval_cost_std']:.2g}")
+        return 0
+    if args.env is None or args.algo is None or args.timesteps is None:
+        parser.error("--env, --algo and --timesteps are required (or --ship RUN)")
     overrides = {}
     for item in args.set:
         key, sep, value = item.partition("=")

@@ -71,7 +71,8 @@ def test_shipped_model_loads_and_acts(env_id, algo):
     path = baselines.shipped_model_path(env_id, algo)
     assert path.exists(), f"missing shipped model {path}"
     manifest = json.loads((baselines.MODELS_DIR / "manifest.json").read_text())
-    assert path.name in manifest and manifest[path.name]["command"].startswith("python -m baselines.train")
+    assert path.name in manifest and manifest[path.name]["command"].startswith(
+        ("python -m baselines.train", "python -m baselines.long_run"))
     model = baselines.load(env_id, algo)
     env = gym.make(env_id)
     assert model.observation_space.shape == env.observation_space.shape

@@ -78,3 +78,19 @@ def test_a_resumed_run_with_other_settings_records_its_stage(tmp_path) -> None:
     run("vsa_envs/PendulumTrack-v0", "ppo", 0, 128, **kw)
     meta = run("vsa_envs/PendulumTrack-v0", "ppo", 0, 256, **{**kw, "ent_coef": 0.01})
     assert [(s["from_timesteps"], s["overrides"].get("ent_coef")) for s in meta["stages"]] == [(0, None), (128, 0.01)]
+
+
+def test_shipping_a_run_copies_its_best_model_and_records_it(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from baselines.long_run import ship
+
+    kw = dict(out=tmp_path / "runs", eval_every=128, eval_episodes=1, say=lambda s: None, n_envs=1, n_steps=64,
+              batch_size=64, n_epochs=1)
+    meta = run("vsa_envs/PendulumTrack-v0", "ppo", 3, 128, **kw)
+    folder = run_dir(tmp_path / "runs", "vsa_envs/PendulumTrack-v0", "ppo", 3)
+    rec = ship(folder, tmp_path / "models", eval_episodes=1)
+    assert (tmp_path / "models" / "PendulumTrack-v0_ppo.zip").read_bytes() == (folder / "best.zip").read_bytes()
+    manifest = json.loads((tmp_path / "models" / "manifest.json").read_text())
+    assert manifest["PendulumTrack-v0_ppo.zip"] == rec and rec["seed"] == 3
+    assert rec["long_run"]["best"] == meta["best"] and rec["total_timesteps"] == meta["best"]["timesteps"]
+    assert (tmp_path / "models" / "manifest.md").exists()
