@@ -19,6 +19,8 @@ measured when the tolerances were set (x 1.5, rounded up), the env against the p
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import pytest
 
@@ -55,8 +57,10 @@ def test_the_closed_loop_pays_the_plans_J(env_id: str, request: pytest.FixtureRe
     if env_id in KNOWN_GAP:
         request.applymarker(pytest.mark.xfail(reason=KNOWN_GAP[env_id], strict=True))
     env = gym.make(env_id, **({"n_hops": 10} if "Hopper" in env_id else {}))
-    agent = OCAgent.from_env(env)
-    J, info = _episode(env, agent)
+    with warnings.catch_warnings():  # planning and running every id is quiet (issue 21 item 4)
+        warnings.simplefilter("error", RuntimeWarning)
+        agent = OCAgent.from_env(env)
+        J, info = _episode(env, agent)
     assert info.get("success", True) and info.get("failure") is None, info.get("failure")
     planned = agent.plan.cost * (info["hops"] if info.get("hops") else 1)  # a hopper plan is one cycle
     assert J == pytest.approx(planned, rel=REL[env_id])
