@@ -59,7 +59,11 @@ is). What was tried on ``Brachiation-v0`` (PPO, seed 0, 150k steps; eval J of 5 
 J 7110, no grasp; plus ``gripper_shaping = 1000`` (potential-based shaping ``Phi = -1000 |gripper - bar|``,
 :class:`baselines.train.GripperShaping`, which keeps the optimal policy): training return -5.0e3 at 100k
 steps. Those two are the brachiators' settings, with the budget of 300k PPO and 30k SAC steps (2 x the
-pendulums' wall time: a brachiation step costs ~4x a pendulum step).
+pendulums' wall time: a brachiation step costs ~4x a pendulum step). Since the failure charge (issue 21) a miss
+costs 1e4 whatever the approach, and PPO with these settings found no grasp in 6M steps (seeds 0-1); with a grasp
+curriculum, ``capture_radius`` (training only: the training envs' disc 0.15 m, then 0.08 m, then the env's 0.05 m,
+resumed stages of ``baselines.long_run``), it grasps on 10/10 held-out starts from 0.9M steps on
+(``baselines/models/BUDGET.md``).
 
 The hopper (``HopperVSA-v0``, 1 ms steps, a hop every ~490 steps, 100 hops per episode): ``gamma = 0.998`` (a
 horizon of ~500 steps, one hop), ``reward_scale = 0.01`` (a fall was charged 10 per hop not completed, up to
