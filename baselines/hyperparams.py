@@ -178,8 +178,10 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
         # searched (baselines/tuning/PendulumVSA-v0_ppo.json): its best trial did worse at the final budget, kept
         "ppo": {},
     },
-    **{env_id: _BRACHIATION for env_id in (
-        "vsa_envs/Brachiation-v0", "vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
+    # PPO on Brachiation-v0: the long runs' settings (16 native envs, 256-step rollouts; the shipped models add the
+    # capture-radius curriculum of baselines/models/BUDGET.md, which long_run's stages record)
+    "vsa_envs/Brachiation-v0": {**_BRACHIATION, "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256}},
+    **{env_id: _BRACHIATION for env_id in ("vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
     "vsa_envs/HopperVSA-v0": _HOPPER,
 }
 

@@ -181,10 +181,12 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
     return meta
 
 
-def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int = 10) -> dict[str, Any]:
+def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int = 10,
+         as_seed: bool = False) -> dict[str, Any]:  # fmt: skip
     """Ship a run's best checkpoint as the env's default model: copy ``<folder>/best.zip`` to ``<out>/<EnvName>_<algo>
-    .zip`` and record it in ``<out>/manifest.json`` (:func:`baselines.train.update_manifest`) with the run's budget,
-    wall time, stages, plateau test and best held-out evaluation, and the final evaluation of
+    .zip`` (``as_seed``: to the training seed's ``<out>/seeds/<EnvName>_<algo>_seed<K>.zip``, which the benchmark's
+    cells of seed ``K`` run) and record it in ``<out>/manifest.json`` (:func:`baselines.train.update_manifest`) with
+    the run's budget, wall time, stages, plateau test and best held-out evaluation, and the final evaluation of
     :func:`baselines.train.evaluate_cost` (seed 1000, as ``baselines.train`` evaluates). Returns the record."""
     import platform
     import shutil
@@ -196,7 +198,7 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
     folder = Path(folder)
     meta = json.loads((folder / "run.json").read_text())
     env_id, algo = meta["env"], meta["algo"]
-    dest = model_path(env_id, algo, out)
+    dest = model_path(env_id, algo, out, int(meta["seed"]) if as_seed else None)
     dest.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(folder / "best.zip", dest)
     model = (SAC if algo == "sac" else PPO).load(dest, device="cpu")
@@ -240,13 +242,15 @@ def main(argv: list[str] | None = None) -> int:
                         "into --to (and its manifest) instead of training")  # fmt: skip
     parser.add_argument("--to", default="outputs/models", help="--ship's model folder (default outputs/models; "
                         "baselines/models ships it with the package)")  # fmt: skip
+    parser.add_argument("--as-seed", action="store_true", help="--ship as the training seed's model "
+                        "(seeds/<EnvName>_<algo>_seed<K>.zip) instead of the default one")  # fmt: skip
     args = parser.parse_args(argv)
     from baselines.reporting import require
 
     require("torch", "training")
     require("stable_baselines3", "training")
     if args.ship:
-        rec = ship(args.ship, args.to)
+        rec = ship(args.ship, args.to, as_seed=args.as_seed)
         print(f"{rec['file']} in {args.to}: {rec['env']} {rec['algo']} seed {rec['seed']}, best at "
               f"{rec['total_timesteps']} steps, eval J {rec['eval_cost_mean']:.4g} +- {rec['eval_cost_std']:.2g}")
         return 0

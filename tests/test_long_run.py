@@ -94,3 +94,5 @@ def test_shipping_a_run_copies_its_best_model_and_records_it(tmp_path) -> None:
     assert manifest["PendulumTrack-v0_ppo.zip"] == rec and rec["seed"] == 3
     assert rec["long_run"]["best"] == meta["best"] and rec["total_timesteps"] == meta["best"]["timesteps"]
     assert (tmp_path / "models" / "manifest.md").exists()
+    rec = ship(folder, tmp_path / "models", eval_episodes=1, as_seed=True)
+    assert rec["file"] == "seeds/PendulumTrack-v0_ppo_seed3.zip" and (tmp_path / "models" / rec["file"]).exists()

@@ -8,8 +8,8 @@
 vsa_envs/Brachiation-v0:
   n_timesteps: 300000
   policy: MlpPolicy
-  n_envs: 4
-  n_steps: 1024
+  n_envs: 16
+  n_steps: 256
   batch_size: 256
   gae_lambda: 0.95
   gamma: 0.995
