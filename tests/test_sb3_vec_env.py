@@ -115,13 +115,19 @@ def test_pendulum_equals_dummy_vec_env_with_randomised_parameters() -> None:
 
 
 def test_brachiation_equals_dummy_vec_env_across_misses() -> None:
-    """A 0.2 s swing that misses (``missed_switch`` at 2T, a failure): terminations; a time limit at that very
-    step: terminated and truncated at once, ``TimeLimit.truncated = False``."""
+    """A 0.2 s swing that misses (``missed_switch`` after ``GRASP_GRACE`` T, a failure): terminations; a time
+    limit at that very step: terminated and truncated at once, ``TimeLimit.truncated = False``."""
     assert _compare(BRACHIATION, 2, 85, _random, T=0.2)["terminated"] >= 4
-    env = gym.make(BRACHIATION, T=0.2, max_episode_steps=41)
+    env = gym.make(BRACHIATION, T=0.2)
     env.reset(seed=0)
-    assert [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(41)][-1] == (True, True)
-    assert _compare(BRACHIATION, 2, 45, _random, T=0.2, max_episode_steps=41) == {"terminated": 2, "truncated": 0}
+    n = 1
+    while not env.step(np.zeros(1, dtype=np.float32))[2]:  # the step of the miss, with zero action
+        n += 1
+    assert n == 26  # 1.25 T = 0.25 s of swing, then the miss
+    env = gym.make(BRACHIATION, T=0.2, max_episode_steps=n)
+    env.reset(seed=0)
+    assert [env.step(np.zeros(1, dtype=np.float32))[2:4] for _ in range(n)][-1] == (True, True)
+    assert _compare(BRACHIATION, 2, n + 4, _random, T=0.2, max_episode_steps=n) == {"terminated": 2, "truncated": 0}
 
 
 def test_hopper_equals_dummy_vec_env_across_falls_events_and_the_limit() -> None:
