@@ -18,7 +18,8 @@ Python paths (the parallel Newton rollout and the sequential one).
 
 The functions of :data:`TEMPLATE` call the kernels by the global names ``model_f``, ``model_jacobians`` and
 ``model_jump`` (and the env step's ``_rk4_jac_row``); :func:`compile_rollout` compiles one copy per robot with
-those names bound to the robot's compiled kernels, cached on disk under a tag that hashes the template's and the kernels' code (the env step's scheme:
+those names bound to the robot's compiled kernels, cached on disk under a tag that hashes the template's and the
+kernels' code (the env step's scheme:
 :mod:`vsa_envs.sim.compiled`).
 """
 

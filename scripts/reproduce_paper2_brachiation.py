@@ -49,7 +49,8 @@ iterations to J = 32.33 with the grasps 0.1 mm / 0.001 m/s, 10.3 mm / 0.002 m/s,
 (all inside the disc, below the speed limit). Closed loop with time switching the env scores it to 1e-9
 (substeps 1). With grasp events (default 2 substeps) it reaches **4 of 4 bars**, J_env = 44.25 against 32.32
 (+37 %: the grasps fire at the closest approach inside the disc, where the via-point cost differs from the
-planned arrival's; 44.52 before the agent applied the next phase's law through a switch due inside a step). That needs the held servo command mirrored with the grasp's coordinate flip
+planned arrival's; 44.52 before the agent applied the next phase's law through a switch due inside a step). That
+needs the held servo command mirrored with the grasp's coordinate flip
 (``qm1 -> -qm1``; ``MACCEPABrachiator.control_jump``): without it the env drove servo 1 to the mirror of its
 target for the rest of the grasp's step and reached 2 of 4. One step of the time optimisation: J = 23.62 at T =
 (1.996, 2.596, 3.122, 3.772) s (a 2 % longer third swing lets the arm reach bar 3 nearly at rest). These moved

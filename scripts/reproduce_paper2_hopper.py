@@ -41,8 +41,9 @@ optimisation beats the individual one (J 0.011977 at T_1 = 0.41002, T_f = 0.4899
 0.011992 vs 0.012049), T_1 stays at 0.410 s, the two cycles' trajectories, commands and stiffness profiles are
 alike (paper: "similar"), and on the event-based env the complete-cycle controller runs all 200 hops while the
 individual one fails (after 1 hop: its stance feedback pulls on the ground, the env's normal-force rule; after 5
-by the leg angle without that rule) and the open loop after 8; the passive gait is unstable (31 strides for
-y0' + 1e-3, 57 for -1e-3). What moves with the assumed weights: the absolute J (0.012 vs 1.624), the ratio
+by the leg angle without that rule) and the open loop after 9 (8 before the agent applied the next phase's law
+from a switch due inside a step); the passive gait is unstable (31 strides for y0' + 1e-3, 57 for -1e-3). What
+moves with the assumed weights: the absolute J (0.012 vs 1.624), the ratio
 (1.006 vs 1.038), the stance (0.0799 s vs 0.077: our optimum sits at the passive stance, 0.0804 s), the
 individual's failure hop (1-5 vs 25), and the **pushes**: the complete-cycle controller does not survive paper 2's
 pushes, nor 10 % of them (a +-1e-5 start perturbation grows ~1.5x a hop in closed loop; the feedback gains, up to

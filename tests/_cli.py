@@ -54,7 +54,8 @@ def run_cli(target: str, *args: str, block: tuple[str, ...] = (), timeout: float
     out = res.stdout + res.stderr
     if "RuntimeWarning" in out:
         at = out.index("RuntimeWarning")
-        raise AssertionError(f"{target} {' '.join(args)} printed a RuntimeWarning: ...{out[max(0, at - 300) : at + 200]}")
+        context = out[max(0, at - 300) : at + 200]
+        raise AssertionError(f"{target} {' '.join(args)} printed a RuntimeWarning: ...{context}")
     return res
 
 

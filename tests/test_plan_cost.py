@@ -10,10 +10,10 @@ measured when the tolerances were set (x 1.5, rounded up), the env against the p
 |---|---|---|---|
 | PendulumTrack-v0 | 5.65781 | 5.65781 | 8e-9 |
 | PendulumVSA-v0 | 0.144819 | 0.144818 | -2e-6 |
-| LinearSwitching-v0 | 6.58992 | 6.58863 | -0.0196 % (+0.418 % when the rest of a step with a switch held the old phase's command) |
+| LinearSwitching-v0 | 6.58992 | 6.58863 | -0.0196 % (+0.418 % holding the old phase's command through a switch) |
 | Brachiation-v0 | 0.00693326 | 0.00686304 | -1.01 % (the grasp at the closest approach, 0.8 ms after the plan's T) |
 | BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
-| BrachiationVSA-v0 | 21.9560 | 22.0639 | +0.49 % (+110 % before its recipe planned on the env's grid and slowed down on the bars) |
+| BrachiationVSA-v0 | 21.9560 | 22.0639 | +0.49 % (+110 % before its recipe planned on the grid, slowly on the bars) |
 | HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122822 | +2.42 % (per cycle: the plan is one cycle, run hop after hop) |
 """
 

@@ -53,7 +53,8 @@ def test_fast_run_records(tmp_path) -> None:
     assert _get(recs, f"OC agent, complete cycle, {ENV}", hops)["ours"] == 100
     assert _get(recs, f"OC agent, individual, {ENV}", hops)["ours"] == 1  # measured: negative normal force
     assert _get(recs, f"OC agent, individual, {ENV}, no normal-force rule", hops)["ours"] == 5  # leg angle
-    assert _get(recs, f"OC agent, complete cycle, open loop, {ENV}", hops)["ours"] == 8
+    # the open loop: 9 (8 before the agent applied the stance feedforward from the touchdown step on)
+    assert _get(recs, f"OC agent, complete cycle, open loop, {ENV}", hops)["ours"] == 9
     # the passive gait is unstable (models.md §5 item 15: ~30 strides for +1e-3 m/s)
     assert _get(recs, "passive gait (models.md 4.8, polished)", "strides until failure, y0' +0.001 m/s")["ours"] == 31
     assert _get(recs, f"passive command, {ENV}", "hops completed (of 100), y0' +1e-3 m/s")["ours"] == 31
