@@ -473,9 +473,13 @@ def code_fingerprint(model: Any) -> str:
     paths = [str(here / f) for f in dict.fromkeys((*_PLANNER_FILES, *private))] + [str(root / f) for f in _MODEL_FILES]
     if model_file is not None:
         paths.append(str(Path(model_file).resolve()))
-    tree = ast.parse(inspect.getsource(agent._plan))
-    _strip_docstrings(tree)
-    extra = ast.dump(tree, include_attributes=False)
+    try:
+        tree = ast.parse(inspect.getsource(agent._plan))
+    except (OSError, SyntaxError):  # the file changed under a running process (its old line numbers): the bytecode
+        extra = repr((agent._plan.__code__.co_code, agent._plan.__code__.co_consts))  # (no shipped plan matches it)
+    else:
+        _strip_docstrings(tree)
+        extra = ast.dump(tree, include_attributes=False)
     return _fingerprint_of(tuple(paths), extra)
 
 
