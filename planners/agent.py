@@ -174,8 +174,12 @@ class Plan:
         the phase's start node plus the nearest step, held at the phase's last step once it is over."""
         phase = np.asarray(phase, dtype=np.int64)
         start, end = self.phase_starts[phase], self.phase_starts[phase + 1]
-        k = start + np.rint(np.asarray(phase_time, dtype=np.float64) / dt).astype(np.int64)
-        return np.minimum(np.maximum(k, start), end - 1)
+        return np.minimum(np.maximum(start + self.steps_into(phase_time, dt), start), end - 1)
+
+    @staticmethod
+    def steps_into(phase_time: Array, dt: float) -> Array:
+        """The nearest whole number of steps ``(B,)`` in ``phase_time`` (B,) s (not held at the phase's end)."""
+        return np.rint(np.asarray(phase_time, dtype=np.float64) / dt).astype(np.int64)
 
     def shifted(self, k: int) -> Array:
         """The feedforward shifted ``k`` steps left, wrapped periodically: warm start for a re-plan."""
@@ -537,10 +541,9 @@ class OCAgent:
         plan = self.plan
         plan_phase = phase if self.cycle is None else np.mod(phase, self.cycle)
         feedback = self.mode == "closed_loop"
-        start, end = plan.phase_starts[plan_phase], plan.phase_starts[plan_phase + 1]
-        k_raw = start + np.rint(np.asarray(phase_time, dtype=np.float64) / self.dt).astype(np.int64)
-        u = plan.control(np.minimum(np.maximum(k_raw, start), end - 1), x, feedback=feedback)
-        due = np.flatnonzero(k_raw == end)
+        u = plan.control(plan.index(plan_phase, phase_time, self.dt), x, feedback=feedback)
+        length = plan.phase_starts[plan_phase + 1] - plan.phase_starts[plan_phase]
+        due = np.flatnonzero(plan.steps_into(phase_time, self.dt) == length)  # the step at the phase's planned end
         for b in due:
             j = int(phase[b])
             tr = self.task.phases[j].transition

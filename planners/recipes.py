@@ -307,7 +307,7 @@ class CycleRecipe:
                       f"{out.iterations} steps, {out.status}", flush=True)
         times = np.cumsum(prob.durations)
         if self.on_grid:
-            times = np.round(times / cycle.dt) * cycle.dt
+            times = _on_grid(times, cycle.dt)
         on = cycle.with_switch_times(times)
         final = task_problem(model, on, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         u_init = resample_controls(res.u, res.phase_starts, final.phase_starts)
