@@ -85,13 +85,15 @@ ALGOS = ("sac", "ppo")
 
 #: config fields that are not SB3 constructor keywords
 _NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping",
-            "capture_radius")
+            "capture_radius", "n_hops", "log_std_init")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
     """The SB3 constructor keywords of a config: its fields less :data:`_NOT_SB3`, plus ``policy_kwargs``."""
     kw = {k: v for k, v in asdict(cfg).items() if k not in _NOT_SB3}
     kw["policy_kwargs"] = {"net_arch": list(cfg.net_arch)}
+    if getattr(cfg, "log_std_init", 0.0):  # SB3's ActorCriticPolicy default is 0.0: passed only when set
+        kw["policy_kwargs"]["log_std_init"] = float(cfg.log_std_init)
     return kw
 
 
@@ -116,6 +118,7 @@ class SACConfig:
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
+    n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     n_envs: int = 1
 
     def sb3_kwargs(self) -> dict[str, Any]:
@@ -144,6 +147,8 @@ class PPOConfig:
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
+    n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
+    log_std_init: float = 0.0  # SB3 default: the policy's initial log standard deviation (policy_kwargs)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         return _sb3_kwargs(self)

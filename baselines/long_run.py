@@ -66,12 +66,13 @@ class Evaluation:
 
 
 def evaluate(model: Any, env_id: str, episodes: int, timesteps: int, seed: int = HELD_OUT_SEED) -> Evaluation:
-    """:class:`Evaluation` of ``model`` on the registered ``env_id`` (its own cost, no shaping, no scaling)."""
-    from baselines.compare import episode_success, rollout
+    """:class:`Evaluation` of ``model`` on the registered ``env_id`` (its own cost, no shaping, no scaling), with the
+    benchmark's episode keywords (``baselines.compare.ENV_KWARGS``: the hopper's 10 hops)."""
+    from baselines.compare import ENV_KWARGS, episode_success, rollout
     from baselines.train import perturbed_initial_states
 
     registered_env_ids()
-    env = gym.make(env_id)
+    env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
     J, ok, reached = [], [], []
     for i, x0 in enumerate(perturbed_initial_states(env, episodes, seed)):
         r = rollout(env, model, x0, seed + i)

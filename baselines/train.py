@@ -256,10 +256,13 @@ def make_train_env(
 def train_env_kwargs(cfg: SACConfig | PPOConfig) -> dict[str, Any]:
     """The ``gym.make`` keywords of the training envs (not of the evaluation ones): a capture radius of the grasp
     other than the env's (``cfg.capture_radius > 0``; a curriculum: train with a larger disc, then resume with the
-    env's own, :mod:`baselines.long_run`)."""
+    env's own, :mod:`baselines.long_run`) and the hopper's hops per episode (``cfg.n_hops > 0``)."""
+    kwargs: dict[str, Any] = {}
     if cfg.capture_radius > 0:
-        return {"params": {"capture_radius": float(cfg.capture_radius)}}
-    return {}
+        kwargs["params"] = {"capture_radius": float(cfg.capture_radius)}
+    if cfg.n_hops > 0:
+        kwargs["n_hops"] = int(cfg.n_hops)
+    return kwargs
 
 
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
@@ -282,9 +285,12 @@ def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
 
 def evaluate_cost(model: Any, env_id: str, n_episodes: int = 10, seed: int = 1000) -> tuple[float, float]:
     """Mean and std of the true episode cost ``J = -return`` (unscaled env) over ``n_episodes``
-    episodes from :func:`perturbed_initial_states` (the nominal start first)."""
+    episodes from :func:`perturbed_initial_states` (the nominal start first), with the benchmark's episode keywords
+    (``baselines.compare.ENV_KWARGS``: the hopper's 10 hops)."""
+    from baselines.compare import ENV_KWARGS
+
     registered_env_ids()
-    env = gym.make(env_id)
+    env = gym.make(env_id, **ENV_KWARGS.get(env_id, {}))
     costs = []
     for i, x0 in enumerate(perturbed_initial_states(env, n_episodes, seed)):
         obs, _ = env.reset(seed=seed + i, options={"state": x0})

@@ -16,14 +16,13 @@ costs are always those of the problem's ``vsa_envs`` objects. Shapes (``N`` step
 Three forward rollouts give the same trajectory (to round-off):
 
 * ``sequential``: one integrator step after the other (the definition), in numpy;
-* ``compiled`` (opt-in, ``ILQROptions(rollout="compiled")``; a model whose kernels have Jacobians, the numba
+* ``compiled`` (the default, ``ILQROptions(rollout="compiled")``; a model whose kernels have Jacobians, the numba
   backend): the same steps in one compiled call per rollout (:mod:`planners._rollout`: the feedback law with
   clipping, the RK4 or Euler step and its Jacobians, the time-based switches and their jumps, node by node);
   on these CPUs it beats Newton, which needs at least one linearisation of the whole trajectory and more
-  (BrachiationVSA-v0's four swings: ~16 instead of ~350 ms per iteration). Not the default: it equals the
-  sequential rollout to round-off, not Newton's iterates, and paper 2's brachiation reproduction moves with
-  round-off (issue 20);
-* ``parallel`` (default; ``newton``): Newton's method on the whole trajectory at once. The residuals
+  (BrachiationVSA-v0's four swings: ~7 instead of ~150 ms per iteration). It equals the sequential rollout to
+  round-off. A model without compiled Jacobians (a plug-in robot of plain numpy methods) runs Newton instead;
+* ``parallel`` (``newton``): Newton's method on the whole trajectory at once. The residuals
   ``x_{k+1} - Delta(F(x_k, u_k))`` are evaluated with one batched integrator call per phase, and the
   Newton correction is the linear recursion of the linearised hybrid system (a compiled kernel).
   The first guess is the linear prediction of the nominal's linearisation, so near convergence one
@@ -236,27 +235,29 @@ def _with_linearization(problem: HybridProblem, traj: Trajectory) -> Trajectory:
     return traj._replace(A=A, B=B, G=G)
 
 
-#: the rollout methods: "parallel" (Newton, the default), "newton" (the same), "compiled" (one compiled call where the
-#: model has compiled kernels with Jacobians, else Newton), "sequential" (the step-by-step numpy definition)
+#: the rollout methods: "compiled" (the default: one compiled call where the model has compiled kernels with
+#: Jacobians, else Newton), "parallel" (Newton), "newton" (the same), "sequential" (the step-by-step numpy definition)
 ROLLOUT_METHODS = ("parallel", "compiled", "newton", "sequential")
 
 
-def uses_compiled_rollout(problem: HybridProblem, method: str = "parallel", backend: str = "auto") -> bool:
+def uses_compiled_rollout(problem: HybridProblem, method: str = "compiled", backend: str = "auto") -> bool:
     """Whether :func:`rollout` and :func:`rollout_policy` with ``method`` run the compiled forward pass
     (:mod:`planners._rollout`): ``method == "compiled"``, a numba backend, and a model that runs its kernels with
-    Jacobians (:func:`vsa_envs.models.hybrid.runs_kernels`). Opt-in: its trajectories equal the sequential numpy
-    rollout's to round-off, not the Newton rollout's (accepted at residuals of ``newton_tol``), and paper 2's
-    brachiation reproduction is round-off sensitive (issue 20: two of its results better, two worse)."""
+    Jacobians (:func:`vsa_envs.models.hybrid.runs_kernels`). Its trajectories equal the sequential numpy rollout's
+    to round-off (the Newton rollout's are accepted at residuals of ``newton_tol``)."""
     if method != "compiled" or backend == "numpy":
         return False
     return _rollout.available(problem.model)
 
 
 def _rollout_compiled(
-    problem: HybridProblem, xbar: Array, ubar: Array, l: Array | None, L: Array | None, alpha: float, x0: Array
+    problem: HybridProblem, xbar: Array, ubar: Array, l: Array | None, L: Array | None, alpha: float, x0: Array,
+    with_jacobians: bool = True,
 ) -> Trajectory | None:
     """The closed-loop rollout of eq. (21) with its linearisation in one compiled call
-    (:func:`planners._rollout.rollout_closed_loop`); ``None`` at a non-finite state or Jacobian."""
+    (:func:`planners._rollout.rollout_closed_loop`); ``None`` at a non-finite state or Jacobian. Without
+    ``with_jacobians`` the Jacobians are skipped (``A = B = G = None``); the states are bitwise the same (the step's
+    arithmetic does not depend on them), so a trial can be linearised by running it again."""
     N, n, m, K = problem.n_steps, problem.state_dim, problem.control_dim, problem.n_phases - 1
     model = problem.model
     fn = _rollout.compile_rollout(model.kernels)
@@ -271,11 +272,13 @@ def _rollout_compiled(
         np.ascontiguousarray(x0, dtype=np.float64), np.ascontiguousarray(xbar), np.ascontiguousarray(ubar),
         np.zeros((N, m)) if l is None else np.ascontiguousarray(l),
         np.zeros((N, m, n)) if L is None else np.ascontiguousarray(L),
-        float(alpha), lo, hi, mode, h, tr, slot, problem.integrator == "rk4", True, model.constants, x, u, x_minus,
-        A, B,
+        float(alpha), lo, hi, mode, h, tr, slot, problem.integrator == "rk4", bool(with_jacobians), model.constants, x, u,
+        x_minus, A, B,
     )  # fmt: skip
     if bad >= 0:
         return None
+    if not with_jacobians:
+        return Trajectory(x, x_minus, u)
     G = np.empty((K, n, n))
     for j in range(K):
         G[j] = model.jump_jacobian(problem.phases[j].transition, x_minus[j])
@@ -287,7 +290,7 @@ def rollout(
     problem: HybridProblem,
     u: Array,
     x_guess: Array | None = None,
-    method: str = "parallel",
+    method: str = "compiled",
     backend: str = "auto",
     newton_tol: float = 1e-11,
     newton_max_iter: int = 30,
@@ -298,9 +301,9 @@ def rollout(
         u: controls, shape (N, m).
         x_guess: first guess of the states (N+1, n) for the parallel method (default: ``x0`` at
             every node); a previous solution's states make a good warm start.
-        method: ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same), ``"compiled"`` (one compiled
-            call where the model runs its kernels with Jacobians and the backend is numba, else Newton) or
-            ``"sequential"`` (the step-by-step numpy definition).
+        method: ``"compiled"`` (the default: one compiled call where the model runs its kernels with Jacobians and
+            the backend is numba, else Newton), ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the
+            same) or ``"sequential"`` (the step-by-step numpy definition).
 
     Raises:
         NonFiniteError: if a state or a Jacobian becomes non-finite.
@@ -372,10 +375,11 @@ def rollout_policy(
     L: Array | None,
     alpha: float = 1.0,
     x0: Array | None = None,
-    method: str = "parallel",
+    method: str = "compiled",
     backend: str = "auto",
     newton_tol: float = 1e-11,
     newton_max_iter: int = 10,
+    with_jacobians: bool = True,
 ) -> tuple[Trajectory | None, int]:
     """Closed-loop rollout of ``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k))`` (eq. 21).
 
@@ -387,11 +391,14 @@ def rollout_policy(
         l, L: feedforward (N, m) and feedback (N, m, n) terms; ``None`` for zero.
         alpha: line-search step on ``l``.
         x0: initial state; default ``problem.x0``.
-        method: ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same), ``"compiled"`` (the compiled
-            rollout where available, :func:`uses_compiled_rollout`, else Newton) or ``"sequential"``.
+        method: ``"compiled"`` (the default: the compiled rollout where available, :func:`uses_compiled_rollout`,
+            else Newton), ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same) or ``"sequential"``.
         backend: kernel backend for the parallel method (``"numpy"``: no compiled rollout).
         newton_tol: accepted residual ``|x_{k+1} - Delta(F(x_k, u_k))| / (1 + |x_{k+1}|)``.
         newton_max_iter: Newton iterations before the sequential fallback.
+        with_jacobians: ``False`` lets the compiled rollout skip the Jacobians (``A = B = G = None``: a
+            line-search trial that may be rejected; run it again with ``True`` to linearise it, bitwise the same
+            states); the other methods linearise anyway.
 
     Returns:
         ``(trajectory with linearisation, number of batched evaluations)``; the trajectory is
@@ -410,7 +417,7 @@ def rollout_policy(
     if method not in ROLLOUT_METHODS:
         raise ValueError(f"method must be one of {ROLLOUT_METHODS}, got {method!r}")
     if uses_compiled_rollout(problem, method, backend):
-        return _rollout_compiled(problem, xbar, ubar, l, L, alpha, x0), 1
+        return _rollout_compiled(problem, xbar, ubar, l, L, alpha, x0, with_jacobians), 1
     kern = get_backend(backend)
     lo, hi = problem.bounds()
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim

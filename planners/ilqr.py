@@ -69,9 +69,10 @@ class ILQROptions:
             ends the solve.
         alphas: line-search steps, tried in order.
         armijo: minimum ratio of actual to expected decrease.
-        rollout: ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`; ``"newton"`` the same),
-            ``"compiled"`` (opt-in: one compiled call per rollout where the model's kernels have Jacobians, else
-            Newton; ~20x faster on the robots, equal to ``"sequential"`` to round-off) or ``"sequential"``.
+        rollout: ``"compiled"`` (the default: one compiled call per rollout where the model's kernels have
+            Jacobians and the backend is numba, else Newton; ~20x faster on the robots, equal to ``"sequential"`` to
+            round-off), ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`; ``"newton"`` the
+            same) or ``"sequential"`` (the step-by-step numpy definition).
         newton_tol, newton_max_iter: tolerance and iteration limit of the parallel rollout.
         backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"numpy"``.
         check_convexity: check that the cost Hessians are PSD: ``"first"`` (initial trajectory),
@@ -88,7 +89,7 @@ class ILQROptions:
     mu_factor: float = 1.6
     alphas: tuple[float, ...] = tuple(0.5**i for i in range(12))
     armijo: float = 1e-4
-    rollout: str = "parallel"
+    rollout: str = "compiled"
     newton_tol: float = 1e-11
     newton_max_iter: int = 8
     backend: str = "auto"
@@ -266,16 +267,22 @@ def solve(
         it += 1
         # forward pass with backtracking line search on alpha
         accepted = None
-        for alpha in opt.alphas:
+        for i_alpha, alpha in enumerate(opt.alphas):
+            # the first (full) step is linearised as it is rolled out; a shorter one only once it is accepted (the
+            # compiled rollout then skips the Jacobians of the trials that the line search rejects)
             trial, _ = rollout_policy(
                 problem, traj, l, L, alpha, method=opt.rollout, backend=backend,
-                newton_tol=opt.newton_tol, newton_max_iter=opt.newton_max_iter,
+                newton_tol=opt.newton_tol, newton_max_iter=opt.newton_max_iter, with_jacobians=i_alpha == 0,
             )  # fmt: skip
             if trial is None:
                 continue
             J_new, terms_new = trajectory_cost(problem, trial.x, trial.x_minus, trial.u)
             expected = -(alpha * dV[0] + alpha**2 * dV[1])
             if np.isfinite(J_new) and J_new < J and (J - J_new) >= opt.armijo * expected:
+                if trial.A is None:  # the same rollout again, with its Jacobians (bitwise the same states)
+                    trial, _ = rollout_policy(problem, traj, l, L, alpha, method=opt.rollout, backend=backend)
+                    if trial is None:  # a non-finite Jacobian
+                        continue
                 accepted = (trial, J_new, terms_new)
                 break
         if accepted is None:
@@ -353,7 +360,7 @@ def evaluate_policy(
     problem: HybridProblem,
     result: ILQRResult,
     x0: Array | None = None,
-    method: str = "parallel",
+    method: str = "compiled",
     backend: str = "auto",
 ) -> tuple[float, Trajectory]:
     """Cost of running ``result``'s feedback law ``u = u[k] + L[k] (x - x[k])`` on ``problem``.

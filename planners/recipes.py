@@ -128,7 +128,7 @@ class SwingRecipe:
             it the plan reached bar 3 at 5.2 m/s 15 mm before it and stopped there in the last 10 ms, so the
             event-based grasp (the closest approach inside the capture disc) fired 6.6 ms early at 0.47 m/s and the
             closed loop paid 45.6 against the plan's 21.7 (planned off the env's grid, too); with it, on the grid,
-            the plan's J is 21.96 and the closed loop's 22.06, +0.49 % (``tests/test_plan_cost.py``).
+            the plan's J is 22.36 and the closed loop's 22.43, +0.32 % (``tests/test_plan_cost.py``).
             ``approach_weight = 0``: none.
         max_iter, tol_cost, alphas: the iLQR settings of every solve.
     """

@@ -24,6 +24,14 @@ The gradient ``dJ*/dbeta`` of the optimised cost is computed by **central finite
 Gradient descent uses a learning rate ``eta`` that adapts (grows after a successful step, shrinks
 and retries after a failed one), a cap ``max_step`` on ``|beta_j - 1|``, and an optional time cost
 ``sum_j w_j (T_{j+1} - T_j)`` (``w_T T_f`` for a scalar ``w``; paper 1 Sec. III-B-2, paper 2 eq. 39).
+With ``step_scaling="per_phase"`` each phase gets its own step size: the gradient is divided by a running
+root mean square of its own past values (``beta = 1 - eta g_j / rms_j``), so a phase whose gradient is small
+(the hopper's stance against its flight) moves as fast as the others instead of waiting for them.
+
+The inner solves are warm-started from the previous optimum. With ``polish > 0`` a trial whose inner solve
+stopped at its iteration limit without lowering the cost is solved on (warm-started from itself, up to
+``polish`` more solves) before it is rejected: comparing a half-converged trial with a converged current
+optimum would reject descent steps and stop the loop early. The start is polished the same way.
 
 For periodic tasks (paper 1 Algorithm 1) :func:`optimize_frequency` runs the same loop on the
 single scale ``beta = omega'/omega`` (eq. 19): each step re-derives the reference
@@ -69,6 +77,10 @@ class TemporalOptions:
         tol_beta: stop when ``max |beta_j - 1|`` of an accepted step is below this.
         tol_cost: stop when an accepted step lowers the cost by less than ``tol_cost * |J|``.
         gradient: ``"policy"`` or ``"resolve"`` (see the module docstring).
+        step_scaling: ``"global"`` (one ``eta`` for every phase) or ``"per_phase"`` (each phase's gradient
+            divided by the running RMS of its own, see the module docstring).
+        polish: extra inner solves (each ``ilqr.max_iter`` iterations at most) of the start and of a trial that
+            stopped at its iteration limit without lowering the cost; 0: none.
         fd_step: relative central-difference step ``h`` in ``beta``.
         time_weights: ``w`` of the time cost: a scalar (``w T_f``) or one weight per phase duration.
         optimize: which phases' durations are free (mask of length P); default all.
@@ -84,6 +96,8 @@ class TemporalOptions:
     tol_beta: float = 1e-6
     tol_cost: float = 1e-10
     gradient: str = "policy"
+    step_scaling: str = "global"
+    polish: int = 0
     fd_step: float = 1e-5
     time_weights: float | Sequence[float] = 0.0
     optimize: Sequence[bool] | None = None
@@ -92,6 +106,10 @@ class TemporalOptions:
     def __post_init__(self) -> None:
         if self.gradient not in ("policy", "resolve"):
             raise ValueError("gradient must be 'policy' or 'resolve'")
+        if self.step_scaling not in ("global", "per_phase"):
+            raise ValueError("step_scaling must be 'global' or 'per_phase'")
+        if self.polish < 0:
+            raise ValueError("polish must be >= 0")
         if not (0 < self.max_step < 1) or not (0 < self.shrink < 1 <= self.grow) or self.fd_step <= 0:
             raise ValueError("need 0 < max_step < 1, 0 < shrink < 1 <= grow and fd_step > 0")
 
@@ -181,6 +199,17 @@ def beta_gradient(
     return g, solves
 
 
+def _polished(problem: HybridProblem, result: ILQRResult, opt: TemporalOptions, beat: float) -> tuple[ILQRResult, int]:
+    """``result`` solved on from itself while it stopped at its iteration limit, up to ``opt.polish`` more solves,
+    or until its cost (with the time cost) is below ``beat``. Returns ``(result, solves run)``."""
+    n = 0
+    tc = time_cost(problem, opt.time_weights)
+    while n < opt.polish and result.status == "max_iter" and not result.cost + tc < beat:
+        result = solve(problem, u_init=result, options=opt.ilqr)
+        n += 1
+    return result, n
+
+
 def optimize_scale(
     make_problem: Callable[[Array], HybridProblem],
     scale0: Array,
@@ -213,8 +242,10 @@ def optimize_scale(
     if mask.shape != (P,):
         raise ValueError(f"optimize must have {P} entries")
     result = solve(problem, u_init, opt.ilqr)
-    solves = 1
+    result, n = _polished(problem, result, opt, -np.inf)
+    solves = 1 + n
     J = result.cost + time_cost(problem, opt.time_weights)
+    sq = np.zeros(P)  # running mean of g^2 per phase (step_scaling="per_phase")
     costs, scales = [J], [scale.copy()]
     eta = opt.learning_rate
     status, message, converged = "max_iter", f"iteration limit {opt.max_iter} reached", False
@@ -235,17 +266,23 @@ def optimize_scale(
         if gmax == 0.0:
             converged, status, message = True, "converged", "zero gradient"
             break
+        d = g  # the descent direction's gradient: scaled per phase or not
+        if opt.step_scaling == "per_phase":
+            sq = g**2 if it == 0 else 0.9 * sq + 0.1 * g**2
+            rms = np.sqrt(sq)
+            d = np.divide(g, rms, out=np.zeros(P), where=rms > 0)
         if eta is None:
-            eta = opt.max_step / gmax
+            eta = opt.max_step / float(np.abs(d).max())
         accepted = False
         for _ in range(opt.max_backtracks + 1):
-            step = np.clip(-eta * g, -opt.max_step, opt.max_step)  # eq. (28), beta = 1 + step
+            step = np.clip(-eta * d, -opt.max_step, opt.max_step)  # eq. (28), beta = 1 + step
             if float(np.abs(step).max()) < opt.tol_beta:
                 break
             cand_scale = scale * (1.0 + step)
             cand_problem = make_problem(cand_scale)
             cand = solve(cand_problem, u_init=result, options=opt.ilqr)
-            solves += 1
+            cand, n = _polished(cand_problem, cand, opt, J)
+            solves += 1 + n
             J_new = cand.cost + time_cost(cand_problem, opt.time_weights)
             if np.isfinite(J_new) and J_new < J:  # a lower cost is a descent, converged inner solve or not
                 accepted = True

@@ -50,13 +50,13 @@ Clock: this process's CPU time (``--clock wall`` for wall-clock time), so that o
 counts less; the first call is timed on the child interpreters' CPU clocks. Best-of-repeats figures are the
 least disturbed; the goals compare best with best.
 
-Goals (issue 11, parts 2 and 3): ``planners.solve`` with RK4 at most Crocoddyl's FDDP with Euler per
-iteration on the pendulum; the brachiation and the hopper per iteration and per solve reported; the
-receding-horizon agent at least 10x real time on the pendulums and 1x on the others; the first solve in
-a fresh interpreter (import + solve) under 10 s with an empty numba cache and under 1 s with it filled.
+Goals (issue 20, which tightened issue 11's): ``planners.solve`` per iteration on the N = 204 pendulum at most
+0.7x Crocoddyl's FDDP with the same integrator (Euler and RK4); the brachiation and the hopper per iteration and per
+solve reported; the receding-horizon agent at least 20x real time on the pendulums and 1x on the others; the first
+solve in a fresh interpreter (import + solve) under 10 s with an empty numba cache and under 1 s with it filled.
 
-Issue 20's robot rows: each robot solved with the default (Newton) rollout and with the compiled one
-(``ILQROptions(rollout="compiled")``, :mod:`planners._rollout`), the process time per iteration against the goals
+Issue 20's robot rows: each robot solved with the Newton rollout (``ILQROptions(rollout="parallel")``) and with the
+compiled one (the default, :mod:`planners._rollout`), the process time per iteration against the goals
 (four swings <= 20 ms, hopper cycle <= 10 ms); ``--robots`` runs only these (``--robots --fast``: a few minutes).
 
 Run ``python scripts/bench_planners.py [--fast] [--robots] [--clock process|wall] [--json PATH] [--out DIR]
@@ -84,14 +84,15 @@ from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
 
 NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
-RH_GOAL_PENDULUM, RH_GOAL_OTHER = 10.0, 1.0  # issue 11: receding-horizon real-time factors
+RH_GOAL_PENDULUM, RH_GOAL_OTHER = 20.0, 1.0  # issue 20 (pendulums; issue 11's 10x before): real-time factors
+CROCODDYL_GOAL = 0.7  # issue 20: ours per iteration over Crocoddyl's FDDP, the same integrator
 #: issue 20: process time per iLQR iteration (ms), the four-swing brachiation and the hopper cycle
 ROBOT_GOALS_MS = {"brachiation 4 swings, RK4": 20.0, "hopper cycle, RK4": 10.0}
 FIRST_CALL_COLD_S, FIRST_CALL_WARM_S = 10.0, 1.0  # issue 11: first solve, empty / filled numba cache
 PENDULUM_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
 CROCODDYL_MAX_ITER = 200
 ANCHORS = (
-    "anchor column: Crocoddyl FDDP with Euler on the same pendulum problem, measured in this run (same quantity, "
+    "anchor column: Crocoddyl FDDP with the same integrator on the same pendulum problem, measured in this run (same quantity, "
     "best with best, median with median) for the numba rows; for the numpy-backend rows issue 3's figure of a "
     f"straightforward numpy iLQR, {NUMPY_MS_PER_IT} ms per iteration (a constant from the project's development "
     "machine, not measured here)"
@@ -364,9 +365,9 @@ def receding_horizon(env_id: str) -> dict:
 
 # ---------------------------------------------------------------------------------------------- run
 def robot_cases(fast: bool = False) -> list:
-    """``(name, (problem, u_init), options, repeats)`` of the robots: the default solve (Newton rollout) from the
-    pumping start / the passive command, as vsa-compare plans it (--fast: the brachiation at 10 iterations), and the
-    same with the compiled rollout (``ILQROptions(rollout="compiled")``, issue 20 item 1)."""
+    """``(name, (problem, u_init), options, repeats)`` of the robots: the solve with the Newton rollout
+    (``ILQROptions(rollout="parallel")``) from the pumping start / the passive command (--fast: the brachiation at 10
+    iterations), and the same with the compiled rollout (the default since issue 20 item 1)."""
     out = []
     for rollout in ("parallel", "compiled"):
         brach = ILQROptions(max_iter=10, rollout=rollout) if fast else ILQROptions(rollout=rollout)
@@ -410,7 +411,7 @@ def run(fast: bool = False):
     anchor = croc.get("euler")
     cases = [
         ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(), anchor),
-        ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), anchor),
+        ("pendulum, RK4", pendulum_problem("rk4"), ILQROptions(), croc.get("rk4")),
         ("table1 complete, RK4", _table1("rk4"), ILQROptions(), None),
         ("table1 complete, Euler", _table1("euler"), ILQROptions(), None),
     ]
@@ -461,7 +462,7 @@ def run(fast: bool = False):
     return recs, croc_note, rh, first
 
 
-def _find(recs, case: str, quantity: str, settings_has: str = "parallel rollout, ", backend: str = "numba"):
+def _find(recs, case: str, quantity: str, settings_has: str = "compiled rollout, ", backend: str = "numba"):
     for r in recs:
         if r["case"] == case and r["quantity"] == quantity and settings_has in r["settings"] \
                 and (case.startswith("Crocoddyl") or f"backend {backend}" in r["settings"]):  # fmt: skip
@@ -473,21 +474,23 @@ def goals(recs, croc_note, rh, first) -> list[dict]:
     """Issue 11's goals (parts 2 and 3) from this run's records: ``{"goal", "value", "met"}`` with ``met`` one of
     True, False, ``"reported"``, ``"not applicable"``."""
     out = []
-    ours = _find(recs, "pendulum, RK4", "solve / iterations, best (ms)")
-    ours_st = _find(recs, "pendulum, RK4", "steady iteration, best (ms)")
-    croc = _find(recs, "Crocoddyl FDDP pendulum, Euler", "solve / iterations, best (ms)", "")
-    croc_st = _find(recs, "Crocoddyl FDDP pendulum, Euler", "steady iteration, best (ms)", "")
-    what = "planner per iteration, pendulum N = 204: planners.solve RK4 <= Crocoddyl FDDP Euler (best of the repeats)"
-    if ours is None:
-        out.append({"goal": what, "value": "not measured (no numba)", "met": False})
-    elif croc is None:
-        out.append({"goal": what, "value": f"ours {ours['ours']:.3g} ms; Crocoddyl not measured: {croc_note}",
-                    "met": False})  # fmt: skip
-    else:
-        ratio = ours["ours"] / croc["ours"]
-        value = (f"{ours['ours']:.3g} ms vs {croc['ours']:.3g} ms: {ratio:.2f}x (steady iteration alone: "
-                 f"{ours_st['ours']:.3g} vs {croc_st['ours']:.3g} ms, {ours_st['ours'] / croc_st['ours']:.2f}x)")
-        out.append({"goal": what, "value": value, "met": ratio <= 1.0, "ratio": ratio})
+    for integ, name in (("euler", "Euler"), ("rk4", "RK4")):  # issue 20: ours <= 0.7x Crocoddyl, same integrator
+        ours = _find(recs, f"pendulum, {name}", "solve / iterations, best (ms)")
+        ours_st = _find(recs, f"pendulum, {name}", "steady iteration, best (ms)")
+        croc = _find(recs, f"Crocoddyl FDDP pendulum, {name}", "solve / iterations, best (ms)", "")
+        croc_st = _find(recs, f"Crocoddyl FDDP pendulum, {name}", "steady iteration, best (ms)", "")
+        what = (f"issue 20: planner per iteration, pendulum N = 204, {name}: planners.solve <= {CROCODDYL_GOAL:g}x "
+                f"Crocoddyl FDDP {name} (best of the repeats)")
+        if ours is None:
+            out.append({"goal": what, "value": "not measured (no numba)", "met": False})
+        elif croc is None:
+            out.append({"goal": what, "value": f"ours {ours['ours']:.3g} ms; Crocoddyl not measured: {croc_note}",
+                        "met": False})  # fmt: skip
+        else:
+            ratio = ours["ours"] / croc["ours"]
+            value = (f"{ours['ours']:.3g} ms vs {croc['ours']:.3g} ms: {ratio:.2f}x (steady iteration alone: "
+                     f"{ours_st['ours']:.3g} vs {croc_st['ours']:.3g} ms, {ours_st['ours'] / croc_st['ours']:.2f}x)")
+            out.append({"goal": what, "value": value, "met": ratio <= CROCODDYL_GOAL, "ratio": ratio})
     for case in ("brachiation 4 swings, RK4", "hopper cycle, RK4"):
         it = _find(recs, case, "solve / iterations, best (ms)")
         sv = _find(recs, case, "solve, best (ms)")
@@ -543,7 +546,7 @@ def robot_goals(recs) -> list[dict]:
 
 
 def print_goals(gs: list[dict]) -> None:
-    print("goals (issue 11, parts 2 and 3), from this run:")
+    print("goals (issues 11 and 20), from this run:")
     for g in gs:
         m = g["met"]
         verdict = m if isinstance(m, str) else ("met" if m else "NOT met")

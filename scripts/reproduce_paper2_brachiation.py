@@ -15,7 +15,7 @@ Cases (the paper's two, plus what separates them):
 * *complete, time opt* (paper: T = 2.073, 2.852, 3.463, 4.230 s, J = 33.10): paper 2 Algorithm 1
   (:func:`planners.temporal.optimize_times`, gradient descent on the per-phase time scalings with the time cost
   ``w_T T_1``), started from the complete solution at the fixed times;
-* the complete optimisation at the paper's optimised times (full run), and the ratio of the two J.
+* *complete, paper's times*: the complete optimisation at the paper's optimised times; and the ratio of the two J.
 
 Then the complete plan at the fixed times runs closed loop with the OC agent (:class:`planners.agent.OCAgent`,
 built from the env and warm-started from the script's plan: the same problem, the agent's re-plan lowers J by
@@ -42,22 +42,29 @@ against the spring cost ``R2 F^2`` (a longer swing pays more ``F^2``); so ``T_2 
 
 Convergence (full run, dt 0.01): every iLQR runs to its tolerance (``tol_cost = 1e-6``, caps of 3000 never
 reached). From the pumping start alone the dt-0.01 swing-up converges to a local minimum 4.3 cm off the bar
-(J_1 = 24.33, 547 iterations even at tol 1e-10); solved at dt 0.05 first (249 it: 0.9 mm, 0.006 m/s) and refined
-at dt 0.01 it ends close to the bar. The individual swings 2-4 converge to 5.6 mm / 0.27 m/s, 19.4 mm / 0.28 m/s
-and 0.2 mm: J_ind = 41.11 (1317 iterations). The complete problem at fixed times from it converges in 288
-iterations to J = 32.33 with the grasps 0.1 mm / 0.001 m/s, 10.3 mm / 0.002 m/s, 14.8 mm / 0.26 m/s and 0.2 mm
-(all inside the disc, below the speed limit). Closed loop with time switching the env scores it to 1e-9
-(substeps 1). With grasp events (default 2 substeps) it reaches **4 of 4 bars**, J_env = 44.25 against 32.32
-(+37 %: the grasps fire at the closest approach inside the disc, where the via-point cost differs from the
-planned arrival's; 44.52 before the agent applied the next phase's law through a switch due inside a step). That
-needs the held servo command mirrored with the grasp's coordinate flip
-(``qm1 -> -qm1``; ``MACCEPABrachiator.control_jump``): without it the env drove servo 1 to the mirror of its
-target for the rest of the grasp's step and reached 2 of 4. One step of the time optimisation: J = 23.62 at T =
-(1.996, 2.596, 3.122, 3.772) s (a 2 % longer third swing lets the arm reach bar 3 nearly at rest). These moved
-with the compiled MACCEPA Jacobians (issue 20; round-off of 1e-15 in the linearisation took the non-convex swings
-to other local optima): J_ind 37.07, complete 33.93, env 41.98, one time step 25.48 before (288 s for the run
-now, 357 s before).
-Paper 2's values do not reproduce with models.md's weights (individual 41.11 vs 94.65). Run
+(J_1 = 24.33, 547 iterations even at tol 1e-10); solved at dt 0.05 first and refined at dt 0.01 it ends close to
+the bar. J_ind = 40.43 (1344 iterations). The complete problem at fixed times from it converges in 320
+iterations to J = 32.46, arriving inside the capture disc below the grasp speed limit at every bar. Closed loop
+with time switching the env scores it to 1e-9 (substeps 1). With grasp events (default 2 substeps) it reaches
+**4 of 4 bars**, J_env = 49.94 against 32.46 (+54 %: the grasps fire at the closest approach inside the disc,
+where the via-point cost differs from the planned arrival's; bar 3 is reached at 0.42 m/s against the plan's
+0.26). That needs the held servo command mirrored with the grasp's coordinate flip (``qm1 -> -qm1``;
+``MACCEPABrachiator.control_jump``): without it the env drove servo 1 to the mirror of its target for the rest
+of the grasp's step and reached 2 of 4. ``BrachiationVSA-v0``'s own plan (``OCAgent.from_env``, the recipe's
+approach cost slowing the arm down on the bars) runs within 0.3 % of its J on the same env.
+
+The temporal optimisation (every switching time and T_f, paper 2 Algorithm 1) runs to convergence: 93 gradient
+steps, 186 inner solves, each polished on from its iteration limit until it converges or beats the current
+optimum (``TemporalOptions.polish``; without it a half-converged trial lost to the converged optimum and the
+loop stopped at J = 21.94 with |dJ/dbeta| = 11), 4.3 min. It ends at T = (1.608, 2.296, 2.847, 3.530) s,
+J = 17.45, |dJ/dbeta| = 0.15, the grasps 0.02-0.7 mm off at under 5 mm/s; the paper's T = (2.073, 2.852,
+3.463, 4.230) s, J = 33.10, are up to 0.70 s longer. With models.md's weights every swing is shorter: ``w_T``
+prices the swing-up (T_1 1.61 s), and the spring cost ``R2 F^2`` the later swings (0.55-0.69 s against the
+paper's 0.61-0.78 s). At the paper's times the complete iLQR (from the fixed times' solution resampled) converges
+to J = 136.8, 4 and 6 cm off bars 1 and 4: a local optimum, not the paper's plan. These numbers moved with the
+compiled rollout (issue 20: the same steps to round-off, which took the non-convex swings to other local optima):
+41.11 / 32.33 / 44.25 with the Newton rollout, 37.07 / 33.93 / 41.98 before the compiled Jacobians.
+Paper 2's values do not reproduce with models.md's weights (individual 40.43 vs 94.65). Run
 ``python scripts/reproduce_paper2_brachiation.py [--fast] [--json PATH] [--out DIR] [--no-figures]``.
 """
 
@@ -104,9 +111,9 @@ def settings(fast: bool) -> dict:
     ``substeps``: the event-based env's RK4 substeps (1 = the plan's integrator, the only check --fast can make)."""
     if fast:
         return {"dt": 0.05, "ilqr_iter": 40, "temporal_iter": 1, "inner_iter": 25, "inner_tol": 1e-3,
-                "coarse_dt": None, "substeps": 1}  # fmt: skip
-    return {"dt": 0.01, "ilqr_iter": 3000, "temporal_iter": 1, "inner_iter": 40, "inner_tol": 1e-4,
-            "coarse_dt": 0.05, "substeps": 2}  # fmt: skip
+                "temporal_tol": 1e-5, "polish": 0, "coarse_dt": None, "substeps": 1}  # fmt: skip
+    return {"dt": 0.01, "ilqr_iter": 3000, "temporal_iter": 300, "inner_iter": 200, "inner_tol": 1e-7,
+            "temporal_tol": 1e-7, "polish": 10, "coarse_dt": 0.05, "substeps": 2}  # fmt: skip
 
 
 def _bounds(model):
@@ -202,7 +209,7 @@ def run(fast: bool = False):
     inner = ILQROptions(max_iter=s["inner_iter"], tol_cost=s["inner_tol"], alphas=ALPHAS)
     base = f"RK4, dt {dt:g} s, iLQR tol 1e-6 <= {s['ilqr_iter']} it"
     recs, data = [], {}
-    bar = progress(total=5, desc="paper 2 brachiation")
+    bar = progress(total=6, desc="paper 2 brachiation")
     t_start = time.perf_counter()
 
     def step(what):
@@ -270,9 +277,10 @@ def run(fast: bool = False):
         step(f"env {switching}")
 
     # 4. complete optimisation with temporal optimisation (paper 2 Algorithm 1)
-    topt = TemporalOptions(
-        time_weights=task0.time_weights, max_iter=s["temporal_iter"], tol_cost=1e-5, max_step=0.05, ilqr=inner
-    )
+    # (every switching time and T_f; the full run to convergence: tol_cost 1e-7 on the outer loop, each inner solve
+    # polished on from its iteration limit until it converges or beats the current optimum, TemporalOptions.polish)
+    topt = TemporalOptions(time_weights=task0.time_weights, max_iter=s["temporal_iter"], tol_cost=s["temporal_tol"],
+                           max_step=0.05, ilqr=inner, polish=s["polish"])  # fmt: skip
     tic = time.perf_counter()
     # the inner solves must converge for the descent to go on: polish the start with the inner tolerance
     r_pol = solve(prob0, u_init=r_fix, options=inner)
@@ -280,15 +288,32 @@ def run(fast: bool = False):
     w_t = time.perf_counter() - tic
     T_opt = np.r_[tr.switch_times, tr.t_final]
     t_set = (
-        f"{base}; GD on beta from T = (2, 2.6, 3.1, 3.75), {tr.iterations} steps of <= 5 %, {tr.status}, "
-        f"inner iLQR tol {s['inner_tol']:g} <= {s['inner_iter']} it, {w_t:.0f} s; "
+        f"{base}; GD on beta from T = (2, 2.6, 3.1, 3.75), {tr.iterations} steps of <= 5 %, {tr.status} "
+        f"(|dJ/dbeta| {float(np.abs(tr.gradient).max()):.3g}), inner iLQR tol {s['inner_tol']:g} <= "
+        f"{s['inner_iter']} it (polished {s['polish']}x), {tr.solves} solves, {w_t:.0f} s; "
         f"time cost w_T T1 = {10 * T_opt[0]:.3f}"
     )
     for name, p, o in zip(TIME_NAMES, PAPER["complete_time"]["times"], T_opt, strict=True):
         recs.append(record("complete, time opt", name, p, o, t_set))
     recs.append(record("complete, time opt", "J", PAPER["complete_time"]["J"], tr.cost, t_set))
+    recs.append(record("complete, time opt", "max |T - T_paper| (s)", 0.0,
+                       float(np.abs(T_opt - np.asarray(PAPER["complete_time"]["times"])).max()), t_set))
     m_t = grasp_misses(model, task0, [tr.result.x_minus[j] for j in range(3)] + [tr.result.x[-1]])
     grasp_records("complete, time opt", m_t, "gripper at x(T_j^-); " + _miss_text(m_t))
+
+    # 5. the complete optimisation at the paper's optimised times (its step counts on the dt grid), from the fixed
+    # times' solution resampled onto them: what our weights charge for the paper's schedule
+    T_pap = PAPER["complete_time"]["times"]
+    prob_p, task_p = complete_problem(model, T_pap, dt)
+    tic = time.perf_counter()
+    r_pap = solve(prob_p, u_init=resample_controls(r_fix.u, r_fix.phase_starts, prob_p.phase_starts), options=opt)
+    w_p = time.perf_counter() - tic
+    J_pap = r_pap.cost + task_p.time_cost(prob_p.durations)
+    p_set = (f"{base}; T = {tuple(T_pap)} (the paper's optimised times) from the fixed times' solution resampled; "
+             f"{r_pap.iterations} it, {r_pap.status}, {w_p:.0f} s; time cost w_T T1 = {10 * T_pap[0]:.3f}")
+    recs.append(record("complete, paper's times", "J", PAPER["complete_time"]["J"], J_pap, p_set))
+    m_p = grasp_misses(model, task_p, [r_pap.x_minus[j] for j in range(3)] + [r_pap.x[-1]])
+    grasp_records("complete, paper's times", m_p, "gripper at x(T_j^-); " + _miss_text(m_p))
     ratio = J_ind / tr.cost
     recs.append(
         record(
@@ -301,6 +326,7 @@ def run(fast: bool = False):
     )
     data["complete"] = tr.result
     step("temporal optimisation")
+    step("the paper's times")
     bar.close()
     data["settings"] = s
     data["wall"] = time.perf_counter() - t_start

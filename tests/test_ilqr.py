@@ -566,7 +566,8 @@ def test_compiled_rollout_equals_the_sequential_rollout_with_its_linearisation()
     from planners import core
 
     for problem, u0 in _robot_problems():
-        assert core.uses_compiled_rollout(problem, "compiled") and not core.uses_compiled_rollout(problem)
+        assert core.uses_compiled_rollout(problem) and not core.uses_compiled_rollout(problem, "parallel")
+        assert not core.uses_compiled_rollout(problem, backend="numpy")
         nominal = core.rollout(problem, u0, method="sequential")
         comp = core.rollout(problem, u0, method="compiled")
         for name in ("x", "x_minus", "u", "A", "B", "G"):
@@ -582,6 +583,11 @@ def test_compiled_rollout_equals_the_sequential_rollout_with_its_linearisation()
             for name in ("x", "x_minus", "u", "A", "B", "G"):
                 a, b = getattr(com, name), getattr(seq, name)
                 np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11 * max(1.0, np.abs(b).max()), err_msg=name)
+            # a line-search trial without its Jacobians: bitwise the same states, linearised later by a re-run
+            bare, _ = core.rollout_policy(problem, nominal, l, L, alpha, with_jacobians=False)
+            assert bare.A is None and bare.B is None and bare.G is None
+            for name in ("x", "x_minus", "u"):
+                np.testing.assert_array_equal(getattr(bare, name), getattr(com, name), err_msg=name)
         # a non-finite state: None, as the other rollouts
         x0 = np.full(problem.state_dim, np.nan)
         assert core.rollout_policy(problem, nominal, l, L, 1.0, x0=x0, method="compiled")[0] is None

@@ -79,23 +79,32 @@ def test_fast_run_records(tmp_path) -> None:
     assert 0 <= _get(recs, ev, "bars reached (of 4)")["ours"] <= 4
 
 
-@pytest.mark.full  # 288 s on 2 loaded cores: `pytest -m full` (not in CI, which runs the --fast run above)
+@pytest.mark.full  # 4.5 min on 2 cores (the temporal optimisation to convergence 4.3 of them): `pytest -m full`
 def test_full_run(tmp_path) -> None:
-    """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env."""
+    """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env; the temporal
+    optimisation of every switching time and T_f run to convergence (issue 19 item 6)."""
     recs = _records(tmp_path, timeout=3600)
     _check(recs)
-    # measured since the compiled MACCEPA Jacobians (issue 20), which moved the non-convex swings to other local
-    # optima by round-off (before: 37.07, 33.93 and 0.2375 below)
-    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(41.11, rel=2e-3)
+    # measured since the compiled rollout became the default (issue 20; round-off moves the non-convex swings to
+    # other local optima: 41.11, 32.33 and 0.3688 below with the Newton rollout, 37.07 and 33.93 before that)
+    assert _get(recs, "individual, fixed times", "J")["ours"] == pytest.approx(40.43, rel=2e-3)
     fix = _get(recs, "complete, fixed times", "J")
-    assert fix["ours"] == pytest.approx(32.33, rel=2e-3) and "converged" in fix["settings"]
+    assert fix["ours"] == pytest.approx(32.46, rel=2e-3) and "converged" in fix["settings"]
     # the converged plan arrives inside the 2 cm capture disc below the 0.5 m/s grasp limit at every bar
     misses = _misses(recs, "complete, fixed times")
     assert all(m < 15.0 and v < 0.3 for m, v in misses), misses
     ev = "OC agent, env switching=event"
     assert "substeps 2" in _get(recs, ev, "J (env)")["settings"]
     # every bar on the event-based env (the held servo command mirrored with the grasp's flip, control_jump);
-    # measured: J_env = 44.25 vs J_plan = 32.32, the grasps at the closest approach inside the disc (44.52 before
-    # the agent's law through a switch due inside a step, issue 19 item 3)
+    # measured: J_env = 49.94 vs J_plan = 32.46, the grasps at the closest approach inside the disc (bar 3 at
+    # 0.42 m/s against the plan's 0.26)
     assert _get(recs, ev, "bars reached (of 4)")["ours"] == 4
-    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.3688, abs=0.002)
+    assert _get(recs, ev, "|J env - J plan| / J plan")["ours"] == pytest.approx(0.5384, abs=0.002)
+    # the temporal optimisation converged (93 steps, |dJ/dbeta| 0.15) at T = (1.608, 2.296, 2.847, 3.530), J 17.454
+    # (paper: 2.073, 2.852, 3.463, 4.230 and 33.10 with its unknown weights); at the paper's times J = 136.8
+    t_opt = _get(recs, "complete, time opt", "J")
+    assert "converged (|dJ/dbeta|" in t_opt["settings"] and t_opt["ours"] == pytest.approx(17.454, rel=2e-3)
+    times = [_get(recs, "complete, time opt", q)["ours"] for q in ("T1", "T2", "T3", "Tf")]
+    np.testing.assert_allclose(times, [1.6083, 2.2961, 2.8475, 3.5299], atol=5e-3)
+    assert all(m < 3.0 and v < 0.03 for m, v in _misses(recs, "complete, time opt"))
+    assert _get(recs, "complete, paper's times", "J")["ours"] == pytest.approx(136.84, rel=2e-3)

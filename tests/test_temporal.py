@@ -135,3 +135,41 @@ def test_inner_solves_at_their_iteration_limit_do_not_stop_the_descent() -> None
     # with converging inner solves nothing changes: converged, and the status says so
     done = optimize_times(problem, options=TemporalOptions(max_iter=100, tol_cost=1e-4))
     assert done.converged and done.status == "converged" and done.result.converged
+
+
+def test_per_phase_step_sizes_converge_where_one_step_size_crawls() -> None:
+    """``step_scaling="per_phase"``: each phase's gradient over the RMS of its own. On Table I's complete problem
+    (phase gradients of 0.005-0.04 at the end) one global step size is still 1e-3 above the optimum after 200 steps
+    (measured: 6.58998); per phase it converges in 17 (6.5889945, |dJ/dbeta| 9e-5) and is 7e-12 from there at 20."""
+    problem = complete_problem((1.0, 2.0, 3.0), steps=30)
+    glob = optimize_times(problem, options=TemporalOptions(max_iter=200, tol_cost=1e-12))
+    per = optimize_times(problem, options=TemporalOptions(max_iter=20, step_scaling="per_phase"))
+    best = optimize_times(problem, options=TemporalOptions(max_iter=200, tol_cost=1e-14, step_scaling="per_phase"))
+    assert np.all(np.diff(per.cost_history) < 0) and np.all(np.diff(best.cost_history) < 0)
+    assert glob.cost - best.cost > 5e-4
+    assert best.converged and 0 <= per.cost - best.cost < 1e-10
+    assert float(np.abs(best.gradient).max()) < 2e-4 and float(np.abs(glob.gradient).max()) > 1e-2
+    with pytest.raises(ValueError, match="step_scaling"):
+        TemporalOptions(step_scaling="adam")
+
+
+def test_polish_solves_a_capped_inner_solve_on_until_it_converges_or_wins() -> None:
+    """``polish``: an inner solve stopped at its iteration limit is solved on from itself (the rule the loop applies
+    to its start and to a trial that did not lower the cost), up to ``polish`` solves, and not once it beats the
+    cost it has to beat."""
+    from planners import ILQROptions, tracking_problem
+    from planners.temporal import _polished
+
+    task = temporal_task(120)
+    problem = tracking_problem(Pendulum(), task, np.array([0.3, 0.0]))
+    full = solve(problem)
+    capped = ILQROptions(max_iter=1)
+    first = solve(problem, options=capped)
+    assert first.status == "max_iter" and full.converged and full.iterations > 2
+    res, n = _polished(problem, first, TemporalOptions(polish=50, ilqr=capped), -np.inf)
+    assert res.converged and 1 <= n < 50
+    assert res.cost == pytest.approx(full.cost, rel=1e-9)
+    same, n0 = _polished(problem, first, TemporalOptions(polish=50, ilqr=capped), first.cost + 1.0)
+    assert same is first and n0 == 0
+    none, n1 = _polished(problem, first, TemporalOptions(polish=0, ilqr=capped), -np.inf)
+    assert none is first and n1 == 0
