@@ -1,9 +1,8 @@
 """Model-agnostic array kernels of the hybrid iLQR: backward pass and linear rollouts.
 
-Two interchangeable backends with one signature each:
-
-* ``numba``: explicit small loops compiled with ``numba.njit(cache=True)`` (used when numba imports);
-* ``numpy``: the same recursions, one vectorised numpy expression per step (the fallback).
+One implementation of each recursion: explicit small loops compiled with ``numba.njit(cache=True)`` (backend
+``numba``, used when numba imports); backend ``python`` runs the same functions uncompiled (their ``py_func``; the
+fallback without numba, and a debugging aid: ``NUMBA_DISABLE_JIT=1`` runs everything as Python).
 
 Nothing here knows a model: the kernels take the linearised dynamics ``A_k, B_k``, the jump
 Jacobians ``Gamma_j``, and the dt-scaled cost derivatives as arrays.
@@ -562,167 +561,7 @@ def _residual_numba(xn, x):  # pragma: no cover - compiled
 
 
 # ================================================================================================
-# numpy backend: the same recursions, vectorised within a step
-# ================================================================================================
-def _box_qp_numpy(H, g, lo, hi, x0):
-    """Projected-Newton box QP, numpy version of :func:`_box_qp`. Returns ``(x, free)`` or ``None``."""
-    x = np.clip(x0, lo, hi)
-    value = float(g @ x + 0.5 * x @ H @ x)
-    old_free = None
-    for _it in range(QP_MAX_ITER):
-        grad = g + H @ x
-        free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
-        if not free.any():
-            return x, free
-        changed = old_free is None or bool(np.any(free != old_free))
-        old_free = free
-        if not changed and np.linalg.norm(grad[free]) < 1e-13:
-            return x, free
-        rhs = -(g[free] + H[np.ix_(free, ~free)] @ x[~free])
-        xf = _pd_solve(H[np.ix_(free, free)], rhs)
-        if xf is None:
-            return None
-        search = np.zeros_like(x)
-        search[free] = xf - x[free]
-        sdotg = float(search @ grad)
-        if sdotg >= 0:
-            return x, free
-        step = 1.0
-        accepted = False
-        while step > 1e-20:
-            xc = np.clip(x + step * search, lo, hi)
-            vc = float(g @ xc + 0.5 * xc @ H @ xc)
-            if (vc - value) / (step * sdotg) > 0.1:
-                accepted = True
-                break
-            step *= 0.6
-        if not accepted:
-            return x, free
-        x = xc
-        done = abs(vc - value) <= 1e-15 * (1.0 + abs(value))
-        value = vc
-        if done:
-            break
-    grad = g + H @ x
-    return x, ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
-
-
-def _pd_solve(H, rhs):
-    """``H^-1 rhs`` if H is positive definite by the pivot test of :func:`_chol`, else ``None``."""
-    if H.shape[0] == 1:  # scalar: the pivot test is h > 0
-        h = H[0, 0]
-        return rhs / h if h > 0.0 and h < np.inf else None
-    try:
-        c = np.linalg.cholesky(H)
-    except np.linalg.LinAlgError:
-        return None
-    d = np.diagonal(c)
-    if not (d * d).min() > 1e-13 * np.abs(np.diagonal(H)).max():
-        return None
-    return np.linalg.solve(H, rhs)
-
-
-def _backward_numpy(A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded):
-    N, n, m = B.shape
-    l = np.zeros((N, m))
-    L = np.zeros((N, m, n))
-    dV = np.zeros(2)
-    Vx = fx.copy()
-    Vxx = fxx.copy()
-    jumps = {int(k): j for j, k in enumerate(jump_k)}
-    eye_m = np.eye(m)
-    for k in range(N - 1, -1, -1):
-        j = jumps.get(k)
-        if j is not None:  # eqs. (23)-(24)
-            Vx = px[j] + G[j].T @ Vx
-            Vxx = pxx[j] + G[j].T @ Vxx @ G[j]
-            Vxx = 0.5 * (Vxx + Vxx.T)
-        Ak, Bk = A[k], B[k]
-        Qx = lx[k] + Ak.T @ Vx
-        Qu = lu[k] + Bk.T @ Vx
-        VA = Vxx @ Ak
-        Qxx = lxx[k] + Ak.T @ VA
-        Qux = lux[k] + Bk.T @ VA
-        Quu = luu[k] + Bk.T @ Vxx @ Bk
-        if mu > 0 and reg == REG_QUU:
-            Quu_r, Qux_r = Quu + mu * eye_m, Qux
-        elif mu > 0:
-            Quu_r, Qux_r = Quu + mu * (Bk.T @ Bk), Qux + mu * (Bk.T @ Ak)
-        else:
-            Quu_r, Qux_r = Quu, Qux
-        if bounded:
-            sol = _box_qp_numpy(Quu_r, Qu, du_lo[k], du_hi[k], l_warm[k])
-            if sol is None:
-                return l, L, dV, k
-            lk, free = sol
-            l[k] = lk
-            if free.any():
-                Lf = _pd_solve(Quu_r[np.ix_(free, free)], Qux_r[free])
-                if Lf is None:
-                    return l, L, dV, k
-                L[k][free] = -Lf
-        else:
-            sol = _pd_solve(Quu_r, np.concatenate([Qu[:, None], Qux_r], axis=1))
-            if sol is None:
-                return l, L, dV, k
-            l[k] = -sol[:, 0]
-            L[k] = -sol[:, 1:]
-        lk, Lk = l[k], L[k]
-        dV[0] += lk @ Qu
-        dV[1] += 0.5 * lk @ Quu @ lk
-        Vx = Qx + Lk.T @ (Quu @ lk + Qu) + Qux.T @ lk
-        Vxx = Qxx + Lk.T @ (Quu @ Lk + Qux) + Qux.T @ Lk
-        Vxx = 0.5 * (Vxx + Vxx.T)
-    return l, L, dV, -1
-
-
-def _predict_numpy(A, B, jump_k, G, dx0, l, L, alpha, du_lo, du_hi):
-    N, n, m = B.shape
-    dx = np.zeros((N + 1, n))
-    dxm = np.zeros((len(jump_k), n))
-    du = np.zeros((N, m))
-    dx[0] = dx0
-    jumps = {int(k): j for j, k in enumerate(jump_k)}
-    for k in range(N):
-        du[k] = np.minimum(np.maximum(alpha * l[k] + L[k] @ dx[k], du_lo[k]), du_hi[k])
-        nxt = A[k] @ dx[k] + B[k] @ du[k]
-        j = jumps.get(k)
-        if j is not None:
-            dxm[j] = nxt
-            nxt = G[j] @ nxt
-        dx[k + 1] = nxt
-    return dx, dxm, du
-
-
-def _newton_numpy(A, B, jump_k, G, Lfree, r):
-    N, n, _ = B.shape
-    e = np.zeros((N + 1, n))
-    jumps = {int(k): j for j, k in enumerate(jump_k)}
-    M = A + B @ Lfree
-    for k in range(N):
-        nxt = M[k] @ e[k]
-        j = jumps.get(k)
-        if j is not None:
-            nxt = G[j] @ nxt
-        e[k + 1] = nxt + r[k]
-    return e
-
-
-def _policy_numpy(x, xbar, ubar, l, L, alpha, lo, hi):
-    N = ubar.shape[0]
-    raw = ubar + alpha * l + np.einsum("kij,kj->ki", L, x[:N] - xbar[:N])
-    u = np.minimum(np.maximum(raw, lo), hi)
-    return u, (raw > lo) & (raw < hi)
-
-
-def _residual_numpy(xn, x):
-    r = xn - x[1:]
-    err = (np.abs(r) / (1.0 + np.abs(x[1:]))).max(axis=1)
-    return r, np.where(np.isnan(err), np.inf, err)
-
-
-# ================================================================================================
-BACKENDS = ("numba", "numpy")
+BACKENDS = ("numba", "python")
 
 
 class _Backend:
@@ -735,7 +574,15 @@ class _Backend:
         self.residual = residual
 
 
-_NUMPY = _Backend("numpy", _backward_numpy, _predict_numpy, _newton_numpy, _policy_numpy, _residual_numpy)
+def _python(fn):
+    """The kernel's own source run as Python (numba's ``py_func``; the function itself without numba)."""
+    return getattr(fn, "py_func", fn)
+
+
+#: the same kernels uncompiled: one implementation of each recursion, run as Python where numba is off
+#: (``VSA_PLANNERS_NO_NUMBA``, or ``NUMBA_DISABLE_JIT=1`` for debugging) or asked for (``backend="python"``)
+_PYTHON = _Backend("python", *(_python(f) for f in (_backward_numba, _predict_numba, _newton_numba, _policy_numba,
+                                                      _residual_numba)))  # fmt: skip
 _NUMBA = (
     _Backend("numba", _backward_numba, _predict_numba, _newton_numba, _policy_numba, _residual_numba)
     if HAVE_NUMBA
@@ -771,16 +618,17 @@ def _announce_compile() -> None:
 
 
 def get_backend(name: str = "auto") -> _Backend:
-    """The kernel backend: ``"numba"``, ``"numpy"`` or ``"auto"`` (numba when importable). The first call
-    that picks numba logs :data:`COMPILE_MESSAGE` when the kernels are about to be compiled."""
+    """The kernel backend: ``"numba"`` (compiled), ``"python"`` (the same kernels run as Python; ``"numpy"`` is
+    accepted for it, the name of the vectorised twin it replaced) or ``"auto"`` (numba when importable). The
+    first call that picks numba logs :data:`COMPILE_MESSAGE` when the kernels are about to be compiled."""
     if name == "auto" and _NUMBA is None:
-        return _NUMPY
+        return _PYTHON
     if name in ("auto", "numba"):
         if _NUMBA is None:
-            raise ImportError("numba is not importable: install vsa-envs[fast] or use backend='numpy'")
+            raise ImportError("numba is not importable: install numba or use backend='python'")
         if not _compile_checked:
             _announce_compile()
         return _NUMBA
-    if name == "numpy":
-        return _NUMPY
-    raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {name!r}")
+    if name in ("python", "numpy"):
+        return _PYTHON
+    raise ValueError(f"backend must be 'auto', 'numba' or 'python', got {name!r}")

@@ -245,7 +245,7 @@ def uses_compiled_rollout(problem: HybridProblem, method: str = "compiled", back
     (:mod:`planners._rollout`): ``method == "compiled"``, a numba backend, and a model that runs its kernels with
     Jacobians (:func:`vsa_envs.models.hybrid.runs_kernels`). Its trajectories equal the sequential numpy rollout's
     to round-off (the Newton rollout's are accepted at residuals of ``newton_tol``)."""
-    if method != "compiled" or backend == "numpy":
+    if method != "compiled" or backend in ("python", "numpy"):
         return False
     return _rollout.available(problem.model)
 
@@ -393,7 +393,7 @@ def rollout_policy(
         x0: initial state; default ``problem.x0``.
         method: ``"compiled"`` (the default: the compiled rollout where available, :func:`uses_compiled_rollout`,
             else Newton), ``"parallel"`` (Newton on the whole trajectory; ``"newton"`` the same) or ``"sequential"``.
-        backend: kernel backend for the parallel method (``"numpy"``: no compiled rollout).
+        backend: kernel backend for the parallel method (``"python"``: the kernels uncompiled, no compiled rollout).
         newton_tol: accepted residual ``|x_{k+1} - Delta(F(x_k, u_k))| / (1 + |x_{k+1}|)``.
         newton_max_iter: Newton iterations before the sequential fallback.
         with_jacobians: ``False`` lets the compiled rollout skip the Jacobians (``A = B = G = None``: a

@@ -74,7 +74,8 @@ class ILQROptions:
             round-off), ``"parallel"`` (Newton on the whole trajectory, see :mod:`planners.core`; ``"newton"`` the
             same) or ``"sequential"`` (the step-by-step numpy definition).
         newton_tol, newton_max_iter: tolerance and iteration limit of the parallel rollout.
-        backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"numpy"``.
+        backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"python"`` (the same kernels run as
+            Python; ``"numpy"`` is accepted for it).
         check_convexity: check that the cost Hessians are PSD: ``"first"`` (initial trajectory),
             ``"always"`` (every iteration) or ``"never"``.
     """

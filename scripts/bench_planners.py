@@ -83,7 +83,6 @@ from vsa_envs.models import LinearSwitchingSystem, Pendulum, PendulumParams
 from vsa_envs.primitives import PeriodicPrimitive
 from vsa_envs.tasks import PeriodicTrackingTask
 
-NUMPY_MS_PER_IT = 7.5  # anchor: a straightforward numpy iLQR, pendulum N = 204, Euler (issue 3's dev machine)
 RH_GOAL_PENDULUM, RH_GOAL_OTHER = 20.0, 1.0  # issue 20 (pendulums; issue 11's 10x before): real-time factors
 CROCODDYL_GOAL = 0.7  # issue 20: ours per iteration over Crocoddyl's FDDP, the same integrator
 #: issue 20: process time per iLQR iteration (ms), the four-swing brachiation and the hopper cycle
@@ -92,10 +91,8 @@ FIRST_CALL_COLD_S, FIRST_CALL_WARM_S = 10.0, 1.0  # issue 11: first solve, empty
 PENDULUM_IDS = ("vsa_envs/PendulumTrack-v0", "vsa_envs/PendulumVSA-v0")
 CROCODDYL_MAX_ITER = 200
 ANCHORS = (
-    "anchor column: Crocoddyl FDDP with the same integrator on the same pendulum problem, measured in this run (same quantity, "
-    "best with best, median with median) for the numba rows; for the numpy-backend rows issue 3's figure of a "
-    f"straightforward numpy iLQR, {NUMPY_MS_PER_IT} ms per iteration (a constant from the project's development "
-    "machine, not measured here)"
+    "anchor column: Crocoddyl FDDP with the same integrator on the same pendulum problem, measured in this run (same "
+    "quantity, best with best, median with median)"
 )
 FIGURES = """figures written to --out (default outputs/bench):
   bench_planners.png    milliseconds per iLQR iteration (solve / iterations and the steady-state
@@ -395,7 +392,7 @@ def run(fast: bool = False):
     repeats = 20 if fast else 200
     recs = []
     croc, croc_note = {}, None
-    bar_total = 2 + 4 + 4 + len(vsa_envs.ENV_IDS) + (0 if fast else 3) + (1 if HAVE_NUMBA else 0)
+    bar_total = 2 + 4 + 4 + len(vsa_envs.ENV_IDS) + (0 if fast else 1) + (1 if HAVE_NUMBA else 0)
     if HAVE_NUMBA:
         _kernels.get_backend()  # says so now, before the progress bar, if the kernels are about to be compiled
     bar = progress(total=bar_total, desc="benchmarks")
@@ -415,23 +412,11 @@ def run(fast: bool = False):
         ("table1 complete, RK4", _table1("rk4"), ILQROptions(), None),
         ("table1 complete, Euler", _table1("euler"), ILQROptions(), None),
     ]
-    if not fast:
-        numpy_anchor = {q: NUMPY_MS_PER_IT for q in ("solve / iterations, median (ms)", "solve / iterations, best (ms)",
-                                                     "steady iteration, median (ms)", "steady iteration, best (ms)")}
-        cases += [
-            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), anchor),
-            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy"), numpy_anchor),
-            ("pendulum, Euler", pendulum_problem("euler"), ILQROptions(backend="numpy", rollout="sequential"),
-             numpy_anchor),
-        ]  # fmt: skip
+    if not fast:  # the step-by-step numpy rollout (the definition the compiled rollout is tested against)
+        cases += [("pendulum, Euler", pendulum_problem("euler"), ILQROptions(rollout="sequential"), anchor)]
     for name, problem, options, anchors in cases:
         bar.set_postfix_str(name, refresh=False)
-        if options.backend == "numba" and not HAVE_NUMBA:
-            bar.update(1)
-            continue
-        if options.backend == "numpy":
-            anchors = anchors if anchors is not anchor else None
-        recs += bench_solve(name, problem, options, repeats if options.backend != "numpy" else repeats // 4, anchors)
+        recs += bench_solve(name, problem, options, repeats, anchors)
         bar.update(1)
     run_robots(recs, fast, bar)  # solves of seconds, a few repeats
     rh = []
@@ -592,8 +577,8 @@ def figures(recs, out: Path) -> list[Path]:
 
 def main(argv=None) -> int:
     p = parser(__doc__.splitlines()[0], epilog=FIGURES, out_default="outputs/bench",
-               fast_help="20 repeats instead of 200, the brachiation capped at 10 iterations, no sequential-rollout / "
-                         "numpy-backend cases")  # fmt: skip
+               fast_help="20 repeats instead of 200, the brachiation capped at 10 iterations, no sequential-rollout "
+                         "case")  # fmt: skip
     p.add_argument("--clock", choices=("process", "wall"), default="process",
                    help="time this process's CPU time (robust to other load) or wall-clock time")  # fmt: skip
     p.add_argument("--robots", action="store_true",

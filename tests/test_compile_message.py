@@ -22,7 +22,7 @@ from planners._kernels import compile_pending, get_backend
 print(compile_pending())
 get_backend()
 get_backend("numba")
-get_backend("numpy")
+get_backend("python")
 """
 
 
@@ -53,7 +53,7 @@ def test_no_message_once_the_kernels_are_compiled(caplog, monkeypatch):
 
 def test_the_numpy_backend_is_never_announced(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    code = "from planners._kernels import get_backend; get_backend('numpy')"
+    code = "from planners._kernels import get_backend; get_backend('python')"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
     assert out.stderr.strip() == ""

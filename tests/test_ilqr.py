@@ -244,25 +244,26 @@ def test_parallel_and_sequential_rollouts_agree() -> None:
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
 @pytest.mark.parametrize("bounded", [False, True])
-def test_numba_and_numpy_backends_agree(bounded: bool) -> None:
+def test_compiled_and_uncompiled_kernels_agree(bounded: bool) -> None:
+    """The one backward pass and Newton kernels, compiled (numba) and run as Python (``backend="python"``)."""
     kw = {"u_min": -6.0, "u_max": 8.0} if bounded else {}
     problem, _ = _linear_problem("rk4", 3, **kw)
     a = solve(problem, options=ILQROptions(backend="numba"))
-    b = solve(problem, options=ILQROptions(backend="numpy"))
-    assert (a.backend, b.backend) == ("numba", "numpy")
+    b = solve(problem, options=ILQROptions(backend="python"))
+    assert (a.backend, b.backend) == ("numba", "python")
     np.testing.assert_allclose(a.u, b.u, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(a.L, b.L, rtol=1e-10, atol=1e-10)
     assert a.cost == pytest.approx(b.cost, rel=1e-12)
     pend = _pendulum_problem(u_min=-1.0, u_max=1.0) if bounded else _pendulum_problem()
     a = solve(pend, options=ILQROptions(backend="numba"))
-    b = solve(pend, options=ILQROptions(backend="numpy"))
+    b = solve(pend, options=ILQROptions(backend="python"))
     np.testing.assert_allclose(a.u, b.u, rtol=1e-8, atol=1e-8)
     assert a.cost == pytest.approx(b.cost, rel=1e-10)
     assert a.iterations == b.iterations
 
 
-def test_numpy_fallback_without_numba() -> None:
-    """With numba not importable, the planners import and run on numpy (fresh interpreter)."""
+def test_python_fallback_without_numba() -> None:
+    """With numba not importable, the planners import and run the same kernels as Python (fresh interpreter)."""
     import subprocess
     import sys
 
@@ -270,7 +271,7 @@ def test_numpy_fallback_without_numba() -> None:
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np\n"
         "from planners._kernels import HAVE_NUMBA, get_backend\n"
-        "assert not HAVE_NUMBA and get_backend().name == 'numpy'\n"
+        "assert not HAVE_NUMBA and get_backend().name == 'python'\n"
         "from tests.test_ilqr import _linear_problem\n"
         "from planners import solve\n"
         "r = solve(_linear_problem('rk4', 3)[0])\n"
@@ -279,7 +280,7 @@ def test_numpy_fallback_without_numba() -> None:
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
     cost, backend = out.stdout.split()
-    assert backend == "numpy"
+    assert backend == "python"
     assert float(cost) == pytest.approx(solve(_linear_problem("rk4", 3)[0]).cost, rel=1e-12)
 
 
@@ -469,13 +470,13 @@ def _vsa_multiphase_problem(**kw) -> HybridProblem:
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
 @pytest.mark.parametrize("bounded", [False, True])
-def test_numba_and_numpy_backends_agree_across_jumps_with_two_inputs(bounded: bool) -> None:
+def test_compiled_and_uncompiled_kernels_agree_across_jumps_with_two_inputs(bounded: bool) -> None:
     kw = {"u_min": [-3.0, -40.0], "u_max": [3.0, 40.0]} if bounded else {}
     problem = _vsa_multiphase_problem(**kw)
     a = solve(problem, options=ILQROptions(backend="numba"))
-    b = solve(problem, options=ILQROptions(backend="numpy"))
+    b = solve(problem, options=ILQROptions(backend="python"))
     assert a.converged and b.converged, (a.message, b.message)
-    assert (a.backend, b.backend) == ("numba", "numpy") and problem.n_phases == 3 and problem.control_dim == 2
+    assert (a.backend, b.backend) == ("numba", "python") and problem.n_phases == 3 and problem.control_dim == 2
     assert a.iterations == b.iterations > 1
     np.testing.assert_allclose(a.u, b.u, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a.L, b.L, rtol=1e-8, atol=1e-8)
@@ -567,7 +568,7 @@ def test_compiled_rollout_equals_the_sequential_rollout_with_its_linearisation()
 
     for problem, u0 in _robot_problems():
         assert core.uses_compiled_rollout(problem) and not core.uses_compiled_rollout(problem, "parallel")
-        assert not core.uses_compiled_rollout(problem, backend="numpy")
+        assert not core.uses_compiled_rollout(problem, backend="python")
         nominal = core.rollout(problem, u0, method="sequential")
         comp = core.rollout(problem, u0, method="compiled")
         for name in ("x", "x_minus", "u", "A", "B", "G"):
