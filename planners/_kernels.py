@@ -48,7 +48,7 @@ except ImportError:  # pragma: no cover - exercised by the numpy-backend tests v
         return wrap
 
 
-__all__ = ["BACKENDS", "HAVE_NUMBA", "compile_pending", "get_backend"]
+__all__ = ["BACKENDS", "HAVE_NUMBA", "compile_pending", "feedback", "get_backend", "policy_row"]
 
 #: regularisation types: LM on Quu (0) or on V_xx (1)
 REG_QUU, REG_VXX = 0, 1
@@ -519,27 +519,52 @@ def _newton_numba(A, B, jump_k, G, Lfree, r):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def policy_row(x, xbar, ubar, l, L, alpha, lo, hi, u, free):  # pragma: no cover - compiled
+    """The one feedback law (paper 1 eq. 10, paper 2 eq. 21) at one node: ``u = clip(ubar + alpha l + L (x - xbar),
+    lo, hi)`` into ``u (m,)`` and the mask of the inputs off the bounds into ``free (m,)``; ``x, xbar (n,)``,
+    ``ubar, l, lo, hi (m,)``, ``L (m, n)``. The iLQR's rollouts (:func:`_policy_numba`, the compiled rollout of
+    :mod:`planners._rollout`, the sequential numpy rollout) and the agents' laws (:func:`feedback`) all run it."""
+    m = ubar.shape[0]
+    n = x.shape[0]
+    for a in range(m):
+        s = ubar[a] + alpha * l[a]
+        for j in range(n):
+            s += L[a, j] * (x[j] - xbar[j])
+        if s <= lo[a]:
+            u[a] = lo[a]
+            free[a] = False
+        elif s >= hi[a]:
+            u[a] = hi[a]
+            free[a] = False
+        else:
+            u[a] = s
+            free[a] = True
+
+
+@njit(cache=True)
 def _policy_numba(x, xbar, ubar, l, L, alpha, lo, hi):  # pragma: no cover - compiled
-    """``u_k = clip(ubar_k + alpha l_k + L_k (x_k - xbar_k), lo, hi)`` and the free mask, for k < N."""
+    """:func:`policy_row` at every node ``k < N``: ``(u (N, m), free (N, m))``."""
     N, m = ubar.shape
-    n = x.shape[1]
     u = np.empty((N, m))
     free = np.empty((N, m), dtype=np.bool_)
     for k in range(N):
-        for a in range(m):
-            s = ubar[k, a] + alpha * l[k, a]
-            for j in range(n):
-                s += L[k, a, j] * (x[k, j] - xbar[k, j])
-            if s <= lo[a]:
-                u[k, a] = lo[a]
-                free[k, a] = False
-            elif s >= hi[a]:
-                u[k, a] = hi[a]
-                free[k, a] = False
-            else:
-                u[k, a] = s
-                free[k, a] = True
+        policy_row(x[k], xbar[k], ubar[k], l[k], L[k], alpha, lo, hi, u[k], free[k])
     return u, free
+
+
+def feedback(x, xbar, ubar, L, lo=None, hi=None, l=None, alpha: float = 0.0):
+    """:func:`policy_row` on rows from Python (compiled where numba is, else as Python): ``x, xbar (B, n)``,
+    ``ubar (B, m)``, ``L (B, m, n)``, optional ``l (B, m)`` with step ``alpha`` and bounds ``lo, hi (m,)`` (default
+    none). Returns ``u (B, m)``."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    ubar = np.ascontiguousarray(ubar, dtype=np.float64)
+    B, m = ubar.shape
+    lo = np.full(m, -np.inf) if lo is None else np.ascontiguousarray(np.broadcast_to(lo, (m,)), dtype=np.float64)
+    hi = np.full(m, np.inf) if hi is None else np.ascontiguousarray(np.broadcast_to(hi, (m,)), dtype=np.float64)
+    l = np.zeros((B, m)) if l is None else np.ascontiguousarray(l, dtype=np.float64)
+    fn = _policy_numba if _NUMBA_ON else _python(_policy_numba)
+    return fn(x, np.ascontiguousarray(xbar, dtype=np.float64), ubar, l, np.ascontiguousarray(L, dtype=np.float64),
+              float(alpha), lo, hi)[0]  # fmt: skip
 
 
 @njit(cache=True)
@@ -572,6 +597,9 @@ class _Backend:
         self.newton = newton
         self.policy = policy
         self.residual = residual
+
+
+_NUMBA_ON = HAVE_NUMBA
 
 
 def _python(fn):

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from planners._kernels import policy_row
 from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
 
 __all__ = ["available", "compile_rollout", "rollout_closed_loop", "schedule"]
@@ -95,21 +96,13 @@ def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, 
     zeros = np.zeros((n, max(n, m)))
     xn = np.empty(n)
     y2 = np.empty(max(n, m))
+    free = np.empty(m, dtype=np.bool_)
     for i in range(n):
         X[0, i] = x0[i]
     for t in range(N):
         x = X[t]
         u = U[t]
-        for q in range(m):  # the policy kernel's arithmetic (planners._kernels._policy_numba)
-            s = ubar[t, q] + alpha * l[t, q]
-            for j in range(n):
-                s += L[t, q, j] * (x[j] - xbar[t, j])
-            if s <= lo[q]:
-                u[q] = lo[q]
-            elif s >= hi[q]:
-                u[q] = hi[q]
-            else:
-                u[q] = s
+        policy_row(x, xbar[t], ubar[t], l[t], L[t], alpha, lo, hi, u, free)  # the one feedback law
         r = t if want else 0  # (without Jacobians A and B may have one row)
         _step_jac(step_mode[t], x, u, c, step_h[t], rk4, want, xn, A[r], B[r], k, y, a, b, dx, du, eye_dx, zeros,
                   y2)
@@ -139,7 +132,8 @@ _PRIVATE = dict(no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
 def _template_text() -> str:
-    return "\n".join(inspect.getsource(fn) for fn in TEMPLATE)
+    """The template's source and the feedback law's it calls (numba's cache does not see a callee change)."""
+    return "\n".join(inspect.getsource(fn) for fn in (*TEMPLATE, getattr(policy_row, "py_func", policy_row)))
 
 
 def _tag(kernels) -> str:

@@ -62,6 +62,7 @@ import gymnasium as gym
 import numpy as np
 
 from planners import recipes
+from planners._kernels import feedback as _feedback
 from planners.constraints import plan_within_limits
 from planners.core import trajectory_cost
 from planners.ilqr import solve
@@ -164,10 +165,9 @@ class Plan:
     def control(self, k: Array, x: Array, feedback: bool = True) -> Array:
         """Eq. (10) at step indices ``k`` (B,) for states ``x`` (B, n): ``(B, m)``."""
         k = np.clip(np.asarray(k, dtype=np.int64), 0, self.n_steps - 1)
-        u = self.u[k]
-        if feedback:
-            u = u + np.einsum("bmn,bn->bm", self.L[k], x - self.x[k])
-        return u
+        if not feedback:
+            return self.u[k]
+        return _feedback(x, self.x[k], self.u[k], self.L[k])  # the one feedback law, unclipped here
 
     def index(self, phase: Array, phase_time: Array, dt: float) -> Array:
         """Step index of the plan ``(B,)`` for envs in ``phase`` (B,) at ``phase_time`` (B,) s into it:

@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from planners import _rollout
-from planners._kernels import REG_QUU, REG_VXX, get_backend
+from planners._kernels import REG_QUU, REG_VXX, feedback, get_backend
 from planners.problem import HybridProblem
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.integrators import euler, euler_with_jacobians, rk4, rk4_with_jacobians
@@ -221,12 +221,10 @@ def _rollout_sequential(
 
 
 def _policy_row(xbar, ubar, l, L, alpha, lo, hi, xk, k):
-    u = ubar[k].copy()
-    if l is not None:
-        u += alpha * l[k]
-    if L is not None:
-        u += L[k] @ (xk - xbar[k])
-    return np.clip(u, lo, hi)
+    """The one feedback law (:func:`planners._kernels.policy_row`) at node ``k`` from state ``xk``."""
+    m, n = ubar.shape[1], xk.shape[0]
+    return feedback(xk[None], xbar[k : k + 1], ubar[k : k + 1], np.zeros((1, m, n)) if L is None else L[k : k + 1],
+                    lo, hi, None if l is None else l[k : k + 1], alpha)[0]  # fmt: skip
 
 
 def _with_linearization(problem: HybridProblem, traj: Trajectory) -> Trajectory:

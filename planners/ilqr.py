@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners._kernels import get_backend
+from planners._kernels import feedback, get_backend
 from planners.core import (
     NonFiniteError,
     Trajectory,
@@ -169,7 +169,8 @@ class ILQRResult:
     def control(self, k: int, x: Array) -> Array:
         """Feedback law at step ``k``: ``clip(u[k] + L[k] (x - x[k]))``, shape (m,)."""
         lo, hi = self.problem.bounds()
-        return np.clip(self.u[k] + self.L[k] @ (np.asarray(x) - self.x[k]), lo, hi)
+        return feedback(np.asarray(x, dtype=np.float64)[None], self.x[k : k + 1], self.u[k : k + 1],
+                        self.L[k : k + 1], lo, hi)[0]  # fmt: skip
 
 
 def _grad_norm(l: Array, u: Array) -> float:
