@@ -56,7 +56,8 @@ approach cost slowing the arm down on the bars) runs within 0.3 % of its J on th
 The temporal optimisation (every switching time and T_f, paper 2 Algorithm 1) runs to convergence: 93 gradient
 steps, 186 inner solves, each polished on from its iteration limit until it converges or beats the current
 optimum (``TemporalOptions.polish``; without it a half-converged trial lost to the converged optimum and the
-loop stopped at J = 21.94 with |dJ/dbeta| = 11), 3.1 min (3.3 min for the whole run). It ends at T = (1.608, 2.296, 2.847, 3.530) s,
+loop stopped at J = 21.94 with |dJ/dbeta| = 11), 2.7 min (2.8 min for the whole run on an otherwise idle 2-core
+machine; 3.1 and 3.3 min beside a training). It ends at T = (1.608, 2.296, 2.847, 3.530) s,
 J = 17.45, |dJ/dbeta| = 0.15, the grasps 0.02-0.7 mm off at under 5 mm/s; the paper's T = (2.073, 2.852,
 3.463, 4.230) s, J = 33.10, are up to 0.70 s longer. With models.md's weights every swing is shorter: ``w_T``
 prices the swing-up (T_1 1.61 s), and the spring cost ``R2 F^2`` the later swings (0.55-0.69 s against the

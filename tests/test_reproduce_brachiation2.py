@@ -79,7 +79,7 @@ def test_fast_run_records(tmp_path) -> None:
     assert 0 <= _get(recs, ev, "bars reached (of 4)")["ours"] <= 4
 
 
-@pytest.mark.full  # 3.3 min on 2 cores (the temporal optimisation to convergence 3.1 of them): `pytest -m full`
+@pytest.mark.full  # 2.8 min (the temporal optimisation to convergence 2.7 of them): `pytest -m full`
 def test_full_run(tmp_path) -> None:
     """dt 0.01, every iLQR to convergence; the complete plan at fixed times on the event-based env; the temporal
     optimisation of every switching time and T_f run to convergence (issue 19 item 6)."""
