@@ -71,6 +71,33 @@ def test_a_capture_radius_curriculum_reaches_the_training_envs_only(vec_env: str
     assert gym.make("vsa_envs/Brachiation-v0").unwrapped.model.params.capture_radius == 0.05
 
 
+@pytest.mark.parametrize("vec_env", ["dummy", "native"])
+def test_fewer_hops_reach_the_training_envs_only_and_log_std_init_the_policy(vec_env: str) -> None:
+    """``n_hops`` (training only) sets the hopper's training episodes' hops; the evaluations keep the benchmark's
+    (``baselines.compare.ENV_KWARGS``: 10). ``log_std_init`` is PPO's policy keyword, passed only when set."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+
+    from baselines.hyperparams import config_for
+    from baselines.train import make_train_env, train_env_kwargs
+
+    cfg = config_for("vsa_envs/HopperVSA-v0", "ppo", n_envs=2, n_hops=3, log_std_init=-2.0)
+    kw = cfg.sb3_kwargs()
+    assert "n_hops" not in kw and "log_std_init" not in kw and kw["policy_kwargs"]["log_std_init"] == -2.0
+    assert "log_std_init" not in config_for("vsa_envs/HopperVSA-v0", "ppo").sb3_kwargs()["policy_kwargs"]
+    assert train_env_kwargs(cfg) == {"n_hops": 3} and train_env_kwargs(config_for("vsa_envs/HopperVSA-v0", "ppo")) == {}
+    env = make_train_env("vsa_envs/HopperVSA-v0", cfg, 0, vec_env)
+    if vec_env == "dummy":
+        assert env.get_attr("n_hops") == [3, 3]
+    else:
+        inner = env
+        while not hasattr(inner, "template"):
+            inner = inner.venv
+        assert inner.template.n_hops == 3
+    env.close()
+    assert gym.make("vsa_envs/HopperVSA-v0").unwrapped.n_hops == 100
+
+
 def test_a_resumed_run_with_other_settings_records_its_stage(tmp_path) -> None:
     pytest.importorskip("stable_baselines3")
     kw = dict(out=tmp_path, eval_every=128, eval_episodes=1, say=lambda s: None, n_envs=1, n_steps=64,
