@@ -9,7 +9,10 @@ the untrained policy first.
 * :func:`aggregate`: one ``(env, algo)``'s seeds on a common grid -> ``(timesteps, mean, lo, hi)``;
 * :func:`plot_learning_curves`: one subplot per env, one line per algo (the mean over seeds) with the spread
   shaded, the number of seeds in the legend;
-* :func:`final_table`: the final cost per ``(env, algo)``, over seeds (``scripts/plot_learning_curves.py``).
+* :func:`final_table`: the final cost per ``(env, algo)``, over seeds (``scripts/plot_learning_curves.py``);
+* :func:`read_long_runs` / :func:`plot_long_runs`: the long runs of :mod:`baselines.long_run` (a folder per run with
+  ``run.json`` and ``curve.csv``: held-out J, success and the fraction of the task reached per evaluation), one
+  figure row per ``(env, algo)``: J and success against the training steps, one line per training seed.
 
 Aggregation. The grid is the *union* of the seeds' evaluation timesteps inside the range every seed covers
 (from the latest first point to the earliest last point: no seed is extrapolated); each seed's ``J_mean`` is
@@ -37,8 +40,10 @@ __all__ = [
     "curves_dir",
     "final_table",
     "plot_learning_curves",
+    "plot_long_runs",
     "read_curve",
     "read_curves",
+    "read_long_runs",
     "shipped_seeds",
 ]
 
@@ -226,5 +231,69 @@ def plot_learning_curves(
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=120)
+    plt.close(fig)
+    return out_png
+
+
+#: one long run's curve: ``(seed, timesteps, J_mean, success, reached)``, each array (E,)
+LongRun = tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def read_long_runs(folder: str | Path) -> dict[tuple[str, str], list[LongRun]]:
+    """The long runs under ``folder`` (``baselines/models/long_runs``: one sub-folder per run with ``run.json`` and
+    ``curve.csv``): ``{(EnvName, algo): [(seed, timesteps, J_mean, success, reached), ...]}`` sorted by seed, keys
+    sorted; runs without evaluations are skipped."""
+    import json
+
+    out: dict[tuple[str, str], list[LongRun]] = {}
+    for run_json in sorted(Path(folder).glob("*/run.json")):
+        meta = json.loads(run_json.read_text())
+        curve = run_json.parent / "curve.csv"
+        if not curve.is_file():
+            continue
+        with open(curve, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if not rows:
+            continue
+        if not {"timesteps", "J_mean", "success", "reached"} <= set(rows[0]):
+            raise ValueError(f"{curve}: expected the columns timesteps,J_mean,J_std,success,reached,episodes")
+        t, j, ok, reached = (np.array([float(r[c]) for r in rows]) for c in ("timesteps", "J_mean", "success",
+                                                                              "reached"))  # fmt: skip
+        order = np.argsort(t, kind="stable")
+        key = (_short(str(meta["env"])), str(meta["algo"]).lower())
+        out.setdefault(key, []).append((int(meta["seed"]), t[order], j[order], ok[order], reached[order]))
+    return {k: sorted(v, key=lambda c: c[0]) for k, v in sorted(out.items())}
+
+
+def plot_long_runs(folder: str | Path, out_png: str | Path, runs: dict[tuple[str, str], list[LongRun]] | None = None
+                   ) -> Path:  # fmt: skip
+    """One row per ``(env, algo)`` of :func:`read_long_runs`: the held-out J (log) and, beside it, the success
+    fraction (solid) and the fraction of the task reached (dotted) against the training steps, one colour per
+    training seed. Writes ``out_png``."""
+    from baselines.reporting import pyplot
+
+    plt = pyplot()
+    runs = read_long_runs(folder) if runs is None else runs
+    if not runs:
+        raise FileNotFoundError(f"no long runs (<run>/run.json and curve.csv) in {folder}")
+    fig, axes = plt.subplots(len(runs), 2, figsize=(10, 2.8 * len(runs)), squeeze=False)
+    for (ax_j, ax_s), ((env, alg), rs) in zip(axes, runs.items(), strict=True):
+        for seed, t, j, ok, reached in rs:
+            (line,) = ax_j.plot(t / 1e6, j, "-", lw=1, label=f"seed {seed}")
+            ax_s.plot(t / 1e6, 100 * ok, "-", lw=1, color=line.get_color(), label=f"seed {seed}")
+            ax_s.plot(t / 1e6, 100 * reached, ":", lw=1, color=line.get_color())
+        ax_j.set_yscale("log")
+        ax_j.set_title(f"{env} {alg.upper()}: held-out J", fontsize=10)
+        ax_s.set_title(f"{env} {alg.upper()}: held-out success (solid), task reached (dotted), %", fontsize=10)
+        ax_s.set_ylim(-5, 105)
+        for ax in (ax_j, ax_s):
+            ax.set_xlabel("training steps (millions)")
+            ax.grid(True, alpha=0.3)
+        ax_j.legend(fontsize=7)
+        ax_s.legend(fontsize=7)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return out_png

@@ -125,3 +125,38 @@ def test_script_prints_table_and_writes_figure(models, tmp_path):
     assert (tmp_path / "figs" / "learning_curves.png").is_file()
     assert (tmp_path / "r.json").is_file()
     assert run_cli(SCRIPT, "--models", str(tmp_path / "none"), "--no-figures").returncode == 1
+
+
+def _long_run(folder: Path, env: str, algo: str, seed: int, rows: list[tuple[int, float, float, float]]) -> None:
+    import json
+
+    run = folder / f"{env.split('/')[-1]}_{algo}_seed{seed}"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"env": env, "algo": algo, "seed": seed}))
+    lines = ["timesteps,J_mean,J_std,success,reached,episodes"]
+    lines += [f"{t},{j!r},0.0,{ok!r},{r!r},10" for t, j, ok, r in rows]
+    (run / "curve.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_long_runs_are_read_per_env_and_seed_and_plotted(tmp_path):
+    """``read_long_runs``: baselines.long_run's folders grouped by (env, algo), sorted by seed and by steps;
+    ``plot_long_runs`` writes the figure; a folder without runs raises."""
+    from baselines.curves import plot_long_runs, read_long_runs
+
+    lr = tmp_path / "long_runs"
+    _long_run(lr, "vsa_envs/HopperVSA-v0", "ppo", 1, [(200, 30.0, 0.1, 0.5), (0, 40.0, 0.0, 0.1)])
+    _long_run(lr, "vsa_envs/HopperVSA-v0", "ppo", 0, [(0, 45.0, 0.0, 0.1), (100, 35.0, 0.0, 0.3)])
+    _long_run(lr, "vsa_envs/Brachiation-v0", "ppo", 4, [(0, 1e4, 0.0, 0.0)])
+    (lr / "README.md").write_text("not a run")
+    runs = read_long_runs(lr)
+    assert list(runs) == [("Brachiation-v0", "ppo"), ("HopperVSA-v0", "ppo")]
+    (s0, t0, j0, ok0, r0), (s1, t1, j1, ok1, r1) = runs[("HopperVSA-v0", "ppo")]
+    assert (s0, s1) == (0, 1)
+    np.testing.assert_array_equal(t1, [0, 200])
+    np.testing.assert_array_equal(j1, [40.0, 30.0])
+    np.testing.assert_array_equal(ok1, [0.0, 0.1])
+    np.testing.assert_array_equal(r1, [0.1, 0.5])
+    out = plot_long_runs(lr, tmp_path / "figs" / "long_runs.png", runs=runs)
+    assert out.is_file() and out.stat().st_size > 0
+    with pytest.raises(FileNotFoundError):
+        plot_long_runs(tmp_path / "none", tmp_path / "x.png")
