@@ -68,10 +68,12 @@ class BouncingBall(HybridModel):
 
 
 def ball_task(dt: float = 0.01) -> MultiPhaseTask:
-    """Drop from 1 m: the first bounce (about 0.45 s) ends phase 0, then 0.5 s in the air (the next impact would
-    come 0.72 s after the first)."""
+    """Drop from 1 m: the first bounce ends phase 0, planned at 0.5 s on the ground (a via cost ``1000 y^2`` at the
+    impact: the plan brakes the fall, 0.45 s free), then 0.5 s in the air (the next impact would come 0.72 s after
+    the first). A via cost on the impact speed alone (as before) let the time-based plan "bounce" in the air at 0.5 s
+    while the env's ball hit the ground at 0.644 s: +67 % between the plan's J and the closed loop's."""
     effort = QuadraticRunningCost(np.zeros((2, 2)), 0.01)
-    phases = (TaskPhase(0, 0.5, effort, QuadraticStateCost(np.diag([0.0, 1.0]), [0.0, 0.0]), transition=0),
+    phases = (TaskPhase(0, 0.5, effort, QuadraticStateCost(np.diag([1000.0, 0.0]), [0.0, 0.0]), transition=0),
               TaskPhase(0, 0.5, effort))
     final = QuadraticStateCost(np.diag([1.0, 0.0]), [0.5, 0.0])
     return MultiPhaseTask(phases, x0=[1.0, 0.0], dt=dt, terminal_cost=final)

@@ -15,6 +15,7 @@ measured when the tolerances were set (x 1.5, rounded up), the env against the p
 | BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
 | BrachiationVSA-v0 | 22.3600 | 22.4307 | +0.32 % (+0.49 % with the Newton rollout's plan; +110 % before its recipe planned on the grid, slowly on the bars) |
 | HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122822 | +2.42 % (per cycle: the plan is one cycle, run hop after hop) |
+| the plug-in ball (`tests/test_one_implementation.py`) | 0.0124619 | 0.0124590 | -0.023 % (its impact at 0.4999 s) |
 """
 
 from __future__ import annotations
@@ -91,3 +92,18 @@ def test_a_switch_due_inside_a_step_gets_the_next_phases_law() -> None:
     x = plan.x[e1 - 1]
     held = agent._multiphase_control(x[None], np.array([1]), np.array([(e1 - s1) * agent.dt]))[0]
     np.testing.assert_array_equal(held, plan.control(np.array([e1 - 1]), x[None])[0])
+
+
+def test_the_plug_in_balls_closed_loop_pays_its_plans_J() -> None:
+    """The README's plug-in recipe (the bouncing ball of ``tests/test_one_implementation.py``, plain numpy methods,
+    the numpy simulator): the impact event fires at 0.4999 s against the planned 0.5 s and the closed loop pays the
+    plan's J to 0.023 % (issue 19 item 3: within 1 %)."""
+    from test_one_implementation import BallEnv
+
+    env = BallEnv()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        agent = OCAgent.from_env(env)
+        J, info = _episode(env, agent)
+    assert info["success"]
+    assert J == pytest.approx(agent.plan.cost, rel=3.5e-4)
