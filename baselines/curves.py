@@ -284,7 +284,7 @@ def plot_long_runs(folder: str | Path, out_png: str | Path, runs: dict[tuple[str
             ax_s.plot(t / 1e6, 100 * reached, ":", lw=1, color=line.get_color())
         ax_j.set_yscale("log")
         ax_j.set_title(f"{env} {alg.upper()}: held-out J", fontsize=10)
-        ax_s.set_title(f"{env} {alg.upper()}: held-out success (solid), task reached (dotted), %", fontsize=10)
+        ax_s.set_title(f"{env} {alg.upper()}: success (solid), reached (dotted), %", fontsize=10)
         ax_s.set_ylim(-5, 105)
         for ax in (ax_j, ax_s):
             ax.set_xlabel("training steps (millions)")
