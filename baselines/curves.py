@@ -190,7 +190,7 @@ def plot_learning_curves(
     axis). ``curves``: already read ones (default: :func:`read_curves` of ``folder``). ``models``: the per-seed models
     that ship (default: :func:`shipped_seeds` of ``folder``), so that a legend says where a curve is missing.
     Writes ``out_png``."""
-    from baselines.reporting import pyplot
+    from baselines.reporting import pyplot, save_figure
 
     plt = pyplot()
     curves = read_curves(folder, env_id, algo) if curves is None else curves
@@ -229,10 +229,7 @@ def plot_learning_curves(
     fig.suptitle(title or "Learning curves: mean over seeds, shaded min..max", fontsize=11)
     fig.tight_layout()
     out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=120)
-    plt.close(fig)
-    return out_png
+    return save_figure(fig, out_png.parent, out_png.name)
 
 
 #: one long run's curve: ``(seed, timesteps, J_mean, success, reached)``, each array (E,)
@@ -270,7 +267,7 @@ def plot_long_runs(folder: str | Path, out_png: str | Path, runs: dict[tuple[str
     """One row per ``(env, algo)`` of :func:`read_long_runs`: the held-out J (log) and, beside it, the success
     fraction (solid) and the fraction of the task reached (dotted) against the training steps, one colour per
     training seed. Writes ``out_png``."""
-    from baselines.reporting import pyplot
+    from baselines.reporting import pyplot, save_figure
 
     plt = pyplot()
     runs = read_long_runs(folder) if runs is None else runs
@@ -293,7 +290,4 @@ def plot_long_runs(folder: str | Path, out_png: str | Path, runs: dict[tuple[str
         ax_s.legend(fontsize=7)
     fig.tight_layout()
     out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)
-    return out_png
+    return save_figure(fig, out_png.parent, out_png.name, dpi=110)

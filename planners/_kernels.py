@@ -562,9 +562,8 @@ def feedback(x, xbar, ubar, L, lo=None, hi=None, l=None, alpha: float = 0.0):
     lo = np.full(m, -np.inf) if lo is None else np.ascontiguousarray(np.broadcast_to(lo, (m,)), dtype=np.float64)
     hi = np.full(m, np.inf) if hi is None else np.ascontiguousarray(np.broadcast_to(hi, (m,)), dtype=np.float64)
     l = np.zeros((B, m)) if l is None else np.ascontiguousarray(l, dtype=np.float64)
-    fn = _policy_numba if _NUMBA_ON else _python(_policy_numba)
-    return fn(x, np.ascontiguousarray(xbar, dtype=np.float64), ubar, l, np.ascontiguousarray(L, dtype=np.float64),
-              float(alpha), lo, hi)[0]  # fmt: skip
+    return get_backend().policy(x, np.ascontiguousarray(xbar, dtype=np.float64), ubar, l, np.ascontiguousarray(L, dtype=np.float64),
+                                float(alpha), lo, hi)[0]  # fmt: skip
 
 
 @njit(cache=True)
@@ -597,9 +596,6 @@ class _Backend:
         self.newton = newton
         self.policy = policy
         self.residual = residual
-
-
-_NUMBA_ON = HAVE_NUMBA
 
 
 def _python(fn):

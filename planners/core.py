@@ -243,7 +243,7 @@ def uses_compiled_rollout(problem: HybridProblem, method: str = "compiled", back
     (:mod:`planners._rollout`): ``method == "compiled"``, a numba backend, and a model that runs its kernels with
     Jacobians (:func:`vsa_envs.models.hybrid.runs_kernels`). Its trajectories equal the sequential numpy rollout's
     to round-off (the Newton rollout's are accepted at residuals of ``newton_tol``)."""
-    if method != "compiled" or backend in ("python", "numpy"):
+    if method != "compiled" or get_backend(backend).name != "numba":
         return False
     return _rollout.available(problem.model)
 
