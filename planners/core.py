@@ -101,6 +101,27 @@ def jump_k(problem: HybridProblem) -> Array:
     return np.ascontiguousarray(problem.phase_starts[1:-1] - 1, dtype=np.int64)
 
 
+class _Static(NamedTuple):
+    """What the iterations of a solve read of a problem and never change (:func:`_static`)."""
+
+    lo: Array  # (m,) ``problem.bounds()``
+    hi: Array
+    bounded: bool  # ``problem.has_bounds``
+    jump_k: Array  # (K,) :func:`jump_k`
+    compiled: bool  # the model can run the compiled rollout (:func:`planners._rollout.available`)
+
+
+def _static(problem: HybridProblem) -> _Static:
+    """The problem's :class:`_Static`, remembered on the problem (its arrays are shared: never written to, and not
+    flagged read-only, which would make numba compile a second variant of each kernel)."""
+    cached = problem.__dict__.get("_static")
+    if cached is None:
+        lo, hi = problem.bounds()
+        cached = _Static(lo, hi, problem.has_bounds, jump_k(problem), _rollout.available(problem.model))
+        object.__setattr__(problem, "_static", cached)
+    return cached
+
+
 # --- dynamics -------------------------------------------------------------------------------------
 def linearize(problem: HybridProblem, x: Array, u: Array) -> tuple[Array, Array, Array]:
     """Discrete maps of every step and their Jacobians, one batched call per phase.
@@ -245,7 +266,7 @@ def uses_compiled_rollout(problem: HybridProblem, method: str = "compiled", back
     to round-off (the Newton rollout's are accepted at residuals of ``newton_tol``)."""
     if method != "compiled" or get_backend(backend).name != "numba":
         return False
-    return _rollout.available(problem.model)
+    return _static(problem).compiled
 
 
 def _rollout_compiled(
@@ -260,7 +281,7 @@ def _rollout_compiled(
     model = problem.model
     fn = _rollout.compile_rollout(model.kernels)
     mode, h, tr, slot = _rollout.schedule(problem)
-    lo, hi = problem.bounds()
+    lo, hi = _static(problem)[:2]
     x = np.empty((N + 1, n))
     u = np.empty((N, m))
     x_minus = np.empty((K, n))
@@ -306,7 +327,7 @@ def rollout(
     Raises:
         NonFiniteError: if a state or a Jacobian becomes non-finite.
     """
-    lo, hi = problem.bounds()
+    lo, hi = _static(problem)[:2]
     u = np.clip(np.asarray(u, dtype=np.float64), lo, hi)
     N, n = problem.n_steps, problem.state_dim
     x = np.empty((N + 1, n))
@@ -417,11 +438,9 @@ def rollout_policy(
     if uses_compiled_rollout(problem, method, backend):
         return _rollout_compiled(problem, xbar, ubar, l, L, alpha, x0, with_jacobians), 1
     kern = get_backend(backend)
-    lo, hi = problem.bounds()
+    lo, hi, bounded, jk, _ = _static(problem)
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
     K = problem.n_phases - 1
-    bounded = problem.has_bounds
-    jk = jump_k(problem)
     l_arr = np.zeros((N, m)) if l is None else l
     L_arr = np.zeros((N, m, n)) if L is None else L
     if bounded:
@@ -556,81 +575,178 @@ def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array) 
     return running + via + terminal, {"running": running, "via": via, "terminal": terminal}
 
 
-def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
-    """Quadratic model of the composite cost along ``traj`` (paper 2 eq. 19), dt-scaled per step."""
-    x, u = traj.x, traj.u
+class _ConstantHessians(NamedTuple):
+    """The Hessians of a problem's costs that are the same at every iterate (costs with ``constant_hessians`` /
+    ``constant_hessian``, :mod:`vsa_envs.costs`), built once per problem (:func:`_constant_hessians`); the arrays
+    are shared by every :class:`CostDerivatives` of the problem, never written to (and not flagged read-only,
+    which would make numba compile a second variant of the backward pass)."""
+
+    running: tuple[bool, ...]  # per phase: its running cost has constant Hessians
+    lxx: Array  # (N, n, n) dt-scaled, filled on the steps of those phases
+    luu: Array  # (N, m, m)
+    lux: Array  # (N, m, n)
+    via: tuple[bool, ...]  # per jump: its via-point cost is absent or has a constant Hessian
+    pxx: Array  # (K, n, n), filled on those jumps
+    final: bool  # the terminal cost and the last phase's via-point cost are absent or have constant Hessians
+    fxx: Array  # (n, n) their sum where ``final``
+    checked: set  # the parts whose convexity check passed, (part, tol)
+
+
+def _constant_hessians(problem: HybridProblem) -> _ConstantHessians:
+    """The problem's :class:`_ConstantHessians` (remembered on the problem)."""
+    cached = problem.__dict__.get("_constant_hessians")
+    if cached is not None:
+        return cached
     N, n, m, K = problem.n_steps, problem.state_dim, problem.control_dim, problem.n_phases - 1
-    t = problem.times()
-    parts = []
-    trailing = ((n,), (m,), (n, n), (m, m), (m, n))
+    lxx, luu, lux = np.zeros((N, n, n)), np.zeros((N, m, m)), np.zeros((N, m, n))
+    running = []
     for ph, s in zip(problem.phases, problem.phase_slices(), strict=True):
-        d = ph.running_cost.derivatives(x[s], u[s], t[s])
-        nj = s.stop - s.start
-        parts.append(
-            [
-                (a if a.shape == (nj,) + tr else np.broadcast_to(a, (nj,) + tr)) * ph.dt
-                for a, tr in zip(d, trailing, strict=True)
-            ]
-        )
-    if len(parts) == 1:
-        lx, lu, lxx, luu, lux = (np.ascontiguousarray(a) for a in parts[0])
-    else:
-        lx, lu, lxx, luu, lux = (np.concatenate([p[i] for p in parts]) for i in range(5))
-    px = np.zeros((K, n))
+        const = _running_constant(ph.running_cost)
+        running.append(const)
+        if const:
+            nj = s.stop - s.start
+            for out, a in zip((lxx, luu, lux), ph.running_cost.constant_hessians(), strict=True):
+                out[s] = np.broadcast_to(a, (nj,) + out.shape[1:]) * ph.dt
     pxx = np.zeros((K, n, n))
+    via = []
     for j in range(K):
         vc = problem.phases[j].via_cost
-        if vc is not None:
-            px[j], pxx[j] = vc.derivatives(traj.x_minus[j])
-    fx = np.zeros(n)
+        via.append(vc is None or _state_constant(vc))
+        if vc is not None and via[-1]:
+            pxx[j] = vc.constant_hessian()
     fxx = np.zeros((n, n))
-    for sc in (problem.terminal_cost, problem.phases[-1].via_cost):
-        if sc is not None:
-            gx, gxx = sc.derivatives(x[-1])
-            fx += gx
-            fxx += gxx
-    out = CostDerivatives(lx, lu, lxx, luu, lux, px, pxx, fx, fxx)
-    if not np.isfinite(sum(float(a.sum()) for a in out)):  # one reduction per array; locate on failure
-        for name, a in zip(out._fields, out, strict=True):
-            if not np.all(np.isfinite(a)):
-                raise NonFiniteError(f"non-finite cost derivative {name}")
-    if lux.shape != (N, m, n):
-        raise ValueError(f"running cost derivative l_ux has shape {lux.shape}, expected {(N, m, n)}")
+    final_costs = [sc for sc in (problem.terminal_cost, problem.phases[-1].via_cost) if sc is not None]
+    final = all(_state_constant(sc) for sc in final_costs)
+    if final:
+        for sc in final_costs:
+            fxx += sc.constant_hessian()
+    out = _ConstantHessians(tuple(running), lxx, luu, lux, tuple(via), pxx, final, fxx, set())
+    hess = CostDerivatives(*(np.zeros(0),) * 2, lxx, luu, lux, np.zeros(0), pxx, np.zeros(0), fxx)
+    _check_finite(hess, [lxx, luu, lux, pxx, fxx])
+    object.__setattr__(problem, "_constant_hessians", out)
     return out
 
 
-def check_convexity(derivs: CostDerivatives, tol: float = 1e-9) -> None:
+def _running_constant(cost) -> bool:
+    return callable(getattr(cost, "constant_hessians", None)) and callable(getattr(cost, "gradients", None))
+
+
+def _state_constant(cost) -> bool:
+    return callable(getattr(cost, "constant_hessian", None)) and callable(getattr(cost, "gradient", None))
+
+
+def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
+    """Quadratic model of the composite cost along ``traj`` (paper 2 eq. 19), dt-scaled per step.
+
+    The Hessians of costs that declare them constant are the problem's, built once (:func:`_constant_hessians`);
+    of those costs only the gradients are evaluated here."""
+    x, u = traj.x, traj.u
+    N, n, m, K = problem.n_steps, problem.state_dim, problem.control_dim, problem.n_phases - 1
+    const = _constant_hessians(problem)
+    t = problem.times()
+    trailing = ((n,), (m,), (n, n), (m, m), (m, n))
+    if all(const.running):
+        lxx, luu, lux = const.lxx, const.luu, const.lux
+        trailing = trailing[:2]
+        outs = [np.empty((N, n)), np.empty((N, m))]
+    else:
+        outs = [np.empty((N,) + tr) for tr in trailing]
+    for ph, s, c in zip(problem.phases, problem.phase_slices(), const.running, strict=True):
+        nj = s.stop - s.start
+        if c:
+            d = ph.running_cost.gradients(x[s], u[s], t[s])
+        else:
+            d = ph.running_cost.derivatives(x[s], u[s], t[s])
+        for out, a, tr in zip(outs, d, trailing, strict=False):
+            out[s] = (a if a.shape == (nj,) + tr else np.broadcast_to(a, (nj,) + tr)) * ph.dt
+        if c and len(outs) == 5:
+            for out, a in zip(outs[2:], (const.lxx, const.luu, const.lux), strict=True):
+                out[s] = a[s]
+    if len(outs) == 5:
+        lx, lu, lxx, luu, lux = outs
+    else:
+        lx, lu = outs
+    if all(const.via):
+        px, pxx = np.zeros((K, n)), const.pxx
+    else:
+        px, pxx = np.zeros((K, n)), np.array(const.pxx)
+    for j in range(K):
+        vc = problem.phases[j].via_cost
+        if vc is not None:
+            if const.via[j]:
+                px[j] = vc.gradient(traj.x_minus[j])
+            else:
+                px[j], pxx[j] = vc.derivatives(traj.x_minus[j])
+    fx = np.zeros(n)
+    fxx = const.fxx if const.final else np.zeros((n, n))
+    for sc in (problem.terminal_cost, problem.phases[-1].via_cost):
+        if sc is not None:
+            if const.final:
+                fx += sc.gradient(x[-1])
+            else:
+                gx, gxx = sc.derivatives(x[-1])
+                fx += gx
+                fxx += gxx
+    out = CostDerivatives(lx, lu, lxx, luu, lux, px, pxx, fx, fxx)
+    shared = (const.lxx, const.luu, const.lux, const.pxx, const.fxx)  # checked once, by _constant_hessians
+    _check_finite(out, [a for a in out if not any(a is b for b in shared)])
+    return out
+
+
+def _check_finite(derivs: CostDerivatives, arrays: list) -> None:
+    """Raise :class:`NonFiniteError` naming the first non-finite array of ``derivs`` if one of ``arrays`` is not
+    finite (one reduction per array)."""
+    if not np.isfinite(sum(float(a.sum()) for a in arrays)):
+        for name, a in zip(derivs._fields, derivs, strict=True):
+            if not np.all(np.isfinite(a)):
+                raise NonFiniteError(f"non-finite cost derivative {name}")
+
+
+def check_convexity(derivs: CostDerivatives, tol: float = 1e-9, problem: HybridProblem | None = None) -> None:
     """Raise ``ValueError`` unless every cost Hessian is positive semi-definite.
 
     Checked: the joint running-cost Hessian ``[[l_xx, l_xu], [l_ux, l_uu]]`` of every step, every
-    via-point Hessian and the terminal Hessian.
+    via-point Hessian and the terminal Hessian. With the ``problem`` whose :func:`quadratize` made ``derivs``, the
+    Hessians that are the problem's constant ones (:func:`_constant_hessians`) are checked once per problem.
     """
+    const = None if problem is None else _constant_hessians(problem)
     N, n = derivs.lx.shape
     m = derivs.lu.shape[1]
-    blocks = [derivs.lxx, derivs.luu, derivs.lux]
-    if N > 1 and all(bool((b == b[:1]).all()) for b in blocks):  # constant Hessian (quadratic costs)
-        blocks = [b[:1] for b in blocks]
-    lxx, luu, lux = blocks
-    H = np.empty((lxx.shape[0], n + m, n + m))
-    H[:, :n, :n] = lxx
-    H[:, n:, n:] = luu
-    H[:, n:, :n] = lux
-    H[:, :n, n:] = np.swapaxes(lux, 1, 2)
-    checks = [("running cost", H), ("via-point cost", derivs.pxx), ("terminal cost", derivs.fxx[None])]
-    for name, mats in checks:
-        if mats.shape[0] == 0:
-            continue
-        scale = max(1.0, float(np.abs(mats).max()))
-        asym = np.abs(mats - np.swapaxes(mats, 1, 2)).max()
-        if asym > 1e-9 * scale:
-            raise ValueError(f"{name} Hessian is not symmetric (asymmetry {asym:.3g})")
-        ev = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
-        worst = int(np.argmin(ev.min(axis=1)))
-        if ev[worst].min() < -tol * scale:
-            raise ValueError(
-                f"{name} Hessian is not positive semi-definite at index {worst} "
-                f"(smallest eigenvalue {ev[worst].min():.3g}); iLQR needs convex cost models"
-            )
+    checks = []
+    if const is None or not (derivs.lxx is const.lxx and ("running", tol) in const.checked):
+        blocks = [derivs.lxx, derivs.luu, derivs.lux]
+        if N > 1 and all(bool((b == b[:1]).all()) for b in blocks):  # constant Hessian (quadratic costs)
+            blocks = [b[:1] for b in blocks]
+        lxx, luu, lux = blocks
+        H = np.empty((lxx.shape[0], n + m, n + m))
+        H[:, :n, :n] = lxx
+        H[:, n:, n:] = luu
+        H[:, n:, :n] = lux
+        H[:, :n, n:] = np.swapaxes(lux, 1, 2)
+        checks.append(("running cost", H, "running", derivs.lxx))
+    if const is None or not (derivs.pxx is const.pxx and ("via", tol) in const.checked):
+        checks.append(("via-point cost", derivs.pxx, "via", derivs.pxx))
+    if const is None or not (derivs.fxx is const.fxx and ("terminal", tol) in const.checked):
+        checks.append(("terminal cost", derivs.fxx[None], "terminal", derivs.fxx))
+    for name, mats, part, src in checks:
+        if mats.shape[0]:
+            _check_psd(name, mats, tol)
+        if const is not None and src is getattr(const, {"running": "lxx", "via": "pxx", "terminal": "fxx"}[part]):
+            const.checked.add((part, tol))
+
+
+def _check_psd(name: str, mats: Array, tol: float) -> None:
+    scale = max(1.0, float(np.abs(mats).max()))
+    asym = np.abs(mats - np.swapaxes(mats, 1, 2)).max()
+    if asym > 1e-9 * scale:
+        raise ValueError(f"{name} Hessian is not symmetric (asymmetry {asym:.3g})")
+    ev = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
+    worst = int(np.argmin(ev.min(axis=1)))
+    if ev[worst].min() < -tol * scale:
+        raise ValueError(
+            f"{name} Hessian is not positive semi-definite at index {worst} "
+            f"(smallest eigenvalue {ev[worst].min():.3g}); iLQR needs convex cost models"
+        )
 
 
 # --- backward pass --------------------------------------------------------------------------------
@@ -656,8 +772,7 @@ def backward_pass(
     """
     reg = {"quu": REG_QUU, "vxx": REG_VXX}[regularization]
     N, m = problem.n_steps, problem.control_dim
-    lo, hi = problem.bounds()
-    bounded = problem.has_bounds
+    lo, hi, bounded, jk, _ = _static(problem)
     if bounded:
         du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - traj.u)
         du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - traj.u)
@@ -667,6 +782,6 @@ def backward_pass(
     kern = get_backend(backend)
     d = derivs
     return kern.backward(
-        traj.A, traj.B, jump_k(problem), traj.G, d.lx, d.lu, d.lxx, d.luu, d.lux, d.px, d.pxx, d.fx, d.fxx,
+        traj.A, traj.B, jk, traj.G, d.lx, d.lu, d.lxx, d.luu, d.lux, d.px, d.pxx, d.fx, d.fxx,
         du_lo, du_hi, lw, float(mu), reg, bounded,
     )  # fmt: skip

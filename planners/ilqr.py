@@ -227,7 +227,7 @@ def solve(
         if derivs is None:  # the nominal changed (a failed line search keeps it)
             derivs = quadratize(problem, traj)
             if opt.check_convexity == "always" or (opt.check_convexity == "first" and len(history) == 1):
-                check_convexity(derivs)
+                check_convexity(derivs, problem=problem)  # a problem's constant Hessians once
         # backward pass, increasing mu until Q_uu is positive definite
         while True:
             l_new, L_new, dV, fail_k = backward_pass(problem, traj, derivs, mu, opt.regularization, l, backend)

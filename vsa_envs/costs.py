@@ -6,6 +6,13 @@ Two kinds, both batched over leading dimensions and with analytic derivatives:
   ``cost(x, u, t) -> (...)`` and ``derivatives(x, u, t) -> RunningDerivatives``;
 * a *state cost* ``phi(x)`` or ``psi_j(x)`` (terminal or via-point, paper 2 eq. 12):
   ``cost(x) -> (...)`` and ``derivatives(x) -> (l_x (..., n), l_xx (..., n, n))``.
+
+A cost whose Hessians are the same at every argument (the quadratic ones) says so with two more methods, which
+its ``derivatives`` is made of: a running cost ``gradients(x, u, t) -> (l_x, l_u)`` and
+``constant_hessians() -> (l_xx (n, n), l_uu (m, m), l_ux (m, n))``, a state cost ``gradient(x) -> l_x`` and
+``constant_hessian() -> l_xx (n, n)``. The planner (:func:`planners.core.quadratize`) then builds the Hessians of
+a problem once, and checks their convexity once, instead of at every iteration; a cost without them (a plug-in's)
+is asked for ``derivatives`` at every iteration.
 """
 
 from __future__ import annotations
@@ -119,15 +126,23 @@ class QuadraticRunningCost:
         terms = self.terms(x, u, t)
         return terms["tracking"] + terms["control"]
 
+    def gradients(self, x: Array, u: Array, t: Array | float) -> tuple[Array, Array]:
+        """``(l_x (..., n), l_u (..., m))``, each over its own argument's leading dimensions."""
+        return 2.0 * self.error(x, t) @ self.Q, 2.0 * np.asarray(u, dtype=np.float64) @ self.R
+
+    def constant_hessians(self) -> tuple[Array, Array, Array]:
+        """``(l_xx (n, n), l_uu (m, m), l_ux (m, n))``, the same at every ``(x, u, t)``."""
+        return 2.0 * self.Q, 2.0 * self.R, np.zeros((self.m, self.n))
+
     def derivatives(self, x: Array, u: Array, t: Array | float) -> RunningDerivatives:
-        e = self.error(x, t)
-        u = np.asarray(u, dtype=np.float64)
-        batch = np.broadcast_shapes(e.shape[:-1], u.shape[:-1])
+        l_x, l_u = self.gradients(x, u, t)
+        l_xx, l_uu, _ = self.constant_hessians()
+        batch = np.broadcast_shapes(l_x.shape[:-1], l_u.shape[:-1])
         return RunningDerivatives(
-            l_x=np.broadcast_to(2.0 * e @ self.Q, batch + (self.n,)),
-            l_u=np.broadcast_to(2.0 * u @ self.R, batch + (self.m,)),
-            l_xx=np.broadcast_to(2.0 * self.Q, batch + (self.n, self.n)),
-            l_uu=np.broadcast_to(2.0 * self.R, batch + (self.m, self.m)),
+            l_x=np.broadcast_to(l_x, batch + (self.n,)),
+            l_u=np.broadcast_to(l_u, batch + (self.m,)),
+            l_xx=np.broadcast_to(l_xx, batch + (self.n, self.n)),
+            l_uu=np.broadcast_to(l_uu, batch + (self.m, self.m)),
             l_ux=np.zeros(batch + (self.m, self.n)),
         )
 
@@ -152,9 +167,17 @@ class QuadraticStateCost:
     def cost(self, x: Array) -> Array:
         return _quad(np.asarray(x, dtype=np.float64) - self.target, self.W)
 
+    def gradient(self, x: Array) -> Array:
+        """``l_x (..., n)``."""
+        return 2.0 * (np.asarray(x, dtype=np.float64) - self.target) @ self.W
+
+    def constant_hessian(self) -> Array:
+        """``l_xx (n, n)``, the same at every ``x``."""
+        return 2.0 * self.W
+
     def derivatives(self, x: Array) -> tuple[Array, Array]:
-        e = np.asarray(x, dtype=np.float64) - self.target
-        return 2.0 * e @ self.W, np.broadcast_to(2.0 * self.W, e.shape[:-1] + self.W.shape)
+        l_x = self.gradient(x)
+        return l_x, np.broadcast_to(self.constant_hessian(), l_x.shape[:-1] + self.W.shape)
 
 
 @dataclass(frozen=True, eq=False)
