@@ -109,6 +109,7 @@ class _Static(NamedTuple):
     bounded: bool  # ``problem.has_bounds``
     jump_k: Array  # (K,) :func:`jump_k`
     compiled: bool  # the model can run the compiled rollout (:func:`planners._rollout.available`)
+    slices: list  # ``problem.phase_slices()``
 
 
 def _static(problem: HybridProblem) -> _Static:
@@ -117,7 +118,8 @@ def _static(problem: HybridProblem) -> _Static:
     cached = problem.__dict__.get("_static")
     if cached is None:
         lo, hi = problem.bounds()
-        cached = _Static(lo, hi, problem.has_bounds, jump_k(problem), _rollout.available(problem.model))
+        cached = _Static(lo, hi, problem.has_bounds, jump_k(problem), _rollout.available(problem.model),
+                         problem.phase_slices())  # fmt: skip
         object.__setattr__(problem, "_static", cached)
     return cached
 
@@ -330,18 +332,18 @@ def rollout(
     lo, hi = _static(problem)[:2]
     u = np.clip(np.asarray(u, dtype=np.float64), lo, hi)
     N, n = problem.n_steps, problem.state_dim
-    x = np.empty((N + 1, n))
-    if x_guess is None:
-        x[:] = problem.x0
-    else:
-        x[:] = x_guess
-        x[0] = problem.x0
     traj = None
     if uses_compiled_rollout(problem, method, backend):
         traj = _rollout_compiled(problem, np.zeros((N + 1, n)), u, None, None, 0.0, problem.x0)
         if traj is not None:
             return traj
         method = "sequential"  # not finite: the numpy rollout below says where
+    x = np.empty((N + 1, n))
+    if x_guess is None:
+        x[:] = problem.x0
+    else:
+        x[:] = x_guess
+        x[0] = problem.x0
     if method != "sequential" and np.all(np.isfinite(x)):
         guess = Trajectory(x, x[problem.phase_starts[1:-1]], u)  # no linearisation: Newton starts at x
         traj, _ = rollout_policy(
@@ -438,7 +440,8 @@ def rollout_policy(
     if uses_compiled_rollout(problem, method, backend):
         return _rollout_compiled(problem, xbar, ubar, l, L, alpha, x0, with_jacobians), 1
     kern = get_backend(backend)
-    lo, hi, bounded, jk, _ = _static(problem)
+    st = _static(problem)
+    lo, hi, bounded, jk = st.lo, st.hi, st.bounded, st.jump_k
     N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
     K = problem.n_phases - 1
     l_arr = np.zeros((N, m)) if l is None else l
@@ -525,7 +528,7 @@ class _GridReference:
 
     def __call__(self, t):
         t = np.asarray(t)
-        if t.shape == self.t.shape and np.array_equal(t, self.t):
+        if t.shape == self.t.shape and bool((t == self.t).all()):
             return self.value
         return self.fn(t)
 
@@ -566,8 +569,8 @@ def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array) 
     t = problem.times()
     running = 0.0
     via = 0.0
-    for j, (ph, s) in enumerate(zip(problem.phases, problem.phase_slices(), strict=True)):
-        running += float(np.sum(ph.running_cost.cost(x[s], u[s], t[s]))) * ph.dt
+    for j, (ph, s) in enumerate(zip(problem.phases, _static(problem).slices, strict=True)):
+        running += float(ph.running_cost.cost(x[s], u[s], t[s]).sum()) * ph.dt
         if ph.via_cost is not None:
             xv = x_minus[j] if j < problem.n_phases - 1 else x[-1]
             via += float(ph.via_cost.cost(xv))
@@ -588,6 +591,7 @@ class _ConstantHessians(NamedTuple):
     via: tuple[bool, ...]  # per jump: its via-point cost is absent or has a constant Hessian
     pxx: Array  # (K, n, n), filled on those jumps
     final: bool  # the terminal cost and the last phase's via-point cost are absent or have constant Hessians
+    final_costs: tuple  # the terminal cost and the last phase's via-point cost, those that are not None
     fxx: Array  # (n, n) their sum where ``final``
     checked: set  # the parts whose convexity check passed, (part, tol)
 
@@ -620,7 +624,8 @@ def _constant_hessians(problem: HybridProblem) -> _ConstantHessians:
     if final:
         for sc in final_costs:
             fxx += sc.constant_hessian()
-    out = _ConstantHessians(tuple(running), lxx, luu, lux, tuple(via), pxx, final, fxx, set())
+    out = _ConstantHessians(tuple(running), lxx, luu, lux, tuple(via), pxx, final,
+                            tuple(final_costs), fxx, set())  # fmt: skip
     hess = CostDerivatives(*(np.zeros(0),) * 2, lxx, luu, lux, np.zeros(0), pxx, np.zeros(0), fxx)
     _check_finite(hess, [lxx, luu, lux, pxx, fxx])
     object.__setattr__(problem, "_constant_hessians", out)
@@ -645,31 +650,24 @@ def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
     const = _constant_hessians(problem)
     t = problem.times()
     trailing = ((n,), (m,), (n, n), (m, m), (m, n))
-    if all(const.running):
-        lxx, luu, lux = const.lxx, const.luu, const.lux
-        trailing = trailing[:2]
-        outs = [np.empty((N, n)), np.empty((N, m))]
-    else:
-        outs = [np.empty((N,) + tr) for tr in trailing]
-    for ph, s, c in zip(problem.phases, problem.phase_slices(), const.running, strict=True):
+    all_const = all(const.running)
+    outs = [np.empty((N,) + tr) for tr in (trailing[:2] if all_const else trailing)]
+    for ph, s, c in zip(problem.phases, _static(problem).slices, const.running, strict=True):
         nj = s.stop - s.start
-        if c:
-            d = ph.running_cost.gradients(x[s], u[s], t[s])
-        else:
-            d = ph.running_cost.derivatives(x[s], u[s], t[s])
+        cost = ph.running_cost
+        d = cost.gradients(x[s], u[s], t[s]) if c else cost.derivatives(x[s], u[s], t[s])
         for out, a, tr in zip(outs, d, trailing, strict=False):
             out[s] = (a if a.shape == (nj,) + tr else np.broadcast_to(a, (nj,) + tr)) * ph.dt
-        if c and len(outs) == 5:
+        if c and not all_const:
             for out, a in zip(outs[2:], (const.lxx, const.luu, const.lux), strict=True):
                 out[s] = a[s]
-    if len(outs) == 5:
-        lx, lu, lxx, luu, lux = outs
-    else:
-        lx, lu = outs
-    if all(const.via):
-        px, pxx = np.zeros((K, n)), const.pxx
-    else:
-        px, pxx = np.zeros((K, n)), np.array(const.pxx)
+    lx, lu, lxx, luu, lux = (*outs, const.lxx, const.luu, const.lux) if all_const else outs
+    px = np.zeros((K, n))
+    fresh = outs + [px]  # the arrays evaluated here (the problem's constant Hessians were checked once)
+    pxx = const.pxx
+    if not all(const.via):
+        pxx = np.array(pxx)
+        fresh.append(pxx)
     for j in range(K):
         vc = problem.phases[j].via_cost
         if vc is not None:
@@ -678,18 +676,20 @@ def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
             else:
                 px[j], pxx[j] = vc.derivatives(traj.x_minus[j])
     fx = np.zeros(n)
-    fxx = const.fxx if const.final else np.zeros((n, n))
-    for sc in (problem.terminal_cost, problem.phases[-1].via_cost):
-        if sc is not None:
-            if const.final:
-                fx += sc.gradient(x[-1])
-            else:
-                gx, gxx = sc.derivatives(x[-1])
-                fx += gx
-                fxx += gxx
+    fresh.append(fx)
+    if const.final:
+        fxx = const.fxx
+        for sc in const.final_costs:
+            fx += sc.gradient(x[-1])
+    else:
+        fxx = np.zeros((n, n))
+        fresh.append(fxx)
+        for sc in const.final_costs:
+            gx, gxx = sc.derivatives(x[-1])
+            fx += gx
+            fxx += gxx
     out = CostDerivatives(lx, lu, lxx, luu, lux, px, pxx, fx, fxx)
-    shared = (const.lxx, const.luu, const.lux, const.pxx, const.fxx)  # checked once, by _constant_hessians
-    _check_finite(out, [a for a in out if not any(a is b for b in shared)])
+    _check_finite(out, fresh)
     return out
 
 
@@ -772,7 +772,8 @@ def backward_pass(
     """
     reg = {"quu": REG_QUU, "vxx": REG_VXX}[regularization]
     N, m = problem.n_steps, problem.control_dim
-    lo, hi, bounded, jk, _ = _static(problem)
+    st = _static(problem)
+    lo, hi, bounded, jk = st.lo, st.hi, st.bounded, st.jump_k
     if bounded:
         du_lo = np.ascontiguousarray(np.broadcast_to(lo, (N, m)) - traj.u)
         du_hi = np.ascontiguousarray(np.broadcast_to(hi, (N, m)) - traj.u)

@@ -30,6 +30,7 @@ search or regularisation that fails ends with ``converged = False`` and ``status
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -77,7 +78,8 @@ class ILQROptions:
         backend: kernels, ``"auto"`` (numba when importable), ``"numba"`` or ``"python"`` (the same kernels run as
             Python; ``"numpy"`` is accepted for it).
         check_convexity: check that the cost Hessians are PSD: ``"first"`` (initial trajectory),
-            ``"always"`` (every iteration) or ``"never"``.
+            ``"always"`` (every iteration) or ``"never"``; the constant Hessians of a problem (quadratic costs,
+            :func:`planners.core.quadratize`) pass it once per problem, not at every solve.
     """
 
     max_iter: int = 200
@@ -173,6 +175,17 @@ class ILQRResult:
                         self.L[k : k + 1], lo, hi)[0]  # fmt: skip
 
 
+def _schedule(problem: HybridProblem) -> tuple[Array, Array, Array, Array, float]:
+    """The result's read-only ``(t, modes, phase_starts, switch_times, t_final)`` of ``problem`` (remembered on the
+    problem: every result of it shares them)."""
+    cached = problem.__dict__.get("_result_schedule")
+    if cached is None:
+        cached = (_frozen(problem.times()), _frozen(problem.step_modes()), _frozen(problem.phase_starts),
+                  _frozen(problem.switch_times), problem.t_final)  # fmt: skip
+        object.__setattr__(problem, "_result_schedule", cached)
+    return cached
+
+
 def _grad_norm(l: Array, u: Array) -> float:
     return float(np.abs(l).max() / (1.0 + np.abs(u).max())) if l.size else 0.0
 
@@ -231,7 +244,7 @@ def solve(
         # backward pass, increasing mu until Q_uu is positive definite
         while True:
             l_new, L_new, dV, fail_k = backward_pass(problem, traj, derivs, mu, opt.regularization, l, backend)
-            if fail_k < 0 and np.all(np.isfinite(dV)):
+            if fail_k < 0 and math.isfinite(dV[0]) and math.isfinite(dV[1]):
                 break
             delta = max(opt.mu_factor, delta * opt.mu_factor)
             mu = max(opt.mu_min, mu * delta)
@@ -307,17 +320,18 @@ def solve(
     if problem.jump_linearization != "time" and problem.n_phases > 1:
         L, mu, status, message = _event_gains(problem, traj, derivs, l, L, mu, opt, backend, status, message)
     problem = original
+    t, modes, phase_starts, switch_times, t_final = _schedule(problem)
     return ILQRResult(
-        t=_frozen(problem.times()),
+        t=t,
         x=_frozen(traj.x),
         x_minus=_frozen(traj.x_minus),
         u=_frozen(traj.u),
         l=_frozen(l),
         L=_frozen(L),
-        modes=_frozen(problem.step_modes()),
-        phase_starts=_frozen(problem.phase_starts),
-        switch_times=_frozen(problem.switch_times),
-        t_final=problem.t_final,
+        modes=modes,
+        phase_starts=phase_starts,
+        switch_times=switch_times,
+        t_final=t_final,
         cost=float(J),
         cost_terms=terms,
         cost_history=_frozen(history),
