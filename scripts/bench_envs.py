@@ -18,11 +18,10 @@ for vector envs. Goals (issue 18, item 4), each printed with met / not met: sing
 ``BrachiationVSA-v0``) and 0.15x ``Hopper-v5`` (``HopperVSA-v0``); native vector envs at 1024 envs at least 5M
 env-steps/s for the pendulums and 1M for the others.
 
-Our envs step with the compiled step (:mod:`vsa_envs.sim.compiled`) where numba is installed; each single env is
-also timed on its numpy twin (``env.compiled = False``), the column ``numpy us``. A second table splits the
-compiled single step: the compiled call alone (action map, running cost, physics, limits and the step's accounting:
+Our envs step with the compiled step (:mod:`vsa_envs.sim.compiled`; numba is a dependency). A second table splits
+the single step: the compiled call alone (action map, running cost, physics, limits and the step's accounting:
 ``fns.step_batch`` through :meth:`~vsa_envs.envs.rows.RowPhysics.step`) and the rest (the env's Python: action
-checks, the observation, the task's bookkeeping, ``info``), next to the numpy twin's step.
+checks, the observation, the task's bookkeeping, ``info``).
 """
 
 from __future__ import annotations
@@ -85,10 +84,8 @@ def _best_time(fn, repeat: int) -> float:
     return best
 
 
-def bench_single(env_id: str, steps: int, repeat: int, compiled: bool | None = None) -> dict:
+def bench_single(env_id: str, steps: int, repeat: int) -> dict:
     env = gym.make(env_id).unwrapped
-    if compiled is not None:
-        env.compiled = compiled
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     if isinstance(env.action_space, gym.spaces.Discrete):  # Acrobot-v1
@@ -109,7 +106,7 @@ def bench_single(env_id: str, steps: int, repeat: int, compiled: bool | None = N
 
     seconds = _best_time(run, repeat)
     env.close()
-    return {"env": env_id, "mode": "single" if compiled is not False else "numpy", "num_envs": 1, "calls": steps,
+    return {"env": env_id, "mode": "single", "num_envs": 1, "calls": steps,
             "us_per_call": seconds / steps * 1e6, "env_steps_per_s": steps / seconds,
             "compiled": bool(getattr(env, "compiled", False))}
 
@@ -135,14 +132,14 @@ def bench_vector(env_id: str, num_envs: int, calls: int, repeat: int) -> dict:
 
 
 def breakdown(env_id: str, steps: int, repeat: int) -> dict:
-    """Microseconds per single-env step: the compiled step, the physics inside it alone (the compiled call with its
-    array handling, from the start state), and the numpy twin's step, timed in turn in each repeat (so that other
-    load on the machine hits all three alike), best of ``repeat``."""
+    """Microseconds per single-env step: the step, and the physics inside it alone (the compiled call with its
+    array handling, from the start state), timed in turn in each repeat (so that other load on the machine hits
+    both alike), best of ``repeat``."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
     a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
     phys, rows = env.physics, env.rows
-    if phys.stepper is None:
+    if not phys.compiled:
         return {"env": env_id, "compiled": False}
     A = a.astype(np.float64)[None]
     x_ref = env.cost_reference
@@ -159,16 +156,9 @@ def breakdown(env_id: str, steps: int, repeat: int) -> dict:
             phys.step(rows, A, rows.disturbance, x_ref)
             rows.step[:] = k0  # (the step advances the clock: back to the start)
 
-    def run_numpy() -> None:
-        env.compiled = False
-        try:
-            run_step()
-        finally:
-            env.compiled = True
-
-    best = {"step_us": np.inf, "call_us": np.inf, "numpy_step_us": np.inf}
+    best = {"step_us": np.inf, "call_us": np.inf}
     for _ in range(repeat):
-        for key, fn in (("step_us", run_step), ("call_us", run_call), ("numpy_step_us", run_numpy)):
+        for key, fn in (("step_us", run_step), ("call_us", run_call)):
             best[key] = min(best[key], _best_time(fn, 1) / steps * 1e6)
     return {"env": env_id, "compiled": True, **best, "python_us": max(best["step_us"] - best["call_us"], 0.0)}
 
@@ -239,14 +229,12 @@ def main(argv: list[str] | None = None) -> list[dict]:
 
     anchors = [SINGLE_BASELINE, "Acrobot-v1"] + (["Hopper-v5"] if _have_mujoco() else [])
     jobs = [(bench_single, (env_id, single_steps, repeat)) for env_id in (*anchors, *OUR_IDS)]
-    jobs += [(bench_single, (env_id, max(single_steps // 4, 200), max(repeat // 3, 1), False)) for env_id in OUR_IDS]
     for n, c in calls.items():
         jobs += [(bench_vector, (env_id, n, c, repeat)) for env_id in (VECTOR_BASELINE, *OUR_IDS)]
     steps_per_episode = min(gym.make(env_id).unwrapped.max_episode_steps for env_id in OUR_IDS)
     jobs += [(breakdown, (env_id, steps_per_episode, repeat)) for env_id in OUR_IDS]
     results = [fn(*a) for fn, a in progress(jobs, desc="benchmarks")]
-    records = [r for r in results if "mode" in r and r["mode"] != "numpy"]
-    numpy_us = {r["env"]: r["us_per_call"] for r in results if r.get("mode") == "numpy"}
+    records = [r for r in results if "mode" in r]
     parts = {r["env"]: r for r in results if "mode" not in r and r["compiled"]}
 
     base_single = records[0]["us_per_call"]
@@ -256,8 +244,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
         if r["mode"] == "single":
             r["baseline"], r["ratio"] = SINGLE_BASELINE, r["us_per_call"] / base_single
             r["ratio_meaning"] = "step time / Pendulum-v1 step time"
-            if r["env"] in numpy_us:
-                r["numpy_us_per_call"] = numpy_us[r["env"]]
             peer = PEERS.get(r["env"])
             if peer is not None and peer[0] in single_us:
                 t_peer = single_us[peer[0]]
@@ -280,8 +266,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     print(f"anchors: {SINGLE_BASELINE} (single) and {VECTOR_BASELINE}'s native vector env, measured in this run "
           "on this machine")
     print(GOAL_SOURCE)
-    head = (f"{'env':30s} {'mode':6s} {'envs':>5s} {'us/call':>9s} {'numpy us':>9s} {'env-steps/s':>12s} {'ratio':>7s}"
-            "  goal")
+    head = f"{'env':30s} {'mode':6s} {'envs':>5s} {'us/call':>9s} {'env-steps/s':>12s} {'ratio':>7s}  goal"
     print(head)
     print("-" * len(head))
     for r in records:
@@ -290,17 +275,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
             note = "peer"
         if "goal" in r:
             note = f"{r['goal']}: {'met' if r['goal_met'] else 'NOT met'}"
-        npy = f"{r['numpy_us_per_call']:9.1f}" if "numpy_us_per_call" in r else f"{'':9s}"
-        print(f"{r['env']:30s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} {npy} "
+        print(f"{r['env']:30s} {r['mode']:6s} {r['num_envs']:5d} {r['us_per_call']:9.2f} "
               f"{r['env_steps_per_s']:12,.0f} {r['ratio']:7.2f}  {note}")
-    print("(ratio: step time / Pendulum-v1's for single envs, env-steps/s / CartPole-v1's for vector envs; "
-          "numpy us: the same env on its numpy twin, env.compiled = False)")
+    print("(ratio: step time / Pendulum-v1's for single envs, env-steps/s / CartPole-v1's for vector envs)")
     if parts:
         print("\nsingle-env compiled step, where the time goes (us per step, measured in turn, one episode per run):")
-        print(f"{'env':30s} {'step':>8s} {'compiled call':>14s} {'python':>8s} {'numpy twin':>11s}")
+        print(f"{'env':30s} {'step':>8s} {'compiled call':>14s} {'python':>8s}")
         for q in parts.values():
-            print(f"{q['env']:30s} {q['step_us']:8.2f} {q['call_us']:14.2f} {q['python_us']:8.2f} "
-                  f"{q['numpy_step_us']:11.2f}")
+            print(f"{q['env']:30s} {q['step_us']:8.2f} {q['call_us']:14.2f} {q['python_us']:8.2f}")
     missing = [e for e in OUR_IDS if e not in parts]
     if missing:
         print(f"no compiled step (numba missing, VSA_ENVS_NO_NUMBA set, or no kernels): {', '.join(missing)}")

@@ -459,7 +459,7 @@ def goals(recs, croc_note, rh, first) -> list[dict]:
     """Issue 11's goals (parts 2 and 3) from this run's records: ``{"goal", "value", "met"}`` with ``met`` one of
     True, False, ``"reported"``, ``"not applicable"``."""
     out = []
-    for integ, name in (("euler", "Euler"), ("rk4", "RK4")):  # issue 20: ours <= 0.7x Crocoddyl, same integrator
+    for name in ("Euler", "RK4"):  # issue 20: ours <= 0.7x Crocoddyl, same integrator
         ours = _find(recs, f"pendulum, {name}", "solve / iterations, best (ms)")
         ours_st = _find(recs, f"pendulum, {name}", "steady iteration, best (ms)")
         croc = _find(recs, f"Crocoddyl FDDP pendulum, {name}", "solve / iterations, best (ms)", "")

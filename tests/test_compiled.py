@@ -1,4 +1,5 @@
-"""The compiled env step (:mod:`vsa_envs.sim.compiled`) against its numpy twin (:class:`HybridSimulator`).
+"""The compiled simulator step (:mod:`vsa_envs.sim.compiled`) against the same step run as Python on the model's
+numpy methods (``HybridSimulator(..., compiled=False)``, ``env.compiled = False``).
 
 The pendulums here; the robots with events in their own files, with :func:`_twins.compare_step`.
 """
@@ -12,7 +13,7 @@ from _twins import compare_step
 from vsa_envs.models import Pendulum, VSAPendulum
 from vsa_envs.models.hybrid import component_first
 from vsa_envs.sim import HybridSimulator
-from vsa_envs.sim.compiled import HAVE_NUMBA, CompiledStepper
+from vsa_envs.sim.compiled import HAVE_NUMBA
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
 
@@ -67,15 +68,14 @@ def test_kernels_numpy_batched_equals_rows(name):
 
 
 def test_compiled_pendulum_long_run_bitwise():
-    """Without events the compiled and the numpy RK4 agree to round-off over a long run."""
+    """Without events the compiled and the Python run of the step agree to round-off over a long run."""
     model = VSAPendulum()
-    sim, cs = HybridSimulator(model, 0.01, 2), CompiledStepper(model, 0.01, 2)
-    x_np = x_c = np.array([0.4, -0.2, 3.0])
+    sims = HybridSimulator(model, 0.01, 2, compiled=False), HybridSimulator(model, 0.01, 2, compiled=True)
+    xs = [np.array([0.4, -0.2, 3.0])] * 2
     u = np.array([0.7, -0.5])
     for k in range(500):
-        x_np, _, _ = sim.step(x_np, 0, u, k * 0.01)
-        x_c, _, _, _ = cs.step(x_c, 0, u, k * 0.01)
-    np.testing.assert_allclose(x_c, x_np, rtol=1e-12, atol=1e-12)
+        xs = [sim.step(x, 0, u, k * 0.01)[0] for sim, x in zip(sims, xs, strict=True)]
+    np.testing.assert_allclose(xs[1], xs[0], rtol=1e-12, atol=1e-12)
 
 
 def test_compiled_linear_switching_events():
@@ -103,8 +103,9 @@ def _actions(env, rng, steps):
 
 
 @pytest.mark.parametrize("env_id", __import__("vsa_envs").ENV_IDS)
-def test_env_compiled_equals_numpy_twin(env_id):
-    """Every env: the compiled step and the numpy twin (``env.compiled = False``) give the same episode."""
+def test_env_compiled_equals_python_run(env_id):
+    """Every env: the compiled step and the same step run as Python on the model's methods (``env.compiled =
+    False``) give the same episode."""
     import gymnasium as gym
 
     envs = [gym.make(env_id).unwrapped for _ in range(2)]
@@ -133,8 +134,8 @@ def test_env_compiled_equals_numpy_twin(env_id):
 
 
 @pytest.mark.parametrize("env_id", __import__("vsa_envs").ENV_IDS)
-def test_vector_env_compiled_equals_numpy_twin(env_id):
-    """Every native vector env: the compiled batch step and the numpy batch give the same transitions."""
+def test_vector_env_compiled_equals_python_run(env_id):
+    """Every native vector env: the compiled batch step and its Python run give the same transitions."""
     import gymnasium as gym
 
     vecs = [gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point") for _ in range(2)]

@@ -1,4 +1,5 @@
-"""The brachiators' compiled env step (:mod:`vsa_envs.sim.compiled`) against its numpy twin (:class:`HybridSimulator`).
+"""The brachiators' compiled simulator step (:mod:`vsa_envs.sim.compiled`) against the same step run as Python on
+the models' numpy methods.
 
 Both robots (paper 1's torque-driven arm, paper 2's MACCEPA arm) and both grasp rules (``"disc"``, and the envs'
 ``"closest"``), at the envs' ``dt = 0.01`` s with 2 sub-steps: steps without a grasp, steps with a grasp inside them

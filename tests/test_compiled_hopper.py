@@ -1,5 +1,5 @@
 """The hopper's compiled env step (:mod:`vsa_envs.sim.compiled` on :data:`vsa_envs.models.hopper.HOPPER_KERNELS`)
-against its numpy twin (:class:`HybridSimulator`), with :func:`_twins.compare_step`.
+against the same step run as Python on the model's numpy methods, with :func:`_twins.compare_step`.
 
 At the env's grid (``dt`` = 1 ms, 2 RK4 sub-steps): steps with a touchdown and with a lift-off inside them (starts
 taken just before the events of the passive gait, and random perturbations of those), in both modes, with a push
@@ -18,7 +18,7 @@ from _twins import compare_step
 from vsa_envs.models import HopperParams, VSAHopper, passive_gait
 from vsa_envs.models.hopper import FLIGHT, HOPPER_KERNELS, LIFTOFF, STANCE, TOUCHDOWN
 from vsa_envs.sim import HybridSimulator
-from vsa_envs.sim.compiled import HAVE_NUMBA, CompiledStepper
+from vsa_envs.sim.compiled import HAVE_NUMBA
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
 
@@ -40,7 +40,7 @@ def gait():
 
 @pytest.fixture(scope="module")
 def hop(gait):
-    """One hop and the next touchdown of the passive gait on the numpy simulator, as the env steps it:
+    """One hop and the next touchdown of the passive gait on the simulator, as the env steps it:
     ``(model, u, starts)`` with ``starts`` the ``(t, x, mode, n_events)`` of every step."""
     model = VSAHopper(gait.params)
     u = gait.params.u_nominal
@@ -61,7 +61,7 @@ def _before(starts, mode):
 
 
 # ------------------------------------------------------------------------------------------------
-# single steps against the numpy simulator
+# single steps, compiled against the Python run on the model's methods
 # ------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("mode", [FLIGHT, STANCE])
 @pytest.mark.parametrize("armed", [False, True], ids=["all_guards", "armed"])
@@ -145,26 +145,23 @@ def test_every_step_of_a_hop(hop) -> None:
 
 
 def test_chained_hop_agrees(hop) -> None:
-    """The hop chained step after step in each path (each from its own state): the same event times and modes,
-    the states to round-off."""
+    """The hop chained step after step compiled and run as Python on the model's methods (each from its own
+    state): the same event times and modes, the states to round-off."""
     model, u, starts = hop
-    sim, cs = HybridSimulator(model, DT, SUBSTEPS), CompiledStepper(model, DT, SUBSTEPS)
-    x_np = x_c = starts[0][1]
-    m_np = m_c = FLIGHT
-    seq_np, seq_c = list(_armed(FLIGHT)), list(_armed(FLIGHT))
-    t_np, t_c = [], []
+    sims = HybridSimulator(model, DT, SUBSTEPS, compiled=False), HybridSimulator(model, DT, SUBSTEPS, compiled=True)
+    xs, modes = [starts[0][1]] * 2, [FLIGHT] * 2
+    seqs = [list(_armed(FLIGHT)), list(_armed(FLIGHT))]
+    times: list[list[float]] = [[], []]
     for k in range(len(starts)):
-        t = k * DT
-        x_np, m_np, ev = sim.step(x_np, m_np, u, t, armed=tuple(seq_np))
-        x_c, m_c, (ev_t, _, _, _), _ = cs.step(x_c, m_c, u, t, armed=tuple(seq_c))
-        del seq_np[: len(ev)], seq_c[: len(ev_t)]
-        t_np += [e.time for e in ev]
-        t_c += list(ev_t)
-        assert m_c == m_np
-    assert len(t_np) == 3
+        for i, sim in enumerate(sims):
+            xs[i], modes[i], ev = sim.step(xs[i], modes[i], u, k * DT, armed=tuple(seqs[i]))
+            del seqs[i][: len(ev)]
+            times[i] += [e.time for e in ev]
+        assert modes[0] == modes[1]
+    assert len(times[0]) == 3
     # measured: event times to 1e-15 s, the end state to 1e-13
-    np.testing.assert_allclose(t_c, t_np, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(x_c, x_np, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(times[1], times[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xs[1], xs[0], rtol=0, atol=1e-10)
 
 
 # ------------------------------------------------------------------------------------------------

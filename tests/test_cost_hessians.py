@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from _fd import fd_jacobian
 
-from planners import HybridProblem, Phase, solve
-from planners import core
+from planners import HybridProblem, Phase, core, solve
 from vsa_envs.costs import QuadraticRunningCost, QuadraticStateCost, RunningDerivatives
 from vsa_envs.models import LinearSwitchingSystem
 

@@ -508,6 +508,11 @@ def test_add_your_own_robot_example_runs() -> None:
                                          out.stdout.split("env J = ")[1].split(",")[0]))  # fmt: skip
     # measured 3.1e-4 (the event fires at 1.0002 s, planned at 1.00 s); J is printed to 4 decimals (2.6e-4 a digit)
     assert env_j == pytest.approx(planned, rel=6e-4)
+    # the same robot with kernels steps compiled, the episode the same (measured: bitwise)
+    line = out.stdout.split("with kernels: ")[1]
+    assert line.startswith("compiled = True (the methods' env: False)")
+    assert float(line.split("env J = ")[1].split(",")[0]) == env_j
+    assert float(line.split("end states ")[1].split(" apart")[0]) <= 1e-12
 
 
 def test_control_offset_maps_the_action_box_onto_any_control_box() -> None:

@@ -206,7 +206,7 @@ def test_an_unplanned_impact_ends_the_episode() -> None:
     phase it hits the ground again, which the task does not expect: ``unexpected_event`` with the impact in
     ``info["events"]``, and it never passes through the ground."""
     env = BallEnv()
-    assert not env.compiled  # a plug-in robot of plain numpy methods runs on the numpy simulator
+    assert not env.compiled  # a plug-in robot of plain numpy methods runs the same step as Python on its methods
     info, y_min = _ball_run(env, None)
     assert info["success"] and y_min > 0.0
     info, y_min = _ball_run(env, 0.6)

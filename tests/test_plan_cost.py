@@ -96,8 +96,8 @@ def test_a_switch_due_inside_a_step_gets_the_next_phases_law() -> None:
 
 def test_the_plug_in_balls_closed_loop_pays_its_plans_J() -> None:
     """The README's plug-in recipe (the bouncing ball of ``tests/test_one_implementation.py``, plain numpy methods,
-    the numpy simulator): the impact event fires at 0.4999 s against the planned 0.5 s and the closed loop pays the
-    plan's J to 0.023 % (issue 19 item 3: within 1 %)."""
+    the simulator's step run as Python on them): the impact event fires at 0.4999 s against the planned 0.5 s and
+    the closed loop pays the plan's J to 0.023 % (issue 19 item 3: within 1 %)."""
     from test_one_implementation import BallEnv
 
     env = BallEnv()

@@ -69,7 +69,7 @@ from vsa_envs.costs import QuadraticRunningCost
 from vsa_envs.envs.observation import ObservationLayout
 from vsa_envs.envs.params import check_param_ranges, make_params, non_negative, positive
 from vsa_envs.envs.rows import NonFiniteAction, PhysicsStep, RowPhysics, Rows, event_phase_starts, phase_table
-from vsa_envs.models.hybrid import Array, HybridModel, runs_kernels
+from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator
 from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
@@ -223,7 +223,6 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         # a model with switches, or a task with more than one phase, needs the phase bookkeeping
         self._hybrid = len(self._phases) > 1 or bool(model.transitions)
         self._nominal = model
-        self._nominal_sim = HybridSimulator(model, self.dt, self._substeps)
         final = task.final_transition if self._multiphase else None
         self._table = phase_table(self._phases, model, final, self._multiphase)
 
@@ -328,27 +327,45 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     # --- the physics ------------------------------------------------------------------------------------
     @property
     def compiled_available(self) -> bool:
-        """Whether this env can step with the compiled step: numba is importable (and ``VSA_ENVS_NO_NUMBA`` is
-        not set) and the model's simulation methods are its kernels (:func:`~vsa_envs.models.hybrid.runs_kernels`)."""
-        return _compiled.compiled_available() and runs_kernels(self._nominal)
+        """Whether this env can step compiled: numba is importable (and ``VSA_ENVS_NO_NUMBA`` is not set) and the
+        model's simulation methods are its kernels (:func:`~vsa_envs.models.hybrid.runs_kernels`)."""
+        return HybridSimulator.compiles(self._nominal)
 
     @property
     def compiled(self) -> bool:
-        """Whether the env steps with the compiled step (default: where available); assign ``False`` for the
-        numpy simulator, ``True`` to switch back (``ValueError`` where unavailable)."""
-        return self._physics is not None and self._physics.stepper is not None
+        """Whether the env's step runs compiled (default: where available); assign ``False`` to run the same step
+        as Python on the model's methods (debugging, or a check of the kernels against the methods), ``True`` to
+        switch back (``ValueError`` where unavailable)."""
+        return self._physics is not None and self._physics.compiled
 
     @compiled.setter
     def compiled(self, value: bool) -> None:
         if value and not self.compiled_available:
             raise ValueError(f"no compiled step for {type(self).__name__}: numba is not importable, VSA_ENVS_NO_NUMBA "
                              f"is set, or {type(self._nominal).__name__} has no kernels")
+        timed = self.switching == "time" and self._hybrid
         self._physics = RowPhysics(self._nominal, self._phases, self._table, self.dt, self._substeps,
                                    self.control_scale, self.control_offset, self.state_low, self.state_high,
-                                   self._state_bound_sq, compiled=bool(value), attend_after=self._attend_after)
+                                   self._state_bound_sq, compiled=bool(value), attend_after=self._attend_after,
+                                   schedule=self._grid_schedule() if timed else None)
         rows = self.__dict__.get("_rows")
         if rows is not None:
             rows.constants = self._physics.constants_of(rows.models)
+
+    def _grid_schedule(self) -> Array:
+        """The switches of ``switching="time"``, ``[T_j, transition]`` rows ``(P - 1, 2)``, each ``T_j`` within
+        round-off of a step's end (``|T_j - (k + 1) dt| <= 1e-9 max(1, (k + 1) dt)``) put exactly there, as the
+        step computes it (``k dt + dt``), so that it fires in that step."""
+        dt = self.dt
+        rows = []
+        for T, tr in self._schedule:
+            for k in (math.floor(T / dt) - 1, math.floor(T / dt), math.floor(T / dt) + 1):
+                end = k * dt + dt
+                if k >= 0 and abs(T - end) <= 1e-9 * max(1.0, abs(end)):
+                    T = end
+                    break
+            rows.append((T, tr))
+        return np.array(rows, dtype=np.float64).reshape(-1, 2)
 
     # --- the batch of episodes: the rules, once ---------------------------------------------------------
     def _new_rows(self, B: int) -> Rows:
@@ -360,7 +377,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             step=np.zeros(B, dtype=np.int64), phase=np.zeros(B, dtype=np.int64), phase_t0=np.zeros(B),
             x_start=np.tile(self._x0, (B, 1)), disturbance=np.zeros((B, self._nominal.disturbance_dim)),
             last_control=np.zeros((B, m)), done=np.zeros(B, dtype=bool), success=np.zeros(B, dtype=bool),
-            models=models, sims=[self._nominal_sim] * B, constants=None,
+            models=models, constants=None,
         )  # fmt: skip
         rows.constants = self._physics.constants_of(models)
         assert rows.x.shape == (B, n)
@@ -374,17 +391,13 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         for i, b in enumerate(which.tolist()):
             p = params[i]
             if p is None or p == self._nominal.params:
-                model, sim = self._nominal, self._nominal_sim
+                model = self._nominal
             elif rows.models[b] is not self._nominal and rows.models[b].params == p:
-                model, sim = rows.models[b], rows.sims[b]
+                model = rows.models[b]
             else:
-                model = next((mdl for mdl in rows.models if mdl.params == p), None)
-                if model is None:
-                    model = self._model_of(p)
-                sim = next((s for s in rows.sims if s.model is model), None) or HybridSimulator(model, self.dt,
-                                                                                              self._substeps)
+                model = next((mdl for mdl in rows.models if mdl.params == p), None) or self._model_of(p)
             if model is not rows.models[b]:
-                rows.models[b], rows.sims[b] = model, sim
+                rows.models[b] = model
                 changed = True
         if changed or rows.constants is None:
             rows.constants = self._physics.constants_of(rows.models)
@@ -424,14 +437,11 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         A = self._check_actions(actions, self.action_space.shape if B == 1 and self._rows is rows
                                 else (B, *self.action_space.shape))
         W = self._step_disturbance(rows, rows.step * dt) if self._disturbance_hook else rows.disturbance
-        schedules = None
-        if self.switching == "time" and self._hybrid:
-            schedules = [self._schedule_from(int(rows.phase[b]), float(rows.step[b] * dt)) for b in range(B)]
         try:
-            ph = self._physics.step(rows, A, W, self.cost_reference, schedules)
+            ph = self._physics.step(rows, A, W, self.cost_reference)
             if ph is None:  # a step beyond the tabulated reference (a longer episode): extend it
                 self._x_ref_row(rows.step)
-                ph = self._physics.step(rows, A, W, self.cost_reference, schedules)
+                ph = self._physics.step(rows, A, W, self.cost_reference)
         except NonFiniteAction:
             raise ValueError(f"action must be finite, got {actions!r}") from None
         F = ph.account
@@ -708,8 +718,8 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def simulator(self) -> HybridSimulator:
-        """The numpy simulator of the current episode's model."""
-        return self._rows.sims[0]
+        """A simulator of the current episode's model (the env's step, one system at a time)."""
+        return self._physics.simulator_of(self._rows.models[0])
 
     @property
     def state(self) -> Array:
@@ -894,13 +904,6 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
                 v = values[b]
                 info[key] = v.item() if isinstance(v, np.generic) else v
         return info
-
-    def _schedule_from(self, phase: int, t: float) -> list[tuple[float, int]]:
-        """The switches of ``switching="time"`` still ahead in ``phase`` at the step from ``t``; a switch within
-        round-off of the step's end (``T_j`` vs ``(k + 1) dt``) is put exactly there, so it fires in this step."""
-        end = t + self.dt
-        tol = 1e-9 * max(1.0, abs(end))
-        return [(end if abs(T - end) <= tol else T, tr) for T, tr in self._schedule[phase:]]
 
     def _ends_by_time(self, phase: int) -> bool:
         """Whether ``phase`` ends when its duration has run (the last phase, unless an event ends it)."""

@@ -2,15 +2,14 @@
 
 A single env is one row of the same batch a native vector env steps (:class:`Rows`): one set of arrays, one
 step (:class:`RowPhysics`), called with ``B = 1`` or ``B = num_envs``. Each row carries its own model (its
-parameters: a reset option or a randomised draw), its constants for the compiled step, its mode, phase and
+parameters: a reset option or a randomised draw), its constants for the simulator's step, its mode, phase and
 clock.
 
 The physics of a step (:meth:`RowPhysics.step`) is the action map, the running cost at the start (left-point
 rule, paper 1 eq. 8, paper 2 eq. 19), the event-located RK4 step with the guards the task's phase watches
-(:func:`phase_table`), the state limits and the state bound: in one compiled call for every row where numba and
-the model's kernels are there (:mod:`vsa_envs.sim.compiled`), else with the numpy simulator (one batched call per
-distinct model). Time-based switching (``switching="time"``) steps each row through its task schedule with the
-numpy simulator.
+(:func:`phase_table`), or time-based switching through the task's schedule, the state limits and the state bound:
+one call of the simulator's batched step for every row (:func:`vsa_envs.sim.compiled.step_batch`), compiled where
+numba and the model's kernels are there, else the same code run as Python on the model's methods.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ import numpy as np
 from vsa_envs.costs import QuadraticRunningCost
 from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.sim import compiled as _compiled
-from vsa_envs.sim.simulator import Event, HybridSimulator, ZenoError
+from vsa_envs.sim.simulator import Event, HybridSimulator
 
 __all__ = ["NO_EVENTS", "NonFiniteAction", "PhysicsStep", "RowPhysics", "Rows", "phase_table"]
 
@@ -64,8 +63,8 @@ class Rows:
         done: the episode ended at the last step, ``(B,)`` bool.
         success: the episode ended in success, ``(B,)`` bool.
         models: the model of each row (its parameters), length ``B``; rows with equal parameters share one.
-        sims: each row's numpy simulator (of its model), length ``B``.
-        constants: each row's kernel constants for the compiled step, ``(B, n_c)``, or ``None`` (numpy path).
+        constants: each row's constants for the simulator's step (:meth:`HybridSimulator.constants_of`),
+            ``(B, n_c)``; rebuilt whenever a row's model changes.
     """
 
     x: Array
@@ -79,7 +78,6 @@ class Rows:
     done: np.ndarray
     success: np.ndarray
     models: list[HybridModel]
-    sims: list[HybridSimulator]
     constants: Array | None
 
     @property
@@ -159,96 +157,79 @@ class RowPhysics:
         control_scale, control_offset: the action map ``u = offset + clip(a, -1, 1) scale``, ``(m,)`` each.
         state_low, state_high: the state limits ``(n,)`` (clamped after each step).
         state_bound_sq: the squared state bound (a step beyond it fails, keeping the state).
-        compiled: use the compiled step (the caller checked that it is available).
+        compiled: run the simulator's step compiled (``None``: where available; ``False``: as Python on the model's
+            methods; :class:`~vsa_envs.sim.HybridSimulator`).
         attend_after: when a row's step needs the episode's rules beyond its accounting, per phase, s since the
             phase started (:func:`~vsa_envs.sim.compiled.step_batch`); default never.
+        schedule: time-based switching: the switch out of each phase but the last, ``[time (s), transition]`` rows
+            ``(P - 1, 2)``, each time on the step grid where it is within round-off of a step's end; ``None``: the
+            guards switch (event-based).
     """
 
     def __init__(self, model: HybridModel, phases: Any, table: np.ndarray, dt: float, substeps: int,
                  control_scale: Array, control_offset: Array, state_low: Array, state_high: Array,
-                 state_bound_sq: float, compiled: bool, attend_after: Array | None = None) -> None:
+                 state_bound_sq: float, compiled: bool | None = None, attend_after: Array | None = None,
+                 schedule: Array | None = None) -> None:
         self.model, self.phases, self.table = model, tuple(phases), np.ascontiguousarray(table)
         self.dt, self.substeps = float(dt), int(substeps)
-        self.scale, self.offset = control_scale, control_offset
-        self.low, self.high = state_low, state_high
-        self._limited = np.flatnonzero(np.isfinite(state_low) | np.isfinite(state_high))
-        self.bound_sq = float(state_bound_sq)
         self.attend_after = np.full(len(self.phases), np.inf) if attend_after is None else np.asarray(attend_after,
                                                                                                       dtype=np.float64)
         n, m = model.state_dim, model.control_dim
         self.quadratic = tuple(isinstance(ph.running_cost, QuadraticRunningCost) for ph in self.phases)
         self.all_quadratic = all(self.quadratic)
-        self.stepper: _compiled.CompiledStepper | None = None
-        if compiled:
-            st = _compiled.CompiledStepper(model, self.dt, self.substeps)
-            st.fcfg[3] = self.bound_sq
-            self._icfg = st.icfg.copy()
-            self._act = np.stack([control_scale, control_offset])
-            self._lim = np.stack([state_low, state_high])
-            zq, zr = np.zeros((n, n)), np.zeros((m, m))
-            self._Qs = np.ascontiguousarray(np.stack([ph.running_cost.Q if q else zq
-                                                      for ph, q in zip(self.phases, self.quadratic, strict=True)]))
-            self._Rs = np.ascontiguousarray(np.stack([ph.running_cost.R if q else zr
-                                                      for ph, q in zip(self.phases, self.quadratic, strict=True)]))
-            self._ws = _compiled.workspace(n, m, st.K)
-            self._no_ref = np.zeros((1, n))
-            self.stepper = st
+        #: the simulator whose batched step runs every row
+        self.stepper = st = HybridSimulator(model, self.dt, self.substeps, compiled=compiled)
+        st.fcfg[3] = float(state_bound_sq)
+        self._icfg = st.icfg.copy()
+        self._schedule = st.no_schedule
+        if schedule is not None:
+            self._icfg[_compiled.timed_index(st.K)] = 1
+            self._schedule = np.ascontiguousarray(schedule, dtype=np.float64).reshape(-1, 2)
+        self._act = np.stack([control_scale, control_offset])
+        self._lim = np.stack([state_low, state_high])
+        zq, zr = np.zeros((n, n)), np.zeros((m, m))
+        self._Qs = np.ascontiguousarray(np.stack([ph.running_cost.Q if q else zq
+                                                  for ph, q in zip(self.phases, self.quadratic, strict=True)]))
+        self._Rs = np.ascontiguousarray(np.stack([ph.running_cost.R if q else zr
+                                                  for ph, q in zip(self.phases, self.quadratic, strict=True)]))
+        self._ws = _compiled.workspace(n, m, st.K)
+        self._no_ref = np.zeros((1, n))
         self._scratch: dict[int, tuple] = {}
 
-    def compiles(self, rows: Rows) -> bool:
-        """Whether ``rows`` step compiled: a compiled step, and every row's model has the nominal's transitions."""
-        return self.stepper is not None and rows.constants is not None
+    @property
+    def compiled(self) -> bool:
+        """Whether the step runs compiled (else as Python on the model's methods)."""
+        return self.stepper.compiled
 
-    def constants_of(self, models: list[HybridModel]) -> Array | None:
-        """The compiled step's constants of ``models`` ``(B, n_c)``, or ``None`` where it cannot step them all."""
-        if self.stepper is None:
-            return None
-        trs = self.model.transitions
-        if any(mdl.transitions != trs for mdl in models):
-            return None
-        cs = [mdl.constants for mdl in models]
-        if len({c.shape for c in cs}) != 1:
-            return None
-        return np.ascontiguousarray(np.stack(cs))
+    def simulator_of(self, model: HybridModel) -> HybridSimulator:
+        """A simulator of ``model`` (one of this robot's) like the step's: the step's own for the nominal model."""
+        st = self.stepper
+        if model is st.model:
+            return st
+        return HybridSimulator(model, self.dt, self.substeps, compiled=st.compiled)
+
+    def constants_of(self, models: list[HybridModel]) -> Array:
+        """The step's constants of rows with ``models`` ``(B, n_c)`` (:meth:`HybridSimulator.constants_of`)."""
+        return self.stepper.constants_of(models)
 
     # --- the step -----------------------------------------------------------------------------------------
-    def step(self, rows: Rows, A: Array, W: Array, x_ref: Array | None,
-             schedules: list[list[tuple[float, int]]] | None = None) -> PhysicsStep | None:
+    def step(self, rows: Rows, A: Array, W: Array, x_ref: Array | None) -> PhysicsStep | None:
         """One control step of every row (``rows.step`` advanced in place): actions ``A (B, m)`` (float64),
         disturbances ``W (B, n_w)``, the running cost's reference tabulated by step index ``x_ref (R, n)`` (``None``:
-        none), and for time-based switching each row's switches still ahead (``schedules``). ``None`` (nothing
-        stepped) where a step index is beyond ``x_ref``'s rows (extend it and call again); :class:`NonFiniteAction`
-        where an action is not finite. The rules of the phase where a row's step needs the episode's rules
-        (:attr:`attend_after`) are flagged in ``attention``."""
-        if schedules is None and self.compiles(rows):
-            return self._compiled(rows, A, W, x_ref, self.attend_after)
-        if not np.isfinite(A).all():
-            raise NonFiniteAction("action must be finite")
-        if x_ref is not None and rows.step.max() >= len(x_ref):
-            return None
-        return self._numpy(rows, A, W, None if x_ref is None else x_ref[rows.step], self.attend_after, schedules)
-
-    def _buffers(self, B: int) -> tuple:
-        """The per-batch-size arrays of the compiled step read only within a step (made once per size): a zero
-        disturbance, the events' rows (converted to Event objects), their counts, the statuses."""
-        buf = self._scratch.get(B)
-        if buf is None:
-            st = self.stepper
-            buf = self._scratch[B] = (np.zeros((B, 1)), np.empty((B, st.max_events + 1, 2 + 2 * st.n)),
-                                      np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64))
-        return buf
-
-    def _compiled(self, rows: Rows, A: Array, W: Array, x_ref: Array | None, attend_after: Array) -> PhysicsStep | None:
+        none). ``None`` (nothing stepped) where a step index is beyond ``x_ref``'s rows (extend it and call again);
+        :class:`NonFiniteAction` where an action is not finite. The rows whose step needs the episode's rules
+        (events, a failed step, :attr:`attend_after`) are counted in ``attention``."""
         st = self.stepper
         B = rows.x.shape[0]
         no_w, ev, n_ev, status = self._buffers(B)
         X_out, U_out, M_out = np.empty((B, st.n)), np.empty((B, st.m)), np.empty(B, dtype=np.int64)
         F = np.empty((_compiled.N_ACCOUNT, B))
-        self._icfg[-1] = x_ref is not None
+        self._icfg[_compiled.has_ref_index(st.K)] = x_ref is not None
         attention = st.fns.step_batch(rows.x, A, W if W.shape[1] else no_w, rows.constants, self._Qs, self._Rs,
                                       self._no_ref if x_ref is None else x_ref, self._act, self._lim, st.fcfg,
-                                      self._icfg, rows.mode, rows.step, rows.phase, rows.phase_t0, attend_after,
-                                      self.table, self._ws, X_out, M_out, U_out, ev, n_ev, status, F)  # fmt: skip
+                                      self._icfg, rows.mode, rows.step, rows.phase, rows.phase_t0, self.attend_after,
+                                      self.table, self._schedule, self._ws, X_out, M_out, U_out, ev, n_ev, status,
+                                      F)  # fmt: skip
         if attention < 0:
             if attention == -1:
                 raise NonFiniteAction("action must be finite")
@@ -273,6 +254,16 @@ class RowPhysics:
         return PhysicsStep(U_out, F[_compiled.F_TRACKING], F[_compiled.F_CONTROL], X_out, M_out, events, failure,
                            failed, n_ev, F, attention)
 
+    def _buffers(self, B: int) -> tuple:
+        """The per-batch-size arrays of the step read only within a step (made once per size): a zero disturbance,
+        the events' rows (converted to Event objects), their counts, the statuses."""
+        buf = self._scratch.get(B)
+        if buf is None:
+            st = self.stepper
+            buf = self._scratch[B] = (np.zeros((B, 1)), np.empty((B, st.max_events + 1, 2 + 2 * st.n)),
+                                      np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64))
+        return buf
+
     def _other_costs(self, rows: Rows, u: Array, F: Array) -> None:
         """The running costs the compiled step does not evaluate (not quadratic), by numpy, per phase, into the
         accounting ``F`` (its cost parts again), in place (``rows.step`` already advanced)."""
@@ -284,65 +275,6 @@ class RowPhysics:
                 terms = self.phases[int(j)].running_cost.terms(rows.x[idx], u[idx], t[idx])
                 tracking[idx], control[idx] = terms["tracking"], terms["control"]
         _compiled.cost_parts_batch(F, self.dt)
-
-    def _numpy(self, rows: Rows, A: Array, W: Array, x_ref: Array | None, attend_after: Array,
-               schedules: list[list[tuple[float, int]]] | None) -> PhysicsStep:
-        B = rows.size
-        t = rows.step * self.dt
-        u = np.minimum(np.maximum(A, -1.0), 1.0) * self.scale + self.offset
-        tracking, control = np.empty(B), np.empty(B)
-        for j in np.unique(rows.phase):
-            idx = np.flatnonzero(rows.phase == j) if B > 1 else np.arange(1)
-            ref = None if x_ref is None else x_ref[idx]
-            terms = self.phases[int(j)].running_cost.terms(rows.x[idx], u[idx], t[idx], ref)
-            tracking[idx], control[idx] = terms["tracking"], terms["control"]
-        events = np.empty(B, dtype=object)
-        failure = np.full(B, None, dtype=object)
-        x, modes = np.empty_like(rows.x), rows.mode.copy()
-        disturbed = W.shape[1] > 0 and bool(W.any())
-        if schedules is not None:  # time-based switching: each row through its own schedule
-            for b in range(B):
-                w = W[b] if disturbed and W[b].any() else None
-                try:
-                    x[b], modes[b], events[b] = rows.sims[b].step(rows.x[b], int(rows.mode[b]), u[b], float(t[b]),
-                                                                  w=w, schedule=schedules[b])
-                except ZenoError as e:
-                    x[b], events[b], failure[b] = rows.x[b], list(e.events), "zeno"
-        else:  # one batched call per distinct model
-            groups: dict[int, list[int]] = {}
-            for b, sim in enumerate(rows.sims):
-                groups.setdefault(id(sim), []).append(b)
-            for members in groups.values():
-                idx = np.array(members)
-                sim = rows.sims[members[0]]
-                wi = W[idx] if disturbed else None
-                try:
-                    xn, mn, ev = sim.step_batch(rows.x[idx], rows.mode[idx], u[idx], t[idx], w=wi, table=self.table,
-                                                phases=rows.phase[idx])
-                    x[idx], modes[idx] = xn, mn
-                    for b, e in zip(members, ev, strict=True):
-                        events[b] = e
-                except ZenoError:  # find the Zeno rows one by one
-                    for b in members:
-                        w = W[b] if disturbed and W[b].any() else None
-                        try:
-                            x[b], modes[b], events[b] = sim.step(rows.x[b], int(rows.mode[b]), u[b], float(t[b]), w=w,
-                                                                 table=self.table, phase=int(rows.phase[b]))
-                        except ZenoError as e:
-                            x[b], events[b], failure[b] = rows.x[b], list(e.events), "zeno"
-        for i in self._limited:
-            np.clip(x[:, i], self.low[i], self.high[i], out=x[:, i])
-        with np.errstate(over="ignore", invalid="ignore"):
-            bad = ~(np.einsum("bi,bi->b", x, x) < self.bound_sq)
-        bad &= failure == None  # noqa: E711 (elementwise on an object array)
-        if bad.any():
-            for b in np.flatnonzero(bad):
-                failure[b] = "state_out_of_range" if np.isfinite(x[b]).all() else "non_finite_state"
-                x[b], modes[b] = rows.x[b], rows.mode[b]
-        F = np.empty((_compiled.N_ACCOUNT, B))
-        _compiled.account_batch(rows.step, tracking, control, self.dt, rows.phase_t0, rows.phase, attend_after, F)
-        return PhysicsStep(u, F[_compiled.F_TRACKING], F[_compiled.F_CONTROL], x, modes, events, failure,
-                           np.not_equal(failure, None), np.array([len(e) for e in events], dtype=np.int64), F, B)
 
 
 def event_phase_starts(t0: float, events: list[Event]) -> list[float]:

@@ -108,7 +108,7 @@ class HybridTaskVectorEnv(VectorEnv):
 
     @property
     def simulator(self) -> HybridSimulator:
-        return self._rows.sims[0]
+        return self.template._physics.simulator_of(self._rows.models[0])
 
     @property
     def max_episode_steps(self) -> int:

@@ -27,8 +27,8 @@ compiled step and an array over the batch in numpy (:func:`component_first` give
 ``(..., n)`` array), and the model's parameters come as one float vector ``c`` (:meth:`HybridModel.kernel_constants`).
 :class:`KernelModel` implements :meth:`~HybridModel.f`, :meth:`~HybridModel.disturbance_field`,
 :meth:`~HybridModel.guard`, :meth:`~HybridModel.guard_gradient`, :meth:`~HybridModel.jump` and
-:meth:`~HybridModel.control_jump` by calling them on numpy arrays (what the planners and the numpy simulator
-use), and :mod:`vsa_envs.sim.compiled` compiles the same functions into one call per env step.
+:meth:`~HybridModel.control_jump` by calling them on numpy arrays (what the planners use), and
+:mod:`vsa_envs.sim.compiled` compiles the same functions into the simulator's step.
 """
 
 from __future__ import annotations
@@ -213,7 +213,8 @@ class HybridModel(abc.ABC):
         return f"{type(self).__name__}({params!r})" if params is not None else f"{type(self).__name__}()"
 
     # --- kernels (one definition for numpy and the compiled step) ------------------------------
-    #: the model's kernels (:class:`ModelKernels`), or ``None``: a model without them runs on the numpy simulator
+    #: the model's kernels (:class:`ModelKernels`), or ``None``: a model without them runs the simulator's step as
+    #: Python on its methods (:func:`vsa_envs.sim.compiled.method_kernels`)
     kernels: ModelKernels | None = None
 
     def kernel_constants(self) -> Array:
@@ -308,8 +309,8 @@ KERNEL_METHODS = ("f", "disturbance_field", "guard", "guard_gradient", "jump", "
 
 def runs_kernels(model: HybridModel, jacobians: bool = False) -> bool:
     """Whether ``model``'s simulation methods are its kernels, so a compiled path computes what its numpy methods
-    do: it has :attr:`HybridModel.kernels` and no subclass of the class that set them overrides
-    :data:`KERNEL_METHODS` (nor ``jacobians``, if asked; e.g. a test's model with a broken ``f``)."""
+    do: it has :attr:`HybridModel.kernels` and neither a subclass of the class that set them nor the instance
+    overrides :data:`KERNEL_METHODS` (nor ``jacobians``, if asked; e.g. a test's model with a broken ``f``)."""
     kernels = getattr(model, "kernels", None)
     if kernels is None or (jacobians and kernels.jacobians is None):
         return False
@@ -318,7 +319,8 @@ def runs_kernels(model: HybridModel, jacobians: bool = False) -> bool:
     if owner is None:  # kernels set on the instance
         return False
     names = KERNEL_METHODS + (("jacobians",) if jacobians else ())
-    return not any(name in cls.__dict__ for cls in mro[:owner] for name in names)
+    own = getattr(model, "__dict__", {})
+    return not any(name in own or any(name in cls.__dict__ for cls in mro[:owner]) for name in names)
 
 
 class KernelModel(HybridModel):

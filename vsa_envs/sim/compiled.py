@@ -1,14 +1,15 @@
-"""The env step compiled: :class:`~vsa_envs.sim.HybridSimulator`'s event-located RK4 step as one numba call.
+"""The simulator's one step: the event-located RK4 step of :mod:`vsa_envs.sim.simulator` as one call, compiled.
 
-:class:`CompiledStepper` runs the same algorithm as :meth:`HybridSimulator.step` (RK4 sub-steps with the
-command held, the guards watched along the RK4 interpolant of every sub-step, grazing found through the cubic
-Hermite model of the guard, Brent's method on the event time to ``event_tol``, the jump, the held command
-re-based by ``control_jump``, the rest of the sub-step in the new mode; see :mod:`vsa_envs.sim.simulator`),
-in compiled code, on a model's :class:`~vsa_envs.models.hybrid.ModelKernels`: the same functions that
-numpy runs in :class:`~vsa_envs.models.hybrid.KernelModel`, so the compiled step and the numpy twin step one
-definition of each robot. It also evaluates the quadratic running cost of the step (paper 1 eq. 8, paper 2
-eq. 19; left-point rule) in the same call, and steps a batch of systems (each row with its own constants and
-phase in the task's phase table) in one call for the vector envs.
+The functions of :data:`TEMPLATE` are the only implementation of the step (RK4 sub-steps with the command held,
+the guards watched along the RK4 interpolant of every sub-step, grazing found through the cubic Hermite model of
+the guard, Brent's method on the event time to ``event_tol``, the jump, the held command re-based by
+``control_jump``, the rest of the sub-step in the new mode; or time-based switching at given instants; see
+:mod:`vsa_envs.sim.simulator`), written on a model's :class:`~vsa_envs.models.hybrid.ModelKernels`: the same
+functions that numpy runs in :class:`~vsa_envs.models.hybrid.KernelModel`. They also evaluate the quadratic
+running cost of the step (paper 1 eq. 8, paper 2 eq. 19; left-point rule) in the same call, and step a batch of
+systems (each row with its own constants and phase in the task's phase table) in one call for the envs.
+:func:`compile_kernels` compiles them with numba; :func:`interpret_kernels` runs the same source as Python, on a
+model's kernels or, for a model without them, on kernels that call its methods (:func:`method_kernels`).
 
 How the functions are made. The functions below, from :data:`TEMPLATE`, call the robot's kernels by the
 global names ``model_f``, ``model_disturbance``, ``model_guard``, ``model_guard_gradient``, ``model_jump`` and
@@ -22,12 +23,11 @@ constants and arrays they use (found through their globals, recursively), withou
 a change there compiles afresh, an edit elsewhere in their files keeps the cache (numba's cache index is stamped
 with the tag, not with a hash of the whole file: :class:`_TaggedLocator`). ``ModelKernels.source`` is not read.
 
-Numba is optional: without it (or with ``VSA_ENVS_NO_NUMBA=1`` in the environment) the envs step with the
-numpy simulator, the twin the tests compare this one with.
+Without numba (or with ``VSA_ENVS_NO_NUMBA=1`` in the environment) the template runs as Python
+(:func:`interpret_kernels`): the same code, slowly.
 
-Brent's method is the algorithm of SciPy's ``brentq`` (``scipy/optimize/Zeros/brentq.c``, the one the numpy
-simulator calls), with its ``xtol = event_tol``, ``rtol = 4 eps`` and ``maxiter = 100``, so the two paths find
-the same event times.
+Brent's method is the algorithm of SciPy's ``brentq`` (``scipy/optimize/Zeros/brentq.c``), with its
+``xtol = event_tol``, ``rtol = 4 eps`` and ``maxiter = 100``.
 """
 
 from __future__ import annotations
@@ -49,9 +49,9 @@ import numpy as np
 
 from vsa_envs.models import hybrid as hybrid_module
 from vsa_envs.models.hybrid import Array, HybridModel, ModelKernels
-from vsa_envs.sim.simulator import Event, armed_table
+from vsa_envs.sim.events import Event
 
-__all__ = ["HAVE_NUMBA", "CompiledStepper", "compile_kernels", "compiled_available"]
+__all__ = ["HAVE_NUMBA", "compile_kernels", "compiled_available", "interpret_kernels", "method_kernels"]
 
 log = logging.getLogger("vsa_envs")
 
@@ -65,11 +65,12 @@ except ImportError:  # pragma: no cover - exercised by the tests through VSA_ENV
     numba = None
     HAVE_NUMBA = False
 
-#: status codes of a compiled step: fine, too many events, the state left the bound, a non-finite state, a
-#: non-finite action (nothing was stepped)
-OK, ZENO, OUT_OF_RANGE, NON_FINITE, BAD_ACTION = 0, 1, 2, 3, 4
+#: status codes of a step: fine, too many events, the state left the bound, a non-finite state, a non-finite
+#: action (nothing was stepped), a scheduled switch whose transition does not leave the mode it meets
+OK, ZENO, OUT_OF_RANGE, NON_FINITE, BAD_ACTION, BAD_SCHEDULE = 0, 1, 2, 3, 4, 5
 #: the env's failure reason of each status that ends an episode
-FAILURES = {ZENO: "zeno", OUT_OF_RANGE: "state_out_of_range", NON_FINITE: "non_finite_state"}
+FAILURES = {ZENO: "zeno", OUT_OF_RANGE: "state_out_of_range", NON_FINITE: "non_finite_state",
+            BAD_SCHEDULE: "bad_schedule"}
 _EPS = float(np.finfo(np.float64).eps)
 
 
@@ -232,9 +233,10 @@ def _field(mode, x, u, w, has_w, c, out, tmp):
 def _rk4(mode, x, u, w, has_w, c, h, out, ws):
     """One RK4 step of length ``h`` from ``x`` into ``out`` (``ws``: scratch ``(6, n)``); the arithmetic of
     :func:`vsa_envs.sim.integrators.rk4`. (:func:`_field` written out: a call less per stage.)"""
-    model_f(mode, x, u, c, ws[0])  # noqa: F821
+    n = x.shape[0]
+    model_f(mode, x, u, c, ws[0, :n])  # noqa: F821
     if has_w:
-        _add_disturbance(mode, x, w, c, ws[0], ws[5])
+        _add_disturbance(mode, x, w, c, ws[0, :n], ws[5, :n])
     _rk4_stages(mode, x, u, w, has_w, c, h, out, ws)
 
 
@@ -242,7 +244,7 @@ def _rk4_stages(mode, x, u, w, has_w, c, h, out, ws):
     """:func:`_rk4` given its first stage, the field at ``x``, in ``ws[0]`` (a sub-step that starts where the last
     one ended without an event: :func:`_first_event` evaluated that field there, the same arithmetic)."""
     n = x.shape[0]
-    k1, k2, k3, k4, y, tmp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
+    k1, k2, k3, k4, y, tmp = ws[0, :n], ws[1, :n], ws[2, :n], ws[3, :n], ws[4, :n], ws[5, :n]
     a = 0.5 * h
     for i in range(n):
         y[i] = x[i] + a * k1[i]
@@ -373,7 +375,7 @@ def _first_event(x0, x1, mode, u, w, has_w, c, h, row, tr_source, tr_direction, 
     the same arithmetic), and on return those at ``x1``, with the field at ``x1`` in ``wsg[1]``, where
     ``ends_known`` (the next sub-step from ``x1`` may use them)."""
     n = x0.shape[0]
-    f0, f1, grad, xs = wsg[0], wsg[1], wsg[2], wsg[3]
+    f0, f1, grad, xs = wsg[0, :n], wsg[1, :n], wsg[2, :n], wsg[3, :n]
     best_tau, best_k = 0.0, -1
     if not _watches(mode, row, tr_source):
         return best_tau, best_k, False
@@ -438,9 +440,79 @@ def _watch_list(mode, row, tr_source, out):
         out[m] = -1
 
 
-def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out, ev):
+def _scheduled_step(x, u_in, w, has_w, c, t, mode, first, fcfg, icfg, sched, ws, x_out, ev):
+    """:func:`_step_one` with time-based switching (paper 2 eqs. 3-5): the guards are ignored; the switches
+    ``sched[first:]`` (rows ``[time, transition]``, times non-decreasing) with ``t < time <= t + dt`` fire at exactly
+    their times (integrate to it, jump, re-base the command, go on in the new mode), in order; a switch at
+    ``t + dt`` fires in this step (the end state is post-jump). After a switch the sub-steps restart from it (of
+    ``h = dt / substeps``, the last one cut at ``t + dt``). Status ``BAD_SCHEDULE``: a switch whose transition does
+    not leave the mode it meets (the state at the switch in ``x_out``)."""
+    n = x.shape[0]
+    m = u_in.shape[0]
+    dt = fcfg[1]
+    substeps, max_events, K = icfg[1], icfg[2], icfg[5]
+    tr_source = icfg[6 : 6 + K]
+    tr_target = icfg[6 + K : 6 + 2 * K]
+    xa, x1 = ws[10, :n], ws[11, :n]
+    u, u2 = ws[13, :m], ws[14, :m]
+    for i in range(m):
+        u[i] = u_in[i]
+    for i in range(n):
+        xa[i] = x[i]
+    h = dt / substeps
+    t_end = t + dt
+    j = first
+    while j < sched.shape[0] and sched[j, 0] <= t:
+        j += 1
+    n_ev = 0
+    status = OK
+    while (j < sched.shape[0] and sched[j, 0] <= t_end) or t < t_end - 1e-15:
+        t_next = min(t + h, t_end)
+        if j < sched.shape[0] and sched[j, 0] <= t_next:
+            T = sched[j, 0]
+            k = int(sched[j, 1])
+            tau = T - t
+            if tau > 0.0:
+                _rk4(mode, xa, u, w, has_w, c, tau, x1, ws)
+                for i in range(n):
+                    xa[i] = x1[i]
+            if tr_source[k] != mode:
+                status = BAD_SCHEDULE
+                break
+            ev[n_ev, 0] = T
+            ev[n_ev, 1] = k
+            for i in range(n):
+                ev[n_ev, 2 + i] = xa[i]
+            if n_ev >= max_events:
+                status = ZENO
+                break
+            model_jump(k, xa, c, x1)  # noqa: F821
+            for i in range(n):
+                xa[i] = x1[i]
+                ev[n_ev, 2 + n + i] = x1[i]
+            n_ev += 1
+            mode = tr_target[k]
+            model_control_jump(k, u, u2)  # noqa: F821
+            for i in range(m):
+                u[i] = u2[i]
+            t = T
+            j += 1
+            continue
+        _rk4(mode, xa, u, w, has_w, c, t_next - t, x1, ws)
+        for i in range(n):
+            xa[i] = x1[i]
+        t = t_next
+    for i in range(n):
+        x_out[i] = xa[i]
+    return mode, n_ev, status
+
+
+def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, sched, ws, x_out, ev):
     """:func:`step_one` with the time ``t``, the mode, the phase-table row ``phase`` and ``has_w`` given (not read
-    from ``fcfg`` / ``icfg``): what :func:`step_batch` calls per row."""
+    from ``fcfg`` / ``icfg``): what :func:`step_batch` calls per row. Time-based switching where ``icfg`` says so
+    (:func:`_scheduled_step` from the schedule's row ``phase``)."""
+    if icfg[7 + 4 * icfg[5]] != 0:
+        return _scheduled_step(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, sched, ws, x_out, ev)
     n = x.shape[0]
     m = u_in.shape[0]
     dt, event_tol = fcfg[1], fcfg[2]
@@ -448,7 +520,7 @@ def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out
     tr_source = icfg[6 : 6 + K]
     tr_target = icfg[6 + K : 6 + 2 * K]
     tr_direction = icfg[6 + 2 * K : 6 + 3 * K]
-    xa, x1, xm = ws[10], ws[11], ws[12]
+    xa, x1, xm = ws[10, :n], ws[11, :n], ws[12, :n]
     u, u2, ext, gd = ws[13, :m], ws[14, :m], ws[15, :2], ws[16, : 2 * K]
     for i in range(m):
         u[i] = u_in[i]
@@ -483,14 +555,14 @@ def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out
                     xm[i] = x1[i]
             else:
                 _rk4(mode, xa, u, w, has_w, c, tau, xm, ws)
-            if n_ev >= max_events:
-                status = ZENO
-                break
             ts = ts + tau
             ev[n_ev, 0] = ts
             ev[n_ev, 1] = k
             for i in range(n):
                 ev[n_ev, 2 + i] = xm[i]
+            if n_ev >= max_events:  # (its time and state kept in the row past the last: ev has max_events + 1)
+                status = ZENO
+                break
             model_jump(k, xm, c, xa)  # noqa: F821
             for i in range(n):
                 ev[n_ev, 2 + n + i] = xa[i]
@@ -510,17 +582,21 @@ def _step_one(x, u_in, w, has_w, c, t, mode, phase, fcfg, icfg, table, ws, x_out
     return mode, n_ev, status
 
 
-def step_one(x, u_in, w, c, fcfg, icfg, table, ws, x_out, ev):
-    """One control step of one system (:meth:`HybridSimulator.step`, event-based).
+def step_one(x, u_in, w, c, fcfg, icfg, table, sched, ws, x_out, ev):
+    """One control step of one system (:meth:`HybridSimulator.step`).
 
     ``fcfg = [t, dt, event_tol, bound]``; ``icfg = [mode, substeps, max_events, has_w, phase, K, source (K),
-    target (K), direction (K), unused (K), has_ref]``; ``table (P, K)``: the phase table
-    (:class:`~vsa_envs.sim.HybridSimulator`), the step starting in row ``phase``; ``ws``: scratch (:func:`workspace`).
-    The end state goes into ``x_out``, the events into the rows of ``ev (E, 2 + 2 n)`` as
-    ``[time, transition, x-, x+]``. Returns ``(mode, n_events, status)`` (status ``ZENO`` when more than
-    ``max_events`` events fired: ``n_events`` then counts those kept, and ``x_out`` is the state at the last).
+    target (K), direction (K), unused (K), has_ref, timed]`` (:func:`int_config`); event-based switching
+    (``timed = 0``): ``table (P, K)`` is the phase table (:class:`~vsa_envs.sim.HybridSimulator`), the step starting
+    in row ``phase``; time-based (``timed = 1``): ``sched (S, 2)`` the switches ``[time, transition]``, from row
+    ``phase`` (:func:`_scheduled_step`). ``ws``: scratch (:func:`workspace`). The end state goes into ``x_out``, the
+    events into the rows of ``ev (E, 2 + 2 n)`` as ``[time, transition, x-, x+]``. Returns ``(mode, n_events,
+    status)`` (status ``ZENO`` when more than ``max_events`` events fired: ``n_events`` then counts those kept,
+    ``x_out`` is the state at the last, and ``ev``'s next row holds the time, transition and pre-jump state of the
+    event past the limit; ``ev`` has ``max_events + 1`` rows).
     """
-    return _step_one(x, u_in, w, icfg[3] != 0, c, fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, ws, x_out, ev)
+    return _step_one(x, u_in, w, icfg[3] != 0, c, fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, sched, ws, x_out,
+                     ev)
 
 
 def quadratic_terms(x, x_ref, has_ref, u, Q, R):
@@ -551,7 +627,8 @@ def _has_w(w):
     return False
 
 
-def _env_step(x, a, w, c, Q, R, x_ref, has_ref, act, lim, t, mode, phase, fcfg, icfg, table, ws, x_out, u_out, ev):
+def _env_step(x, a, w, c, Q, R, x_ref, has_ref, act, lim, t, mode, phase, fcfg, icfg, table, sched, ws, x_out, u_out,
+              ev):
     """:func:`env_step` with the time ``t``, the mode, the phase and ``has_ref`` given (not read from ``fcfg`` /
     ``icfg``, which it does not write): what :func:`step_batch` calls per row."""
     n, m = x.shape[0], a.shape[0]
@@ -563,7 +640,8 @@ def _env_step(x, a, w, c, Q, R, x_ref, has_ref, act, lim, t, mode, phase, fcfg, 
         ai = -1.0 if ai < -1.0 else (1.0 if ai > 1.0 else ai)
         u_out[i] = ai * act[0, i] + act[1, i]
     tracking, control = quadratic_terms(x, x_ref, has_ref, u_out, Q, R)
-    mode_next, n_ev, status = _step_one(x, u_out, w, _has_w(w), c, t, mode, phase, fcfg, icfg, table, ws, x_out, ev)
+    mode_next, n_ev, status = _step_one(x, u_out, w, _has_w(w), c, t, mode, phase, fcfg, icfg, table, sched, ws,
+                                        x_out, ev)
     if status == OK:
         sq = 0.0
         finite = True
@@ -584,7 +662,7 @@ def _env_step(x, a, w, c, Q, R, x_ref, has_ref, act, lim, t, mode, phase, fcfg, 
     return mode_next, n_ev, status, tracking, control
 
 
-def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_out, ev):
+def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, sched, ws, x_out, u_out, ev):
     """An env's step: the action ``a (m,)`` to the control ``u_out = offset + clip(a, -1, 1) scale``
     (``act = [scale; offset]``, ``(2, m)``), the running-cost terms at the start (``Q``, ``R``, ``x_ref`` with
     ``icfg[6 + 4 K]`` saying whether there is a reference; quadratic costs only), :func:`step_one`, the state
@@ -594,15 +672,15 @@ def env_step(x, a, w, c, Q, R, x_ref, act, lim, fcfg, icfg, table, ws, x_out, u_
     (``x_out`` is then ``x``); ``BAD_ACTION``: ``a`` is not finite (nothing was computed)."""
     K = icfg[5]
     mode, n_ev, status, tracking, control = _env_step(x, a, w, c, Q, R, x_ref, icfg[6 + 4 * K] != 0, act, lim,
-                                                      fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, ws, x_out,
-                                                      u_out, ev)  # fmt: skip
+                                                      fcfg[0], icfg[0], icfg[4], fcfg, icfg, table, sched, ws,
+                                                      x_out, u_out, ev)  # fmt: skip
     if status != BAD_ACTION:
         icfg[3] = 1 if _has_w(w) else 0
     return mode, n_ev, status, tracking, control
 
 
 def step_batch(X, A, W, C, Qs, Rs, X_ref, act, lim, fcfg, icfg, modes, steps, phases, phase_t0, attend_after, table,
-               ws, X_out, M_out, U_out, ev, n_ev, status, F):
+               sched, ws, X_out, M_out, U_out, ev, n_ev, status, F):
     """An env's control step of every row ``b`` of a batch: :func:`env_step` with ``A (B, m)``, ``W (B, n_w)``, the
     constants ``C[b]``, the running cost ``Qs[phase[b]]``, ``Rs[phase[b]]`` with the reference ``X_ref[steps[b]]``
     (the task's reference tabulated by step index; read where ``icfg[6 + 4 K]`` is set), the time
@@ -630,8 +708,8 @@ def step_batch(X, A, W, C, Qs, Rs, X_ref, act, lim, fcfg, icfg, modes, steps, ph
     for b in range(B):
         k, j = steps[b], phases[b]
         mode, ne, st, tr, co = _env_step(X[b], A[b], W[b], C[b], Qs[j], Rs[j], X_ref[k if has_ref else 0], has_ref,
-                                         act, lim, k * dt, modes[b], j, fcfg, icfg, table, ws, X_out[b], U_out[b],
-                                         ev[b])  # fmt: skip
+                                         act, lim, k * dt, modes[b], j, fcfg, icfg, table, sched, ws, X_out[b],
+                                         U_out[b], ev[b])  # fmt: skip
         if st != OK:  # a failed step keeps the state and the mode at its start
             for i in range(n):
                 X_out[b, i] = X[b, i]
@@ -724,8 +802,8 @@ def linearize_rk4(mode, X, U, c, h, Xn, A, B):
 
 #: the template's functions, in dependency order
 TEMPLATE = (_add_disturbance, _field, _rk4_stages, _rk4, _guard_at, _crossed, _hermite_extrema, _brentq, _watches,
-            _first_event, _no_event, _watch_list, _step_one, step_one, quadratic_terms, _has_w, _env_step, env_step,
-            step_batch, _mat_into, _rk4_jac_row, linearize_rk4)
+            _first_event, _no_event, _watch_list, _scheduled_step, _step_one, step_one, quadratic_terms, _has_w,
+            _env_step, env_step, step_batch, _mat_into, _rk4_jac_row, linearize_rk4)
 #: how numba compiles the template's functions (:func:`_jit_options`). Those that allocate nothing (all but
 #: linearize_rk4) compile without numba's reference counting (``_nrt=False``): an array view (``ws[0]``, ``X[b]``)
 #: or an array passed to a call then costs no atomic reference count (they were most of the step's time), and
@@ -953,7 +1031,13 @@ if HAVE_NUMBA:
         pass
 
 
-def _cached_on_disk(fn: Any) -> bool:
+def announce(msg: str) -> None:
+    """Say ``msg`` (a compile starting) once per call: on stderr and at INFO level on the ``vsa_envs`` logger."""
+    log.info(msg)
+    print(msg, file=sys.stderr, flush=True)
+
+
+def cached_on_disk(fn: Any) -> bool:
     """Whether numba's disk cache holds a fresh index for ``fn`` (a ``numba`` dispatcher with ``cache=True``)."""
     try:
         return bool(fn._cache._cache_file._load_index())
@@ -1003,6 +1087,81 @@ def compile_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
     return out
 
 
+def interpret_kernels(kernels: ModelKernels) -> types.SimpleNamespace:
+    """The template run as Python (not compiled) on ``kernels`` (plain functions of the kernels' signatures, or
+    numba dispatchers, whose Python functions are called): a namespace as :func:`compile_kernels`' (``tag`` is
+    ``None``). The same code as the compiled step, for a model without kernels (:func:`method_kernels`), without
+    numba, or for debugging; one call per control step of a robot costs milliseconds."""
+    ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
+    jac = kernels.jacobians if kernels.jacobians is not None else hybrid_module.no_jacobians
+    for slot, fn in (("f", kernels.f), ("disturbance", kernels.disturbance), ("guard", kernels.guard),
+                     ("guard_gradient", kernels.guard_gradient), ("jump", kernels.jump),
+                     ("control_jump", kernels.control_jump), ("jacobians", jac)):  # fmt: skip
+        ns[f"model_{slot}"] = getattr(fn, "py_func", fn)
+    out = types.SimpleNamespace(tag=None)
+    for fn in TEMPLATE:
+        ns[fn.__name__] = copy = types.FunctionType(fn.__code__, ns, fn.__name__, fn.__defaults__, fn.__closure__)
+        setattr(out, fn.__name__, copy)
+    if kernels.guard is hybrid_module.no_guard:
+        ns["_first_event"] = out._first_event = out._no_event
+    return out
+
+
+def method_kernels(models: list[HybridModel]) -> ModelKernels:
+    """Kernels that call the methods of ``models`` (:class:`~vsa_envs.models.hybrid.HybridModel` s of one robot
+    with the same transitions, e.g. a plug-in written with plain numpy methods), for :func:`interpret_kernels`: the
+    constants ``c`` of a row are ``[i]``, the index of its model in ``models`` (a list the caller may refill). The
+    control jump has no constants: it uses the model of the jump just before it (the step calls the two together)."""
+    last = [0]
+
+    def model_of(c: Array) -> HybridModel:
+        return models[int(c[0])]
+
+    def f(mode, x, u, c, out):
+        out[:] = model_of(c).f(mode, x, u)
+
+    def disturbance(mode, x, w, c, out):
+        out[:] = model_of(c).disturbance_field(mode, x, w)
+
+    def guard(k, x, c):
+        return float(model_of(c).guard(k, x))
+
+    def guard_gradient(k, x, c, out):
+        out[:] = model_of(c).guard_gradient(k, x)
+
+    def jump(k, x, c, out):
+        last[0] = int(c[0])
+        out[:] = model_of(c).jump(k, x)
+
+    def control_jump(k, u, out):
+        out[:] = models[last[0]].control_jump(k, u)
+
+    def jacobians(mode, x, u, c, fx, fu):
+        fx[:], fu[:] = model_of(c).jacobians(mode, x, u)
+
+    return ModelKernels(name="methods", f=f, disturbance=disturbance, guard=guard, guard_gradient=guard_gradient,
+                        jump=jump, control_jump=control_jump, jacobians=jacobians)
+
+
+def int_config(model: HybridModel, substeps: int, max_events: int) -> np.ndarray:
+    """The integer configuration ``icfg`` of :func:`step_one` for ``model``: ``[mode, substeps, max_events, has_w,
+    phase, K, source (K), target (K), direction (K), unused (K), has_ref, timed]`` (mode, has_w, phase, has_ref and
+    timed 0)."""
+    trs = model.transitions
+    return np.array([0, int(substeps), int(max_events), 0, 0, len(trs), *(tr.source for tr in trs),
+                     *(tr.target for tr in trs), *(tr.direction for tr in trs), *([0] * len(trs)), 0, 0],
+                    dtype=np.int64)  # fmt: skip
+
+
+#: where :func:`int_config` keeps the reference flag and the time-based-switching flag, for ``K`` transitions
+def has_ref_index(K: int) -> int:
+    return 6 + 4 * K
+
+
+def timed_index(K: int) -> int:
+    return 7 + 4 * K
+
+
 def events_of(rows: Array, transitions: Any) -> list[Event]:
     """The :class:`~vsa_envs.sim.Event` list of a compiled step's event rows ``[time, transition, x-, x+]``
     (``(E, 2 + 2 n)``) of a model with ``transitions``."""
@@ -1014,93 +1173,3 @@ def events_of(rows: Array, transitions: Any) -> list[Event]:
         out.append(Event(float(ev[0]), k, tr.name, ev[2 : 2 + n].copy(), ev[2 + n :].copy(), int(tr.source),
                          int(tr.target)))
     return out
-
-
-# ================================================================================================
-# the stepper an env holds
-# ================================================================================================
-class CompiledStepper:
-    """The compiled twin of a :class:`~vsa_envs.sim.HybridSimulator` (event-based switching) for a model with
-    :class:`~vsa_envs.models.hybrid.ModelKernels`, with the arrays its calls need.
-
-    Args:
-        model: the model (a :class:`~vsa_envs.models.hybrid.KernelModel`); the calls take the constants ``c``
-            (``model.constants`` for the nominal model, those of another parameter set of the same robot
-            otherwise).
-        dt, substeps, event_tol, max_events_per_step: as :class:`~vsa_envs.sim.HybridSimulator`.
-        watch: the transitions watched when a step is given no phase table (default: all).
-
-    The first stepper of a robot in a process compiles the robot's template (or loads it from numba's disk
-    cache); a compile is announced once on stderr. Attributes for direct calls of ``fns.env_step`` /
-    ``fns.step_batch``: ``fcfg``, ``icfg`` (with the mode at ``icfg[0]``), ``ws``, ``ev`` (see
-    :func:`step_one`).
-    """
-
-    _announced: set[str] = set()
-
-    def __init__(self, model: HybridModel, dt: float, substeps: int = 1, event_tol: float = 1e-10,
-                 max_events_per_step: int = 16, watch: tuple[int, ...] | None = None) -> None:
-        if model.kernels is None:
-            raise TypeError(f"{type(model).__name__} has no kernels")
-        self.model = model
-        self.dt, self.substeps, self.event_tol = float(dt), int(substeps), float(event_tol)
-        self.max_events = int(max_events_per_step)
-        trs = model.transitions
-        K = len(trs)
-        self.K = K
-        #: the phase table without a task (:attr:`HybridSimulator.default_table`): one row watching ``watch``
-        self.default_table = np.array([[0 if watch is None or k in watch else -1 for k in range(K)]], dtype=np.int64)
-        self.icfg = np.array(
-            [0, self.substeps, self.max_events, 0, 0, K, *(tr.source for tr in trs), *(tr.target for tr in trs),
-             *(tr.direction for tr in trs), *([0] * K), 0], dtype=np.int64,
-        )  # fmt: skip
-        self.fcfg = np.array([0.0, self.dt, self.event_tol, np.inf])
-        self.fns = self._compile(model.kernels)
-        n, m = model.state_dim, model.control_dim
-        self.n, self.m = n, m
-        self.n_w = max(model.disturbance_dim, 1)
-        self.ws = workspace(n, m, K)
-        self.ev = np.empty((self.max_events + 1, 2 + 2 * n))
-        self.no_w = np.zeros(self.n_w)
-
-    @classmethod
-    def _compile(cls, kernels: ModelKernels) -> types.SimpleNamespace:
-        fns = compile_kernels(kernels)
-        if fns.tag not in cls._announced:
-            cls._announced.add(fns.tag)
-            # (the envs call step_batch, CompiledStepper.step calls step_one: either cached, nothing to announce)
-            if not (_cached_on_disk(fns.step_batch) or _cached_on_disk(fns.step_one)):
-                msg = (f"vsa_envs: compiling the {kernels.name} step with numba (first run only, ~5-15 s of CPU; "
-                       "cached on disk afterwards)")
-                log.info(msg)
-                print(msg, file=sys.stderr, flush=True)
-        return fns
-
-    def events(self, n_events: int, ev: Array | None = None) -> tuple[Array, np.ndarray, Array, Array]:
-        """The events of the last call as ``(time (E,), transition (E,), x- (E, n), x+ (E, n))`` copies."""
-        ev = self.ev if ev is None else ev
-        n = self.n
-        e = ev[:n_events]
-        return e[:, 0].copy(), e[:, 1].astype(np.int64), e[:, 2 : 2 + n].copy(), e[:, 2 + n :].copy()
-
-    def step(self, x: Array, mode: int, u: Array, t: float = 0.0, w: Array | None = None,
-             armed: Any = None, c: Array | None = None, table: Array | None = None,
-             phase: int = 0) -> tuple[Array, int, tuple, bool]:
-        """One step of one system (:meth:`HybridSimulator.step` with ``armed`` a sequence of transitions, or a phase
-        ``table`` from row ``phase``, or neither): ``(x_next (n,), mode_next, events (see :meth:`events`), zeno)``;
-        ``c``: constants (default the model's)."""
-        if armed is not None:
-            if table is not None:
-                raise ValueError("give a phase table or an armed sequence, not both")
-            table, phase = armed_table(armed, self.K), 0
-        arm = self.default_table if table is None else np.ascontiguousarray(table, dtype=np.int64)
-        icfg, fcfg = self.icfg.copy(), self.fcfg.copy()
-        icfg[0], icfg[3], icfg[4] = int(mode), w is not None, int(phase)
-        fcfg[0] = t
-        x_out = np.empty(self.n)
-        mode, ne, st = self.fns.step_one(
-            np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
-            self.no_w if w is None else np.ascontiguousarray(w, dtype=np.float64),
-            self.model.constants if c is None else c, fcfg, icfg, arm, self.ws, x_out, self.ev,
-        )  # fmt: skip
-        return x_out, int(mode), self.events(ne), st == ZENO
