@@ -135,7 +135,9 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
     cls = SAC if algo == "sac" else PPO
     env = make_train_env(env_id, cfg, seed, vec_env)
     if latest.exists():
-        model = cls.load(latest, env=env, device="cpu")
+        # a curriculum stage may change the bounds of the observation space, never its shape (the hopper's phase
+        # index runs to 2 n_hops - 1): the policy reads the same features, so the model takes the stage's space
+        model = cls.load(latest, env=env, device="cpu", custom_objects={"observation_space": env.observation_space})
         if algo == "sac" and buffer.exists():
             model.load_replay_buffer(buffer)
         say(f"resuming {folder} at {model.num_timesteps} steps")

@@ -107,6 +107,18 @@ def test_a_resumed_run_with_other_settings_records_its_stage(tmp_path) -> None:
     assert [(s["from_timesteps"], s["overrides"].get("ent_coef")) for s in meta["stages"]] == [(0, None), (128, 0.01)]
 
 
+def test_a_fewer_hops_stage_resumes_on_the_full_task(tmp_path) -> None:
+    """A hop curriculum: a stage of 1-hop training episodes, then the env's own; the observation space's bounds
+    change with the hops (the phase index), its shape does not, and the run resumes on it (it raised before)."""
+    pytest.importorskip("stable_baselines3")
+    kw = dict(out=tmp_path, eval_every=128, eval_episodes=1, say=lambda s: None, n_envs=1, n_steps=64,
+              batch_size=64, n_epochs=1)
+    run("vsa_envs/HopperVSA-v0", "ppo", 0, 128, **{**kw, "n_hops": 1})
+    meta = run("vsa_envs/HopperVSA-v0", "ppo", 0, 256, **{**kw, "n_hops": 3})
+    assert meta["timesteps_done"] == 256
+    assert [(s["from_timesteps"], s["overrides"]["n_hops"]) for s in meta["stages"]] == [(0, 1), (128, 3)]
+
+
 def test_shipping_a_run_copies_its_best_model_and_records_it(tmp_path) -> None:
     pytest.importorskip("stable_baselines3")
     from baselines.long_run import ship
