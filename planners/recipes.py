@@ -24,8 +24,10 @@ Recipes:
   task's times, then paper 2 Algorithm 1 on the cycle's times (the stance duration alone, then both: the
   touchdown cost makes J far stiffer in ``T_1`` than in the stance), the optimised times rounded to the task's
   grid and the cycle solved there (0.410 + 0.080 s from the env's 0.410 + 0.077 s; a plan of the env's 77 ms stance
-  against the passive gait's 80.4 ms falls after a few hops). The agent runs that cycle hop after hop; the env's
-  task stays the env's (its phases end at the events).
+  against the passive gait's 80.4 ms falls after a few hops); its feedback gains are designed for the periodic orbit
+  (:func:`planners.periodic.periodic_gains`, issue 19 item 5: the one-cycle problem's own gains are almost deadbeat
+  and pull the foot off the ground after a push of 2 % of paper 2's). The agent runs that cycle hop after hop; the
+  env's task stays the env's (its phases end at the events).
 
 Shipped plans: ``planners/plans/<env id>.npz`` (:meth:`OCAgent.save`), the converged plan of each registered id
 with a recipe at its default parameters, with a key: the model's class and parameters, a digest of the task that
@@ -50,7 +52,7 @@ import inspect
 import math
 import sys
 import time
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +61,7 @@ import numpy as np
 from planners.ilqr import ILQROptions, solve
 from planners.individual import phase_problem, solve_individually
 from planners.initial_guess import MACCEPA_PUMP_FREQUENCY, pumping_controls, resample_controls
+from planners.periodic import periodic_gains
 from planners.problem import task_problem
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.hybrid import Array
@@ -273,6 +276,16 @@ class CycleRecipe:
             :class:`planners.temporal.TemporalOptions` over the cycle's phase durations (paper 2 Algorithm 1).
         temporal_iter, temporal_tol: each stage's step limit and cost tolerance; inner_tol: its iLQR's tolerance.
         on_grid: round the optimised times to the task's step and solve the cycle there (the agent's plan).
+        gains: the plan's feedback gains: ``"periodic"`` (:func:`planners.periodic.periodic_gains`: the infinite
+            horizon of the cycle repeated, closed by the task's ``final_transition``) or ``"cycle"`` (the solver's
+            gains of the one-cycle problem, whose horizon ends at the cycle's end: almost deadbeat; the hopper's
+            closed loop falls after 2 hops under 10 % of paper 2's pushes, issue 19 item 5).
+        gain_r_scale, gain_closing_weight: the periodic design's control weight (the task's ``R`` times this) and
+            the weight of the periodicity cost at every closing switch (1: the env's cost, which charges it at every
+            lift-off). Measured on the hopper (issue 19 item 5; 10 hops, closed loop): with the task's ``R`` (scale 1)
+            the periodic law falls at nominal (after 7 hops), at 1e2 and 1e4 under paper 2's pushes (after 4 and 2), at 3e4 it runs
+            the nominal 10 hops at J 0.1244 (the one-cycle gains': 0.1228) and all 10 under the paper's pushes
+            (J 22.3), at 1e5 at J 0.1286 and 34.6.
     """
 
     name: str = "cycle"
@@ -282,6 +295,9 @@ class CycleRecipe:
     temporal_tol: float = 1e-7
     inner_tol: float = 1e-8
     on_grid: bool = True
+    gains: str = "periodic"
+    gain_r_scale: float = 3e4
+    gain_closing_weight: float = 1.0
 
     def plan(self, base: Any, model: Any, task: Any, x0: Array | None, u_lo: Array, u_hi: Array,
              integrator: str = "rk4", verbose: bool = False) -> tuple[Any, float]:  # fmt: skip
@@ -311,7 +327,18 @@ class CycleRecipe:
         on = cycle.with_switch_times(times)
         final = task_problem(model, on, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         u_init = resample_controls(res.u, res.phase_starts, final.phase_starts)
-        return _plan(final, base, u_init, None)
+        plan, weight = _plan(final, base, u_init, None)
+        if self.gains == "periodic":
+            if task.final_transition is None:
+                raise ValueError("periodic gains need the task's final_transition (the switch that closes the cycle)")
+            pg = periodic_gains(final, plan.x, plan.u, task.final_transition, r_scale=self.gain_r_scale,
+                                closing_weight=self.gain_closing_weight)  # fmt: skip
+            if not pg.converged:
+                raise RuntimeError(f"periodic_gains did not converge ({pg.iterations} cycles, change {pg.change:.3g})")
+            plan = replace(plan, L=pg.L)
+        elif self.gains != "cycle":
+            raise ValueError(f"gains must be 'periodic' or 'cycle', got {self.gains!r}")
+        return plan, weight
 
 
 #: env class name -> its recipe
@@ -430,7 +457,7 @@ def _strip_docstrings(tree: Any) -> None:
 
 #: the planner modules whose code computes a plan (planners/...; and every private module planners/_*.py)
 _PLANNER_FILES = ("ilqr.py", "core.py", "_kernels.py", "problem.py", "constraints.py", "temporal.py", "individual.py",
-                  "initial_guess.py")  # fmt: skip
+                  "initial_guess.py", "periodic.py")  # fmt: skip
 #: vsa_envs modules every model's plan reads
 _MODEL_FILES = ("costs.py", "tasks.py", "models/hybrid.py", "models/constants.py", "sim/integrators.py",
                 "sim/saltation.py")  # fmt: skip

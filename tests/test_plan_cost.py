@@ -14,7 +14,7 @@ measured when the tolerances were set (x 1.5, rounded up), the env against the p
 | Brachiation-v0 | 0.00693326 | 0.00686304 | -1.01 % (the grasp at the closest approach, 0.8 ms after the plan's T) |
 | BrachiationSwingUp-v0 | 60.2591 | 60.2575 | -2.6e-5 (w_T T = 44.37 of it: the plan counts it since issue 19 item 4) |
 | BrachiationVSA-v0 | 22.3600 | 22.4307 | +0.32 % (+0.49 % with the Newton rollout's plan; +110 % before its recipe planned on the grid, slowly on the bars) |
-| HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.122822 | +2.42 % (per cycle: the plan is one cycle, run hop after hop) |
+| HopperVSA-v0, 10 hops | 10 x 0.0119921 | 0.124366 | +3.71 % (per cycle: the plan is one cycle, run hop after hop; +2.42 % with the one-cycle gains, before the periodic ones of issue 19 item 5) |
 | the plug-in ball (`tests/test_one_implementation.py`) | 0.0124619 | 0.0124590 | -0.023 % (its impact at 0.4999 s) |
 """
 
@@ -36,7 +36,7 @@ REL = {
     "vsa_envs/Brachiation-v0": 0.016,
     "vsa_envs/BrachiationSwingUp-v0": 5e-5,
     "vsa_envs/BrachiationVSA-v0": 0.005,
-    "vsa_envs/HopperVSA-v0": 0.037,
+    "vsa_envs/HopperVSA-v0": 0.056,
 }
 #: ids whose closed loop does not pay the plan's J yet, with why (strict xfails: the test fails when they start to);
 #: none since BrachiationVSA-v0's recipe plans on the env's grid with an approach cost (issue 19 item 3)

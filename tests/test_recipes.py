@@ -71,7 +71,21 @@ def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():
     J, _, info = _episode(agent, env)
     assert info["success"], info.get("failure")
     assert info["hops"] == 10
-    assert J == pytest.approx(10 * agent.plan.cost, rel=0.1)  # +2.7 % over 100 hops when built
+    assert J == pytest.approx(10 * agent.plan.cost, rel=0.1)  # +3.7 % (10 hops), +4.2 % over 100 hops when built
+
+
+@pytest.mark.parametrize("scale", [0.1, 0.25, 0.5, 1.0])
+def test_hopper_vsa_from_env_hops_on_through_paper2s_pushes(scale):
+    """Paper 2 Fig. 7 (issue 19 item 5): +150 N at 1 s and -250 N at 2 s, 0.05 s each, and the same scaled down; the
+    shipped plan's periodic gains (planners.periodic) keep all 10 hops (J 0.312, 1.49, 5.30, 22.3 when built; the
+    one-cycle gains fell after 2 or 3 hops at every scale)."""
+    from vsa_envs.envs.hopper import PAPER2_PUSHES
+
+    env = gym.make(HOP, n_hops=10, push_schedule=tuple((t, scale * f, d) for t, f, d in PAPER2_PUSHES))
+    agent = _loaded(env)
+    J, _, info = _episode(agent, env)
+    assert info["success"] and info["hops"] == 10, info.get("failure")
+    assert J < {0.1: 0.47, 0.25: 2.3, 0.5: 8.0, 1.0: 34.0}[scale]  # x1.5 the measured
 
 
 @pytest.mark.slow
