@@ -230,7 +230,7 @@ def _tmul_into(out, P, Q, R):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _backward_numba(
-    A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded
+    A, B, jump_k, G, lx, lu, lxx, luu, lux, px, pxx, fx, fxx, du_lo, du_hi, l_warm, mu, reg, bounded, vxx_out
 ):  # pragma: no cover - compiled
     N, n, m = B.shape
     K = jump_k.shape[0]
@@ -448,6 +448,9 @@ def _backward_numba(
         for i in range(n):
             for j in range(n):
                 Vxx[i, j] = 0.5 * (tmp_xx[i, j] + tmp_xx[j, i])
+    for i in range(vxx_out.shape[0]):  # the value function's Hessian at the first node (an empty array: not asked)
+        for j in range(vxx_out.shape[1]):
+            vxx_out[i, j] = Vxx[i, j]
     return l, L, dV, -1
 
 

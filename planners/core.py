@@ -750,6 +750,9 @@ def _check_psd(name: str, mats: Array, tol: float) -> None:
 
 
 # --- backward pass --------------------------------------------------------------------------------
+_NO_VXX = np.zeros((0, 0))  # (backward_pass without vxx0: the kernel writes nothing)
+
+
 def backward_pass(
     problem: HybridProblem,
     traj: Trajectory,
@@ -758,12 +761,16 @@ def backward_pass(
     regularization: str = "quu",
     l_warm: Array | None = None,
     backend: str = "auto",
+    vxx0: Array | None = None,
 ) -> tuple[Array, Array, Array, int]:
     """Riccati recursion of the local LQ problem with the jump update of eqs. (23)-(24).
 
     Levenberg-Marquardt regularisation ``mu`` on ``Q_uu`` (``"quu"``) or on ``V_xx`` (``"vxx"``,
     Tassa et al. 2012). With a control box, each step solves the box-constrained QP in ``du``
     (projected Newton) and the feedback rows of clamped inputs are zero.
+
+    ``vxx0``: an ``(n, n)`` array that receives the value function's Hessian ``V_xx`` at the first node (a
+    periodic design closes the recursion with it, :func:`planners.gains.feedback_gains`); ``None``: not asked.
 
     Returns:
         ``(l (N, m), L (N, m, n), dV (2,), fail_k)`` with the expected cost change
@@ -784,5 +791,5 @@ def backward_pass(
     d = derivs
     return kern.backward(
         traj.A, traj.B, jk, traj.G, d.lx, d.lu, d.lxx, d.luu, d.lux, d.px, d.pxx, d.fx, d.fxx,
-        du_lo, du_hi, lw, float(mu), reg, bounded,
+        du_lo, du_hi, lw, float(mu), reg, bounded, _NO_VXX if vxx0 is None else vxx0,
     )  # fmt: skip

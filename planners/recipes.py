@@ -25,7 +25,7 @@ Recipes:
   touchdown cost makes J far stiffer in ``T_1`` than in the stance), the optimised times rounded to the task's
   grid and the cycle solved there (0.410 + 0.080 s from the env's 0.410 + 0.077 s; a plan of the env's 77 ms stance
   against the passive gait's 80.4 ms falls after a few hops); its feedback gains are designed for the periodic orbit
-  (:func:`planners.periodic.periodic_gains`, issue 19 item 5: the one-cycle problem's own gains are almost deadbeat
+  (:func:`planners.gains.feedback_gains`, issue 19 item 5: the one-cycle problem's own gains are almost deadbeat
   and pull the foot off the ground after a push of 2 % of paper 2's). The agent runs that cycle hop after hop; the
   env's task stays the env's (its phases end at the events).
 
@@ -58,10 +58,10 @@ from typing import Any
 
 import numpy as np
 
+from planners.gains import feedback_gains
 from planners.ilqr import ILQROptions, solve
 from planners.individual import phase_problem, solve_individually
 from planners.initial_guess import MACCEPA_PUMP_FREQUENCY, pumping_controls, resample_controls
-from planners.periodic import periodic_gains
 from planners.problem import task_problem
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.hybrid import Array
@@ -133,6 +133,15 @@ class SwingRecipe:
             closed loop paid 45.6 against the plan's 21.7 (planned off the env's grid, too); with it, on the grid,
             the plan's J is 22.36 and the closed loop's 22.43, +0.32 % (``tests/test_plan_cost.py``).
             ``approach_weight = 0``: none.
+        gain_r_scale, gain_box: the plan's feedback gains are designed apart (:func:`planners.gains.feedback_gains`)
+            with the task's control weight times ``gain_r_scale`` and, with ``gain_box = False``, without the command
+            box (``gain_r_scale = 1`` and ``gain_box = True``: the solver's own gains). The plan rides the servo
+            command box 85 % of the time, where the box-constrained gains are zero, and its free rows reach 5e3
+            rad/rad: the solver's law survived 2 of 21 perturbed conditions of the benchmark (a 0.25 rad/s push and
+            the nominal), the designed one 12 (mass -10 %, length +-2 %, damping -10 %, servos x1.5, pushes of
+            0.25-1 rad/s, action noise 0.02, observation noise 0.01, a 0.01 s actuator lag; at the nominal the same
+            J to 1e-4); R x 1e3: 4, x 1e4: 11, x 1e5: 12 (another set). Measured by replaying the closed loop under
+            :func:`baselines.compare.condition`'s perturbations from the nominal start.
         max_iter, tol_cost, alphas: the iLQR settings of every solve.
     """
 
@@ -147,6 +156,8 @@ class SwingRecipe:
     time_path: tuple[float, ...] = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0)
     approach_window: float = 0.05
     approach_weight: float = 10.0
+    gain_r_scale: float = 3e4
+    gain_box: bool = False
     max_iter: int = 3000
     tol_cost: float = 1e-6
     alphas: tuple[float, ...] = SWING_ALPHAS
@@ -231,8 +242,11 @@ class SwingRecipe:
         plan, weight = _plan(problem, base, res.u, opt)
         if self.approach_weight > 0:  # from the converged plan (from res.u the swings end in another optimum,
             # J 22.27, whose bar-3 grasp is too fast)
-            shaped = approach_problem(problem, model, self.approach_window, self.approach_weight)
-            return _plan(shaped, base, plan.u, opt, scored=problem)
+            problem = approach_problem(problem, model, self.approach_window, self.approach_weight)
+            plan, weight = _plan(problem, base, plan.u, opt, scored=best[1])
+        if self.gain_r_scale != 1.0 or not self.gain_box:
+            gains = feedback_gains(problem, plan.x, plan.u, r_scale=self.gain_r_scale, box=self.gain_box)
+            plan = replace(plan, L=gains.L)
         return plan, weight
 
 
@@ -276,15 +290,15 @@ class CycleRecipe:
             :class:`planners.temporal.TemporalOptions` over the cycle's phase durations (paper 2 Algorithm 1).
         temporal_iter, temporal_tol: each stage's step limit and cost tolerance; inner_tol: its iLQR's tolerance.
         on_grid: round the optimised times to the task's step and solve the cycle there (the agent's plan).
-        gains: the plan's feedback gains: ``"periodic"`` (:func:`planners.periodic.periodic_gains`: the infinite
-            horizon of the cycle repeated, closed by the task's ``final_transition``) or ``"cycle"`` (the solver's
-            gains of the one-cycle problem, whose horizon ends at the cycle's end: almost deadbeat; the hopper's
-            closed loop falls after 2 hops under 10 % of paper 2's pushes, issue 19 item 5).
-        gain_r_scale, gain_closing_weight: the periodic design's control weight (the task's ``R`` times this) and
-            the weight of the periodicity cost at every closing switch (1: the env's cost, which charges it at every
-            lift-off). Measured on the hopper (issue 19 item 5; 10 hops, closed loop): with the task's ``R`` (scale 1)
-            the periodic law falls at nominal (after 7 hops), at 1e2 and 1e4 under paper 2's pushes (after 4 and 2), at 3e4 it runs
-            the nominal 10 hops at J 0.1244 (the one-cycle gains': 0.1228) and all 10 under the paper's pushes
+        gains: the plan's feedback gains: ``"periodic"`` (:func:`planners.gains.feedback_gains` with ``closing``: the
+            infinite horizon of the cycle repeated, closed by the task's ``final_transition``) or ``"cycle"`` (the
+            solver's gains of the one-cycle problem, whose horizon ends at the cycle's end: almost deadbeat; the
+            hopper's closed loop falls after 2 hops under 10 % of paper 2's pushes, issue 19 item 5).
+        gain_r_scale, gain_closing_weight: the periodic design's control weight (the task's ``R`` times this) and the
+            weight of the periodicity cost at every closing switch (1: the env's cost, which charges it at every
+            lift-off). Measured on the hopper (issue 19 item 5; 10 hops, closed loop): with the task's ``R`` (scale
+            1) the periodic law falls at nominal (after 7 hops), at 1e2 and 1e4 under paper 2's pushes (after 4 and 2), at 3e4
+            it runs the nominal 10 hops at J 0.1244 (the one-cycle gains': 0.1228) and all 10 under the paper's pushes
             (J 22.3), at 1e5 at J 0.1286 and 34.6.
     """
 
@@ -331,10 +345,10 @@ class CycleRecipe:
         if self.gains == "periodic":
             if task.final_transition is None:
                 raise ValueError("periodic gains need the task's final_transition (the switch that closes the cycle)")
-            pg = periodic_gains(final, plan.x, plan.u, task.final_transition, r_scale=self.gain_r_scale,
+            pg = feedback_gains(final, plan.x, plan.u, r_scale=self.gain_r_scale, closing=task.final_transition,
                                 closing_weight=self.gain_closing_weight)  # fmt: skip
             if not pg.converged:
-                raise RuntimeError(f"periodic_gains did not converge ({pg.iterations} cycles, change {pg.change:.3g})")
+                raise RuntimeError(f"feedback_gains did not converge ({pg.iterations} cycles, change {pg.change:.3g})")
             plan = replace(plan, L=pg.L)
         elif self.gains != "cycle":
             raise ValueError(f"gains must be 'periodic' or 'cycle', got {self.gains!r}")
@@ -457,7 +471,7 @@ def _strip_docstrings(tree: Any) -> None:
 
 #: the planner modules whose code computes a plan (planners/...; and every private module planners/_*.py)
 _PLANNER_FILES = ("ilqr.py", "core.py", "_kernels.py", "problem.py", "constraints.py", "temporal.py", "individual.py",
-                  "initial_guess.py", "periodic.py")  # fmt: skip
+                  "initial_guess.py", "gains.py")  # fmt: skip
 #: vsa_envs modules every model's plan reads
 _MODEL_FILES = ("costs.py", "tasks.py", "models/hybrid.py", "models/constants.py", "sim/integrators.py",
                 "sim/saltation.py")  # fmt: skip

@@ -39,15 +39,17 @@ env; 1 RK4 sub-step per control step on the env with ``--fast``, the env's defau
 What holds (full run, 2 cores, ~5.5 min; ``--fast`` ~2.3 min gives the same figures to 4 digits): the complete
 optimisation beats the individual one (J 0.011977 at T_1 = 0.41002, T_f = 0.48993 s vs 0.012049; at the same times
 0.011992 vs 0.012049), T_1 stays at 0.410 s, the two cycles' trajectories, commands and stiffness profiles are
-alike (paper: "similar"), and on the event-based env the complete-cycle controller runs all 200 hops while the
-individual one fails (after 1 hop: its stance feedback pulls on the ground, the env's normal-force rule; after 5
-by the leg angle without that rule) and the open loop after 9 (8 before the agent applied the next phase's law
-from a switch due inside a step); the passive gait is unstable (31 strides for y0' + 1e-3, 57 for -1e-3). What
-moves with the assumed weights: the absolute J (0.012 vs 1.624), the ratio
-(1.006 vs 1.038), the stance (0.0799 s vs 0.077: our optimum sits at the passive stance, 0.0804 s), the
-individual's failure hop (1-5 vs 25), and the **pushes**: the complete-cycle controller does not survive paper 2's
-pushes, nor 10 % of them (a +-1e-5 start perturbation grows ~1.5x a hop in closed loop; the feedback gains, up to
-6e6 on u4, saturate the command box), so Fig. 7's robustness does not reproduce. Plain joint gradient descent
+alike (paper: "similar"), and on the event-based env the complete-cycle controller runs all hops and survives paper
+2's pushes (6 s, 9 hops: Fig. 7) with the agent's gains, designed for the periodic orbit
+(:func:`planners.gains.feedback_gains` with the env recipe's R x 3e4; issue 19 item 5); with the solver's gains of
+the one-cycle problem (almost deadbeat) it runs all hops at the nominal but survives none of 0.25, 0.5 or 1 times the
+pushes. The individual controller fails with the one-cycle gains (after 1 hop: its stance feedback pulls on the
+ground, the env's normal-force rule; after 5 by the leg angle without that rule) and runs all hops with the
+periodic design: the paper's contrast (its individual controller fails after 25 hops) holds for the solver's own
+gains only. The open loop falls after 9 hops (8 before the agent applied the next phase's law from a switch due
+inside a step); the passive gait is unstable (31 strides for y0' + 1e-3, 57 for -1e-3). What moves with the assumed
+weights: the absolute J (0.012 vs 1.624), the ratio (1.006 vs 1.038), the stance (0.0799 s vs 0.077: our optimum
+sits at the passive stance, 0.0804 s) and the individual's failure hop (1-5 vs 25). Plain joint gradient descent
 (full run) crawls: 30 steps end at (0.40984, 0.48687), J 0.013424; the individual optimisation with each phase's
 duration free runs the flight to 0.48 s (the flight's cost alone prefers a late, steep touchdown) and the stance
 then fails (J 289). Run ``python scripts/reproduce_paper2_hopper.py [--fast] [--json PATH] [--out DIR]
@@ -58,6 +60,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -71,8 +74,10 @@ from baselines.reporting import (
 )
 from planners import ILQROptions, solve, task_problem
 from planners.agent import OCAgent, Plan
+from planners.gains import feedback_gains
 from planners.individual import solve_individually
 from planners.initial_guess import resample_controls
+from planners.recipes import RECIPES
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.envs.hopper import PAPER2_HOPPER_TIMES, hopper_gait, hopper_task
 from vsa_envs.models.hopper import VSAHopper, run_strides
@@ -172,7 +177,7 @@ def run(fast: bool = False):
     p = model.params
     gait = hopper_gait(p)
     recs, data = [], {"model": model}
-    bar = progress(total=7 + 2 * s["extras"], desc="paper 2 hopper")
+    bar = progress(total=9 + 2 * s["extras"], desc="paper 2 hopper")
     t_start = time.perf_counter()
     weights = (
         "models.md 4.7 weights Q_T1 = (1e4, 10), Q_Tf = diag(0,100,100,100,0,10,10,10,10,0), "
@@ -277,35 +282,50 @@ def run(fast: bool = False):
     hops, sub = s["hops"], s["substeps"]
     env = make_env(hops, T_ind, sub)
     env_base = env.unwrapped
-    agent = OCAgent.from_env(env, u_init=r_e.u, solver_options=opt)
-    agent_ind = OCAgent(agent.model, env_base.task, individual_plan(ind), obs_dim=agent.obs_dim,
-                        action_offset=agent.action_offset, action_gain=agent.action_gain,
-                        layout=env_base.observation_layout)  # fmt: skip
+    agent_cycle = OCAgent.from_env(env, u_init=r_e.u, solver_options=opt)  # the solver's (one-cycle) gains
+
+    def law(plan, task=env_base.task, layout=env_base.observation_layout):
+        return OCAgent(agent_cycle.model, task, plan, obs_dim=agent_cycle.obs_dim,
+                       action_offset=agent_cycle.action_offset, action_gain=agent_cycle.action_gain, layout=layout)
+
+    def periodic(plan):  # the agent's gains (the env's recipe): designed for the periodic orbit, issue 19 item 5
+        rec = RECIPES["HopperVSAEnv"]
+        problem, _ = cycle_problem(model, T_ind)
+        g = feedback_gains(problem, plan.x, plan.u, r_scale=rec.gain_r_scale, closing=env_base.task.final_transition,
+                           closing_weight=rec.gain_closing_weight)  # fmt: skip
+        return replace(plan, L=g.L)
+
+    agent, agent_ind = law(periodic(agent_cycle.plan)), law(periodic(individual_plan(ind)))
+    agent_ind_cycle = law(individual_plan(ind))
     e_set = (f"{ENV_ID}, event switching, times 0.410 + 0.080 s, dt 1 ms, {sub} RK4 substep(s); OC agent closed loop "
              "(eq. 21), the plan restarted at each touchdown / lift-off")  # fmt: skip
+    g_set = {"": "gains designed for the periodic orbit (planners.gains, R x 3e4: the env's recipe)",
+             ", one-cycle gains": "the solver's gains of the one-cycle problem"}
     eps = {}
-    for name, ag, paper in (("complete cycle", agent, hops), ("individual", agent_ind, PAPER["individual"]["hops"])):
+    for name, ag, paper, gains in (("complete cycle", agent, hops, ""),
+                                   ("individual", agent_ind, PAPER["individual"]["hops"], ""),
+                                   ("complete cycle", agent_cycle, hops, ", one-cycle gains"),
+                                   ("individual", agent_ind_cycle, PAPER["individual"]["hops"], ", one-cycle gains")):
         ep = episode(env, _agent_policy(ag))
-        eps[name] = ep
+        eps[name + gains] = ep
         recs.append(
             record(
-                f"OC agent, {name}, {ENV_ID}",
+                f"OC agent, {name}{gains}, {ENV_ID}",
                 f"hops completed (of {hops})",
                 paper,
                 ep["hops"],
-                f"{e_set}; {_end(ep)}; plan J {ag.plan.cost:.5g}; J env {ep['J']:.4g}; "
+                f"{e_set}; {g_set[gains]}; {_end(ep)}; plan J {ag.plan.cost:.5g}; J env {ep['J']:.4g}; "
                 + ("paper: keeps running" if name == "complete cycle" else "paper: fails after 25 hops"),
             )
         )
-        step(f"env, {name}")
+        step(f"env, {name}{gains}")
     # the individual controller without the env's unilateral-contact rule (paper 2 states none)
     env_nf = make_env(hops, T_ind, sub, normal_force_tol=1e9)
-    ep_nf = episode(env_nf, _agent_policy(OCAgent(agent.model, env_nf.unwrapped.task, agent_ind.plan,
-                    obs_dim=agent.obs_dim, action_offset=agent.action_offset, action_gain=agent.action_gain,
-                    layout=env_nf.unwrapped.observation_layout)))  # fmt: skip
+    ep_nf = episode(env_nf, _agent_policy(law(agent_ind_cycle.plan, env_nf.unwrapped.task,
+                                              env_nf.unwrapped.observation_layout)))  # fmt: skip
     env_nf.close()
-    recs.append(record(f"OC agent, individual, {ENV_ID}, no normal-force rule", f"hops completed (of {hops})",
-                       PAPER["individual"]["hops"], ep_nf["hops"],
+    recs.append(record(f"OC agent, individual, one-cycle gains, {ENV_ID}, no normal-force rule",
+                       f"hops completed (of {hops})", PAPER["individual"]["hops"], ep_nf["hops"],
                        f"{e_set}; normal_force_tol = 1e9 (the ground may pull); {_end(ep_nf)}"))  # fmt: skip
     ep_open = episode(env, _agent_policy(agent.with_mode("open_loop")))
     recs.append(record(f"OC agent, complete cycle, open loop, {ENV_ID}", f"hops completed (of {hops})", None,
@@ -326,12 +346,10 @@ def run(fast: bool = False):
     # 6. pushes (paper Fig. 7) with the complete-cycle controller, then the same pushes scaled down
     n_push = int(math.ceil(PUSH_SECONDS / sum(T_ind))) + 2
 
-    def pushed(scale):
+    def pushed(scale, plan=agent.plan):
         penv = make_env(n_push, T_ind, sub, push=scale, max_steps=int(round(PUSH_SECONDS / 0.001)))
         pbase = penv.unwrapped
-        pagent = OCAgent(agent.model, pbase.task, agent.plan, obs_dim=agent.obs_dim, action_offset=agent.action_offset,
-                         action_gain=agent.action_gain, layout=pbase.observation_layout)  # fmt: skip
-        out = episode(penv, _agent_policy(pagent), log=True)
+        out = episode(penv, _agent_policy(law(plan, pbase.task, pbase.observation_layout)), log=True)
         penv.close()
         return out
 
@@ -348,10 +366,16 @@ def run(fast: bool = False):
             recs.append(record(fig7, f"mean x' over {a:g}-{b:g} s (m/s)", None, float(xd[w].mean()), ps))
     data["push"] = ep
     survived = [sc for sc in s["push_scales"] if (lambda e: e["truncated"] or e["success"])(pushed(sc))]
+    survived += [1.0] if ep["truncated"] or ep["success"] else []
     best = max(survived, default=0.0)
     recs.append(record(fig7, "largest push scale survived", 1.0, best,
                        f"paper 2's two pushes times each of {list(s['push_scales'])} (and 1): 6 s survived at "
                        f"{survived or 'none'}"))  # fmt: skip
+    scales = (*s["push_scales"], 1.0)
+    survived = [sc for sc in scales if (lambda e: e["truncated"] or e["success"])(pushed(sc, agent_cycle.plan))]
+    recs.append(record("pushes (Fig. 7), complete cycle, one-cycle gains", "largest push scale survived", 1.0,
+                       max(survived, default=0.0), f"the solver's gains; paper 2's two pushes times each of "
+                       f"{list(scales)}: 6 s survived at {survived or 'none'}"))  # fmt: skip
     step("pushes")
     bar.close()
     data["settings"] = s

@@ -77,15 +77,31 @@ def test_hopper_vsa_from_env_loads_the_shipped_plan_and_hops_on():
 @pytest.mark.parametrize("scale", [0.1, 0.25, 0.5, 1.0])
 def test_hopper_vsa_from_env_hops_on_through_paper2s_pushes(scale):
     """Paper 2 Fig. 7 (issue 19 item 5): +150 N at 1 s and -250 N at 2 s, 0.05 s each, and the same scaled down; the
-    shipped plan's periodic gains (planners.periodic) keep all 10 hops (J 0.312, 1.49, 5.30, 22.3 when built; the
-    one-cycle gains fell after 2 or 3 hops at every scale)."""
+    shipped plan's periodic gains (planners.gains.feedback_gains with closing) keep all 10 hops (the one-cycle gains
+    fell after 2 or 3 hops at every scale)."""
     from vsa_envs.envs.hopper import PAPER2_PUSHES
 
     env = gym.make(HOP, n_hops=10, push_schedule=tuple((t, scale * f, d) for t, f, d in PAPER2_PUSHES))
     agent = _loaded(env)
     J, _, info = _episode(agent, env)
     assert info["success"] and info["hops"] == 10, info.get("failure")
-    assert J < {0.1: 0.47, 0.25: 2.3, 0.5: 8.0, 1.0: 34.0}[scale]  # x1.5 the measured
+    assert J == pytest.approx({0.1: 0.312117, 0.25: 1.486476, 0.5: 5.301763, 1.0: 22.336404}[scale], rel=1e-5)
+
+
+@pytest.mark.parametrize(("family", "size", "J_built"), [("nominal", 0.0, 22.417739), ("mass", -0.1, 36.899492),
+                                                         ("length", 0.02, 30.857852), ("push", 1.0, 23.106662)])
+def test_brachiation_vsa_from_env_grasps_every_bar_under_perturbations(family, size, J_built):
+    """The shipped plan's feedback gains, designed without the command box and with R x 3e4
+    (:func:`planners.gains.feedback_gains`, SwingRecipe.gain_r_scale): the closed loop grasps all four bars with the
+    plant's masses 10 % low, its links 2 % long, or a 1 rad/s push (the benchmark's perturbations); with the solver's
+    box-constrained gains it grasped none of them (tests/test_feedback_gains.py)."""
+    from baselines.compare import condition
+
+    c = condition(gym.make(BRACH), family, size)
+    env = c.wrap(gym.make(BRACH, **c.kwargs))
+    J, grasps, info = _episode(_loaded(env), env)
+    assert info["success"] and grasps == 4, info.get("failure")
+    assert J == pytest.approx(J_built, rel=1e-5)
 
 
 @pytest.mark.slow
