@@ -273,21 +273,23 @@ def plot_long_runs(folder: str | Path, out_png: str | Path, runs: dict[tuple[str
     runs = read_long_runs(folder) if runs is None else runs
     if not runs:
         raise FileNotFoundError(f"no long runs (<run>/run.json and curve.csv) in {folder}")
-    fig, axes = plt.subplots(len(runs), 2, figsize=(10, 2.8 * len(runs)), squeeze=False)
+    fig, axes = plt.subplots(len(runs), 2, figsize=(11, 2.8 * len(runs)), squeeze=False)
     for (ax_j, ax_s), ((env, alg), rs) in zip(axes, runs.items(), strict=True):
-        for seed, t, j, ok, reached in rs:
-            (line,) = ax_j.plot(t / 1e6, j, "-", lw=1, label=f"seed {seed}")
-            ax_s.plot(t / 1e6, 100 * ok, "-", lw=1, color=line.get_color(), label=f"seed {seed}")
-            ax_s.plot(t / 1e6, 100 * reached, ":", lw=1, color=line.get_color())
+        for i, (seed, t, j, ok, reached) in enumerate(rs):
+            lw = 1.0 + 2.0 * (len(rs) - 1 - i) / max(1, len(rs) - 1)  # the first seeds wider: equal curves all show
+            (line,) = ax_j.plot(t / 1e6, j, "-", lw=lw, label=f"seed {seed}")
+            ax_s.plot(t / 1e6, 100 * ok, "-", lw=lw, color=line.get_color(), label=f"seed {seed}")
+            ax_s.plot(t / 1e6, 100 * reached, ":", lw=lw, color=line.get_color())
         ax_j.set_yscale("log")
         ax_j.set_title(f"{env} {alg.upper()}: held-out J", fontsize=10)
-        ax_s.set_title(f"{env} {alg.upper()}: success (solid), reached (dotted), %", fontsize=10)
+        ax_j.set_ylabel("J (the env's cost, mean)")
+        ax_s.set_title(f"{env} {alg.upper()}: success (solid), reached (dotted)", fontsize=10)
+        ax_s.set_ylabel("% of the held-out episodes")
         ax_s.set_ylim(-5, 105)
         for ax in (ax_j, ax_s):
             ax.set_xlabel("training steps (millions)")
             ax.grid(True, alpha=0.3)
-        ax_j.legend(fontsize=7)
-        ax_s.legend(fontsize=7)
+        ax_s.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # off the data
     fig.tight_layout()
     out_png = Path(out_png)
     return save_figure(fig, out_png.parent, out_png.name, dpi=110)

@@ -297,9 +297,9 @@ class CycleRecipe:
         gain_r_scale, gain_closing_weight: the periodic design's control weight (the task's ``R`` times this) and the
             weight of the periodicity cost at every closing switch (1: the env's cost, which charges it at every
             lift-off). Measured on the hopper (issue 19 item 5; 10 hops, closed loop): with the task's ``R`` (scale
-            1) the periodic law falls at nominal (after 7 hops), at 1e2 and 1e4 under paper 2's pushes (after 4 and 2), at 3e4
-            it runs the nominal 10 hops at J 0.1244 (the one-cycle gains': 0.1228) and all 10 under the paper's pushes
-            (J 22.3), at 1e5 at J 0.1286 and 34.6.
+            1) the periodic law falls at nominal (after 7 hops), at 1e2 and 1e4 under paper 2's pushes (after 4 and
+            2), at 3e4 it runs the nominal 10 hops at J 0.1244 (the one-cycle gains': 0.1228) and all 10 under the
+            paper's pushes (J 22.3), at 1e5 at J 0.1286 and 34.6.
     """
 
     name: str = "cycle"
@@ -312,6 +312,10 @@ class CycleRecipe:
     gains: str = "periodic"
     gain_r_scale: float = 3e4
     gain_closing_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.gains not in ("periodic", "cycle"):
+            raise ValueError(f"gains must be 'periodic' or 'cycle', got {self.gains!r}")
 
     def plan(self, base: Any, model: Any, task: Any, x0: Array | None, u_lo: Array, u_hi: Array,
              integrator: str = "rk4", verbose: bool = False) -> tuple[Any, float]:  # fmt: skip
@@ -350,8 +354,6 @@ class CycleRecipe:
             if not pg.converged:
                 raise RuntimeError(f"feedback_gains did not converge ({pg.iterations} cycles, change {pg.change:.3g})")
             plan = replace(plan, L=pg.L)
-        elif self.gains != "cycle":
-            raise ValueError(f"gains must be 'periodic' or 'cycle', got {self.gains!r}")
         return plan, weight
 
 

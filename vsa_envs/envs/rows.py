@@ -260,7 +260,7 @@ class RowPhysics:
         buf = self._scratch.get(B)
         if buf is None:
             st = self.stepper
-            buf = self._scratch[B] = (np.zeros((B, 1)), np.empty((B, st.max_events + 1, 2 + 2 * st.n)),
+            buf = self._scratch[B] = (np.zeros((B, 1)), np.empty((B, st.max_events_per_step + 1, 2 + 2 * st.n)),
                                       np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64))
         return buf
 

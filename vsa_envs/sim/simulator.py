@@ -83,8 +83,8 @@ class HybridSimulator:
     sequence of transitions.
 
     Attributes for direct calls of the template (``fns.step_one``, ``fns.step_batch``; the envs'): ``fns``,
-    ``fcfg``, ``icfg`` (:func:`~vsa_envs.sim.compiled.int_config`), ``ws``, ``ev``, ``K``, ``n``, ``m``,
-    ``max_events``; :meth:`constants_of` gives the constants of a batch's models.
+    ``fcfg``, ``icfg`` (:func:`~vsa_envs.sim.compiled.int_config`), ``ws``, ``ev``, ``K``, ``n``, ``m``;
+    :meth:`constants_of` gives the constants of a batch's models.
     """
 
     _announced: set[str] = set()
@@ -116,7 +116,7 @@ class HybridSimulator:
         self.substeps = int(substeps)
         self.h = self.dt / self.substeps
         self.event_tol = float(event_tol)
-        self.max_events_per_step = self.max_events = int(max_events_per_step)
+        self.max_events_per_step = int(max_events_per_step)
         K = len(model.transitions)
         if watch is not None:
             watch = tuple(int(k) for k in watch)
@@ -133,12 +133,12 @@ class HybridSimulator:
         else:
             self.fns = _compiled.interpret_kernels(_compiled.method_kernels(self._registry))
         self.K = K
-        self.icfg = _compiled.int_config(model, self.substeps, self.max_events)
+        self.icfg = _compiled.int_config(model, self.substeps, self.max_events_per_step)
         self.fcfg = np.array([0.0, self.dt, self.event_tol, np.inf])
         self.n, self.m = model.state_dim, model.control_dim
         self.n_w = max(model.disturbance_dim, 1)
         self.ws = _compiled.workspace(self.n, self.m, K)
-        self.ev = np.empty((self.max_events + 1, 2 + 2 * self.n))
+        self.ev = np.empty((self.max_events_per_step + 1, 2 + 2 * self.n))
         self.no_w = np.zeros(self.n_w)
         self.no_schedule = np.zeros((0, 2))
         self.c = model.constants if self.compiled else np.zeros(1)
@@ -275,12 +275,11 @@ class HybridSimulator:
         events = _compiled.events_of(self.ev[:ne], self.model.transitions)
         if st == _compiled.ZENO:  # the event past the limit: its time and pre-jump state in the row after the last
             t_z = float(self.ev[ne, 0])
-            raise ZenoError(f"more than {self.max_events} events in one step (Zeno behaviour?) at t = {t_z:.6g} s "
-                            f"in mode {int(mode_out)}", events, t_z, self.ev[ne, 2 : 2 + self.n].copy(),
+            raise ZenoError(f"more than {self.max_events_per_step} events in one step (Zeno behaviour?) at t = "
+                            f"{t_z:.6g} s in mode {int(mode_out)}", events, t_z, self.ev[ne, 2 : 2 + self.n].copy(),
                             int(mode_out))  # fmt: skip
         if st == _compiled.BAD_SCHEDULE:
-            k = int(sched[ne, 1]) if ne < len(sched) else -1
-            tr = self.model.transitions[k]
+            tr = self.model.transitions[int(sched[ne, 1])]  # (the switch after the ne that fired)
             raise ValueError(f"schedule: transition {tr.name!r} leaves mode {tr.source}, not {int(mode_out)}")
         return x_out, int(mode_out), events
 
