@@ -8,6 +8,9 @@ one solve from zero controls, as before).
 
 Recipes:
 
+* ``BrachiationEnv`` (:class:`ArrivalRecipe`): one solve from zero controls with the grasp cost weighted 3 times
+  in the planner, so that the plan reaches the bar slowly and the env's grasp at the closest approach costs what
+  the plan says (-5e-5 against -1.01 % with the task's own weights; issue 19 item 3).
 * ``BrachiationVSAEnv`` (:class:`SwingRecipe`): ``u = 0`` at the hanging rest with zero pretension is a saddle of
   the swing-up (models.md §3.2), so the first swing starts from :func:`planners.initial_guess.pumping_controls`
   (``u1 = 1.0 sin(5.7 t)``, ``u2 = pi/2``), solved alone at ``coarse_dt = 0.05`` s and resampled onto the task's
@@ -70,11 +73,13 @@ from vsa_envs.tasks import MultiPhaseTask
 __all__ = [
     "PLANS_DIR",
     "RECIPES",
+    "ArrivalRecipe",
     "CycleRecipe",
     "SingleSolve",
     "SwingRecipe",
     "approach_problem",
     "code_fingerprint",
+    "goal_scaled_problem",
     "plan_key",
     "recipe_for",
     "shipped_plan_path",
@@ -102,6 +107,54 @@ class SingleSolve:
         planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
         problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         return _plan(problem, base, None, None)
+
+
+@dataclass(frozen=True)
+class ArrivalRecipe:
+    """One solve with the grasp weighted ``goal_scale`` times in the planner: the terminal cost's and every
+    via-point cost's ``W`` scaled (:func:`goal_scaled_problem`; a planner-side term, the plan's J stays the task's).
+
+    Paper 1's brachiator plans a fixed-time arrival (the gripper cost at ``T``), while the event-based env grasps at
+    the gripper's closest approach inside the capture disc (``grasp_rule="closest"``), within a step of ``T``. At the
+    top of the swing the gripper decelerates at several m/s^2, so its speed at the grasp is not its speed at ``T``:
+    the task-optimal plan (J 0.006933) reaches the bar at 1.2 mm/s and the closed loop, grasping 0.2 ms early at 0.7
+    mm/s, paid 0.006863, -1.01 % (issue 19 item 3: within 1 %). Planned with the grasp weighted 3 times the plan
+    reaches the bar 4 times slower; its task J is 0.007021 and the closed loop pays 0.0070206 (-5e-5). Measured at
+    scales 1.5, 2, 2.5, 10, 100: -0.49 %, -0.22 %, -0.08 %, +0.05 %, -3e-6 (the plan's J 0.006946 to 0.007416);
+    the speed block of ``P_T`` alone at 3: -0.04 %. A ladder (``n_bars=3``) is +4.7 % at scale 1 and +5.2 % at 3:
+    its gap is at the intermediate grasps, not the arrival (not solved here). With ``switching="time"`` the swing
+    ends at ``T``, where the plan is charged: the task's own weights, the task-optimal plan."""
+
+    name: str = "arrival"
+    goal_scale: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.goal_scale) and self.goal_scale > 0):
+            raise ValueError(f"goal_scale must be positive and finite, got {self.goal_scale!r}")
+
+    def plan(self, base: Any, model: Any, task: Any, x0: Array | None, u_lo: Array, u_hi: Array,
+             integrator: str = "rk4", verbose: bool = False) -> tuple[Any, float]:  # fmt: skip
+        from planners.agent import _plan
+
+        planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+        problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
+        if self.goal_scale == 1.0 or getattr(base, "switching", "event") == "time":  # the swing ends at T
+            return _plan(problem, base, None, None)
+        return _plan(goal_scaled_problem(problem, self.goal_scale), base, None, None, scored=problem)
+
+
+def goal_scaled_problem(problem: Any, scale: float) -> Any:
+    """``problem`` with the weight ``W`` of its terminal cost and of every phase's via-point cost times ``scale``."""
+
+    def scaled(cost: Any) -> Any:
+        if cost is None:
+            return None
+        if not hasattr(cost, "W"):
+            raise TypeError(f"{type(cost).__name__} has no weight W to scale")
+        return replace(cost, W=np.asarray(cost.W, dtype=np.float64) * float(scale))
+
+    phases = tuple(replace(ph, via_cost=scaled(ph.via_cost)) for ph in problem.phases)
+    return replace(problem, terminal_cost=scaled(problem.terminal_cost), phases=phases)
 
 
 @dataclass(frozen=True)
@@ -359,6 +412,7 @@ class CycleRecipe:
 
 #: env class name -> its recipe
 RECIPES: dict[str, Any] = {
+    "BrachiationEnv": ArrivalRecipe(),
     "BrachiationVSAEnv": SwingRecipe(),
     "HopperVSAEnv": CycleRecipe(),
 }

@@ -62,7 +62,8 @@ def test_paper1_locomotion_plan_is_scored_exactly_with_time_switching() -> None:
 def test_paper1_locomotion_grasps_the_bar_on_the_event_based_env() -> None:
     """The grasp fires at the gripper's closest approach inside the capture disc, within a step of the planned
     T; the return is exactly the running cost plus the gripper cost on the state at the grasp (measured: env J
-    0.006864 vs the planned 0.006933, the closest approach being nearer the bar than the planned state at T)."""
+    0.0070206 vs the planned 0.0070210, planned with the grasp weighted 3 times, ``ArrivalRecipe``; 0.006863 vs
+    0.006933 with the task's own weights)."""
     env = gym.make("vsa_envs/Brachiation-v0")
     base = env.unwrapped
     agent = OCAgent.from_env(env)
@@ -75,7 +76,7 @@ def test_paper1_locomotion_grasps_the_bar_on_the_event_based_env() -> None:
     assert np.hypot(y[0] - 1.2, y[1]) < 1e-3 and abs((y[0] - 1.2) * y[2] + y[1] * y[3]) < 1e-9  # closest approach
     running = sum(i["cost_control"] for i in infos)
     assert J == pytest.approx(running + base.task.terminal_cost.cost(ev.state_before), rel=1e-9)
-    assert J == pytest.approx(agent.plan.cost, rel=0.02)
+    assert J == pytest.approx(agent.plan.cost, rel=8e-5)
 
 
 def test_closest_approach_guard_gradient_matches_finite_differences() -> None:

@@ -46,9 +46,42 @@ def _loaded(env):
 def test_recipes_of_the_registered_ids():
     assert isinstance(recipes.recipe_for(gym.make(BRACH)), recipes.SwingRecipe)
     assert isinstance(recipes.recipe_for(gym.make(HOP)), recipes.CycleRecipe)
+    assert isinstance(recipes.recipe_for(gym.make("vsa_envs/Brachiation-v0")), recipes.ArrivalRecipe)
     assert recipes.recipe_for(gym.make("vsa_envs/LinearSwitching-v0")) is None
     for env_id in (BRACH, HOP):
         assert recipes.shipped_plan_path(gym.make(env_id)).is_file()
+
+
+def test_goal_scaled_problem_scales_the_terminal_and_via_point_weights_only():
+    from planners.problem import task_problem
+
+    base = gym.make("vsa_envs/Brachiation-v0", n_bars=2).unwrapped
+    problem = task_problem(base.model, base.task)
+    scaled = recipes.goal_scaled_problem(problem, 3.0)
+    np.testing.assert_array_equal(scaled.terminal_cost.W, 3.0 * problem.terminal_cost.W)
+    np.testing.assert_array_equal(scaled.phases[0].via_cost.W, 3.0 * problem.phases[0].via_cost.W)
+    assert scaled.phases[0].running_cost is problem.phases[0].running_cost and scaled.phases[1].via_cost is None
+    with pytest.raises(ValueError, match="goal_scale"):
+        recipes.ArrivalRecipe(goal_scale=0.0)
+
+
+def test_arrival_recipe_reports_the_tasks_J_and_plans_the_task_optimum_on_a_timed_env():
+    """The event-based env's plan is solved with the grasp weighted 3 times and scored with the task's cost (above
+    the task optimum, 0.006933); with ``switching="time"`` (the swing ends at T) the recipe is the task optimum."""
+    from planners.ilqr import solve
+    from planners.problem import task_problem
+
+    base = gym.make("vsa_envs/Brachiation-v0").unwrapped
+    problem = task_problem(base.model, base.task)
+    optimum = solve(problem).cost
+    agent = OCAgent.from_env(gym.make("vsa_envs/Brachiation-v0"))
+    timed = OCAgent.from_env(gym.make("vsa_envs/Brachiation-v0", switching="time"))
+    assert timed.plan.cost == pytest.approx(optimum, rel=1e-12) and optimum == pytest.approx(0.0069333, rel=1e-4)
+    assert agent.plan.cost == pytest.approx(0.0070210, rel=1e-4)
+    plan = agent.plan
+    J_task = problem.terminal_cost.cost(plan.x[-1]) + base.dt * np.sum(
+        problem.phases[0].running_cost.cost(plan.x[:-1], plan.u, plan.t[:-1]))
+    assert agent.plan.cost == pytest.approx(J_task, rel=1e-9)
 
 
 def test_brachiation_vsa_from_env_loads_the_shipped_plan_and_grasps_all_bars():

@@ -501,9 +501,10 @@ class BrachiationEnv(_BrachiationBase):
     The grasp fires at the gripper's closest approach to the bar inside the capture disc (``grasp_rule =
     "closest"``, **assumed**: the papers plan a fixed-time arrival at rest and state no grasp rule; see
     :meth:`vsa_envs.models.brachiation.TorqueBrachiator.guard`); the gripper cost is charged on the state
-    there. On the planned motion that is within a step of ``T``: the OC agent's closed loop scores J = 0.006864
-    against the planned 0.006933 (the closest approach is nearer the bar than the planned state at ``T``), and
-    0.02164 against 0.02067 for a ladder of three bars. ``grasp_rule="disc"`` (on entering the disc) grasps
+    there. On the planned motion that is within a step of ``T``; the gripper decelerates there, so its speed at
+    the grasp is not its speed at ``T``: the task-optimal plan (J 0.006933) grasps at J 0.006863, and the OC agent
+    plans with the grasp weighted 3 times (:class:`planners.recipes.ArrivalRecipe`: J 0.007021, its closed loop
+    0.0070206); a ladder of three bars scores 0.02205 against its plan's 0.02097. ``grasp_rule="disc"`` (on entering the disc) grasps
     about 0.1 s early while the gripper still moves at ~0.9 m/s (J = 88.5).
 
     ## Arguments
