@@ -78,14 +78,22 @@ def _step_jac(mode, x, u, c, h, rk4, want, xn, A, B, k, y, a, b, dx, du, eye_dx,
 
 
 def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, jump_tr, jump_slot, rk4, want, c,
-                        X, U, XM, A, B):  # fmt: skip
+                        X, U, XM, A, B, quad, Qs, Rs, step_phase, X_ref, has_ref, LX, LU, run):  # fmt: skip
     """The closed-loop rollout from ``x0`` into ``X (N+1, n)``, ``U (N, m)``, the pre-jump states ``XM (K, n)`` and,
     when ``want``, the step Jacobians ``A (N, n, n)``, ``B (N, n, m)``. Step ``k`` runs mode ``step_mode[k]`` for
     ``step_h[k]``; where ``jump_tr[k] >= 0`` the step ends its phase: ``XM[jump_slot[k]]`` is the state it reaches
     and node ``k + 1`` the jump of transition ``jump_tr[k]`` from it. Returns ``-1``, or the first step whose state
-    is not finite (the nodes after it are not written)."""
+    is not finite (the nodes after it are not written).
+
+    With ``quad`` (every phase's running cost quadratic, paper 1 eq. 8: ``Qs[j]``, ``Rs[j]`` of phase ``j`` =
+    ``step_phase[k]``, the reference tabulated by step in ``X_ref`` where ``has_ref``), the running cost
+    ``sum_j dt_j sum_k (e^T Q e + u^T R u)`` goes into ``run[0]`` (the env step's :func:`quadratic_terms`, per phase
+    summed then times its step ``step_h``), and when ``want`` its dt-scaled gradients ``2 Q e dt`` into ``LX (N, n)``
+    and ``2 R u dt`` into ``LU (N, m)``."""
     N, m = ubar.shape
     n = x0.shape[0]
+    total = 0.0
+    acc = 0.0
     k = np.empty((4, n))
     y = np.empty(n)
     a = np.empty((4, n, n))
@@ -103,6 +111,28 @@ def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, 
         x = X[t]
         u = U[t]
         policy_row(x, xbar[t], ubar[t], l[t], L[t], alpha, lo, hi, u, free)  # the one feedback law
+        if quad:
+            ph = step_phase[t]
+            xr = X_ref[t if has_ref else 0]
+            tr_c, co_c = quadratic_terms(x, xr, has_ref, u, Qs[ph], Rs[ph])  # noqa: F821 - the env step's
+            acc += tr_c + co_c
+            if t == N - 1 or step_phase[t + 1] != ph:  # the phase's sum times its dt (as trajectory_cost)
+                total += acc * step_h[t]
+                acc = 0.0
+            if want:
+                h = step_h[t]
+                Q, R = Qs[ph], Rs[ph]
+                for i in range(n):
+                    g = 0.0
+                    for j in range(n):
+                        e = x[j] - xr[j] if has_ref else x[j]
+                        g += (2.0 * e) * Q[j, i]
+                    LX[t, i] = g * h
+                for i in range(m):
+                    g = 0.0
+                    for j in range(m):
+                        g += (2.0 * u[j]) * R[j, i]
+                    LU[t, i] = g * h
         r = t if want else 0  # (without Jacobians A and B may have one row)
         _step_jac(step_mode[t], x, u, c, step_h[t], rk4, want, xn, A[r], B[r], k, y, a, b, dx, du, eye_dx, zeros,
                   y2)
@@ -123,6 +153,7 @@ def rollout_closed_loop(x0, xbar, ubar, l, L, alpha, lo, hi, step_mode, step_h, 
                 ok = False
         if not ok:
             return t
+    run[0] = total
     return -1
 
 
@@ -133,7 +164,8 @@ _PRIVATE = dict(no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 def _template_text() -> str:
     """The template's source and the feedback law's it calls (numba's cache does not see a callee change)."""
-    return "\n".join(inspect.getsource(fn) for fn in (*TEMPLATE, getattr(policy_row, "py_func", policy_row)))
+    fns = (*TEMPLATE, getattr(policy_row, "py_func", policy_row), _sim.quadratic_terms)
+    return "\n".join(inspect.getsource(getattr(fn, "py_func", fn)) for fn in fns)
 
 
 def _tag(kernels) -> str:
@@ -174,7 +206,7 @@ def compile_rollout(kernels) -> Any:
     kernel_ns = base.linearize_rk4.py_func.__globals__
     tag = _tag(kernels)
     ns: dict[str, Any] = dict(vars(sys.modules[__name__]))
-    for name in ("model_f", "model_jacobians", "model_jump", "_rk4_jac_row"):
+    for name in ("model_f", "model_jacobians", "model_jump", "_rk4_jac_row", "quadratic_terms"):
         ns[name] = kernel_ns[name]
     fns = {}
     for fn in TEMPLATE:

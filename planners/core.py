@@ -42,6 +42,7 @@ import numpy as np
 from planners import _rollout
 from planners._kernels import REG_QUU, REG_VXX, feedback, get_backend
 from planners.problem import HybridProblem
+from vsa_envs.costs import QuadraticRunningCost
 from vsa_envs.models.hybrid import Array
 from vsa_envs.sim.integrators import euler, euler_with_jacobians, rk4, rk4_with_jacobians
 from vsa_envs.sim.saltation import saltation_matrix
@@ -72,7 +73,9 @@ class NonFiniteError(FloatingPointError):
 
 
 class Trajectory(NamedTuple):
-    """A hybrid trajectory and the linearisation of its discrete maps (``None`` if not computed)."""
+    """A hybrid trajectory and the linearisation of its discrete maps (``None`` if not computed); the compiled
+    rollout of a problem whose running costs are all quadratic also gives their sum and, with the Jacobians, their
+    dt-scaled gradients (:func:`_quadratic_running`)."""
 
     x: Array  # (N+1, n)
     x_minus: Array  # (K, n)
@@ -80,6 +83,9 @@ class Trajectory(NamedTuple):
     A: Array | None = None  # (N, n, n)
     B: Array | None = None  # (N, n, m)
     G: Array | None = None  # (K, n, n)
+    running: float | None = None  # the running cost sum_j dt_j sum_k h(x_k, u_k, t_k)
+    lx: Array | None = None  # (N, n) its gradients, dt-scaled (as CostDerivatives.lx)
+    lu: Array | None = None  # (N, m)
 
 
 class CostDerivatives(NamedTuple):
@@ -284,27 +290,73 @@ def _rollout_compiled(
     fn = _rollout.compile_rollout(model.kernels)
     mode, h, tr, slot = _rollout.schedule(problem)
     lo, hi = _static(problem)[:2]
+    quad = _quadratic_running(problem)
     x = np.empty((N + 1, n))
     u = np.empty((N, m))
     x_minus = np.empty((K, n))
-    A = np.empty((N, n, n))
-    B = np.empty((N, n, m))
+    rows = N if with_jacobians else 1  # (without Jacobians the kernel writes row 0 only)
+    A = np.empty((rows, n, n))
+    B = np.empty((rows, n, m))
+    grads = quad is not None and with_jacobians
+    lx = np.empty((N if grads else 1, n))
+    lu = np.empty((N if grads else 1, m))
+    run = np.zeros(1)
+    Qs, Rs, step_phase, x_ref, has_ref = quad if quad is not None else _no_quadratic(n, m)
     bad = fn(
         np.ascontiguousarray(x0, dtype=np.float64), np.ascontiguousarray(xbar), np.ascontiguousarray(ubar),
         np.zeros((N, m)) if l is None else np.ascontiguousarray(l),
         np.zeros((N, m, n)) if L is None else np.ascontiguousarray(L),
         float(alpha), lo, hi, mode, h, tr, slot, problem.integrator == "rk4", bool(with_jacobians), model.constants, x, u,
-        x_minus, A, B,
+        x_minus, A, B, quad is not None, Qs, Rs, step_phase, x_ref, has_ref, lx, lu, run,
     )  # fmt: skip
     if bad >= 0:
         return None
+    running = float(run[0]) if quad is not None else None
     if not with_jacobians:
-        return Trajectory(x, x_minus, u)
+        return Trajectory(x, x_minus, u, running=running)
     G = np.empty((K, n, n))
     for j in range(K):
         G[j] = model.jump_jacobian(problem.phases[j].transition, x_minus[j])
-    traj = Trajectory(x, x_minus, u, A, B, G)
+    traj = Trajectory(x, x_minus, u, A, B, G, running, lx if grads else None, lu if grads else None)
     return traj if _finite_linearization(traj) else None
+
+
+_NO_COST: dict[tuple[int, int], tuple] = {}
+
+
+def _no_quadratic(n: int, m: int) -> tuple:
+    """The quadratic-cost arguments of the compiled rollout where it evaluates no cost (shared, never written)."""
+    out = _NO_COST.get((n, m))
+    if out is None:
+        out = _NO_COST[(n, m)] = (np.zeros((1, n, n)), np.zeros((1, m, m)), np.zeros(1, dtype=np.int64),
+                                 np.zeros((1, n)), False)  # fmt: skip
+    return out
+
+
+def _quadratic_running(problem: HybridProblem) -> tuple | None:
+    """``(Qs (P, n, n), Rs (P, m, m), step_phase (N,), x_ref (N, n), has_ref)`` when every phase's running cost is a
+    :class:`~vsa_envs.costs.QuadraticRunningCost` (the compiled rollout then evaluates it and its gradients with the
+    env step's :func:`~vsa_envs.sim.compiled.quadratic_terms`), else ``None``; remembered on the problem. The
+    reference is tabulated at the step times (zeros in a phase without one: ``x - 0`` is ``x``)."""
+    if "_quadratic_running" in problem.__dict__:
+        return problem.__dict__["_quadratic_running"]
+    out = None
+    costs = [ph.running_cost for ph in problem.phases]
+    if all(type(c) is QuadraticRunningCost for c in costs):
+        N, n = problem.n_steps, problem.state_dim
+        t = problem.times()
+        step_phase = np.empty(N, dtype=np.int64)
+        x_ref = np.zeros((N, n))
+        has_ref = any(c.reference is not None for c in costs)
+        for j, (c, s) in enumerate(zip(costs, problem.phase_slices(), strict=True)):
+            step_phase[s] = j
+            if c.reference is not None:
+                x_ref[s] = np.broadcast_to(np.asarray(c.reference(t[s]), dtype=np.float64), (s.stop - s.start, n))
+        out = (np.ascontiguousarray([c.Q for c in costs], dtype=np.float64),
+               np.ascontiguousarray([c.R for c in costs], dtype=np.float64), step_phase,
+               x_ref if has_ref else np.zeros((1, n)), bool(has_ref))  # fmt: skip
+    object.__setattr__(problem, "_quadratic_running", out)
+    return out
 
 
 def rollout(
@@ -561,16 +613,20 @@ def with_cached_references(problem: HybridProblem) -> HybridProblem:
     return fast
 
 
-def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array) -> tuple[float, dict[str, float]]:
-    """Composite cost (paper 2 eq. 12 discretised as eq. 19) and its three parts.
+def trajectory_cost(problem: HybridProblem, x: Array, x_minus: Array, u: Array,
+                    running: float | None = None) -> tuple[float, dict[str, float]]:  # fmt: skip
+    """Composite cost (paper 2 eq. 12 discretised as eq. 19) and its three parts; ``running``: the running part
+    where it is known (a compiled rollout's :attr:`Trajectory.running`).
 
     Returns ``(J, {"running": ..., "via": ..., "terminal": ...})``.
     """
     t = problem.times()
-    running = 0.0
+    known = running is not None
+    running = float(running) if known else 0.0
     via = 0.0
     for j, (ph, s) in enumerate(zip(problem.phases, _static(problem).slices, strict=True)):
-        running += float(ph.running_cost.cost(x[s], u[s], t[s]).sum()) * ph.dt
+        if not known:
+            running += float(ph.running_cost.cost(x[s], u[s], t[s]).sum()) * ph.dt
         if ph.via_cost is not None:
             xv = x_minus[j] if j < problem.n_phases - 1 else x[-1]
             via += float(ph.via_cost.cost(xv))
@@ -651,8 +707,13 @@ def quadratize(problem: HybridProblem, traj: Trajectory) -> CostDerivatives:
     t = problem.times()
     trailing = ((n,), (m,), (n, n), (m, m), (m, n))
     all_const = all(const.running)
-    outs = [np.empty((N,) + tr) for tr in (trailing[:2] if all_const else trailing)]
-    for ph, s, c in zip(problem.phases, _static(problem).slices, const.running, strict=True):
+    if all_const and traj.lx is not None:  # the compiled rollout's (quadratic costs)
+        outs = [traj.lx, traj.lu]
+        phases = ()
+    else:
+        outs = [np.empty((N,) + tr) for tr in (trailing[:2] if all_const else trailing)]
+        phases = zip(problem.phases, _static(problem).slices, const.running, strict=True)
+    for ph, s, c in phases:
         nj = s.stop - s.start
         cost = ph.running_cost
         d = cost.gradients(x[s], u[s], t[s]) if c else cost.derivatives(x[s], u[s], t[s])

@@ -224,7 +224,7 @@ def solve(
         raise ValueError("u_init must be finite")
     original, problem = problem, with_cached_references(problem)
     traj = rollout(problem, u0, x_guess, opt.rollout, backend, opt.newton_tol)
-    J, terms = trajectory_cost(problem, traj.x, traj.x_minus, traj.u)
+    J, terms = trajectory_cost(problem, traj.x, traj.x_minus, traj.u, traj.running)
     if not np.isfinite(J):
         raise NonFiniteError("the cost of the initial trajectory is not finite")
     history = [J]
@@ -291,7 +291,7 @@ def solve(
             )  # fmt: skip
             if trial is None:
                 continue
-            J_new, terms_new = trajectory_cost(problem, trial.x, trial.x_minus, trial.u)
+            J_new, terms_new = trajectory_cost(problem, trial.x, trial.x_minus, trial.u, trial.running)
             expected = -(alpha * dV[0] + alpha**2 * dV[1])
             if np.isfinite(J_new) and J_new < J and (J - J_new) >= opt.armijo * expected:
                 if trial.A is None:  # the same rollout again, with its Jacobians (bitwise the same states)

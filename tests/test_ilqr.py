@@ -646,3 +646,54 @@ def test_a_diverged_iterate_has_no_jump_and_warns_nothing() -> None:
         x0[0] = np.nan
         assert core.rollout_policy(problem, nominal, None, None, 1.0, x0=x0, method="sequential")[0] is None
         assert core.rollout_policy(problem, nominal, None, None, 1.0, x0=x0, method="newton")[0] is None
+
+
+def _quadratic_problems():
+    """Compiled problems whose running costs are all quadratic: the pendulum tracking its reference (one phase),
+    the hopper (two phases, a touch-down jump) and the hopper with a reference in its stance phase and phases of
+    different step lengths."""
+    from dataclasses import replace
+
+    hopper, u_hop = _robot_problems()[1]
+    flight, stance = hopper.phases
+    ref = lambda t: np.stack([np.sin(3.0 * t + k) for k in range(hopper.state_dim)], axis=-1)
+    mixed = replace(hopper, phases=(replace(flight, dt=0.0012),
+                                    replace(stance, running_cost=replace(stance.running_cost, reference=ref))))
+    pend = _pendulum_problem()
+    u_pend = 0.5 * np.sin(np.linspace(0.0, 9.0, pend.n_steps))[:, None]
+    return [(pend, u_pend), (hopper, u_hop), (mixed, u_hop)]
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not importable")
+def test_the_compiled_rollout_evaluates_the_quadratic_running_cost_and_its_gradients_as_numpy() -> None:
+    """Issue 20: where every running cost is quadratic the compiled rollout sums it (the env step's
+    ``quadratic_terms``, per phase then times its dt) with its dt-scaled gradients; on the same states they equal
+    :func:`trajectory_cost`'s and :func:`quadratize`'s numpy definitions to round-off (the same terms summed in
+    another order); with another running cost in a phase it evaluates none (the numpy definitions are used)."""
+    from planners import core
+
+    for problem, u in _quadratic_problems():
+        problem = core.with_cached_references(problem)
+        assert core.uses_compiled_rollout(problem)
+        comp = core.rollout(problem, u)
+        seq = comp._replace(running=None, lx=None, lu=None)  # the same states, no compiled cost
+        J, terms = core.trajectory_cost(problem, seq.x, seq.x_minus, seq.u)
+        assert comp.running == pytest.approx(terms["running"], rel=1e-13, abs=0.0)
+        J_comp, terms_comp = core.trajectory_cost(problem, comp.x, comp.x_minus, comp.u, comp.running)
+        assert terms_comp["running"] == comp.running and J_comp == pytest.approx(J, rel=1e-13, abs=0.0)
+        d_comp, d_seq = quadratize(problem, comp), quadratize(problem, seq)
+        assert d_comp.lx is comp.lx and d_comp.lu is comp.lu  # used as they are, not recomputed
+        for name in ("lx", "lu"):
+            ref = getattr(d_seq, name)
+            np.testing.assert_allclose(getattr(d_comp, name), ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max(),
+                                       err_msg=name)  # fmt: skip
+        for name in ("lxx", "luu", "lux"):
+            np.testing.assert_array_equal(getattr(d_comp, name), getattr(d_seq, name), err_msg=name)
+        # a line-search trial without Jacobians: its running cost, no gradients
+        N, m, n = problem.n_steps, problem.control_dim, problem.state_dim
+        bare, _ = core.rollout_policy(problem, comp, np.zeros((N, m)), np.zeros((N, m, n)), with_jacobians=False)
+        assert bare.lx is None and bare.running == comp.running
+    # another running cost in one phase: nothing evaluated in the rollout
+    maccepa, u = _robot_problems()[0]
+    other = core.rollout(maccepa, u)
+    assert other.running is None and other.lx is None and other.lu is None
