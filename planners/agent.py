@@ -66,7 +66,7 @@ from planners._kernels import feedback as _feedback
 from planners.constraints import plan_within_limits
 from planners.core import trajectory_cost
 from planners.ilqr import solve
-from planners.problem import task_problem, tracking_problem
+from planners.problem import planned_task, task_problem, tracking_problem
 from planners.temporal import optimize_frequency
 from vsa_envs.envs.base import ObservationLayout
 from vsa_envs.models.hybrid import Array
@@ -399,7 +399,7 @@ class OCAgent:
             plan, stiffness_schedule = _optimise_stiffness(model, task, x0, solver_options, integrator, u_lo, u_hi)
         else:
             # a repeating task (a gait): plan one cycle, run it cycle after cycle (plan phase = env phase % cycle)
-            planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+            planned = planned_task(task)
             problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
             plan, weight = _plan(problem, base, u_init, solver_options)
         agent = cls(

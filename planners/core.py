@@ -290,28 +290,27 @@ def _rollout_compiled(
     fn = _rollout.compile_rollout(model.kernels)
     mode, h, tr, slot = _rollout.schedule(problem)
     lo, hi = _static(problem)[:2]
-    quad = _quadratic_running(problem)
+    quad, Qs, Rs, step_phase, x_ref, has_ref = _quadratic_running(problem)
     x = np.empty((N + 1, n))
     u = np.empty((N, m))
     x_minus = np.empty((K, n))
     rows = N if with_jacobians else 1  # (without Jacobians the kernel writes row 0 only)
     A = np.empty((rows, n, n))
     B = np.empty((rows, n, m))
-    grads = quad is not None and with_jacobians
+    grads = quad and with_jacobians
     lx = np.empty((N if grads else 1, n))
     lu = np.empty((N if grads else 1, m))
     run = np.zeros(1)
-    Qs, Rs, step_phase, x_ref, has_ref = quad if quad is not None else _no_quadratic(n, m)
     bad = fn(
         np.ascontiguousarray(x0, dtype=np.float64), np.ascontiguousarray(xbar), np.ascontiguousarray(ubar),
         np.zeros((N, m)) if l is None else np.ascontiguousarray(l),
         np.zeros((N, m, n)) if L is None else np.ascontiguousarray(L),
         float(alpha), lo, hi, mode, h, tr, slot, problem.integrator == "rk4", bool(with_jacobians), model.constants, x, u,
-        x_minus, A, B, quad is not None, Qs, Rs, step_phase, x_ref, has_ref, lx, lu, run,
+        x_minus, A, B, quad, Qs, Rs, step_phase, x_ref, has_ref, lx, lu, run,
     )  # fmt: skip
     if bad >= 0:
         return None
-    running = float(run[0]) if quad is not None else None
+    running = float(run[0]) if quad else None
     if not with_jacobians:
         return Trajectory(x, x_minus, u, running=running)
     G = np.empty((K, n, n))
@@ -321,29 +320,18 @@ def _rollout_compiled(
     return traj if _finite_linearization(traj) else None
 
 
-_NO_COST: dict[tuple[int, int], tuple] = {}
-
-
-def _no_quadratic(n: int, m: int) -> tuple:
-    """The quadratic-cost arguments of the compiled rollout where it evaluates no cost (shared, never written)."""
-    out = _NO_COST.get((n, m))
-    if out is None:
-        out = _NO_COST[(n, m)] = (np.zeros((1, n, n)), np.zeros((1, m, m)), np.zeros(1, dtype=np.int64),
-                                 np.zeros((1, n)), False)  # fmt: skip
-    return out
-
-
-def _quadratic_running(problem: HybridProblem) -> tuple | None:
-    """``(Qs (P, n, n), Rs (P, m, m), step_phase (N,), x_ref (N, n), has_ref)`` when every phase's running cost is a
-    :class:`~vsa_envs.costs.QuadraticRunningCost` (the compiled rollout then evaluates it and its gradients with the
-    env step's :func:`~vsa_envs.sim.compiled.quadratic_terms`), else ``None``; remembered on the problem. The
-    reference is tabulated at the step times (zeros in a phase without one: ``x - 0`` is ``x``)."""
+def _quadratic_running(problem: HybridProblem) -> tuple:
+    """``(quad, Qs (P, n, n), Rs (P, m, m), step_phase (N,), x_ref (N, n), has_ref)`` of the compiled rollout's
+    running cost, remembered on the problem: ``quad`` when every phase's running cost is a
+    :class:`~vsa_envs.costs.QuadraticRunningCost` (the rollout then evaluates it and its gradients with the env step's
+    :func:`~vsa_envs.sim.compiled.quadratic_terms`; the reference tabulated at the step times, zeros in a phase
+    without one: ``x - 0`` is ``x``); otherwise ``quad`` is False and the arrays are one-row placeholders it does not
+    read."""
     if "_quadratic_running" in problem.__dict__:
         return problem.__dict__["_quadratic_running"]
-    out = None
+    N, n, m = problem.n_steps, problem.state_dim, problem.control_dim
     costs = [ph.running_cost for ph in problem.phases]
     if all(type(c) is QuadraticRunningCost for c in costs):
-        N, n = problem.n_steps, problem.state_dim
         t = problem.times()
         step_phase = np.empty(N, dtype=np.int64)
         x_ref = np.zeros((N, n))
@@ -352,9 +340,11 @@ def _quadratic_running(problem: HybridProblem) -> tuple | None:
             step_phase[s] = j
             if c.reference is not None:
                 x_ref[s] = np.broadcast_to(np.asarray(c.reference(t[s]), dtype=np.float64), (s.stop - s.start, n))
-        out = (np.ascontiguousarray([c.Q for c in costs], dtype=np.float64),
+        out = (True, np.ascontiguousarray([c.Q for c in costs], dtype=np.float64),
                np.ascontiguousarray([c.R for c in costs], dtype=np.float64), step_phase,
                x_ref if has_ref else np.zeros((1, n)), bool(has_ref))  # fmt: skip
+    else:
+        out = (False, np.zeros((1, n, n)), np.zeros((1, m, m)), np.zeros(1, dtype=np.int64), np.zeros((1, n)), False)
     object.__setattr__(problem, "_quadratic_running", out)
     return out
 

@@ -26,7 +26,7 @@ from vsa_envs.costs import RunningCost, StateCost
 from vsa_envs.models.hybrid import Array, HybridModel
 from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
 
-__all__ = ["HybridProblem", "Phase", "multiphase_problem", "task_problem", "tracking_problem"]
+__all__ = ["HybridProblem", "Phase", "multiphase_problem", "planned_task", "task_problem", "tracking_problem"]
 
 INTEGRATORS = ("rk4", "euler")
 
@@ -311,6 +311,12 @@ def multiphase_problem(
         u_min=u_min,
         u_max=u_max,
     )
+
+
+def planned_task(task: PeriodicTrackingTask | MultiPhaseTask) -> PeriodicTrackingTask | MultiPhaseTask:
+    """The task a plan covers: one cycle of a repeating multi-phase task (a gait, whose plan runs cycle after
+    cycle), else the task itself."""
+    return task.first_cycle() if isinstance(task, MultiPhaseTask) else task
 
 
 def task_problem(

@@ -65,7 +65,7 @@ from planners.gains import feedback_gains
 from planners.ilqr import ILQROptions, solve
 from planners.individual import phase_problem, solve_individually
 from planners.initial_guess import MACCEPA_PUMP_FREQUENCY, pumping_controls, resample_controls
-from planners.problem import task_problem
+from planners.problem import planned_task, task_problem
 from planners.temporal import TemporalOptions, optimize_times
 from vsa_envs.models.hybrid import Array
 from vsa_envs.tasks import MultiPhaseTask
@@ -104,7 +104,7 @@ class SingleSolve:
              integrator: str = "rk4", verbose: bool = False) -> tuple[Any, float]:  # fmt: skip
         from planners.agent import _plan
 
-        planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+        planned = planned_task(task)
         problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         return _plan(problem, base, None, None)
 
@@ -136,7 +136,7 @@ class ArrivalRecipe:
              integrator: str = "rk4", verbose: bool = False) -> tuple[Any, float]:  # fmt: skip
         from planners.agent import _plan
 
-        planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+        planned = planned_task(task)
         problem = task_problem(model, planned, x0=x0, integrator=integrator, u_min=u_lo, u_max=u_hi)
         if self.goal_scale == 1.0 or getattr(base, "switching", "event") == "time":  # the swing ends at T
             return _plan(problem, base, None, None)
@@ -595,7 +595,7 @@ def plan_key(base: Any, recipe: Any, x0: Array | None, integrator: str = "rk4") 
     from planners.agent import _affine_action_map
 
     task = base.task
-    planned = task.first_cycle() if isinstance(task, MultiPhaseTask) else task
+    planned = planned_task(task)
     h = hashlib.sha256()
     x0 = None if x0 is None else np.asarray(x0, dtype=np.float64)
     limits = (getattr(base, "state_low", None), getattr(base, "state_high", None))

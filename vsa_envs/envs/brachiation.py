@@ -504,8 +504,8 @@ class BrachiationEnv(_BrachiationBase):
     there. On the planned motion that is within a step of ``T``; the gripper decelerates there, so its speed at
     the grasp is not its speed at ``T``: the task-optimal plan (J 0.006933) grasps at J 0.006863, and the OC agent
     plans with the grasp weighted 3 times (:class:`planners.recipes.ArrivalRecipe`: J 0.007021, its closed loop
-    0.0070206); a ladder of three bars scores 0.02205 against its plan's 0.02097. ``grasp_rule="disc"`` (on entering the disc) grasps
-    about 0.1 s early while the gripper still moves at ~0.9 m/s (J = 88.5).
+    0.0070206); a ladder of three bars scores 0.02205 against its plan's 0.02097. ``grasp_rule="disc"`` (on
+    entering the disc) grasps about 0.1 s early while the gripper still moves at ~0.9 m/s (J = 88.5).
 
     ## Arguments
 
