@@ -38,7 +38,7 @@ import numpy as np
 
 from baselines.hyperparams import ALGOS, config_for, registered_env_ids
 
-__all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "run", "run_dir", "ship"]
+__all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "replateau", "run", "run_dir", "ship"]
 
 #: the seed of the held-out evaluation starts (the final evaluation of ``baselines.train`` uses 1000, its learning
 #: curves 2000; training starts come from the training seed's generators)
@@ -85,18 +85,45 @@ def evaluate(model: Any, env_id: str, episodes: int, timesteps: int, seed: int =
 
 
 def plateau(curve: list[Evaluation], budget: int, window: float = 0.2, tol: float = 0.05) -> dict[str, Any]:
-    """The plateau test over the last ``window`` of ``budget``: the J at the start of the window (the last
-    evaluation at or before ``(1 - window) budget``) against the best J inside it; a plateau when the relative
-    improvement is below ``tol`` (or the run has not got there yet: ``None``)."""
-    start = (1.0 - window) * budget
-    before = [e for e in curve if e.timesteps <= start]
-    inside = [e for e in curve if e.timesteps > start]
-    if not before or not inside or curve[-1].timesteps < budget:
+    """The plateau test over the last ``window`` of ``budget``, made robust to evaluation noise by averaging.
+
+    The mean evaluation J inside the last window, ``((1 - window) budget, budget]``, against the mean inside the
+    window before it, ``((1 - 2 window) budget, (1 - window) budget]``: a plateau when the relative improvement
+    ``(J_before - J_last) / |J_before|`` is below ``tol`` (an increase of J is no improvement). Comparing the best
+    evaluation of the window with one evaluation at its start, as this test did before, reads the noise of single
+    evaluations of 10 starts (a J std of 1.5-5 on the pendulums) as progress and failed flat curves. The record
+    also gives a 95 % interval of the improvement (Welch's normal approximation; each window's standard error from
+    the spread of its evaluations, or from the one evaluation's ``J_std / sqrt(episodes)`` where it has one).
+    A curve too coarse for a window before holds the last evaluation at or before ``(1 - window) budget`` there.
+    ``plateau`` is ``None`` while the run has not reached ``budget`` or the last window holds no evaluation."""
+    b0, b1 = (1.0 - 2.0 * window) * budget, (1.0 - window) * budget
+    last = [e for e in curve if b1 < e.timesteps <= budget]
+    before = [e for e in curve if b0 < e.timesteps <= b1] or [e for e in curve if e.timesteps <= b1][-1:]
+    if not before or not last or curve[-1].timesteps < budget:
         return {"plateau": None, "window": window, "tol": tol}
-    j0, j1 = before[-1].J_mean, min(e.J_mean for e in inside)
-    gain = (j0 - j1) / max(abs(j0), 1e-12)
-    return {"plateau": bool(gain < tol), "J_at_window_start": j0, "J_best_in_window": j1,
-            "relative_improvement": gain, "window": window, "tol": tol}
+
+    def mean_se(evs: list[Evaluation]) -> tuple[float, float]:
+        J = np.array([e.J_mean for e in evs])
+        if len(evs) > 1:
+            return float(J.mean()), float(J.std(ddof=1) / np.sqrt(len(evs)))
+        return float(J[0]), float(evs[0].J_std / np.sqrt(max(evs[0].episodes, 1)))
+
+    (j0, s0), (j1, s1) = mean_se(before), mean_se(last)
+    scale = max(abs(j0), 1e-12)
+    gain, half = (j0 - j1) / scale, 1.96 * float(np.hypot(s0, s1)) / scale
+    return {"plateau": bool(gain < tol), "J_mean_before": j0, "J_mean_last": j1,
+            "evaluations": [len(before), len(last)], "relative_improvement": gain,
+            "improvement_ci95": [gain - half, gain + half], "window": window, "tol": tol}  # fmt: skip
+
+
+def replateau(folder: str | os.PathLike) -> dict[str, Any]:
+    """Recompute the plateau test of the run in ``folder`` from its curve (with :func:`plateau` as it is now, for
+    runs recorded under an older test), write it into its ``run.json`` and return it."""
+    path = Path(folder) / "run.json"
+    meta = json.loads(path.read_text())
+    meta["plateau"] = plateau([Evaluation(**e) for e in meta["curve"]], int(meta["total_timesteps"]))
+    path.write_text(json.dumps(meta, indent=1) + "\n")
+    return meta["plateau"]
 
 
 def run_dir(out: str | os.PathLike, env_id: str, algo: str, seed: int) -> Path:
@@ -215,7 +242,7 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
         "file": dest.relative_to(Path(out)).as_posix(), "size_kb": round(dest.stat().st_size / 1024, 1),
         "command": meta["command"],
         "long_run": {"run": folder.as_posix(), "budget": meta["total_timesteps"], "steps_done": meta["timesteps_done"],
-                     "best": best, "plateau": meta["plateau"], "stages": meta.get("stages", [])},
+                     "best": best, "plateau": replateau(folder), "stages": meta.get("stages", [])},
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1",
     }  # fmt: skip
     update_manifest(out, record)
@@ -245,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
                         "into --to (and its manifest) instead of training")  # fmt: skip
     parser.add_argument("--to", default="outputs/models", help="--ship's model folder (default outputs/models; "
                         "baselines/models ships it with the package)")  # fmt: skip
+    parser.add_argument("--replateau", nargs="+", metavar="RUN", help="recompute the plateau test of the run "
+                        "folders RUN from their curves, write it into their run.json and print it")  # fmt: skip
     parser.add_argument("--as-seed", action="store_true", help="--ship as the training seed's model "
                         "(seeds/<EnvName>_<algo>_seed<K>.zip) instead of the default one")  # fmt: skip
     args = parser.parse_args(argv)
@@ -252,6 +281,16 @@ def main(argv: list[str] | None = None) -> int:
 
     require("torch", "training")
     require("stable_baselines3", "training")
+    if args.replateau:
+        for folder in args.replateau:
+            p = replateau(folder)
+            if p["plateau"] is None:
+                print(f"{folder}: not at its budget yet")
+                continue
+            lo, hi = p["improvement_ci95"]
+            print(f"{folder}: plateau {p['plateau']}, mean J {p['J_mean_before']:.4g} -> {p['J_mean_last']:.4g} "
+                  f"({p['relative_improvement']:+.1%}, 95 % interval {lo:+.1%} to {hi:+.1%})")
+        return 0
     if args.ship:
         rec = ship(args.ship, args.to, as_seed=args.as_seed)
         print(f"{rec['file']} in {args.to}: {rec['env']} {rec['algo']} seed {rec['seed']}, best at "

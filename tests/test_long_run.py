@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from baselines.long_run import Evaluation, plateau, run, run_dir
@@ -20,13 +21,35 @@ def test_the_best_model_is_chosen_by_success_first_then_cost() -> None:
     assert _ev(1, 1e9).better_than(None)
 
 
-def test_the_plateau_test_compares_the_last_fifth_of_the_budget_with_its_start() -> None:
-    curve = [_ev(0, 100.0), _ev(400, 50.0), _ev(800, 20.0), _ev(900, 19.5), _ev(1000, 19.2)]
+def test_the_plateau_test_compares_the_mean_of_the_last_fifth_with_the_fifth_before() -> None:
+    curve = [_ev(0, 100.0), _ev(500, 50.0), _ev(700, 21.0), _ev(800, 19.0), _ev(900, 19.5), _ev(1000, 19.1)]
     p = plateau(curve, 1000)
-    assert p["plateau"] is True and p["relative_improvement"] == pytest.approx(0.8 / 20.0, rel=1e-12)
+    # before: (21 + 19) / 2 = 20 at 700 and 800; last: (19.5 + 19.1) / 2 = 19.3 at 900 and 1000
+    assert p["plateau"] is True and p["relative_improvement"] == pytest.approx(0.7 / 20.0, rel=1e-12)
+    assert p["J_mean_before"] == 20.0 and p["J_mean_last"] == pytest.approx(19.3, rel=1e-15)
+    assert p["evaluations"] == [2, 2]
+    # the interval: 1.96 hypot(se_before, se_last) / 20, each se the evaluations' std (ddof 1) / sqrt(2)
+    se0, se1 = abs(21.0 - 19.0) / 2.0, abs(19.5 - 19.1) / 2.0
+    half = 1.96 * float(np.hypot(se0, se1)) / 20.0
+    assert p["improvement_ci95"] == pytest.approx([0.035 - half, 0.035 + half], rel=1e-12)
     p = plateau([*curve[:-1], _ev(1000, 15.0)], 1000)
-    assert p["plateau"] is False and p["relative_improvement"] == pytest.approx(0.25, rel=1e-12)
+    assert p["plateau"] is False and p["relative_improvement"] == pytest.approx(2.75 / 20.0, rel=1e-12)
     assert plateau(curve[:3], 1000)["plateau"] is None  # not at the budget yet
+
+
+def test_one_good_evaluation_in_a_noisy_flat_curve_is_not_progress() -> None:
+    """Evaluations that scatter around a flat mean: the best of the last fifth beats the fifth's first evaluation
+    by 30 %, which the old test (best against the window's start) read as progress; the window means are equal."""
+    J = [10.0, 13.0, 7.0, 10.0, 13.0, 10.0, 7.0, 10.0]
+    curve = [_ev(t, j) for t, j in zip(range(650, 1001, 50), J, strict=True)]
+    p = plateau(curve, 1000)
+    assert p["plateau"] is True and p["relative_improvement"] == 0.0
+    lo, hi = p["improvement_ci95"]
+    assert lo < 0.0 < hi
+    # one evaluation per window: its own spread over the episodes gives the standard error
+    p = plateau([Evaluation(800, 10.0, 4.0, 0.0, 0.0, 16), Evaluation(1000, 9.0, 2.0, 0.0, 0.0, 4)], 1000)
+    assert p["relative_improvement"] == pytest.approx(0.1, rel=1e-12)
+    assert p["improvement_ci95"][1] - 0.1 == pytest.approx(1.96 * float(np.hypot(1.0, 1.0)) / 10.0, rel=1e-12)
 
 
 def test_a_run_resumes_where_it_stopped_and_keeps_its_best_checkpoint(tmp_path) -> None:
