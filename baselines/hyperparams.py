@@ -85,7 +85,7 @@ ALGOS = ("sac", "ppo")
 
 #: config fields that are not SB3 constructor keywords
 _NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping",
-            "capture_radius", "n_hops", "log_std_init")
+            "capture_radius", "n_hops", "log_std_init", "impl")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
@@ -120,6 +120,7 @@ class SACConfig:
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     n_envs: int = 1
+    impl: str = "sb3"  # the library that trains: "sb3" or "sbx" (baselines.implementations; the model ships as SB3)
 
     def sb3_kwargs(self) -> dict[str, Any]:
         return _sb3_kwargs(self)
@@ -149,6 +150,7 @@ class PPOConfig:
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     log_std_init: float = 0.0  # SB3 default: the policy's initial log standard deviation (policy_kwargs)
+    impl: str = "sb3"  # the library that trains (baselines.implementations): SBX's PPO is no faster here
 
     def sb3_kwargs(self) -> dict[str, Any]:
         return _sb3_kwargs(self)

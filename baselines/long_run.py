@@ -142,8 +142,8 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
         **overrides: Any) -> dict[str, Any]:
     """Train (or resume) one run to ``timesteps`` env steps; returns its ``run.json`` record."""
     import torch
-    from stable_baselines3 import PPO, SAC
 
+    from baselines.implementations import algorithm_class
     from baselines.train import make_train_env
 
     torch.set_num_threads(1)  # 2 threads ran SAC ~12x slower on a 2-core machine
@@ -159,7 +159,7 @@ def run(env_id: str, algo: str, seed: int, timesteps: int, out: str | os.PathLik
     buffer = folder / "replay_buffer.pkl"
     meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     curve = [Evaluation(**e) for e in meta.get("curve", [])]
-    cls = SAC if algo == "sac" else PPO
+    cls = algorithm_class(algo, cfg.impl)
     env = make_train_env(env_id, cfg, seed, vec_env)
     if latest.exists():
         # a curriculum stage may change the bounds of the observation space, never its shape (the hopper's phase
@@ -221,17 +221,27 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
     import platform
     import shutil
 
-    from stable_baselines3 import PPO, SAC
-
+    from baselines.implementations import algorithm_class, sb3_sac_from_sbx
     from baselines.train import evaluate_cost, model_path, update_manifest
 
     folder = Path(folder)
+    replateau(folder)
     meta = json.loads((folder / "run.json").read_text())
     env_id, algo = meta["env"], meta["algo"]
+    impl = meta["hyperparams"].get("impl", "sb3")
     dest = model_path(env_id, algo, out, int(meta["seed"]) if as_seed else None)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(folder / "best.zip", dest)
-    model = (SAC if algo == "sac" else PPO).load(dest, device="cpu")
+    if impl == "sb3":
+        shutil.copyfile(folder / "best.zip", dest)
+    else:  # an SBX model ships as the same network in SB3 (baselines.implementations)
+        if algo != "sac":
+            raise ValueError(f"only SAC exports from {impl} to SB3, not {algo}")
+        registered_env_ids()
+        kw = config_for(env_id, algo, **{k: v for k, v in meta["hyperparams"].items() if k != "impl"}).sb3_kwargs()
+        env = gym.make(env_id)
+        sb3_sac_from_sbx(algorithm_class(algo, impl).load(folder / "best.zip", device="cpu"), env, **kw).save(dest)
+        env.close()
+    model = algorithm_class(algo).load(dest, device="cpu")
     mean, std = evaluate_cost(model, env_id, eval_episodes)
     best = meta["best"]
     record = {
@@ -240,9 +250,9 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
         "vec_env": meta.get("vec_env", "dummy"), "hyperparams": meta["hyperparams"],
         "eval_episodes": eval_episodes, "eval_cost_mean": mean, "eval_cost_std": std,
         "file": dest.relative_to(Path(out)).as_posix(), "size_kb": round(dest.stat().st_size / 1024, 1),
-        "command": meta["command"],
+        "command": meta["command"], **({"trained_with": impl} if impl != "sb3" else {}),
         "long_run": {"run": folder.as_posix(), "budget": meta["total_timesteps"], "steps_done": meta["timesteps_done"],
-                     "best": best, "plateau": replateau(folder), "stages": meta.get("stages", [])},
+                     "best": best, "plateau": meta["plateau"], "stages": meta.get("stages", [])},
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1",
     }  # fmt: skip
     update_manifest(out, record)

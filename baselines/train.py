@@ -355,15 +355,18 @@ def train(
     per point), written to :func:`curve_path` when saving. Returns ``(model, record)`` where ``record`` is the
     manifest entry."""
     import torch
-    from stable_baselines3 import PPO, SAC
+
+    from baselines.implementations import algorithm_class
 
     torch.set_num_threads(1)  # 2 threads ran SAC ~12x slower on the 2-core CI machine
     algo = algo.lower()
     if timesteps is not None:
         overrides["total_timesteps"] = int(timesteps)
     cfg = config_for(env_id, algo, **overrides)
+    if cfg.impl != "sb3":
+        raise ValueError("baselines.train trains with SB3; SBX runs go through baselines.long_run (which ships SB3)")
     env = make_train_env(env_id, cfg, seed, vec_env)
-    cls = SAC if algo == "sac" else PPO
+    cls = algorithm_class(algo, cfg.impl)
     model = cls(
         "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
     )
