@@ -50,7 +50,8 @@ def _keywords(cfg, kind: str) -> dict:
     return kw
 
 
-def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, steps: int, warmup: int) -> dict:
+def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, steps: int, warmup: int,
+            net_arch: list[int] | None = None) -> dict:
     import importlib
 
     from baselines.hyperparams import config_for
@@ -61,6 +62,10 @@ def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, step
     except (ImportError, AttributeError) as e:
         return {"impl": label, "env": env_id, "status": f"not installed ({e.__class__.__name__})"}
     cfg = config_for(env_id, "ppo" if kind == "ppo" else "sac")
+    if net_arch:
+        from dataclasses import replace
+
+        cfg = replace(cfg, net_arch=tuple(net_arch))
     if kind != "ppo":
         from dataclasses import replace
 
@@ -86,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None, help="measured steps (default 2000 off-policy, 16384 PPO)")
     parser.add_argument("--envs", nargs="+", default=list(ENVS), metavar="ID", help="env ids")
     parser.add_argument("--impls", nargs="+", default=None, metavar="LABEL", help="implementations (labels above)")
+    parser.add_argument("--net-arch", default=None, metavar="W,W", help="hidden layers of the SAC, TQC and PPO "
+                        "networks (CrossQ keeps its own; default: baselines.hyperparams': SAC [256, 256], PPO "
+                        "[64, 64]), e.g. 64,64")  # fmt: skip
     parser.add_argument("--json", default=None, metavar="PATH", help="also write the rows as JSON")
     parser.add_argument("--out", default="outputs/bench", metavar="DIR",
                         help="folder for the figures (default: outputs/bench; none written: a table)")
@@ -105,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
             off = kind != "ppo"
             steps = args.steps or ((300 if off else 2048) if args.fast else (2000 if off else 16384))
             warmup = 400 if off else 1024 * 4
-            r = measure(label, module, cls_name, kind, env_id, steps, warmup)
+            arch = [int(w) for w in args.net_arch.split(",")] if args.net_arch else None
+            r = measure(label, module, cls_name, kind, env_id, steps, warmup, arch)
             rows.append(r)
             rate = f"{r['steps_per_cpu_s']:>18.0f}" if r["status"] == "ok" else f"{r['status']:>18s}"
             print(f"{label:20s} {env_id.split('/')[-1]:26s} {rate}", flush=True)

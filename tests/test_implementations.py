@@ -25,8 +25,8 @@ def _relu_mlp_action(params: dict, obs: np.ndarray, low: np.ndarray, high: np.nd
 
 def _random_params(rng: np.random.Generator, sizes: list[int], n_out: int) -> list[dict[str, np.ndarray]]:
     """Layers of weights of std 1 / sqrt(fan_in) (pre-activations of order 1, as in a trained network)."""
-    return [{"weight": rng.normal(0, i**-0.5, (o, i)).astype(np.float32), "bias": rng.normal(0, 0.1, o).astype(np.float32)}
-            for i, o in zip(sizes[:-1], sizes[1:], strict=True)] + [
+    return [{"weight": rng.normal(0, i**-0.5, (o, i)).astype(np.float32),
+             "bias": rng.normal(0, 0.1, o).astype(np.float32)} for i, o in zip(sizes[:-1], sizes[1:], strict=True)] + [
         {"weight": rng.normal(0, sizes[-1] ** -0.5, (n_out, sizes[-1])).astype(np.float32),
          "bias": rng.normal(0, 0.1, n_out).astype(np.float32)}]  # fmt: skip
 
@@ -40,7 +40,8 @@ def test_sb3_sac_from_params_acts_as_the_network_it_is_given() -> None:
     n_obs, n_act = env.observation_space.shape[0], env.action_space.shape[0]
     rng = np.random.default_rng(0)
     actor = _random_params(rng, [n_obs, 64, 32], n_act)
-    actor.append({"weight": rng.normal(0, 32**-0.5, (n_act, 32)).astype(np.float32), "bias": np.zeros(n_act, np.float32)})
+    head = rng.normal(0, 32**-0.5, (n_act, 32)).astype(np.float32)
+    actor.append({"weight": head, "bias": np.zeros(n_act, np.float32)})
     critics = [_random_params(rng, [n_obs + n_act, 64, 32], 1) for _ in range(2)]
     params = {"actor": actor, "critics": critics, "critics_target": critics[::-1], "log_ent_coef": -1.5}
     model = sb3_sac_from_params(params, env, learning_starts=10, buffer_size=100)
