@@ -11,7 +11,7 @@ from pathlib import Path
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
-__all__ = ["MODELS_DIR", "load", "shipped_model_path"]
+__all__ = ["MODELS_DIR", "load", "shipped_model_path", "trained_with"]
 
 
 def shipped_model_path(env_id: str, algo: str) -> Path:
@@ -19,16 +19,30 @@ def shipped_model_path(env_id: str, algo: str) -> Path:
     return MODELS_DIR / f"{env_id.split('/')[-1]}_{algo.lower()}.zip"
 
 
+def trained_with(path: str | Path) -> str:
+    """The library that saved the model zip ``path``: ``"sbx"`` where its policy class is SBX's, else ``"sb3"``
+    (SB3's ``data`` entry records the class's module)."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        data = json.loads(z.read("data"))
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    return "sbx" if module.split(".")[0] == "sbx" else "sb3"
+
+
 def load(env_id: str, algo: str, path: str | Path | None = None):
-    """Load a shipped (or the given) SB3 model on the CPU, without an env."""
+    """Load a shipped (or the given) model on the CPU, without an env: an SB3 model (every shipped one is), or an
+    SBX one where ``path`` is a zip SBX saved (a long run's checkpoint; :func:`trained_with`; needs the ``sbx``
+    extra)."""
     import torch
-    from stable_baselines3 import PPO, SAC
+
+    from baselines.implementations import algorithm_class
 
     torch.set_num_threads(1)
-    cls = {"sac": SAC, "ppo": PPO}[algo.lower()]
     path = Path(path) if path is not None else shipped_model_path(env_id, algo)
     if not path.exists():
         raise FileNotFoundError(
             f"no model at {path}; train one with python -m baselines.train --env {env_id} --algo {algo}"
         )
-    return cls.load(path, device="cpu")
+    return algorithm_class(algo, trained_with(path)).load(path, device="cpu")

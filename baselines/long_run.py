@@ -241,7 +241,7 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
         env = gym.make(env_id)
         sb3_sac_from_sbx(algorithm_class(algo, impl).load(folder / "best.zip", device="cpu"), env, **kw).save(dest)
         env.close()
-    model = algorithm_class(algo).load(dest, device="cpu")
+    model = algorithm_class(algo).load(dest, device="cpu")  # (an SB3 zip, whatever trained it)
     mean, std = evaluate_cost(model, env_id, eval_episodes)
     best = meta["best"]
     record = {

@@ -61,6 +61,9 @@ def test_sb3_sac_from_params_acts_as_the_network_it_is_given() -> None:
 def test_the_implementations_name_their_classes() -> None:
     from stable_baselines3 import PPO, SAC
 
+    import baselines
+
+    assert baselines.trained_with(baselines.shipped_model_path("vsa_envs/PendulumVSA-v0", "sac")) == "sb3"
     assert algorithm_class("sac") is SAC and algorithm_class("PPO", "sb3") is PPO
     with pytest.raises(ValueError, match="impl"):
         algorithm_class("sac", "jax")
@@ -89,3 +92,8 @@ def test_an_sbx_sac_run_ships_as_the_same_policy_in_sb3(tmp_path) -> None:
     a, _ = shipped.predict(obs, deterministic=True)
     b, _ = trained.predict(obs, deterministic=True)
     np.testing.assert_allclose(a, b, rtol=0, atol=5e-7)
+    import baselines
+
+    assert baselines.trained_with(folder / "best.zip") == "sbx"
+    assert baselines.trained_with(tmp_path / "models" / rec["file"]) == "sb3"
+    assert isinstance(baselines.load("vsa_envs/PendulumVSA-v0", "sac", folder / "best.zip"), sbx.SAC)
