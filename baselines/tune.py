@@ -4,7 +4,8 @@ pruning on intermediate evaluations, a stated trial budget; the search space and
 Usage::
 
     python -m baselines.tune --env vsa_envs/PendulumVSA-v0 --algo sac --trials 10 --timesteps 8000 \
-        [--evaluations 4] [--eval-episodes 5] [--timeout S] [--seed 0] [--out outputs/tuning] [--storage URL]
+        [--evaluations 4] [--eval-episodes 5] [--timeout S] [--seed 0] [--out outputs/tuning] [--storage URL] \
+        [--seeds-per-trial 2] [--vec-env native] [--set n_envs=16 ...]
 
 A trial trains ``algo`` on ``env`` for ``--timesteps`` steps with :func:`baselines.hyperparams.config_for`'s
 settings updated by the trial's sample (:data:`SEARCH_SPACES`), evaluates the true cost ``J = -return`` of
@@ -18,11 +19,14 @@ search beat it at the same budget. The study lives in an SQLite file (``--storag
 Written to ``--out`` (default ``outputs/tuning/``, untracked; the shipped studies are in :data:`SHIPPED`,
 ``baselines/tuning/``, which ``--out baselines/tuning`` updates): ``<EnvName>_<algo>.json`` (the command, the
 budget, the search space, the best trial, every trial with its parameters, state, value, intermediate values and
-time) and ``summary.md`` (one row per study in the folder). A trial's budget is a fraction of the final one, so
-the best trial is validated: trained at the final budget, it is adopted only if it beats the hand-set
-configuration there (:func:`select` records the choice and the evidence in the study's JSON). The adopted
-parameters are copied by hand into :data:`baselines.hyperparams.OVERRIDES` with a pointer to the study
-(``tests/test_tune.py`` checks that they agree).
+time) and ``summary.md`` (one row per study in the folder). ``--seeds-per-trial K`` trains each trial on K training
+seeds (its value: the mean of their last evaluations; issue 22 asks for 2 or more on the hybrid envs, at 30 % or
+more of the final budget: the default ``--timesteps`` is a third of it); ``--set`` fixes a field in every trial (the
+long runs' ``n_envs=16``, a curriculum's ``capture_radius``, ``impl=sbx``). A trial's budget is a fraction of the
+final one, so the best trial is validated: trained at the final budget, it is adopted only if it beats the hand-set
+configuration there (:func:`select` records the choice and the evidence in the study's JSON). The adopted parameters
+are copied by hand into :data:`baselines.hyperparams.OVERRIDES` with a pointer to the study (``tests/test_tune.py``
+checks that they agree).
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ import time
 import warnings
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from baselines.hyperparams import ALGOS, config_for
 
@@ -122,20 +128,24 @@ def sample(trial: Any, algo: str) -> dict[str, Any]:
     return params
 
 
-def _objective(env_id: str, algo: str, timesteps: int, evaluations: int, episodes: int, seed: int):
+def _objective(env_id: str, algo: str, timesteps: int, evaluations: int, episodes: int, seed: int, seeds: int = 1,
+               vec_env: str = "dummy", fixed: dict[str, Any] | None = None):  # fmt: skip
     import optuna
     import torch
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from baselines.implementations import algorithm_class
     from baselines.train import evaluate_cost, make_train_env
 
     torch.set_num_threads(1)
 
     class _Report(BaseCallback):
-        def __init__(self, trial: Any) -> None:
+        """Evaluates ``evaluations`` times during one training and reports each to the trial at step ``first + k``
+        (``k = 1 .. evaluations``; a trial's ``i``-th training seed reports at ``i * evaluations + k``)."""
+
+        def __init__(self, trial: Any, first: int, final: bool) -> None:
             super().__init__()
-            self.trial = trial
+            self.trial, self.first, self.final = trial, first, final
             self.at = [round(timesteps * k / evaluations) for k in range(1, evaluations + 1)]
             self.last = float("nan")
             self.pruned = False
@@ -145,36 +155,40 @@ def _objective(env_id: str, algo: str, timesteps: int, evaluations: int, episode
                 while self.at and self.num_timesteps >= self.at[0]:
                     self.at.pop(0)
                 self.last, _ = evaluate_cost(self.model, env_id, episodes, seed=TUNE_EVAL_SEED)
-                step = evaluations - len(self.at)
-                self.trial.report(self.last, step)
-                if self.at and self.trial.should_prune():
+                self.trial.report(self.last, self.first + evaluations - len(self.at))
+                if (self.at or not self.final) and self.trial.should_prune():  # (not at the trial's last report)
                     self.pruned = True
                     return False
             return True
 
     def objective(trial: Any) -> float:
         params = sample(trial, algo)
-        cfg = config_for(env_id, algo, total_timesteps=timesteps, **to_overrides(algo, params))
-        env = make_train_env(env_id, cfg, seed)
-        cls = SAC if algo == "sac" else PPO
-        model = cls("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **cfg.sb3_kwargs())
-        report = _Report(trial)
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*rich is experimental.*")
-            try:
-                model.learn(total_timesteps=timesteps, callback=report)
-            except (ValueError, FloatingPointError) as exc:  # a diverged update (NaN in the policy)
-                trial.set_user_attr("error", str(exc)[:200])
-                env.close()
-                return float("inf")
-        env.close()
+        cfg = config_for(env_id, algo, total_timesteps=timesteps, **{**(fixed or {}), **to_overrides(algo, params)})
+        cls = algorithm_class(algo, cfg.impl)
+        values, t0 = [], time.perf_counter()
+        for i in range(seeds):  # the trial's training seeds, one after the other
+            env = make_train_env(env_id, cfg, seed + i, vec_env)
+            model = cls("MlpPolicy", env, seed=seed + i, verbose=0, device="cpu", **cfg.sb3_kwargs())
+            report = _Report(trial, i * evaluations, i == seeds - 1)
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*rich is experimental.*")
+                try:
+                    model.learn(total_timesteps=timesteps, callback=report)
+                except (ValueError, FloatingPointError) as exc:  # a diverged update (NaN in the policy)
+                    trial.set_user_attr("error", str(exc)[:200])
+                    env.close()
+                    return float("inf")
+            env.close()
+            if report.pruned:
+                trial.set_user_attr("train_s", round(time.perf_counter() - t0, 1))
+                raise optuna.TrialPruned()
+            if report.at:  # learn() ended before the last evaluation (a rollout longer than the remainder)
+                report.last, _ = evaluate_cost(model, env_id, episodes, seed=TUNE_EVAL_SEED)
+            values.append(float(report.last))
         trial.set_user_attr("train_s", round(time.perf_counter() - t0, 1))
-        if report.pruned:
-            raise optuna.TrialPruned()
-        if report.at:  # learn() ended before the last evaluation (a rollout longer than the remainder)
-            report.last, _ = evaluate_cost(model, env_id, episodes, seed=TUNE_EVAL_SEED)
-        return float(report.last)
+        if seeds > 1:
+            trial.set_user_attr("seed_values", values)
+        return float(np.mean(values))
 
     return objective
 
@@ -189,9 +203,16 @@ def tune(
     timeout: float | None = None,
     seed: int = 0,
     storage: str | None = None,
+    seeds: int = 1,
+    vec_env: str = "dummy",
+    fixed: dict[str, Any] | None = None,
 ) -> Any:
     """Run (or resume) the study of ``algo`` on ``env_id`` until it has ``trials`` finished trials (or
-    ``timeout`` seconds pass); returns the ``optuna.Study``. Trial 0 is the hand-set configuration."""
+    ``timeout`` seconds pass); returns the ``optuna.Study``. Trial 0 is the hand-set configuration. Each trial
+    trains ``seeds`` times (training seeds ``seed, seed + 1, ...``; its value is the mean of their last
+    evaluations, each seed's evaluations reported in turn to the pruner), on ``vec_env``
+    (:func:`baselines.train.make_train_env`), with ``fixed`` (``config_for`` keywords: e.g. ``n_envs``, a training
+    aid such as ``capture_radius``, ``impl``) set in every trial under the sampled values."""
     import optuna
 
     name = f"{env_id.split('/')[-1]}_{algo}"
@@ -207,7 +228,7 @@ def tune(
         study.enqueue_trial(_defaults_as_params(env_id, algo), user_attrs={"hand_set": True})
     done = sum(t.state.is_finished() for t in study.trials)
     if trials > done:
-        objective = _objective(env_id, algo, timesteps, evaluations, episodes, seed)
+        objective = _objective(env_id, algo, timesteps, evaluations, episodes, seed, seeds, vec_env, fixed)
         study.optimize(objective, n_trials=trials - done, timeout=timeout, gc_after_trial=True)
     return study
 
@@ -335,7 +356,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=None, help="stop starting trials after S seconds")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sampler and of every trial's training")
     parser.add_argument("--storage", default=None, help="Optuna storage URL (default sqlite under outputs/tuning/)")
+    parser.add_argument("--seeds-per-trial", type=int, default=1, help="training seeds per trial (--seed, --seed + "
+                        "1, ...); a trial's value is the mean of their last evaluations (default 1)")  # fmt: skip
+    parser.add_argument("--vec-env", choices=("dummy", "subproc", "native"), default="dummy",
+                        help="the trials' training VecEnv (baselines.train.make_train_env)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a baselines.hyperparams field (JSON value) fixed in every trial, e.g. n_envs=16")
     args = parser.parse_args(argv)
+    if args.seeds_per_trial < 1:
+        parser.error("--seeds-per-trial must be at least 1")
+    fixed: dict[str, Any] = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--set needs KEY=VALUE, got {item!r}")
+        try:
+            fixed[key] = json.loads(value)
+        except json.JSONDecodeError:
+            fixed[key] = value
+    clash = sorted(set(fixed) & set(SEARCH_SPACES[args.algo]))
+    if clash:
+        parser.error(f"--set {clash} would be overridden by the search (they are in its space)")
     require("optuna", "tuning")
     require("stable_baselines3", "tuning")
     if args.fast:
@@ -346,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     t0 = time.perf_counter()
     study = tune(args.env, args.algo, args.trials, timesteps, args.evaluations, args.eval_episodes, args.timeout,
-                 args.seed, args.storage)  # fmt: skip
+                 args.seed, args.storage, args.seeds_per_trial, args.vec_env, fixed)  # fmt: skip
     wall = time.perf_counter() - t0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -355,6 +396,8 @@ def main(argv: list[str] | None = None) -> int:
     budget = {
         "trials": args.trials, "timesteps": timesteps, "evaluations": args.evaluations,
         "eval_episodes": args.eval_episodes, "timeout_s": args.timeout, "seed": args.seed,
+        **({"seeds_per_trial": args.seeds_per_trial} if args.seeds_per_trial > 1 else {}),
+        **({"vec_env": args.vec_env} if args.vec_env != "dummy" else {}), **({"fixed": fixed} if fixed else {}),
         "wall_s": round(wall + old.get("budget", {}).get("wall_s", 0.0), 1),
         "command": "python -m baselines.tune " + shlex.join(sys.argv[1:] if argv is None else list(argv)),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1",

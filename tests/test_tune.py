@@ -67,6 +67,27 @@ def test_study_runs_resumes_and_records(tmp_path):
     assert len(rec["trials"]) == 3 and rec["trials"][0]["value"] == values[0]
 
 
+def test_a_trial_on_two_seeds_is_their_mean_and_fixed_settings_reach_every_trial(tmp_path):
+    pytest.importorskip("optuna")
+    from baselines.tune import main
+
+    argv = ["--env", ENV, "--algo", "sac", "--trials", "2", "--timesteps", "200", "--evaluations", "2",
+            "--eval-episodes", "1", "--out", str(tmp_path), "--storage", f"sqlite:///{tmp_path / 's.db'}",
+            "--seeds-per-trial", "2", "--set", "buffer_size=5000"]  # fmt: skip
+    assert main(argv) == 0
+    rec = json.loads((tmp_path / "PendulumVSA-v0_sac.json").read_text())
+    assert rec["budget"]["seeds_per_trial"] == 2 and rec["budget"]["fixed"] == {"buffer_size": 5000}
+    for t in rec["trials"]:
+        a, b = t["seed_values"]
+        assert a != b  # two trainings (untrained within 200 steps: two initial policies)
+        assert t["value"] == pytest.approx((a + b) / 2, rel=1e-15)
+        # each seed's two evaluations, in turn: the value of seed k is its last (step 2 k + 2)
+        assert set(t["intermediate"]) == {"1", "2", "3", "4"}
+        assert (t["intermediate"]["2"], t["intermediate"]["4"]) == (a, b)
+    with pytest.raises(SystemExit):  # a fixed field the search samples
+        main([*argv, "--set", "gamma=0.99"])
+
+
 @pytest.mark.parametrize("path", sorted(TUNING.glob("*.json")), ids=lambda p: p.stem)
 def test_shipped_configs_use_their_studies_adopted_config(path):
     """baselines/hyperparams.py carries the configuration each study adopts (its best trial, or the hand-set
