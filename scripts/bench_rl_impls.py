@@ -51,7 +51,7 @@ def _keywords(cfg, kind: str) -> dict:
 
 
 def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, steps: int, warmup: int,
-            net_arch: list[int] | None = None) -> dict:
+            net_arch: list[int] | None = None, n_envs: int | None = None) -> dict:
     import importlib
 
     from baselines.hyperparams import config_for
@@ -66,6 +66,10 @@ def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, step
         from dataclasses import replace
 
         cfg = replace(cfg, net_arch=tuple(net_arch))
+    if n_envs:
+        from dataclasses import replace
+
+        cfg = replace(cfg, n_envs=int(n_envs))
     if kind != "ppo":
         from dataclasses import replace
 
@@ -94,6 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--net-arch", default=None, metavar="W,W", help="hidden layers of the SAC, TQC and PPO "
                         "networks (CrossQ keeps its own; default: baselines.hyperparams': SAC [256, 256], PPO "
                         "[64, 64]), e.g. 64,64")  # fmt: skip
+    parser.add_argument("--n-envs", type=int, default=None, help="training envs of every row (default: "
+                        "baselines.hyperparams': SAC 1, PPO 4 or 16); an off-policy row makes one gradient step per "
+                        "N env steps")  # fmt: skip
     parser.add_argument("--json", default=None, metavar="PATH", help="also write the rows as JSON")
     parser.add_argument("--out", default="outputs/bench", metavar="DIR",
                         help="folder for the figures (default: outputs/bench; none written: a table)")
@@ -114,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             steps = args.steps or ((300 if off else 2048) if args.fast else (2000 if off else 16384))
             warmup = 400 if off else 1024 * 4
             arch = [int(w) for w in args.net_arch.split(",")] if args.net_arch else None
-            r = measure(label, module, cls_name, kind, env_id, steps, warmup, arch)
+            r = measure(label, module, cls_name, kind, env_id, steps, warmup, arch, args.n_envs)
             rows.append(r)
             rate = f"{r['steps_per_cpu_s']:>18.0f}" if r["status"] == "ok" else f"{r['status']:>18s}"
             print(f"{label:20s} {env_id.split('/')[-1]:26s} {rate}", flush=True)
