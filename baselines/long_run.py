@@ -293,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     require("stable_baselines3", "training")
     if args.replateau:
         for folder in args.replateau:
+            if not (Path(folder) / "run.json").exists():
+                print(f"{folder}: no run.json (not a run, or its first evaluation is not done)")
+                continue
             p = replateau(folder)
             if p["plateau"] is None:
                 print(f"{folder}: not at its budget yet")

@@ -158,3 +158,11 @@ def test_shipping_a_run_copies_its_best_model_and_records_it(tmp_path) -> None:
     assert (tmp_path / "models" / "manifest.md").exists()
     rec = ship(folder, tmp_path / "models", eval_episodes=1, as_seed=True)
     assert rec["file"] == "seeds/PendulumTrack-v0_ppo_seed3.zip" and (tmp_path / "models" / rec["file"]).exists()
+
+
+def test_replateau_skips_a_folder_without_a_run(tmp_path, capsys) -> None:
+    pytest.importorskip("stable_baselines3")
+    from baselines.long_run import main
+
+    assert main(["--replateau", str(tmp_path)]) == 0
+    assert "no run.json" in capsys.readouterr().out
