@@ -78,7 +78,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-__all__ = ["ALGOS", "PPOConfig", "SACConfig", "config_for", "registered_env_ids"]
+__all__ = ["ALGOS", "PPOConfig", "SACConfig", "config_for", "parse_settings", "registered_env_ids"]
 
 ALGOS = ("sac", "ppo")
 
@@ -201,6 +201,24 @@ def config_for(env_id: str, algo: str, **overrides: Any) -> SACConfig | PPOConfi
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
     cfg = replace(_DEFAULTS[algo], **OVERRIDES.get(env_id, {}).get(algo, {}))
     return replace(cfg, **overrides) if overrides else cfg
+
+
+def parse_settings(items: list[str]) -> dict[str, Any]:
+    """Command-line ``--set KEY=VALUE`` items as :func:`config_for` keywords: each value parsed as JSON where it is
+    JSON (``n_envs=16``, ``net_arch=[64,64]``), else kept as a string (``impl=sbx``). ``ValueError`` for an item
+    without ``=``."""
+    import json
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set needs KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
 
 
 def registered_env_ids() -> list[str]:

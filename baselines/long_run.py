@@ -36,7 +36,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.hyperparams import ALGOS, config_for, registered_env_ids
+from baselines.hyperparams import ALGOS, config_for, parse_settings, registered_env_ids
 
 __all__ = ["HELD_OUT_SEED", "Evaluation", "evaluate", "plateau", "replateau", "run", "run_dir", "ship"]
 
@@ -237,7 +237,7 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
         if algo != "sac":
             raise ValueError(f"only SAC exports from {impl} to SB3, not {algo}")
         registered_env_ids()
-        kw = config_for(env_id, algo, **{k: v for k, v in meta["hyperparams"].items() if k != "impl"}).sb3_kwargs()
+        kw = config_for(env_id, algo, **meta["hyperparams"]).sb3_kwargs()
         env = gym.make(env_id)
         sb3_sac_from_sbx(algorithm_class(algo, impl).load(folder / "best.zip", device="cpu"), env, **kw).save(dest)
         env.close()
@@ -257,13 +257,6 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
     }  # fmt: skip
     update_manifest(out, record)
     return record
-
-
-def _value(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -311,12 +304,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.env is None or args.algo is None or args.timesteps is None:
         parser.error("--env, --algo and --timesteps are required (or --ship RUN)")
-    overrides = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--set needs KEY=VALUE, got {item!r}")
-        overrides[key] = _value(value)
+    try:
+        overrides = parse_settings(args.set)
+    except ValueError as e:
+        parser.error(str(e))
     run(args.env, args.algo, args.seed, int(args.timesteps), args.out, int(args.eval_every), args.eval_episodes,
         args.vec_env, say=lambda s: print(s, flush=True), **overrides)
     return 0

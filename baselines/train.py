@@ -366,7 +366,7 @@ def train(
     if cfg.impl != "sb3":
         raise ValueError("baselines.train trains with SB3; SBX runs go through baselines.long_run (which ships SB3)")
     env = make_train_env(env_id, cfg, seed, vec_env)
-    cls = algorithm_class(algo, cfg.impl)
+    cls = algorithm_class(algo)
     model = cls(
         "MlpPolicy", env, seed=seed, verbose=verbose, tensorboard_log=tensorboard, device="cpu", **cfg.sb3_kwargs()
     )

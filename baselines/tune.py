@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.hyperparams import ALGOS, config_for
+from baselines.hyperparams import ALGOS, config_for, parse_settings
 
 __all__ = ["SEARCH_SPACES", "TUNE_EVAL_SEED", "adopted_overrides", "main", "sample", "select", "to_overrides", "tune"]
 
@@ -365,15 +365,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds_per_trial < 1:
         parser.error("--seeds-per-trial must be at least 1")
-    fixed: dict[str, Any] = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--set needs KEY=VALUE, got {item!r}")
-        try:
-            fixed[key] = json.loads(value)
-        except json.JSONDecodeError:
-            fixed[key] = value
+    try:
+        fixed = parse_settings(args.set)
+    except ValueError as e:
+        parser.error(str(e))
     clash = sorted(set(fixed) & set(SEARCH_SPACES[args.algo]))
     if clash:
         parser.error(f"--set {clash} would be overridden by the search (they are in its space)")

@@ -16,6 +16,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 # one thread for torch and for XLA (set before either is imported)
@@ -63,16 +64,10 @@ def measure(label: str, module: str, cls_name: str, kind: str, env_id: str, step
         return {"impl": label, "env": env_id, "status": f"not installed ({e.__class__.__name__})"}
     cfg = config_for(env_id, "ppo" if kind == "ppo" else "sac")
     if net_arch:
-        from dataclasses import replace
-
         cfg = replace(cfg, net_arch=tuple(net_arch))
     if n_envs:
-        from dataclasses import replace
-
         cfg = replace(cfg, n_envs=int(n_envs))
     if kind != "ppo":
-        from dataclasses import replace
-
         cfg = replace(cfg, learning_starts=min(cfg.learning_starts, warmup // 2))
     env = make_train_env(env_id, cfg, 0)
     kw = _keywords(cfg, kind)

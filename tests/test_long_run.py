@@ -166,3 +166,12 @@ def test_replateau_skips_a_folder_without_a_run(tmp_path, capsys) -> None:
 
     assert main(["--replateau", str(tmp_path)]) == 0
     assert "no run.json" in capsys.readouterr().out
+
+
+def test_set_items_parse_as_json_where_they_are_json() -> None:
+    from baselines.hyperparams import parse_settings
+
+    assert parse_settings(["n_envs=16", "net_arch=[64,64]", "impl=sbx", "capture_radius=0.15"]) == {
+        "n_envs": 16, "net_arch": [64, 64], "impl": "sbx", "capture_radius": 0.15}
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_settings(["n_envs"])
