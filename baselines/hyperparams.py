@@ -85,7 +85,7 @@ ALGOS = ("sac", "ppo")
 
 #: config fields that are not SB3 constructor keywords
 _NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping",
-            "capture_radius", "n_hops", "log_std_init", "impl")
+            "energy_shaping", "capture_radius", "n_hops", "log_std_init", "impl")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
@@ -117,6 +117,7 @@ class SACConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
+    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, up to the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     n_envs: int = 1
@@ -147,6 +148,7 @@ class PPOConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
+    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, up to the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     log_std_init: float = 0.0  # SB3 default: the policy's initial log standard deviation (policy_kwargs)

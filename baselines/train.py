@@ -33,10 +33,12 @@ import gymnasium as gym
 import numpy as np
 
 from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids
+from baselines.shaping import ShapingPotential
 
 __all__ = [
     "GripperShaping",
     "PerturbInitialState",
+    "PotentialShaping",
     "ScaleReward",
     "evaluate_cost",
     "EvalCurve",
@@ -71,23 +73,21 @@ class ScaleReward(gym.RewardWrapper):
         return self.scale * reward
 
 
-class GripperShaping(gym.Wrapper):
-    """Potential-based shaping (Ng, Harada & Russell 1999) toward the target bar, for training only:
-    ``r + gamma * Phi(s') - Phi(s)`` with ``Phi = -weight * |gripper - bar|`` (m) read from the observation's
-    ``gripper_dx, gripper_dy`` features (the brachiation envs), and ``Phi = 0`` after the episode ends. It leaves
-    the optimal policies of the discounted task unchanged and gives a swing-up a signal before the first grasp
-    (the env's own reward, minus paper 1's / 2's cost, pays the gripper's miss only at the end). Evaluation
-    always reports the env's cost."""
+class PotentialShaping(gym.Wrapper):
+    """Potential-based shaping (Ng, Harada & Russell 1999), for training only: ``r + gamma * Phi(s') - Phi(s)``
+    with ``Phi`` a :class:`~baselines.shaping.ShapingPotential` of the observation (toward the target bar, the arm's
+    energy) and ``Phi = 0`` after the episode ends. It leaves the optimal policies of the discounted task unchanged
+    and gives a swing-up a signal before the first grasp (the env's own reward, minus paper 1's / 2's cost, pays the
+    gripper's miss only at the end). Evaluation always reports the env's cost."""
 
-    def __init__(self, env: gym.Env, weight: float, gamma: float) -> None:
+    def __init__(self, env: gym.Env, gamma: float, gripper_weight: float = 0.0, energy_weight: float = 0.0) -> None:
         super().__init__(env)
-        names = list(env.unwrapped.observation_names)
-        self._ix = (names.index("gripper_dx"), names.index("gripper_dy"))
-        self.weight, self.gamma = float(weight), float(gamma)
+        self.potential = ShapingPotential.of(env.unwrapped, gripper_weight, energy_weight)
+        self.gamma = float(gamma)
         self._phi = 0.0
 
     def _potential(self, obs) -> float:
-        return -self.weight * float(np.hypot(obs[self._ix[0]], obs[self._ix[1]]))
+        return float(self.potential(np.asarray(obs)[None])[0])
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -100,6 +100,15 @@ class GripperShaping(gym.Wrapper):
         r = float(r) + self.gamma * phi - self._phi
         self._phi = phi
         return obs, r, term, trunc, info
+
+
+class GripperShaping(PotentialShaping):
+    """:class:`PotentialShaping` toward the target bar alone: ``Phi = -weight * |gripper - bar|`` (m), from the
+    observation's ``gripper_dx, gripper_dy`` features (the brachiation envs)."""
+
+    def __init__(self, env: gym.Env, weight: float, gamma: float) -> None:
+        super().__init__(env, gamma, gripper_weight=weight)
+        self.weight = float(weight)
 
 
 class PerturbInitialState(gym.Wrapper):
@@ -240,8 +249,8 @@ def make_train_env(
     def wrap(env: gym.Env) -> gym.Env:
         env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
         env = Monitor(env)  # logs the env's own returns
-        if cfg.gripper_shaping:
-            env = GripperShaping(env, cfg.gripper_shaping, cfg.gamma)
+        if cfg.gripper_shaping or cfg.energy_shaping:
+            env = PotentialShaping(env, cfg.gamma, cfg.gripper_shaping, cfg.energy_shaping)
         return ScaleReward(env, cfg.reward_scale)
 
     registered_env_ids()
@@ -267,7 +276,7 @@ def train_env_kwargs(cfg: SACConfig | PPOConfig) -> dict[str, Any]:
 
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     """:func:`make_train_env`'s env on the native vector env (the wrappers' vector twins, same order)."""
-    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecGripperShaping, VecScaleReward
+    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecPotentialShaping, VecScaleReward
 
     registered_env_ids()
     venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point",
@@ -278,8 +287,9 @@ def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     native = NativeVecEnv(venv, initial_state=start)
     native.seed(seed)  # as make_vec_env: sub-env i gets seed + i at the first reset
     env = VecEpisodeMonitor(native)  # logs the env's own returns, as Monitor does in a DummyVecEnv
-    if cfg.gripper_shaping:
-        env = VecGripperShaping(env, cfg.gripper_shaping, cfg.gamma)
+    if cfg.gripper_shaping or cfg.energy_shaping:
+        potential = ShapingPotential.of(venv.template, cfg.gripper_shaping, cfg.energy_shaping)
+        env = VecPotentialShaping(env, potential, cfg.gamma)
     return VecScaleReward(env, cfg.reward_scale)
 
 

@@ -32,8 +32,9 @@ Episode statistics: wrap the adapter in SB3's :class:`~stable_baselines3.common.
 ``ep_info_buffer`` (the logged ``rollout/ep_rew_mean``) reads.
 
 The training wrappers of :mod:`baselines.train` as vector twins: :class:`PerturbedStart` (the start noise of
-:class:`baselines.train.PerturbInitialState`, given to :class:`NativeVecEnv`), :class:`VecGripperShaping`
-(:class:`baselines.train.GripperShaping`) and :class:`VecScaleReward` (:class:`baselines.train.ScaleReward`).
+:class:`baselines.train.PerturbInitialState`, given to :class:`NativeVecEnv`), :class:`VecPotentialShaping`
+(:class:`baselines.train.PotentialShaping`; :class:`VecGripperShaping` its gripper term alone) and
+:class:`VecScaleReward` (:class:`baselines.train.ScaleReward`).
 ``python -m baselines.train --vec-env native`` trains on them, the same model as ``--vec-env dummy`` bit for bit
 from the same seed: in ``DummyVecEnv`` those wrappers compute a reward in float64 and SB3 casts it to float32 once;
 the twins sit above the adapter's float32 cast, so each computes from the float64 rewards of the layer below
@@ -55,6 +56,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from baselines.shaping import ShapingPotential
 from vsa_envs.envs.base import HybridTaskVectorEnv
 
 __all__ = [
@@ -65,6 +67,7 @@ __all__ = [
     "StartSampler",
     "VecEpisodeMonitor",
     "VecGripperShaping",
+    "VecPotentialShaping",
     "VecScaleReward",
     "unrounded_rewards",
 ]
@@ -420,23 +423,21 @@ class VecScaleReward(VecEnvWrapper):
         return obs, scaled.astype(np.float32), dones, infos
 
 
-class VecGripperShaping(VecEnvWrapper):
-    """:class:`baselines.train.GripperShaping` of a ``VecEnv`` with SB3's same-step autoreset: ``r + gamma *
-    Phi(s') - Phi(s)``, ``Phi = -weight * |gripper - bar|`` from the observation's ``gripper_dx, gripper_dy``;
-    ``s'`` is the terminal observation at an episode's end, and ``Phi(s') = 0`` when it terminated (not when
-    only the time limit cut it)."""
+class VecPotentialShaping(VecEnvWrapper):
+    """:class:`baselines.train.PotentialShaping` of a ``VecEnv`` with SB3's same-step autoreset: ``r + gamma *
+    Phi(s') - Phi(s)``, ``Phi`` a :class:`~baselines.shaping.ShapingPotential` of the observations; ``s'`` is the
+    terminal observation at an episode's end, and ``Phi(s') = 0`` when it terminated (not when only the time limit
+    cut it)."""
 
-    def __init__(self, venv: VecEnv, weight: float, gamma: float) -> None:
+    def __init__(self, venv: VecEnv, potential: ShapingPotential, gamma: float) -> None:
         super().__init__(venv)
-        names = list(venv.get_attr("observation_names", [0])[0])
-        self._ix = [names.index("gripper_dx"), names.index("gripper_dy")]
-        self.weight, self.gamma = float(weight), float(gamma)
+        self.potential, self.gamma = potential, float(gamma)
         self._phi = np.zeros(self.num_envs)
         self.unrounded_rewards: np.ndarray | None = None
 
     def _potential(self, obs: np.ndarray) -> np.ndarray:
         """``Phi (num_envs,)`` of observations ``(num_envs, d)``."""
-        return -self.weight * np.hypot(obs[:, self._ix[0]], obs[:, self._ix[1]]).astype(np.float64)
+        return self.potential(obs)
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
@@ -445,7 +446,7 @@ class VecGripperShaping(VecEnvWrapper):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
-        rewards = unrounded_rewards(self.venv, rewards)  # as GripperShaping: in float64, one cast
+        rewards = unrounded_rewards(self.venv, rewards)  # as PotentialShaping: in float64, one cast
         if dones.any():
             last = np.array(obs)
             ended = np.flatnonzero(dones).tolist()
@@ -463,3 +464,13 @@ class VecGripperShaping(VecEnvWrapper):
             self._phi = phi
         self.unrounded_rewards = shaped
         return obs, shaped.astype(np.float32), dones, infos
+
+
+class VecGripperShaping(VecPotentialShaping):
+    """:class:`VecPotentialShaping` toward the target bar alone (:class:`baselines.train.GripperShaping`):
+    ``Phi = -weight * |gripper - bar|`` from the observation's ``gripper_dx, gripper_dy``."""
+
+    def __init__(self, venv: VecEnv, weight: float, gamma: float) -> None:
+        names = list(venv.get_attr("observation_names", [0])[0])
+        super().__init__(venv, ShapingPotential(names, gripper_weight=weight), gamma)
+        self.weight = float(weight)

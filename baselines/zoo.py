@@ -80,7 +80,11 @@ def zoo_hyperparams(env_id: str, algo: str) -> dict[str, Any]:
     wrappers: list[dict[str, dict[str, float]]] = [
         {f"{_WRAPPERS}.PerturbInitialState": {"q_std": float(cfg.init_q_std), "qdot_std": float(cfg.init_qdot_std)}}
     ]
-    if cfg.gripper_shaping:
+    if cfg.energy_shaping:
+        wrappers.append({f"{_WRAPPERS}.PotentialShaping": {"gamma": float(cfg.gamma),
+                                                           "gripper_weight": float(cfg.gripper_shaping),
+                                                           "energy_weight": float(cfg.energy_shaping)}})
+    elif cfg.gripper_shaping:
         wrappers.append(
             {f"{_WRAPPERS}.GripperShaping": {"weight": float(cfg.gripper_shaping), "gamma": float(cfg.gamma)}}
         )

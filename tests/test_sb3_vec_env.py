@@ -20,8 +20,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E4
 
 import vsa_envs  # noqa: E402, F401  (registers the envs)
 from baselines.hyperparams import config_for  # noqa: E402
-from baselines.train import GripperShaping, make_train_env, train  # noqa: E402
-from baselines.vec_env import NativeVecEnv, VecGripperShaping  # noqa: E402
+from baselines.shaping import ShapingPotential  # noqa: E402
+from baselines.train import GripperShaping, PotentialShaping, make_train_env, train  # noqa: E402
+from baselines.vec_env import NativeVecEnv, VecGripperShaping, VecPotentialShaping  # noqa: E402
 
 PENDULUM = "vsa_envs/PendulumVSA-v0"
 BRACHIATION = "vsa_envs/Brachiation-v0"
@@ -200,6 +201,34 @@ def test_vec_gripper_shaping_equals_the_single_env_wrapper(limit) -> None:
         np.testing.assert_array_equal(d_n, d_d)
         ends += int(d_n.sum())
     assert ends >= 2
+
+
+@pytest.mark.parametrize("limit", [None, 25])
+def test_vec_energy_shaping_equals_the_single_env_wrapper(limit) -> None:
+    """The gripper and the energy terms together (:mod:`baselines.shaping`) on the swing-up, which starts at rest:
+    the same float32 rewards in the native adapter and in ``DummyVecEnv``, across terminations and truncations."""
+    env_id = "vsa_envs/BrachiationSwingUp-v0"
+    kwargs = {"T": 0.2} if limit is None else {"T": 0.2, "max_episode_steps": limit}
+    venv = NativeVecEnv.make(env_id, 2, 0, **kwargs)
+    potential = ShapingPotential.of(venv.venv.template, 1000.0, 500.0)
+    native = VecPotentialShaping(venv, potential, 0.99)
+    dummy = DummyVecEnv([lambda: PotentialShaping(gym.make(env_id, **kwargs), 0.99, 1000.0, 500.0)
+                         for _ in range(2)])  # fmt: skip
+    dummy.seed(0)
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(3)
+    ends, energy = 0, 0.0
+    for _ in range(45):
+        a = _random(0, rng, (2, 1))
+        o_n, r_n, d_n, _ = native.step(a)
+        o_d, r_d, d_d, _ = dummy.step(a)
+        np.testing.assert_array_equal(o_n, o_d)
+        np.testing.assert_array_equal(r_n, r_d)
+        np.testing.assert_array_equal(d_n, d_d)
+        ends += int(d_n.sum())
+        energy = max(energy, float(potential.energy_term(o_n).max()))
+    assert ends >= 2
+    assert energy > 1.0  # the energy term moved (it is 0 at the hanging start)
 
 
 def test_train_env_native_equals_dummy_with_perturbed_starts() -> None:
