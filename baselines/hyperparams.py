@@ -63,7 +63,10 @@ pendulums' wall time: a brachiation step costs ~4x a pendulum step). Since the f
 costs 1e4 whatever the approach, and PPO with these settings found no grasp in 6M steps (seeds 0-1); with a grasp
 curriculum, ``capture_radius`` (training only: the training envs' disc 0.15 m, then 0.08 m, then the env's 0.05 m,
 resumed stages of ``baselines.long_run``), it grasps on 10/10 held-out starts from 0.9M steps on
-(``baselines/models/BUDGET.md``).
+(``baselines/models/BUDGET.md``). The swing-ups from rest (``BrachiationSwingUp-v0``, ``BrachiationVSA-v0``) found
+no grasp with the same curriculum (2.1M and 3.2M steps): the gripper's potential does not pay the pumping a swing
+from rest needs (it first moves the gripper away from the bar). ``energy_shaping`` (training only) adds a
+potential of the arm's energy, peaked at the energy of the grasp posture (:mod:`baselines.shaping`).
 
 The hopper (``HopperVSA-v0``, 1 ms steps, a hop every ~490 steps, 100 hops per episode): ``gamma = 0.998`` (a
 horizon of ~500 steps, one hop), ``reward_scale = 0.01`` (a fall was charged 10 per hop not completed, up to
@@ -117,7 +120,7 @@ class SACConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
-    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, up to the grasp's (baselines.shaping)
+    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, peaked at the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     n_envs: int = 1
@@ -148,7 +151,7 @@ class PPOConfig:
     init_q_std: float = 0.1  # training only: initial-state noise (rad)
     init_qdot_std: float = 0.2  # training only: initial-state noise (rad/s)
     gripper_shaping: float = 0.0  # training only: potential-based shaping toward the bar (per m), 0 = off
-    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, up to the grasp's (baselines.shaping)
+    energy_shaping: float = 0.0  # training only: shaping by the arm's energy, peaked at the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
     log_std_init: float = 0.0  # SB3 default: the policy's initial log standard deviation (policy_kwargs)

@@ -11,12 +11,14 @@ Two terms, each off at weight 0:
 
 * **gripper**: ``-w_g |gripper - bar|`` (m), from the observation's ``gripper_dx, gripper_dy`` (the brachiators):
   pulls the gripper toward the next bar.
-* **energy**: ``w_e (min(E, E_j^grasp) - E_j^rest) / (E_j^grasp - E_j^rest)``, the arm's mechanical energy
-  ``E`` (J, the model's :meth:`~vsa_envs.models.hybrid.HybridModel.energy` of the observed state and mode) in
-  phase ``j``, between its value hanging at rest (``E_j^rest``, 0) and at rest with the gripper on the phase's
-  bar (``E_j^grasp``, ``w_e``; the lower of the two elbow postures), capped there: it pays the pumping a swing-up
+* **energy**: ``w_e (1 - |E - E_j^grasp| / (E_j^grasp - E_j^rest))``, of the arm's mechanical energy ``E`` (J,
+  the model's :meth:`~vsa_envs.models.hybrid.HybridModel.energy` of the observed state and mode) in phase ``j``:
+  0 hanging at rest (``E_j^rest``), ``w_e`` at the energy of the arm at rest with the gripper on the phase's bar
+  (``E_j^grasp``; the lower of the two elbow postures), falling again beyond it. It pays the pumping a swing-up
   needs before the gripper can get near the bar, which the gripper term does not (a swing from rest first moves
-  the gripper away from the bar).
+  the gripper away from the bar), and no more energy than a slow grasp needs: with the term capped at
+  ``E_j^grasp`` instead, PPO on ``BrachiationSwingUp-v0`` pumped past it and reached the bar too fast
+  (``grasp_too_fast``).
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ class ShapingPotential:
             rows = mode == m
             E[rows] = self._model.energy(int(m), x[rows])
         rest, grasp = self._rest[phase], self._grasp[phase]
-        return self.energy_weight * (np.minimum(E, grasp) - rest) / (grasp - rest)
+        return self.energy_weight * (1.0 - np.abs(E - grasp) / (grasp - rest))
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)

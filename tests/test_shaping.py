@@ -23,7 +23,8 @@ def _observe(env, x: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("env_id", [SWINGUP, VSA])
 def test_energy_term_is_zero_hanging_at_rest_and_its_weight_at_the_grasp_posture(env_id) -> None:
     """0 at the hanging rest state, ``w_e`` with the gripper on the first bar at rest (the lower-energy elbow
-    posture, from the arm's inverse kinematics), capped at ``w_e`` above that energy."""
+    posture, from the arm's inverse kinematics), and less again above that energy (no more than a slow grasp
+    needs)."""
     env = gym.make(env_id).unwrapped
     model = env.nominal_model
     phi = ShapingPotential.of(env, energy_weight=250.0)
@@ -38,11 +39,16 @@ def test_energy_term_is_zero_hanging_at_rest_and_its_weight_at_the_grasp_posture
     np.testing.assert_allclose(model.gripper(0, x)[:2], bar, atol=1e-12)  # the gripper is on the bar
     # the observation is float32: the term agrees with w_e to the state's rounding
     assert phi.energy_term(_observe(env, x))[0] == pytest.approx(250.0, rel=1e-5)
-    fast = np.zeros(n)
-    fast[2] = 15.0  # well above the grasp's energy (both arms): capped
-    assert phi.energy_term(_observe(env, fast))[0] == 250.0
     half = phi.energy_term(_observe(env, np.r_[0.5 * x[:2], np.zeros(n - 2)]))[0]
     assert 0.0 < half < 250.0
+    # at the grasp posture with a speed: above the grasp's energy by the kinetic energy, the term falls by it
+    fast = x.copy()
+    fast[2] = 1.0
+    excess = float(model.energy(0, fast) - model.energy(0, x))
+    span = float(model.energy(0, x) - model.energy(0, np.zeros(n)))
+    expected = 250.0 * (1.0 - excess / span)
+    assert phi.energy_term(_observe(env, fast))[0] == pytest.approx(expected, rel=1e-5)
+    assert phi.energy_term(_observe(env, fast))[0] < 250.0
 
 
 def test_gripper_term_is_minus_the_weighted_distance_in_the_observation() -> None:
