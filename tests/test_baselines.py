@@ -102,3 +102,28 @@ def test_gripper_shaping_is_potential_based():
         ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
     assert term  # the episode ended (a miss or a grasp), Phi(s_T) = 0
     assert ret_shaped == pytest.approx(ret - phi0, rel=1e-9)
+
+
+def test_energy_shaping_is_potential_based():
+    """The same telescoping sum with the energy term on (``PotentialShaping``, the gripper and the energy terms), on
+    the MACCEPA arm's swing-up from rest: a multi-phase task, whose potential changes mode and phase with each grasp."""
+    from baselines.train import PotentialShaping
+
+    env_id = "vsa_envs/BrachiationVSA-v0"
+    env = gym.make(env_id)
+    shaped = PotentialShaping(gym.make(env_id), gamma=1.0, gripper_weight=1000.0, energy_weight=1000.0)
+    env.reset(seed=0)
+    o2, _ = shaped.reset(seed=0)
+    phi0 = shaped._potential(o2)
+    names = list(env.unwrapped.observation_names)
+    assert shaped.potential.energy_term(o2[None])[0] == 0.0  # hanging at rest
+    assert phi0 == -1000.0 * float(np.hypot(o2[names.index("gripper_dx")], o2[names.index("gripper_dy")]))
+    rng = np.random.default_rng(1)
+    ret, ret_shaped, done = 0.0, 0.0, False
+    while not done:
+        a = rng.uniform(-1, 1, size=2).astype(np.float32)
+        _, r1, term, trunc, _ = env.step(a)
+        _, r2, *_ = shaped.step(a)
+        ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
+    assert term
+    assert ret_shaped == pytest.approx(ret - phi0, rel=1e-9)
