@@ -106,7 +106,7 @@ def test_gripper_shaping_is_potential_based():
 
 def test_energy_shaping_is_potential_based():
     """The same telescoping sum with the energy term on (``PotentialShaping``, the gripper and the energy terms), on
-    the MACCEPA arm's swing-up from rest: a multi-phase task, whose potential changes mode and phase with each grasp."""
+    the MACCEPA arm's swing-up from rest (random actions: the episode ends in a missed switch)."""
     from baselines.train import PotentialShaping
 
     env_id = "vsa_envs/BrachiationVSA-v0"
