@@ -82,6 +82,20 @@ def test_shipped_model_loads_and_acts(env_id, algo):
     assert np.all(np.abs(action) <= 1.0 + 1e-6)
 
 
+def _returns_until_the_end(env: gym.Env, shaped: gym.Env, m: int, seed: int) -> tuple[float, float]:
+    """The env's and the shaped env's returns of one episode under the same random actions ``(m,)``; the episode
+    must terminate (then ``Phi(s_T) = 0``), not be cut by a time limit."""
+    rng = np.random.default_rng(seed)
+    ret, ret_shaped, done = 0.0, 0.0, False
+    while not done:
+        a = rng.uniform(-1, 1, size=m).astype(np.float32)
+        _, r1, term, trunc, _ = env.step(a)
+        _, r2, *_ = shaped.step(a)
+        ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
+    assert term  # the episode ended (a miss, a grasp, a missed switch)
+    return ret, ret_shaped
+
+
 def test_gripper_shaping_is_potential_based():
     """With gamma = 1 the shaped return is the env's return minus Phi(s0) (Phi = 0 after the end), for any
     actions: the shaping changes no policy's ranking."""
@@ -93,14 +107,7 @@ def test_gripper_shaping_is_potential_based():
     o2, _ = shaped.reset(seed=0)
     phi0 = shaped._potential(o2)
     assert phi0 == pytest.approx(-1000.0 * np.hypot(*o1[[8, 9]]), rel=1e-6)  # gripper_dx, gripper_dy
-    rng = np.random.default_rng(0)
-    ret, ret_shaped, done = 0.0, 0.0, False
-    while not done:
-        a = rng.uniform(-1, 1, size=1).astype(np.float32)
-        _, r1, term, trunc, _ = env.step(a)
-        _, r2, *_ = shaped.step(a)
-        ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
-    assert term  # the episode ended (a miss or a grasp), Phi(s_T) = 0
+    ret, ret_shaped = _returns_until_the_end(env, shaped, 1, 0)
     assert ret_shaped == pytest.approx(ret - phi0, rel=1e-9)
 
 
@@ -118,12 +125,5 @@ def test_energy_shaping_is_potential_based():
     names = list(env.unwrapped.observation_names)
     assert shaped.potential.energy_term(o2[None])[0] == 0.0  # hanging at rest
     assert phi0 == -1000.0 * float(np.hypot(o2[names.index("gripper_dx")], o2[names.index("gripper_dy")]))
-    rng = np.random.default_rng(1)
-    ret, ret_shaped, done = 0.0, 0.0, False
-    while not done:
-        a = rng.uniform(-1, 1, size=2).astype(np.float32)
-        _, r1, term, trunc, _ = env.step(a)
-        _, r2, *_ = shaped.step(a)
-        ret, ret_shaped, done = ret + r1, ret_shaped + r2, term or trunc
-    assert term
+    ret, ret_shaped = _returns_until_the_end(env, shaped, 2, 1)
     assert ret_shaped == pytest.approx(ret - phi0, rel=1e-9)

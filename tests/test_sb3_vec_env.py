@@ -182,25 +182,31 @@ def test_vec_monitor_logs_the_episode_returns_of_monitor() -> None:
     assert episodes == 4
 
 
+def _same_shaped_steps(native, dummy, rng: np.random.Generator, steps: int, m: int) -> list[np.ndarray]:
+    """Step both with the same random actions; each step's observations, float32 rewards (bit for bit: the shaping in
+    float64, one float32 cast) and dones must be equal. Returns the observations."""
+    dummy.seed(0)
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    seen = []
+    for _ in range(steps):
+        a = _random(0, rng, (2, m))
+        o_n, r_n, d_n, _ = native.step(a)
+        o_d, r_d, d_d, _ = dummy.step(a)
+        np.testing.assert_array_equal(o_n, o_d)
+        np.testing.assert_array_equal(r_n, r_d)
+        np.testing.assert_array_equal(d_n, d_d)
+        seen.append((o_n, d_n))
+    return seen
+
+
 @pytest.mark.parametrize("limit", [None, 25])
 def test_vec_gripper_shaping_equals_the_single_env_wrapper(limit) -> None:
     """Terminations (``Phi(s') = 0``) without a limit, truncations (``Phi`` of the terminal observation) at 25."""
     kwargs = {"T": 0.2} if limit is None else {"T": 0.2, "max_episode_steps": limit}
     native = VecGripperShaping(NativeVecEnv.make(BRACHIATION, 2, 0, **kwargs), 1000.0, 0.99)
     dummy = DummyVecEnv([lambda: GripperShaping(gym.make(BRACHIATION, **kwargs), 1000.0, 0.99) for _ in range(2)])
-    dummy.seed(0)
-    np.testing.assert_array_equal(native.reset(), dummy.reset())
-    rng = np.random.default_rng(0)
-    ends = 0
-    for _ in range(55):
-        a = _random(0, rng, (2, 1))
-        o_n, r_n, d_n, _ = native.step(a)
-        o_d, r_d, d_d, _ = dummy.step(a)
-        np.testing.assert_array_equal(o_n, o_d)
-        np.testing.assert_array_equal(r_n, r_d)  # bit for bit: the shaping in float64, one float32 cast
-        np.testing.assert_array_equal(d_n, d_d)
-        ends += int(d_n.sum())
-    assert ends >= 2
+    seen = _same_shaped_steps(native, dummy, np.random.default_rng(0), 55, 1)
+    assert sum(int(d.sum()) for _, d in seen) >= 2
 
 
 @pytest.mark.parametrize("limit", [None, 25])
@@ -214,21 +220,9 @@ def test_vec_energy_shaping_equals_the_single_env_wrapper(limit) -> None:
     native = VecPotentialShaping(venv, potential, 0.99)
     dummy = DummyVecEnv([lambda: PotentialShaping(gym.make(env_id, **kwargs), 0.99, 1000.0, 500.0)
                          for _ in range(2)])  # fmt: skip
-    dummy.seed(0)
-    np.testing.assert_array_equal(native.reset(), dummy.reset())
-    rng = np.random.default_rng(3)
-    ends, energy = 0, 0.0
-    for _ in range(45):
-        a = _random(0, rng, (2, 1))
-        o_n, r_n, d_n, _ = native.step(a)
-        o_d, r_d, d_d, _ = dummy.step(a)
-        np.testing.assert_array_equal(o_n, o_d)
-        np.testing.assert_array_equal(r_n, r_d)
-        np.testing.assert_array_equal(d_n, d_d)
-        ends += int(d_n.sum())
-        energy = max(energy, float(potential.energy_term(o_n).max()))
-    assert ends >= 2
-    assert energy > 1.0  # the energy term moved (it is 0 at the hanging start)
+    seen = _same_shaped_steps(native, dummy, np.random.default_rng(3), 45, 1)
+    assert sum(int(d.sum()) for _, d in seen) >= 2
+    assert max(float(potential.energy_term(o).max()) for o, _ in seen) > 1.0  # it moved (0 at the hanging start)
 
 
 def test_train_env_native_equals_dummy_with_perturbed_starts() -> None:
