@@ -192,8 +192,14 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     },
     # PPO on Brachiation-v0: the long runs' settings (16 native envs, 256-step rollouts; the shipped models add the
     # capture-radius curriculum of baselines/models/BUDGET.md, which long_run's stages record)
-    "vsa_envs/Brachiation-v0": {**_BRACHIATION, "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256}},
-    **{env_id: _BRACHIATION for env_id in ("vsa_envs/BrachiationSwingUp-v0", "vsa_envs/BrachiationVSA-v0")},
+    # SAC on Brachiation-v0: the long runs' SBX training on 8 envs (with the capture-radius curriculum, as PPO's)
+    "vsa_envs/Brachiation-v0": {"sac": {**_BRACHIATION["sac"], "n_envs": 8, "impl": "sbx"},
+                                "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256}},
+    # PPO on BrachiationSwingUp-v0: the long runs' settings plus the energy shaping (the swing-up from rest; the
+    # shipped models add the curriculum from a 0.3 m capture disc, baselines/models/BUDGET.md)
+    "vsa_envs/BrachiationSwingUp-v0": {**_BRACHIATION, "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256,
+                                                               "energy_shaping": 1000.0}},
+    "vsa_envs/BrachiationVSA-v0": _BRACHIATION,
     "vsa_envs/HopperVSA-v0": _HOPPER,
 }
 

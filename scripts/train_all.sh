@@ -12,6 +12,11 @@ PY="${PYTHON:-.venv/bin/python}"
 for env in vsa_envs/PendulumTrack-v0 vsa_envs/PendulumVSA-v0 \
   vsa_envs/Brachiation-v0 vsa_envs/BrachiationSwingUp-v0 vsa_envs/BrachiationVSA-v0; do
   for algo in ppo sac; do
+    if [ "$env $algo" = "vsa_envs/Brachiation-v0 sac" ]; then
+      # its config trains with SBX (baselines.hyperparams): baselines.long_run's curriculum, manifest.md's commands
+      echo "skipping $env $algo: trained by baselines.long_run (SBX), see baselines/models/manifest.md" >&2
+      continue
+    fi
     "$PY" -m baselines.train --env "$env" --algo "$algo" --seed 0 --out baselines/models "$@"
   done
 done

@@ -27,7 +27,10 @@ def _load(algo: str) -> dict:
 def _wrappers(cfg) -> list[tuple[str, dict]]:
     """The training wrappers of baselines.train.make_train_env, innermost first."""
     out = [("baselines.train.PerturbInitialState", {"q_std": cfg.init_q_std, "qdot_std": cfg.init_qdot_std})]
-    if cfg.gripper_shaping:
+    if cfg.energy_shaping:
+        out.append(("baselines.train.PotentialShaping", {"gamma": cfg.gamma, "gripper_weight": cfg.gripper_shaping,
+                                                         "energy_weight": cfg.energy_shaping}))
+    elif cfg.gripper_shaping:
         out.append(("baselines.train.GripperShaping", {"weight": cfg.gripper_shaping, "gamma": cfg.gamma}))
     return [*out, ("baselines.train.ScaleReward", {"scale": cfg.reward_scale})]
 

@@ -33,8 +33,8 @@ vsa_envs/Brachiation-v0:
 vsa_envs/BrachiationSwingUp-v0:
   n_timesteps: 300000
   policy: MlpPolicy
-  n_envs: 4
-  n_steps: 1024
+  n_envs: 16
+  n_steps: 256
   batch_size: 256
   gae_lambda: 0.95
   gamma: 0.995
@@ -49,9 +49,10 @@ vsa_envs/BrachiationSwingUp-v0:
   - baselines.train.PerturbInitialState:
       q_std: 0.1
       qdot_std: 0.2
-  - baselines.train.GripperShaping:
-      weight: 1000.0
+  - baselines.train.PotentialShaping:
       gamma: 0.995
+      gripper_weight: 1000.0
+      energy_weight: 1000.0
   - baselines.train.ScaleReward:
       scale: 0.01
 

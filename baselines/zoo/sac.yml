@@ -8,7 +8,7 @@
 vsa_envs/Brachiation-v0:
   n_timesteps: 30000
   policy: MlpPolicy
-  n_envs: 1
+  n_envs: 8
   learning_rate: 0.001
   buffer_size: 200000
   batch_size: 256
