@@ -64,7 +64,7 @@ class ShapingPotential:
         if layout.phase is None:
             raise ValueError("energy shaping needs a multi-phase task (the phase in the observation)")
         self._model, self._layout, self._phase_ix = model, layout, layout.phase
-        modes, rest, grasp = [], [], []
+        rest, grasp = [], []
         for j, ph in enumerate(task.phases):
             k = ph.transition if ph.transition is not None else task.final_transition
             if k is None or not hasattr(model, "bar_position"):
@@ -79,16 +79,14 @@ class ShapingPotential:
             e_grasp = min(energies)
             if not np.isfinite(e_grasp) or e_grasp <= e_rest:
                 raise ValueError(f"phase {j}: the bar is out of reach or below the hanging arm's energy")
-            modes.append(ph.mode)
             rest.append(e_rest)
             grasp.append(e_grasp)
-        self._modes, self._rest, self._grasp = np.array(modes), np.array(rest), np.array(grasp)
+        self._rest, self._grasp = np.array(rest), np.array(grasp)  # per phase (J)
 
     def energy_term(self, obs: np.ndarray) -> np.ndarray:
         """The energy term ``(B,)`` of observations ``(B, d)`` (module docstring)."""
         obs = np.asarray(obs)
-        P = len(self._modes)
-        phase = np.clip(np.rint(obs[:, self._phase_ix]).astype(np.int64), 0, P - 1)
+        phase = np.clip(np.rint(obs[:, self._phase_ix]).astype(np.int64), 0, len(self._rest) - 1)
         x = self._layout.state_of(obs)
         mode = self._layout.mode_of(obs)
         E = np.empty(obs.shape[0])

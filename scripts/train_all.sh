@@ -12,9 +12,9 @@ PY="${PYTHON:-.venv/bin/python}"
 for env in vsa_envs/PendulumTrack-v0 vsa_envs/PendulumVSA-v0 \
   vsa_envs/Brachiation-v0 vsa_envs/BrachiationSwingUp-v0 vsa_envs/BrachiationVSA-v0; do
   for algo in ppo sac; do
-    if [ "$env $algo" = "vsa_envs/Brachiation-v0 sac" ]; then
-      # its config trains with SBX (baselines.hyperparams): baselines.long_run's curriculum, manifest.md's commands
-      echo "skipping $env $algo: trained by baselines.long_run (SBX), see baselines/models/manifest.md" >&2
+    # a config that trains with SBX (baselines.hyperparams' impl) goes through baselines.long_run, not baselines.train
+    if ! "$PY" -c "import sys; from baselines.hyperparams import config_for; sys.exit(config_for('$env', '$algo').impl != 'sb3')"; then
+      echo "skipping $env $algo: its config trains with SBX (baselines.long_run; manifest.md has the commands)" >&2
       continue
     fi
     "$PY" -m baselines.train --env "$env" --algo "$algo" --seed 0 --out baselines/models "$@"
