@@ -186,7 +186,8 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     "vsa_envs/PendulumVSA-v0": {
         # reward_scale 0.01: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0). Searched
         # (baselines/tuning/PendulumVSA-v0_sac.json): its best trial did worse at the final budget, kept hand-set
-        "sac": {"reward_scale": 0.01},
+        # the shipped models: SBX with [64, 64] networks, 300k steps (baselines.long_run, training seeds 0-2)
+        "sac": {"reward_scale": 0.01, "impl": "sbx", "net_arch": (64, 64), "total_timesteps": 300_000},
         # searched (baselines/tuning/PendulumVSA-v0_ppo.json): its best trial did worse at the final budget, kept
         "ppo": {},
     },
@@ -199,8 +200,14 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # shipped models add the curriculum from a 0.3 m capture disc, baselines/models/BUDGET.md)
     "vsa_envs/BrachiationSwingUp-v0": {**_BRACHIATION, "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256,
                                                                "energy_shaping": 1000.0}},
-    "vsa_envs/BrachiationVSA-v0": _BRACHIATION,
-    "vsa_envs/HopperVSA-v0": _HOPPER,
+    # PPO on BrachiationVSA-v0: the swing-up's settings (none of its runs grasps yet; baselines/models/BUDGET.md)
+    "vsa_envs/BrachiationVSA-v0": {**_BRACHIATION, "ppo": {**_BRACHIATION["ppo"], "n_envs": 16, "n_steps": 256,
+                                                           "energy_shaping": 1000.0}},
+    # the hopper's long runs: PPO on 16 native envs of 10 hops with 512-step rollouts and a narrow start of the
+    # policy's noise (log std -2); SAC on SBX with 8 envs of 10 hops (none completes its 10 hops reliably yet)
+    "vsa_envs/HopperVSA-v0": {"ppo": {**_HOPPER["ppo"], "n_envs": 16, "n_steps": 512, "n_hops": 10,
+                                      "log_std_init": -2.0},
+                              "sac": {**_HOPPER["sac"], "impl": "sbx", "n_envs": 8, "n_hops": 10}},
 }
 
 

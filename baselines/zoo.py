@@ -43,6 +43,10 @@ How the zoo (rl_zoo3 2.9.2) builds the env, and where it differs from :func:`bas
   the zoo's ``--vec-env`` is ``dummy`` or ``subproc``; ``dummy`` is ``baselines.train``'s default too) and the
   learning-curve log of ``baselines.train --curve-points`` (the zoo's YAML takes a ``callback`` list, which
   would need a callback class with keyword arguments importable from ``baselines.train``).
+* Not in the files either: the training env's arguments and the library. The hopper trains on 10-hop episodes
+  (``n_hops = 10``; pass ``--env-kwargs n_hops:10`` to ``rl_zoo3.train``), the brachiators' shipped models add a
+  capture-radius curriculum (``baselines.long_run``'s stages, ``--env-kwargs capture_radius:0.15`` and so on per
+  stage), and where ``impl = "sbx"`` the shipped models trained on SBX (the zoo trains the same config on SB3).
 * The zoo makes the env with ``render_mode="rgb_array"`` (no frames are drawn unless asked) and saves under
   ``<log-folder>/<algo>/vsa_envs-<EnvName>_<run>/`` (``/`` becomes ``-``).
 """

@@ -31,7 +31,8 @@ def test_every_env_has_a_config(env_id, algo):
 
 
 def _smoke_env():
-    return SHIPPED[1] if SHIPPED[1] in ENV_IDS else ENV_IDS[0]
+    """PendulumTrack-v0: its SAC and PPO configs train on SB3 (PendulumVSA-v0's SAC on SBX, an extra)."""
+    return SHIPPED[0] if SHIPPED[0] in ENV_IDS else ENV_IDS[0]
 
 
 def test_smoke_sac_cli_saves_and_records(tmp_path):

@@ -50,9 +50,11 @@ def test_study_runs_resumes_and_records(tmp_path):
     pytest.importorskip("optuna")
     from baselines.tune import main
 
-    # SAC with 200 steps: before learning_starts (500 or 1000), so the trials are seconds (PPO's rollouts are 4096)
+    # SAC with 200 steps: before learning_starts (500 or 1000), so the trials are seconds (PPO's rollouts are 4096);
+    # on SB3 (the shipped config trains on SBX, an extra the tests do not need)
     argv = ["--env", ENV, "--algo", "sac", "--trials", "2", "--timesteps", "200", "--evaluations", "2",
-            "--eval-episodes", "1", "--out", str(tmp_path), "--storage", f"sqlite:///{tmp_path / 's.db'}"]  # fmt: skip
+            "--eval-episodes", "1", "--out", str(tmp_path), "--storage", f"sqlite:///{tmp_path / 's.db'}",
+            "--set", "impl=sb3"]  # fmt: skip
     assert main(argv) == 0
     rec = json.loads((tmp_path / "PendulumVSA-v0_sac.json").read_text())
     assert [t["number"] for t in rec["trials"]] == [0, 1]
@@ -73,10 +75,10 @@ def test_a_trial_on_two_seeds_is_their_mean_and_fixed_settings_reach_every_trial
 
     argv = ["--env", ENV, "--algo", "sac", "--trials", "2", "--timesteps", "200", "--evaluations", "2",
             "--eval-episodes", "1", "--out", str(tmp_path), "--storage", f"sqlite:///{tmp_path / 's.db'}",
-            "--seeds-per-trial", "2", "--set", "buffer_size=5000"]  # fmt: skip
+            "--seeds-per-trial", "2", "--set", "buffer_size=5000", "--set", "impl=sb3"]  # fmt: skip
     assert main(argv) == 0
     rec = json.loads((tmp_path / "PendulumVSA-v0_sac.json").read_text())
-    assert rec["budget"]["seeds_per_trial"] == 2 and rec["budget"]["fixed"] == {"buffer_size": 5000}
+    assert rec["budget"]["seeds_per_trial"] == 2 and rec["budget"]["fixed"] == {"buffer_size": 5000, "impl": "sb3"}
     for t in rec["trials"]:
         a, b = t["seed_values"]
         assert a != b  # two trainings (untrained within 200 steps: two initial policies)
@@ -96,7 +98,12 @@ def test_shipped_configs_use_their_studies_adopted_config(path):
 
     rec = json.loads(path.read_text())
     cfg = config_for(rec["env"], rec["algo"])
+    later = set(rec.get("superseded", {}).get("fields", ()))  # chosen since, by longer trainings (the record says why)
+    assert all(rec["superseded"][k] for k in ("by", "why")) if later else True
     for name, value in adopted_overrides(rec).items():
+        if name in later:
+            assert getattr(cfg, name) != (tuple(value) if isinstance(value, list) else value), name
+            continue
         got = getattr(cfg, name)
         assert (list(got) if isinstance(got, tuple) else got) == value, name
     sel = rec.get("selection")

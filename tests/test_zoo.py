@@ -50,7 +50,7 @@ def test_shipped_yaml_equals_config_for(algo):
         for key, value in kw.items():
             assert entry[key] == value, (env_id, key)
             assert type(entry[key]) is type(value), (env_id, key)  # 0.0003 stays a float, "auto" a string
-        assert entry["policy_kwargs"] == f"dict(net_arch={list(cfg.net_arch)})"
+        assert entry["policy_kwargs"].startswith(f"dict(net_arch={list(cfg.net_arch)}")
         assert eval(entry["policy_kwargs"]) == policy_kwargs  # as the zoo reads it
         assert [next(iter(w.items())) for w in entry["env_wrapper"]] == _wrappers(cfg)
         extra = set(entry) - set(kw) - {"n_timesteps", "policy", "n_envs", "policy_kwargs", "env_wrapper"}
@@ -63,7 +63,9 @@ def test_zoo_hyperparams_brachiation_has_shaping_pendulum_not():
     pend = zoo.zoo_hyperparams("vsa_envs/PendulumVSA-v0", "sac")
     assert names(pend) == ["baselines.train.PerturbInitialState", "baselines.train.ScaleReward"]
     assert pend["env_wrapper"][-1]["baselines.train.ScaleReward"] == {"scale": 0.01}
-    assert pend["policy_kwargs"] == "dict(net_arch=[256, 256])"
+    assert pend["policy_kwargs"] == "dict(net_arch=[64, 64])"  # the shipped models' (SBX, baselines.long_run)
+    hop = zoo.zoo_hyperparams("vsa_envs/HopperVSA-v0", "ppo")
+    assert hop["policy_kwargs"] == "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
 
 def test_shipped_files_up_to_date(capsys):

@@ -59,8 +59,8 @@ vsa_envs/BrachiationSwingUp-v0:
 vsa_envs/BrachiationVSA-v0:
   n_timesteps: 300000
   policy: MlpPolicy
-  n_envs: 4
-  n_steps: 1024
+  n_envs: 16
+  n_steps: 256
   batch_size: 256
   gae_lambda: 0.95
   gamma: 0.995
@@ -75,17 +75,18 @@ vsa_envs/BrachiationVSA-v0:
   - baselines.train.PerturbInitialState:
       q_std: 0.1
       qdot_std: 0.2
-  - baselines.train.GripperShaping:
-      weight: 1000.0
+  - baselines.train.PotentialShaping:
       gamma: 0.995
+      gripper_weight: 1000.0
+      energy_weight: 1000.0
   - baselines.train.ScaleReward:
       scale: 0.01
 
 vsa_envs/HopperVSA-v0:
   n_timesteps: 300000
   policy: MlpPolicy
-  n_envs: 4
-  n_steps: 1024
+  n_envs: 16
+  n_steps: 512
   batch_size: 256
   gae_lambda: 0.95
   gamma: 0.998
@@ -95,7 +96,7 @@ vsa_envs/HopperVSA-v0:
   clip_range: 0.2
   use_sde: false
   sde_sample_freq: 4
-  policy_kwargs: dict(net_arch=[64, 64])
+  policy_kwargs: dict(net_arch=[64, 64], log_std_init=-2.0)
   env_wrapper:
   - baselines.train.PerturbInitialState:
       q_std: 0.01

@@ -83,7 +83,7 @@ vsa_envs/BrachiationVSA-v0:
 vsa_envs/HopperVSA-v0:
   n_timesteps: 30000
   policy: MlpPolicy
-  n_envs: 1
+  n_envs: 8
   learning_rate: 0.001
   buffer_size: 200000
   batch_size: 256
@@ -147,7 +147,7 @@ vsa_envs/PendulumTrack-v0:
       scale: 1.0
 
 vsa_envs/PendulumVSA-v0:
-  n_timesteps: 25000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
   learning_rate: 0.001
@@ -160,7 +160,7 @@ vsa_envs/PendulumVSA-v0:
   gradient_steps: 1
   ent_coef: auto
   use_sde: false
-  policy_kwargs: dict(net_arch=[256, 256])
+  policy_kwargs: dict(net_arch=[64, 64])
   env_wrapper:
   - baselines.train.PerturbInitialState:
       q_std: 0.1
