@@ -88,7 +88,7 @@ ALGOS = ("sac", "ppo")
 
 #: config fields that are not SB3 constructor keywords
 _NOT_SB3 = ("total_timesteps", "reward_scale", "n_envs", "net_arch", "init_q_std", "init_qdot_std", "gripper_shaping",
-            "energy_shaping", "capture_radius", "n_hops", "log_std_init", "impl")
+            "energy_shaping", "capture_radius", "n_hops", "plan_starts", "log_std_init", "impl")
 
 
 def _sb3_kwargs(cfg: Any) -> dict[str, Any]:
@@ -123,6 +123,7 @@ class SACConfig:
     energy_shaping: float = 0.0  # training only: shaping by the arm's energy, peaked at the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
+    plan_starts: float = 0.0  # training only: start along the OC agent's episode's last fraction (baselines.starts)
     n_envs: int = 1
     impl: str = "sb3"  # the library that trains: "sb3" or "sbx" (baselines.implementations; the model ships as SB3)
 
@@ -154,6 +155,7 @@ class PPOConfig:
     energy_shaping: float = 0.0  # training only: shaping by the arm's energy, peaked at the grasp's (baselines.shaping)
     capture_radius: float = 0.0  # training only: the training envs' grasp capture radius (m), 0 = the env's own
     n_hops: int = 0  # training only: the hopper's training episodes' hops, 0 = the env's own
+    plan_starts: float = 0.0  # training only: start along the OC agent's episode's last fraction (baselines.starts)
     log_std_init: float = 0.0  # SB3 default: the policy's initial log standard deviation (policy_kwargs)
     impl: str = "sb3"  # the library that trains (baselines.implementations): SBX's PPO is no faster here
 

@@ -245,9 +245,15 @@ def make_train_env(
     if vec_env == "native":
         return _make_native_train_env(env_id, cfg, seed)
     env_kwargs = train_env_kwargs(cfg)
+    sampler = plan_start_sampler(env_id, cfg)
 
     def wrap(env: gym.Env) -> gym.Env:
-        env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
+        if sampler is not None:
+            from baselines.starts import SampledStart
+
+            env = SampledStart(env, sampler)
+        else:
+            env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
         env = Monitor(env)  # logs the env's own returns
         if cfg.gripper_shaping or cfg.energy_shaping:
             env = PotentialShaping(env, cfg.gamma, cfg.gripper_shaping, cfg.energy_shaping)
@@ -274,6 +280,25 @@ def train_env_kwargs(cfg: SACConfig | PPOConfig) -> dict[str, Any]:
     return kwargs
 
 
+def plan_start_sampler(env_id: str, cfg: SACConfig | PPOConfig) -> Any:
+    """The training starts along the OC agent's episode (:class:`baselines.starts.PlanStart`, ``cfg.plan_starts >
+    0``, on the training env's keywords, its beginning perturbed as :class:`PerturbInitialState`), else ``None``."""
+    if cfg.plan_starts <= 0:
+        return None
+    from baselines.starts import Demonstration, PlanStart
+    from baselines.vec_env import PerturbedStart
+
+    registered_env_ids()
+    kwargs = train_env_kwargs(cfg)
+    demo = Demonstration.of_oc_agent(env_id, **kwargs)
+    env = gym.make(env_id, **kwargs)
+    noise = None
+    if cfg.init_q_std or cfg.init_qdot_std:
+        noise = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, env.unwrapped.coordinate_indices)
+    env.close()
+    return PlanStart(demo, float(cfg.plan_starts), noise)
+
+
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     """:func:`make_train_env`'s env on the native vector env (the wrappers' vector twins, same order)."""
     from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecPotentialShaping, VecScaleReward
@@ -281,8 +306,8 @@ def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     registered_env_ids()
     venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point",
                         **train_env_kwargs(cfg))
-    start = None
-    if cfg.init_q_std or cfg.init_qdot_std:
+    start = plan_start_sampler(env_id, cfg)
+    if start is None and (cfg.init_q_std or cfg.init_qdot_std):
         start = PerturbedStart(cfg.init_q_std, cfg.init_qdot_std, venv.template.coordinate_indices)
     native = NativeVecEnv(venv, initial_state=start)
     native.seed(seed)  # as make_vec_env: sub-env i gets seed + i at the first reset

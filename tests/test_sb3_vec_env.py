@@ -397,3 +397,22 @@ def test_unrounded_rewards_fall_back_when_a_wrapper_between_changed_them() -> No
     assert unrounded_rewards(env.venv, r) is not native.unrounded_rewards  # VecNormalize scaled them
     assert unrounded_rewards(native, native.unrounded_rewards.astype(np.float32)) is native.unrounded_rewards
     env.close()
+
+
+def test_plan_starts_native_equals_dummy_bit_for_bit() -> None:
+    """The reverse curriculum (:mod:`baselines.starts`): training episodes start along the OC agent's episode, at
+    its states, phases and clocks, drawn alike by ``SampledStart`` in ``DummyVecEnv`` and by the native adapter's
+    start sampler (the first reset and every autoreset), on the hopper (falls under random actions: many
+    restarts)."""
+    from baselines.train import make_train_env, plan_start_sampler
+
+    cfg = config_for(HOPPER, "ppo", n_envs=3, n_hops=2, plan_starts=1.0)
+    sampler = plan_start_sampler(HOPPER, cfg)
+    assert sampler.first == 0 and len(sampler.demo) > 900 and sampler.demo.success
+    native, dummy = make_train_env(HOPPER, cfg, 7, "native"), make_train_env(HOPPER, cfg, 7)
+    obs = native.reset()
+    np.testing.assert_array_equal(obs, dummy.reset())
+    phase = gym.make(HOPPER, n_hops=2).unwrapped.observation_layout.phase
+    assert len(set(obs[:, phase].tolist())) > 1  # the three starts are in different phases
+    counts = _step_both(native, dummy, 800, 2, False)
+    assert counts["terminated"] >= 8  # restarts along the demonstration too

@@ -74,11 +74,12 @@ from vsa_envs.sim import compiled as _compiled
 from vsa_envs.sim.simulator import Event, HybridSimulator
 from vsa_envs.tasks import MultiPhaseTask, PeriodicTrackingTask
 
-__all__ = ["RESET_OPTIONS", "HybridTaskEnv", "HybridTaskVectorEnv", "ObservationLayout", "StepRows", "make_params",
-           "positive"]
+__all__ = ["RESET_OPTIONS", "EpisodeStart", "HybridTaskEnv", "HybridTaskVectorEnv", "ObservationLayout", "StepRows",
+           "make_params", "positive"]
 
-#: the keys ``reset(options=...)`` accepts
-RESET_OPTIONS = ("state", "params")
+#: the keys ``reset(options=...)`` accepts: the start state and the episode's model parameters, and a start inside the
+#: task (:meth:`HybridTaskEnv._parse_start`): the phase, the clock and the time already spent in the phase
+RESET_OPTIONS = ("state", "params", "phase", "time", "phase_time")
 SWITCHING = ("event", "time")
 
 
@@ -110,6 +111,26 @@ class StepRows:
     time: Array
     extra: dict[str, tuple[Array, Array]]
     account: Array
+
+
+@dataclass(frozen=True)
+class EpisodeStart:
+    """Where episodes start inside their task (reset options ``"phase"``, ``"time"``, ``"phase_time"``;
+    :meth:`HybridTaskEnv._parse_start`), one entry per row, arrays ``(R,)``.
+
+    Attributes:
+        phase: the task phase (int).
+        step: the control step of the start (int; the clock is ``step * dt``).
+        phase_time: the time already spent in the phase (s).
+    """
+
+    phase: np.ndarray
+    step: np.ndarray
+    phase_time: Array
+
+    def rows(self, which: np.ndarray) -> EpisodeStart:
+        """The entries ``which`` (indices)."""
+        return EpisodeStart(self.phase[which], self.step[which], self.phase_time[which])
 
 
 # ---------------------------------------------------------------------------------------------- single env
@@ -207,6 +228,7 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         self._substeps = int(substeps)
         self._multiphase = isinstance(task, MultiPhaseTask)
         self._phases = task.phases
+        self._phase_modes = np.array([ph.mode for ph in self._phases], dtype=np.int64)
         for j, ph in enumerate(self._phases):
             model.check_mode(ph.mode)
             if ph.running_cost.m != m or ph.running_cost.n != n:
@@ -383,10 +405,12 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         assert rows.x.shape == (B, n)
         return rows
 
-    def _reset_rows(self, rows: Rows, which: np.ndarray, x: Array, params: Sequence[Any]) -> None:
+    def _reset_rows(self, rows: Rows, which: np.ndarray, x: Array, params: Sequence[Any],
+                    start: EpisodeStart | None = None) -> None:
         """Start new episodes in the rows ``which`` (indices ``(R,)``) at the states ``x (R, n)`` with the parameter
-        dataclasses ``params`` (length ``R``; ``None``: nominal). A row's model is rebuilt when its parameters
-        change; rows with equal parameters share one model."""
+        dataclasses ``params`` (length ``R``; ``None``: nominal), at the task's beginning or inside it (``start``,
+        arrays ``(R,)``: :meth:`_parse_start`). A row's model is rebuilt when its parameters change; rows with equal
+        parameters share one model."""
         changed = False
         for i, b in enumerate(which.tolist()):
             p = params[i]
@@ -403,10 +427,16 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             rows.constants = self._physics.constants_of(rows.models)
         rows.x[which] = x
         rows.x_start[which] = x
-        rows.mode[which] = self._phases[0].mode
-        rows.step[which] = 0
-        rows.phase[which] = 0
-        rows.phase_t0[which] = 0.0
+        if start is None:
+            rows.mode[which] = self._phases[0].mode
+            rows.step[which] = 0
+            rows.phase[which] = 0
+            rows.phase_t0[which] = 0.0
+        else:
+            rows.mode[which] = self._phase_modes[start.phase]
+            rows.step[which] = start.step
+            rows.phase[which] = start.phase
+            rows.phase_t0[which] = start.step * self.dt - start.phase_time
         rows.disturbance[which] = 0.0
         rows.last_control[which] = 0.0
         rows.done[which] = False
@@ -745,6 +775,12 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         return int(self._rows.phase[0])
 
     @property
+    def phase_start(self) -> float:
+        """The instant the current phase started (s; an event's instant, inside a step, or a start's
+        ``time - phase_time``)."""
+        return float(self._rows.phase_t0[0])
+
+    @property
     def phase_start_time(self) -> float:
         """Time (s) the current phase started: the event's instant, or the scheduled ``T_j``."""
         return float(self._rows.phase_t0[0])
@@ -845,9 +881,10 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         state, params = self._parse_options(options, ((self._x0.size,),))
+        start = self._parse_start(options, 1)
         p = self._episode_params(params, self.np_random)
         x = self._x0 if state is None else state
-        self._reset_rows(self._rows, np.zeros(1, dtype=np.int64), x[None], [p])
+        self._reset_rows(self._rows, np.zeros(1, dtype=np.int64), x[None], [p], start)
         self._needs_reset = False
         if self._own_limit is None:
             self._own_limit = self._resolve_limit()
@@ -981,6 +1018,51 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
             make_params(self._nominal.params, params, "options['params']")  # validates, or raises
             params = dict(params)
         return state, params
+
+    def _parse_start(self, options: Mapping[str, Any] | None, B: int) -> EpisodeStart | None:
+        """The start inside the task that reset ``options`` ask for, for ``B`` rows (each option a number or ``B``
+        of them), or ``None`` (the task's beginning):
+
+        * ``"phase"``: the task phase the episode starts in (a multi-phase task; its mode is the phase's mode, and
+          ``"state"`` should be a state of that mode), default 0;
+        * ``"time"``: the clock at the start (s), a whole number of control steps (within round-off), default the
+          phase's planned start (the sum of the planned durations before it, to the nearest step);
+        * ``"phase_time"``: the time already spent in that phase (s, ``0 <= phase_time <= time``), default 0: the
+          phase's clock (its timeout, its duration) counts from ``time - phase_time``.
+
+        The rest of the episode is then the rest of the task's: its costs, events, time rules and failure charge
+        (per second of the horizon left) count from there; ``x_start`` (paper 1's periodicity term) is the given
+        state. ``gym.make``'s ``TimeLimit`` counts its steps from the reset."""
+        if not options or not any(k in options for k in ("phase", "time", "phase_time")):
+            return None
+        P, dt = len(self._phases), self.dt
+
+        def numbers(key: str, default: Any) -> Array:
+            value = options.get(key)
+            if value is None:
+                return np.broadcast_to(np.asarray(default, dtype=np.float64), (B,)).copy()
+            try:
+                a = np.array(value, dtype=np.float64)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"options[{key!r}] must be a number or {B} numbers, got {value!r}") from e
+            if a.shape not in ((), (B,)) or not np.all(np.isfinite(a)):
+                raise ValueError(f"options[{key!r}] must be a finite number or {B} of them, got {value!r}")
+            return np.broadcast_to(a, (B,)).copy()
+
+        phase_f = numbers("phase", 0.0)
+        phase = phase_f.astype(np.int64)
+        if np.any(phase != phase_f) or np.any(phase < 0) or np.any(phase >= P):
+            raise ValueError(f"options['phase'] must be an integer in [0, {P}), got {options.get('phase')!r}")
+        planned = np.concatenate([[0.0], np.cumsum([ph.duration for ph in self._phases])])
+        t = numbers("time", np.rint(planned[phase] / dt) * dt)
+        step = np.rint(t / dt).astype(np.int64)
+        if np.any(step < 0) or np.any(np.abs(step * dt - t) > 1e-9 * np.maximum(1.0, np.abs(t))):
+            raise ValueError(f"options['time'] must be a non-negative multiple of dt = {dt}, "
+                             f"got {options.get('time')!r}")
+        phase_time = numbers("phase_time", 0.0)
+        if np.any(phase_time < 0) or np.any(phase_time > step * dt + 1e-12):
+            raise ValueError(f"options['phase_time'] must be in [0, time], got {options.get('phase_time')!r}")
+        return EpisodeStart(phase=phase, step=step, phase_time=phase_time)
 
     def _episode_params(self, overrides: Mapping[str, Any] | None, rng: np.random.Generator) -> Any:
         """The parameter dataclass of an episode, or ``None`` for the nominal one: the nominal parameters

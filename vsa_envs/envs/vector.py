@@ -9,7 +9,7 @@ the single env's own. What is added here is the vector API: autoreset, seeding a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -48,7 +48,9 @@ class HybridTaskVectorEnv(VectorEnv):
     * ``info`` holds the single env's keys batched as ``VectorEnv._add_info`` batches them (arrays of
       shape ``(num_envs,)`` with a ``"_key"`` mask; ``info["events"]`` an object array of lists).
 
-    Reset options: ``"state"`` of shape ``(n,)`` or ``(num_envs, n)``, ``"params"`` for every sub-env.
+    Reset options: ``"state"`` of shape ``(n,)`` or ``(num_envs, n)``, ``"params"`` for every sub-env, and a start
+    inside the task (``"phase"``, ``"time"``, ``"phase_time"``, each a number or ``num_envs`` of them; the single
+    env's, :meth:`~vsa_envs.envs.base.HybridTaskEnv._parse_start`).
     Attributes: ``template``, ``model`` (the first sub-env's), ``task``, ``dt``, ``control_scale``,
     ``action_to_control``, ``control_to_action``, ``initial_state``, ``observation_layout``,
     ``max_episode_steps`` as in the single env; ``state (B, n)``, ``step_index (B,)``, ``t (B,)``,
@@ -183,10 +185,11 @@ class HybridTaskVectorEnv(VectorEnv):
             self._env_seeds, self._np_randoms = seeds, None
         x0 = tpl.initial_state
         state, params = tpl._parse_options(options, ((x0.size,), (B, x0.size)))
+        start = tpl._parse_start(options, B)
         draws = [tpl._episode_params(params, self.np_randoms[b]) for b in range(B)] if (params or tpl._param_ranges) \
             else [None] * B
         x = np.array(np.broadcast_to(x0 if state is None else state, (B, x0.size)))
-        tpl._reset_rows(self._rows, np.arange(B), x, draws)
+        tpl._reset_rows(self._rows, np.arange(B), x, draws, start)
         self._needs_reset = False
         return tpl._observe_rows(self._rows), {}
 
@@ -244,21 +247,38 @@ class HybridTaskVectorEnv(VectorEnv):
                     info["cost_failure"], info["_cost_failure"] = np.where(failed, out.cost_failure, 0.0), failed
         return tpl._observe_rows(rows), -cost, terminated, truncated, info
 
-    def restart(self, which: Array, initial_state: Callable[[Array, np.random.Generator], Array] | None = None
+    def restart(self, which: Array, initial_state: Callable[[Array, np.random.Generator], Any] | None = None
                 ) -> np.ndarray:
         """Start the next episodes of the sub-envs ``which`` (bool ``(num_envs,)``) now, as the ``NEXT_STEP``
         autoreset does (parameters drawn from each sub-env's generator, zero disturbance; the default start, or
-        ``initial_state(x0, rng)`` drawn from the sub-env's generator after its parameters): their first
-        observations ``(R, d)``. The next step then steps them (an SB3 adapter resets a finished episode at once)."""
+        ``initial_state(x0, rng)`` drawn from the sub-env's generator after its parameters: a state ``(n,)``, or
+        reset options with a ``"state"`` and a start inside the task, ``"phase"``, ``"time"``, ``"phase_time"``):
+        their first observations ``(R, d)``. The next step then steps them (an SB3 adapter resets a finished
+        episode at once)."""
         tpl, rows = self.template, self._rows
         idx = np.flatnonzero(which)
         draws = [tpl._episode_params(None, self.np_randoms[b]) for b in idx]
         x = np.tile(tpl.initial_state, (idx.size, 1))
+        start = None
         if initial_state is not None:
+            starts = []
             for i, b in enumerate(idx):
-                x[i] = np.asarray(initial_state(tpl.initial_state, self.np_randoms[b]), dtype=np.float64)
+                drawn = initial_state(tpl.initial_state, self.np_randoms[b])
+                if isinstance(drawn, Mapping):
+                    starts.append(tpl._parse_start(drawn, 1))
+                    drawn = drawn["state"]
+                else:
+                    starts.append(None)
+                x[i] = np.asarray(drawn, dtype=np.float64)
                 tpl._check_state(x[i], "the drawn initial state")
-        tpl._reset_rows(rows, idx, x, draws)
+            if any(st is not None for st in starts):
+                from vsa_envs.envs.base import EpisodeStart
+
+                zero = EpisodeStart(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1))
+                starts = [zero if st is None else st for st in starts]
+                start = EpisodeStart(*(np.concatenate([getattr(st, f) for st in starts])
+                                       for f in ("phase", "step", "phase_time")))
+        tpl._reset_rows(rows, idx, x, draws, start)
         return tpl._observe(rows.x[idx], rows.mode[idx], rows.step[idx], rows.phase[idx], rows.phase_t0[idx])
 
     def render(self) -> tuple[np.ndarray, ...] | None:
