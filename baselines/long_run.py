@@ -231,8 +231,16 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
     impl = meta["hyperparams"].get("impl", "sb3")
     dest = model_path(env_id, algo, out, int(meta["seed"]) if as_seed else None)
     dest.parent.mkdir(parents=True, exist_ok=True)
+    twin = model_path(env_id, algo, out, None if as_seed else int(meta["seed"]))  # the same run's other ship
+    manifest = Path(out) / "manifest.json"
+    twin_rec = json.loads(manifest.read_text()).get(twin.relative_to(Path(out)).as_posix()) if manifest.exists() else None
+    same_export = (impl != "sb3" and twin.exists() and twin_rec is not None
+                   and twin_rec.get("long_run", {}).get("run") == folder.as_posix()
+                   and twin_rec.get("total_timesteps") == int(meta["best"]["timesteps"]))  # fmt: skip
     if impl == "sb3":
         shutil.copyfile(folder / "best.zip", dest)
+    elif same_export:  # one export per checkpoint: the default and the per-seed model are the same file
+        shutil.copyfile(twin, dest)
     else:  # an SBX model ships as the same network in SB3 (baselines.implementations)
         if algo != "sac":
             raise ValueError(f"only SAC exports from {impl} to SB3, not {algo}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -158,6 +159,24 @@ def test_shipping_a_run_copies_its_best_model_and_records_it(tmp_path) -> None:
     assert (tmp_path / "models" / "manifest.md").exists()
     rec = ship(folder, tmp_path / "models", eval_episodes=1, as_seed=True)
     assert rec["file"] == "seeds/PendulumTrack-v0_ppo_seed3.zip" and (tmp_path / "models" / rec["file"]).exists()
+
+
+def test_an_sbx_run_ships_one_export_as_its_per_seed_and_default_model(tmp_path) -> None:
+    """An SBX checkpoint ships exported to SB3; shipped twice (per seed, then as the default) it is one file, so the
+    benchmark counts one training seed behind both (an SB3 zip's bytes carry the time it was written)."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("sbx")
+    from baselines.long_run import ship
+
+    kw = dict(out=tmp_path / "runs", eval_every=64, eval_episodes=1, say=lambda s: None, impl="sbx", net_arch=[8, 8],
+              learning_starts=32)
+    run("vsa_envs/PendulumTrack-v0", "sac", 2, 64, **kw)
+    folder = run_dir(tmp_path / "runs", "vsa_envs/PendulumTrack-v0", "sac", 2)
+    seed = ship(folder, tmp_path / "models", eval_episodes=1, as_seed=True)
+    time.sleep(2.1)  # past the zip's 2 s time stamps: a second export would differ in its bytes
+    default = ship(folder, tmp_path / "models", eval_episodes=1)
+    assert (tmp_path / "models" / default["file"]).read_bytes() == (tmp_path / "models" / seed["file"]).read_bytes()
+    assert default["trained_with"] == "sbx" and default["eval_cost_mean"] == seed["eval_cost_mean"]
 
 
 def test_replateau_skips_a_folder_without_a_run(tmp_path, capsys) -> None:
