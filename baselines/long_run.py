@@ -233,7 +233,8 @@ def ship(folder: str | os.PathLike, out: str | os.PathLike, eval_episodes: int =
     dest.parent.mkdir(parents=True, exist_ok=True)
     twin = model_path(env_id, algo, out, None if as_seed else int(meta["seed"]))  # the same run's other ship
     manifest = Path(out) / "manifest.json"
-    twin_rec = json.loads(manifest.read_text()).get(twin.relative_to(Path(out)).as_posix()) if manifest.exists() else None
+    shipped = json.loads(manifest.read_text()) if manifest.exists() else {}
+    twin_rec = shipped.get(twin.relative_to(Path(out)).as_posix())
     same_export = (impl != "sb3" and twin.exists() and twin_rec is not None
                    and twin_rec.get("long_run", {}).get("run") == folder.as_posix()
                    and twin_rec.get("total_timesteps") == int(meta["best"]["timesteps"]))  # fmt: skip
