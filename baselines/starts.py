@@ -16,18 +16,27 @@ of Florensa et al., 2017). Training only: evaluation always starts at the regist
   :class:`baselines.vec_env.NativeVecEnv` (``initial_state``), with the same draws from the same generators.
 
 ``python -m baselines.long_run ... --set plan_starts=0.25`` trains with it (:func:`baselines.train.make_train_env`);
-``plan_starts = 0`` (the default) is off.
+``plan_starts = 0`` (the default) is off. How much of the task a policy has learned, from the end back::
+
+    python -m baselines.starts --env vsa_envs/HopperVSA-v0 --algo ppo --model RUN/best.zip [--env-kwargs n_hops=10]
+
+runs it deterministically from 95 %, 90 %, 75 %, 50 %, 25 % and 0 % of the OC agent's episode
+(:func:`rest_of_task`) and prints, per start, whether it finishes the task, the phase it reaches and its J.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["Demonstration", "PlanStart", "SampledStart"]
+__all__ = ["Demonstration", "PlanStart", "SampledStart", "rest_of_task"]
+
+#: the starts :func:`rest_of_task` tries by default: fractions of the demonstration's steps
+FRACTIONS = (0.95, 0.9, 0.75, 0.5, 0.25, 0.0)
 
 
 @dataclass(frozen=True)
@@ -141,3 +150,53 @@ class SampledStart(gym.Wrapper):
             drawn = self.sampler(np.array(base.initial_state, dtype=np.float64), base.np_random)
             options.update(drawn if isinstance(drawn, dict) else {"state": drawn})
         return self.env.reset(seed=seed, options=options)
+
+
+def rest_of_task(model: Any, demo: Demonstration, env: gym.Env,
+                 fractions: Sequence[float] = FRACTIONS) -> list[dict[str, Any]]:  # fmt: skip
+    """Run ``model`` (``predict``, deterministic) on ``env`` from step ``floor(f K)`` of ``demo`` for each fraction
+    ``f`` (0: the env's default start) to the episode's end: per start, ``{"fraction", "start_phase", "success",
+    "phase", "failure", "J"}`` (the phase reached, the episode's cost from that start)."""
+    out = []
+    for f in fractions:
+        k = min(int(np.floor(f * len(demo))), len(demo) - 1)
+        obs, _ = env.reset(options=demo.options(k) if k else None)
+        start_phase, J, info = env.unwrapped.phase, 0.0, {}
+        done = False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, r, term, trunc, info = env.step(action)
+            J -= float(r)
+            done = term or trunc
+        out.append({"fraction": float(f), "start_phase": int(start_phase), "success": bool(info.get("success", False)),
+                    "phase": int(env.unwrapped.phase), "failure": info.get("failure"), "J": J})
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    from baselines import load
+    from baselines.hyperparams import parse_settings, registered_env_ids
+
+    p = argparse.ArgumentParser(prog="python -m baselines.starts", description=rest_of_task.__doc__)
+    p.add_argument("--env", required=True, metavar="ID")
+    p.add_argument("--algo", required=True, choices=("sac", "ppo"))
+    p.add_argument("--model", required=True, help="a model zip (SB3, or SBX where the extra is installed)")
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gym.make keywords (JSON values)")
+    args = p.parse_args(argv)
+    registered_env_ids()
+    kwargs = parse_settings(args.env_kwargs)
+    demo = Demonstration.of_oc_agent(args.env, **kwargs)
+    env = gym.make(args.env, **kwargs)
+    print(f"{args.env} {kwargs}: the OC agent's episode has {len(demo)} steps, phases 0-{int(demo.phases.max())}")
+    print("| start (share of the OC episode) | start phase | success | phase reached | failure | J |")
+    print("|---|---|---|---|---|---|")
+    for r in rest_of_task(load(args.env, args.algo, args.model), demo, env):
+        print(f"| {r['fraction']:.2f} | {r['start_phase']} | {r['success']} | {r['phase']} | {r['failure'] or '-'} | "
+              f"{r['J']:.4g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

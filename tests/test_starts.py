@@ -69,3 +69,27 @@ def test_the_tasks_beginning_is_perturbed_as_perturbed_start(demo):
     want = s(x0, np.random.default_rng(3))
     assert np.array_equal(wrapped.unwrapped.state, want["state"])
     assert wrapped.unwrapped.step_index == round(want.get("time", 0.0) / d.dt)
+
+
+def test_the_rest_of_the_task_from_each_start_costs_what_the_demonstration_paid_from_there(demo):
+    """``rest_of_task`` with the demonstrating agent itself: every start finishes, at the demonstration's own cost
+    from that step on (the rest of the same episode)."""
+    from baselines.starts import rest_of_task
+
+    env, d = demo
+
+    class Zero:
+        def predict(self, obs, deterministic=True):
+            return np.zeros(env.action_space.shape, dtype=np.float32), None
+
+    env.reset(seed=0)
+    rewards, done = [], False
+    while not done:
+        _, r, term, trunc, _ = env.step(Zero().predict(None)[0])
+        rewards.append(r)
+        done = term or trunc
+    out = rest_of_task(Zero(), d, env, (0.9, 0.5, 0.0))
+    for r in out:
+        k = int(np.floor(r["fraction"] * len(d)))
+        assert r["success"] and r["phase"] == int(d.phases[-1]) and r["start_phase"] == int(d.phases[k])
+        assert r["J"] == pytest.approx(-sum(rewards[k:]), rel=1e-12)
