@@ -30,6 +30,11 @@ not the next); one the phase does not expect (its own transition, or the task's 
 phase) ends the episode as ``"unexpected_event"`` unless the phase ``allowed`` it. Several events in one control
 step are handled in turn.
 
+Starts. ``reset(options=...)`` takes a ``"state"``, model ``"params"`` and a start inside the task: its
+``"phase"``, the clock ``"time"`` (a whole number of steps) and the ``"phase_time"`` already spent in the phase
+(:meth:`HybridTaskEnv._parse_start`). From there the episode is the rest of the task's, under the same rules: an
+episode started where another one passed (its state, phase and clock) is the rest of that episode, step for step.
+
 Episode end (both switching modes):
 
 * multi-phase task: a phase with a transition ends at its event (``switching="event"``, the model's

@@ -490,6 +490,8 @@ class BrachiationEnv(_BrachiationBase):
 
     At rest, holding the bar at the origin with the other gripper on the previous bar:
     ``q0 = (-0.6435, -1.8546)``, ``q0' = 0``.
+    Reset options ``"state"``, ``"params"`` and a start inside the task, ``"phase"``, ``"time"``, ``"phase_time"``
+    (:data:`vsa_envs.envs.base.RESET_OPTIONS`: the rest of an episode that passed there, step for step).
 
     ## Episode End
 
@@ -586,6 +588,8 @@ class BrachiationSwingUpEnv(_BrachiationBase):
     ## Starting State
 
     At rest hanging straight down, ``x0 = 0``.
+    Reset options ``"state"``, ``"params"`` and a start inside the task, ``"phase"``, ``"time"``, ``"phase_time"``
+    (:data:`vsa_envs.envs.base.RESET_OPTIONS`: the rest of an episode that passed there, step for step).
 
     ## Episode End
 
@@ -668,6 +672,8 @@ class BrachiationVSAEnv(_BrachiationBase):
     ## Starting State
 
     Hanging at rest, servos at 0: ``x0 = 0`` (**assumed**; paper 2 says "suspended posture").
+    Reset options ``"state"``, ``"params"`` and a start inside the task, ``"phase"``, ``"time"``, ``"phase_time"``
+    (:data:`vsa_envs.envs.base.RESET_OPTIONS`: the rest of an episode that passed there, step for step).
 
     ## Episode End
 

@@ -226,7 +226,9 @@ class HopperVSAEnv(HybridTaskEnv):
 
     The lift-off state of the polished passive gait (:func:`hopper_gait`, models.md §4.8):
     ``x0 = [0, 0.745891, -0.104720, 0.020948, 0.75, 2, 2.010363, -2.371871, 0.474356, 0]`` for the defaults, in
-    flight, foot on the ground. :attr:`gait` holds that gait.
+    flight, foot on the ground. :attr:`gait` holds that gait. Reset options ``"state"``, ``"params"`` and a start
+    inside the task, ``"phase"``, ``"time"``, ``"phase_time"`` (:data:`vsa_envs.envs.base.RESET_OPTIONS`: the rest of
+    an episode that passed there, step for step; a stance start takes a stance state).
 
     ## Episode End
 

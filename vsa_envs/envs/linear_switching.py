@@ -112,7 +112,8 @@ class LinearSwitchingEnv(HybridTaskEnv):
     ## Starting State
 
     ``x0 = (0, 0)`` in mode 0 (``k = 1``), deterministic; reset options ``"state"`` and ``"params"``
-    (fields of :class:`vsa_envs.models.LinearSwitchingParams`).
+    (fields of :class:`vsa_envs.models.LinearSwitchingParams`), and a start inside the task, ``"phase"``,
+    ``"time"``, ``"phase_time"`` (:data:`vsa_envs.envs.base.RESET_OPTIONS`).
 
     ## Episode End
 

@@ -244,8 +244,8 @@ class PendulumTrackEnv(PeriodicPendulumEnv):
     ## Starting State
 
     On the reference: ``x_0 = [y(0), y'(0)]`` (``[0, 0.5]`` by default), deterministic. Reset options
-    ``"state"`` and ``"params"`` give another initial state or other model parameters for the episode
-    (see :class:`PeriodicPendulumEnv`).
+    ``"state"`` and ``"params"`` give another initial state or other model parameters for the episode, ``"time"``
+    a start along the reference at that time (see :class:`PeriodicPendulumEnv`).
 
     ## Episode End
 
@@ -393,7 +393,7 @@ class PendulumVSAEnv(PeriodicPendulumEnv):
     ## Starting State
 
     On the reference with the initial stiffness: ``x_0 = [y(0), y'(0), k0] = [0, 3 pi, 20]`` by default,
-    deterministic. Reset options ``"state"`` (with ``k`` inside ``stiffness_range``) and ``"params"``
+    deterministic. Reset options ``"state"`` (with ``k`` inside ``stiffness_range``), ``"params"`` and ``"time"``
     as in :class:`PeriodicPendulumEnv`.
 
     ## Episode End
