@@ -188,8 +188,8 @@ OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     "vsa_envs/PendulumVSA-v0": {
         # reward_scale 0.01: eval J 66.4 vs 168.7 at 1.0 (25k steps, seed 0). Searched
         # (baselines/tuning/PendulumVSA-v0_sac.json): its best trial did worse at the final budget, kept hand-set
-        # the shipped models: SBX with [64, 64] networks, 300k steps (baselines.long_run, training seeds 0-2)
-        "sac": {"reward_scale": 0.01, "impl": "sbx", "net_arch": (64, 64), "total_timesteps": 300_000},
+        # the shipped models: SBX with [64, 64] networks, 300k-600k steps (baselines.long_run, training seeds 0-2)
+        "sac": {"reward_scale": 0.01, "impl": "sbx", "net_arch": (64, 64), "total_timesteps": 600_000},
         # searched (baselines/tuning/PendulumVSA-v0_ppo.json): its best trial did worse at the final budget, kept
         "ppo": {},
     },

@@ -147,7 +147,7 @@ vsa_envs/PendulumTrack-v0:
       scale: 1.0
 
 vsa_envs/PendulumVSA-v0:
-  n_timesteps: 300000
+  n_timesteps: 600000
   policy: MlpPolicy
   n_envs: 1
   learning_rate: 0.001
