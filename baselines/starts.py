@@ -11,7 +11,7 @@ of Florensa et al., 2017). Training only: evaluation always starts at the regist
   state, the phase, the step and the time spent in the phase (:meth:`Demonstration.record`).
 * :class:`PlanStart`: a start sampler ``(x0, rng) -> reset options``: a step drawn uniformly from the
   demonstration's last ``fraction`` of steps; its first step (the task's beginning, drawn where ``fraction = 1``)
-  is perturbed as :class:`baselines.vec_env.PerturbedStart` perturbs the default start. One object serves both
+  is perturbed as :class:`PerturbedStart` perturbs the default start. One object serves both
   training paths: :class:`SampledStart` (a wrapper of one env, for ``DummyVecEnv``) and
   :class:`baselines.vec_env.NativeVecEnv` (``initial_state``), with the same draws from the same generators.
 
@@ -33,10 +33,37 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["Demonstration", "PlanStart", "SampledStart", "rest_of_task"]
+__all__ = ["Demonstration", "PerturbedStart", "PlanStart", "SampledStart", "rest_of_task"]
 
 #: the starts :func:`rest_of_task` tries by default: fractions of the demonstration's steps
 FRACTIONS = (0.95, 0.9, 0.75, 0.5, 0.25, 0.0)
+
+
+@dataclass(frozen=True)
+class PerturbedStart:
+    """Gaussian noise on the generalised coordinates and rates of the default initial state: ``x[q] += q_std *
+    N(0, 1)``, then ``x[q'] += qdot_std * N(0, 1)``, drawn from the env's (a sub-env's) generator in that order:
+    the one start noise of both training paths, :class:`baselines.train.PerturbInitialState` (one env, in a
+    ``DummyVecEnv``) and :class:`~baselines.vec_env.NativeVecEnv` (``initial_state``), which so start alike on the
+    same seeds.
+
+    Attributes:
+        q_std: standard deviation on the coordinates (rad or m).
+        qdot_std: standard deviation on the rates (rad/s or m/s).
+        coordinate_indices: ``(q indices, q' indices)`` into the state (the env's ``coordinate_indices``).
+    """
+
+    q_std: float
+    qdot_std: float
+    coordinate_indices: tuple[tuple[int, ...], tuple[int, ...]]
+
+    def __call__(self, x0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The perturbed start ``(n,)`` of the default initial state ``x0 (n,)``."""
+        x = np.array(x0, dtype=np.float64)
+        iq, iqd = (list(i) for i in self.coordinate_indices)
+        x[iq] += self.q_std * rng.standard_normal(len(iq))
+        x[iqd] += self.qdot_std * rng.standard_normal(len(iqd))
+        return x
 
 
 @dataclass(frozen=True)
@@ -109,7 +136,7 @@ class PlanStart:
     Attributes:
         demo: the demonstration.
         fraction: the share of its steps, at its end, to start from; in ``(0, 1]``.
-        perturbed: the noise of the task's beginning (:class:`baselines.vec_env.PerturbedStart`), or ``None``.
+        perturbed: the noise of the task's beginning (:class:`PerturbedStart`), or ``None``.
     """
 
     demo: Demonstration
@@ -133,9 +160,10 @@ class PlanStart:
 
 
 class SampledStart(gym.Wrapper):
-    """Start each episode where ``sampler(x0, env.np_random)`` says (reset options, or a state ``(n,)``), drawn
-    after the reset's seeding, as :class:`baselines.train.PerturbInitialState` draws (training only; a caller's
-    ``options["state"]`` wins)."""
+    """Start each episode where ``sampler(x0, env.np_random)`` says (reset options, or a state ``(n,)``; ``None``:
+    the env's own start), drawn after the reset's seeding (training only; a caller's ``options["state"]`` wins): a
+    seeded reset, the draws, then the reset at the drawn start, as :class:`~baselines.vec_env.NativeVecEnv` draws
+    from each sub-env's generator."""
 
     def __init__(self, env: gym.Env, sampler: Any) -> None:
         super().__init__(env)
@@ -143,7 +171,7 @@ class SampledStart(gym.Wrapper):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
-        if "state" not in options:
+        if self.sampler is not None and "state" not in options:
             self.env.reset(seed=seed)  # seeds np_random
             seed = None
             base = self.env.unwrapped

@@ -34,6 +34,7 @@ import numpy as np
 
 from baselines.hyperparams import ALGOS, PPOConfig, SACConfig, config_for, registered_env_ids
 from baselines.shaping import ShapingPotential
+from baselines.starts import PerturbedStart, SampledStart
 
 __all__ = [
     "GripperShaping",
@@ -111,28 +112,16 @@ class GripperShaping(PotentialShaping):
         self.weight = float(weight)
 
 
-class PerturbInitialState(gym.Wrapper):
+class PerturbInitialState(SampledStart):
     """Start each training episode at the env's initial state plus Gaussian noise on ``(q, q')``
-    (``q_std`` rad, ``qdot_std`` rad/s), drawn from the env's ``np_random``: the policy sees the
-    neighbourhood of the reference it is evaluated on. Training only; a caller's ``options["state"]``
-    wins."""
+    (``q_std`` rad, ``qdot_std`` rad/s), drawn from the env's ``np_random``
+    (:class:`baselines.starts.PerturbedStart`, the native adapter's noise): the policy sees the neighbourhood of the
+    reference it is evaluated on. Training only; a caller's ``options["state"]`` wins."""
 
     def __init__(self, env: gym.Env, q_std: float, qdot_std: float) -> None:
-        super().__init__(env)
         self.std = (float(q_std), float(qdot_std))
-
-    def reset(self, *, seed=None, options=None):
-        options = dict(options or {})
-        if "state" not in options and any(self.std):
-            self.env.reset(seed=seed)  # seeds np_random
-            seed = None
-            base = self.env.unwrapped
-            x0 = np.array(base.initial_state, dtype=np.float64)
-            iq, iqd = base.coordinate_indices
-            x0[list(iq)] += self.std[0] * base.np_random.standard_normal(len(iq))
-            x0[list(iqd)] += self.std[1] * base.np_random.standard_normal(len(iqd))
-            options["state"] = x0
-        return self.env.reset(seed=seed, options=options)
+        noise = PerturbedStart(*self.std, env.unwrapped.coordinate_indices) if any(self.std) else None
+        super().__init__(env, noise)
 
 
 def perturbed_initial_states(env: gym.Env, n: int, seed: int, q_std: float = 0.05, qdot_std: float = 0.1):
@@ -249,8 +238,6 @@ def make_train_env(
 
     def wrap(env: gym.Env) -> gym.Env:
         if sampler is not None:
-            from baselines.starts import SampledStart
-
             env = SampledStart(env, sampler)
         else:
             env = PerturbInitialState(env, cfg.init_q_std, cfg.init_qdot_std)
@@ -286,7 +273,6 @@ def plan_start_sampler(env_id: str, cfg: SACConfig | PPOConfig) -> Any:
     if cfg.plan_starts <= 0:
         return None
     from baselines.starts import Demonstration, PlanStart
-    from baselines.vec_env import PerturbedStart
 
     registered_env_ids()
     kwargs = train_env_kwargs(cfg)
@@ -301,7 +287,7 @@ def plan_start_sampler(env_id: str, cfg: SACConfig | PPOConfig) -> Any:
 
 def _make_native_train_env(env_id: str, cfg: SACConfig | PPOConfig, seed: int):
     """:func:`make_train_env`'s env on the native vector env (the wrappers' vector twins, same order)."""
-    from baselines.vec_env import NativeVecEnv, PerturbedStart, VecEpisodeMonitor, VecPotentialShaping, VecScaleReward
+    from baselines.vec_env import NativeVecEnv, VecEpisodeMonitor, VecPotentialShaping, VecScaleReward
 
     registered_env_ids()
     venv = gym.make_vec(env_id, num_envs=cfg.n_envs, vectorization_mode="vector_entry_point",

@@ -47,7 +47,6 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -57,6 +56,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from baselines.shaping import ShapingPotential
+from baselines.starts import PerturbedStart  # noqa: F401 - re-exported (the native adapter's start noise)
 from vsa_envs.envs.base import HybridTaskVectorEnv
 
 __all__ = [
@@ -83,32 +83,6 @@ BATCHED_ATTRS: tuple[str, ...] = ("state", "step_index", "t", "mode", "phase", "
 
 #: methods that act on a whole env: the adapter's own methods, not :meth:`NativeVecEnv.env_method`'s
 _WHOLE_ENV_METHODS = ("reset", "step", "close", "render", "seed")
-
-
-@dataclass(frozen=True)
-class PerturbedStart:
-    """Gaussian noise on the generalised coordinates and rates of the default initial state: ``x[q] += q_std *
-    N(0, 1)``, then ``x[q'] += qdot_std * N(0, 1)``, drawn from the sub-env's generator in that order (the draws
-    of :class:`baselines.train.PerturbInitialState`, so that a :class:`NativeVecEnv` with it starts where that
-    wrapper's ``DummyVecEnv`` does on the same seeds).
-
-    Attributes:
-        q_std: standard deviation on the coordinates (rad or m).
-        qdot_std: standard deviation on the rates (rad/s or m/s).
-        coordinate_indices: ``(q indices, q' indices)`` into the state (the env's ``coordinate_indices``).
-    """
-
-    q_std: float
-    qdot_std: float
-    coordinate_indices: tuple[tuple[int, ...], tuple[int, ...]]
-
-    def __call__(self, x0: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """The perturbed start ``(n,)`` of the default initial state ``x0 (n,)``."""
-        x = np.array(x0, dtype=np.float64)
-        iq, iqd = (list(i) for i in self.coordinate_indices)
-        x[iq] += self.q_std * rng.standard_normal(len(iq))
-        x[iqd] += self.qdot_std * rng.standard_normal(len(iqd))
-        return x
 
 
 class NativeVecEnv(VecEnv):

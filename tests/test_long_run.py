@@ -108,8 +108,9 @@ def test_fewer_hops_reach_the_training_envs_only_and_log_std_init_the_policy(vec
     cfg = config_for("vsa_envs/HopperVSA-v0", "ppo", n_envs=2, n_hops=3, log_std_init=-2.0)
     kw = cfg.sb3_kwargs()
     assert "n_hops" not in kw and "log_std_init" not in kw and kw["policy_kwargs"]["log_std_init"] == -2.0
-    assert "log_std_init" not in config_for("vsa_envs/HopperVSA-v0", "ppo").sb3_kwargs()["policy_kwargs"]
-    assert train_env_kwargs(cfg) == {"n_hops": 3} and train_env_kwargs(config_for("vsa_envs/HopperVSA-v0", "ppo")) == {}
+    unset = config_for("vsa_envs/HopperVSA-v0", "ppo", n_hops=0, log_std_init=0.0)  # (the shipped config sets both)
+    assert "log_std_init" not in unset.sb3_kwargs()["policy_kwargs"]
+    assert train_env_kwargs(cfg) == {"n_hops": 3} and train_env_kwargs(unset) == {}
     env = make_train_env("vsa_envs/HopperVSA-v0", cfg, 0, vec_env)
     if vec_env == "dummy":
         assert env.get_attr("n_hops") == [3, 3]
