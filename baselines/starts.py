@@ -26,7 +26,7 @@ runs it deterministically from 95 %, 90 %, 75 %, 50 %, 25 % and 0 % of the OC ag
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -105,7 +105,7 @@ class Demonstration:
             states.append(base.state)
             phases.append(base.phase)
             steps.append(base.step_index)
-            phase_times.append(base.step_index * base.dt - base.phase_start)
+            phase_times.append(base.step_index * base.dt - base.phase_start_time)
             action, _ = agent.predict(obs, deterministic=True)
             obs, _, term, trunc, info = env.step(action)
             done = term or trunc
@@ -176,7 +176,7 @@ class SampledStart(gym.Wrapper):
             seed = None
             base = self.env.unwrapped
             drawn = self.sampler(np.array(base.initial_state, dtype=np.float64), base.np_random)
-            options.update(drawn if isinstance(drawn, dict) else {"state": drawn})
+            options.update(drawn if isinstance(drawn, Mapping) else {"state": drawn})
         return self.env.reset(seed=seed, options=options)
 
 

@@ -58,6 +58,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvO
 from baselines.shaping import ShapingPotential
 from baselines.starts import PerturbedStart  # noqa: F401 - re-exported (the native adapter's start noise)
 from vsa_envs.envs.base import HybridTaskVectorEnv
+from vsa_envs.envs.vector import batched_starts
 
 __all__ = [
     "BATCHED_ATTRS",
@@ -170,7 +171,7 @@ class NativeVecEnv(VecEnv):
             # as PerturbInitialState: a seeded reset, the draws, then a reset at the drawn states
             x0 = self.venv.initial_state
             drawn = [self._initial_state(x0, rng) for rng in self.venv.np_randoms]
-            obs, _ = self.venv.reset(options={**(options or {}), **_stacked_starts(drawn)})
+            obs, _ = self.venv.reset(options={**(options or {}), **batched_starts(drawn)})
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
@@ -308,19 +309,6 @@ class NativeVecEnv(VecEnv):
                 raise ValueError(f"options[{key!r}]: the native vector env takes one value for every sub-env, "
                                  "got different ones")  # fmt: skip
         return merged
-
-
-def _stacked_starts(drawn: Sequence[Any]) -> dict[str, Any]:
-    """The native env's reset options of one start per sub-env, each a state ``(n,)`` or reset options with a
-    ``"state"`` and a start inside the task (:class:`baselines.starts.PlanStart`): ``"state" (num_envs, n)`` and,
-    where any start is inside the task, ``"phase"``, ``"time"``, ``"phase_time"`` ``(num_envs,)`` (the task's
-    beginning, 0, for the others)."""
-    opts = [d if isinstance(d, dict) else {"state": d} for d in drawn]
-    out: dict[str, Any] = {"state": np.stack([np.asarray(o["state"], dtype=np.float64) for o in opts])}
-    if any(len(o) > 1 for o in opts):
-        for key in ("phase", "time", "phase_time"):
-            out[key] = np.array([o.get(key, 0) for o in opts], dtype=np.float64)
-    return out
 
 
 def _equal(a: Any, b: Any) -> bool:

@@ -47,7 +47,7 @@ def test_a_drawn_start_is_where_the_demonstration_was(demo):
     k = len(d) // 2 + 3
     env.reset(options=d.options(k))
     assert (u.phase, u.step_index) == (int(d.phases[k]), k) and np.array_equal(u.state, d.states[k])
-    assert u.phase_start == pytest.approx(k * d.dt - d.phase_times[k], abs=1e-12)
+    assert u.phase_start_time == pytest.approx(k * d.dt - d.phase_times[k], abs=1e-12)
 
 
 def test_the_tasks_beginning_is_perturbed_as_perturbed_start(demo):

@@ -133,10 +133,6 @@ class EpisodeStart:
     step: np.ndarray
     phase_time: Array
 
-    def rows(self, which: np.ndarray) -> EpisodeStart:
-        """The entries ``which`` (indices)."""
-        return EpisodeStart(self.phase[which], self.step[which], self.phase_time[which])
-
 
 # ---------------------------------------------------------------------------------------------- single env
 class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -780,14 +776,9 @@ class HybridTaskEnv(gym.Env[np.ndarray, np.ndarray]):
         return int(self._rows.phase[0])
 
     @property
-    def phase_start(self) -> float:
-        """The instant the current phase started (s; an event's instant, inside a step, or a start's
-        ``time - phase_time``)."""
-        return float(self._rows.phase_t0[0])
-
-    @property
     def phase_start_time(self) -> float:
-        """Time (s) the current phase started: the event's instant, or the scheduled ``T_j``."""
+        """Time (s) the current phase started: the event's instant, the scheduled ``T_j``, or a start's ``time -
+        phase_time`` (reset options)."""
         return float(self._rows.phase_t0[0])
 
     @property

@@ -25,12 +25,24 @@ from vsa_envs.sim.simulator import HybridSimulator
 if TYPE_CHECKING:
     from vsa_envs.envs.base import HybridTaskEnv
 
-__all__ = ["HybridTaskVectorEnv"]
+__all__ = ["HybridTaskVectorEnv", "batched_starts"]
 
 
 def _from_template(name: str) -> property:
     """A read-only attribute of the vector env that is its template single env's ``name``."""
     return property(lambda self: getattr(self.template, name), doc=f"The single env's ``{name}``.")
+
+
+def batched_starts(drawn: Sequence[Any]) -> dict[str, Any]:
+    """Reset options for ``R`` rows from one start per row, each a state ``(n,)`` or reset options with a
+    ``"state"`` and a start inside the task (``"phase"``, ``"time"``, ``"phase_time"``): ``"state" (R, n)`` and,
+    where any row starts inside the task, those three ``(R,)`` (0, the task's beginning, for the other rows)."""
+    opts = [d if isinstance(d, Mapping) else {"state": d} for d in drawn]
+    out: dict[str, Any] = {"state": np.stack([np.asarray(o["state"], dtype=np.float64) for o in opts])}
+    if any(len(o) > 1 for o in opts):
+        for key in ("phase", "time", "phase_time"):
+            out[key] = np.array([o.get(key, 0) for o in opts], dtype=np.float64)
+    return out
 
 
 class HybridTaskVectorEnv(VectorEnv):
@@ -260,24 +272,12 @@ class HybridTaskVectorEnv(VectorEnv):
         draws = [tpl._episode_params(None, self.np_randoms[b]) for b in idx]
         x = np.tile(tpl.initial_state, (idx.size, 1))
         start = None
-        if initial_state is not None:
-            starts = []
-            for i, b in enumerate(idx):
-                drawn = initial_state(tpl.initial_state, self.np_randoms[b])
-                if isinstance(drawn, Mapping):
-                    starts.append(tpl._parse_start(drawn, 1))
-                    drawn = drawn["state"]
-                else:
-                    starts.append(None)
-                x[i] = np.asarray(drawn, dtype=np.float64)
+        if initial_state is not None and idx.size:
+            opts = batched_starts([initial_state(tpl.initial_state, self.np_randoms[b]) for b in idx])
+            x = opts["state"]
+            for i in range(idx.size):
                 tpl._check_state(x[i], "the drawn initial state")
-            if any(st is not None for st in starts):
-                from vsa_envs.envs.base import EpisodeStart
-
-                zero = EpisodeStart(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1))
-                starts = [zero if st is None else st for st in starts]
-                start = EpisodeStart(*(np.concatenate([getattr(st, f) for st in starts])
-                                       for f in ("phase", "step", "phase_time")))
+            start = tpl._parse_start(opts, idx.size)
         tpl._reset_rows(rows, idx, x, draws, start)
         return tpl._observe(rows.x[idx], rows.mode[idx], rows.step[idx], rows.phase[idx], rows.phase_t0[idx])
 
